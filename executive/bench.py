@@ -31,6 +31,7 @@ ENTRY_MODULES: tuple[str, ...] = (
     "executive.bench_planner",
     "executive.bench_amcl",
     "executive.bench_dwa",
+    "executive.bench_slam",
 )
 
 Setup = Callable[[], "Callable[[], Any] | tuple[Callable[[], Any], Callable[[], None]]"]

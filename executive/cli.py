@@ -30,6 +30,8 @@ COMMAND_MODULES: tuple[str, ...] = (
     "executive.commands.sim_cmd",
     "executive.commands.plan_cmd",
     "executive.commands.bench_cmd",
+    "executive.commands.log_cmd",
+    "executive.commands.localise_cmd",
 )
 
 EXIT_OK = 0

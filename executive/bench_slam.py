@@ -1,0 +1,1 @@
+"""Bench entries for map building (placeholder)."""
