@@ -7,7 +7,9 @@ is inside the slow-down polygon (grown by ``slow_margin``), and scales the comma
 by the predicted time to collision when the footprint, driven at the command for
 ``time_horizon`` seconds, would touch a point. As in Nav2, a rule acts only when at
 least ``min_points`` points are inside (one noisy return does not stop the robot in
-a tight passage). It only ever lowers a command.
+a tight passage). Unlike Nav2's, a stop lets through (slowed) a command that takes the
+body away from the points, so a person or a wall that came close cannot pin the robot.
+It only ever lowers a command.
 :class:`SendCommand` is the only behaviour that commands the robot.
 """
 
@@ -54,14 +56,21 @@ class CollisionMonitor(NavBehaviour):
             return (v, w), "none"
         pts = np.asarray(pts, float)
         k = self.min_points
-        if np.count_nonzero(polygon_contains(self.stop_poly, pts)) >= k:
-            return (0.0, 0.0), "stop"
-        scale = 1.0
-        action = "none"
-        # Approach: the footprint along the commanded arc, points in its frame.
+        inside = polygon_contains(self.stop_poly, pts)
+        # The footprint along the commanded arc, points in its frame.
         poses = arc_pose(v, w, self.times)
         local = transform_points_arrays(inverse_arrays(poses), pts)  # (T, M, 2)
         hit = polygon_contains(self.stop_poly, local.reshape(-1, 2)).reshape(local.shape[:2])
+        if np.count_nonzero(inside) >= k:
+            # Stop, unless the command leaves: over the first step no point comes
+            # inside and some go out (then slowly), so the robot is never pinned.
+            leaving = not np.any(hit[0] & ~inside) and hit[0].sum() < inside.sum()
+            if not leaving:
+                return (0.0, 0.0), "stop"
+            return (v * self.slow_ratio, w * self.slow_ratio), "escape"
+        scale = 1.0
+        action = "none"
+        # Approach: when the arc brings the footprint onto points, slow in proportion.
         hit_t = np.flatnonzero(hit.sum(axis=1) >= k)
         if hit_t.size:
             t_c = self.times[hit_t[0]]

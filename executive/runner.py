@@ -240,6 +240,9 @@ def summarise(root, robot, stack, tick_ms, overruns, sim_time, wall_time, missio
         "collisions": truth.collisions if truth else None,
         "min_clearance_m": (truth.min_clearance if truth and math.isfinite(truth.min_clearance)
                             else None),
+        "min_clearance_at": (None if not truth or truth.min_clearance_at is None else
+                             {"t": truth.min_clearance_at[0],
+                              "pose": list(truth.min_clearance_at[1].as_array())}),
         "recoveries": [{"t": t, "kind": k} for t, k in m.recoveries],
         "watchdog_events": events,
         "warnings": list(m.warnings),

@@ -482,6 +482,10 @@ def _pose(p: Sequence[float]) -> Pose2D:
     return Pose2D(float(arr[0]), float(arr[1]), float(arr[2]) if arr.size == 3 else 0.0)
 
 
+#: Units of evidence a return adds to its cell (a ray through a cell takes one away).
+RETURN_WEIGHT = 2
+
+
 class ObstacleLayer:
     """Obstacles from sensor returns, cleared by ray tracing (see the module docstring)."""
 
@@ -623,14 +627,19 @@ class ObstacleLayer:
         flat = fpt.bresenham_flat((x0, y0), ends_c, w, max_cells=math.ceil(raytrace_range / res))
         self.data.reshape(-1)[flat] = FREE_SPACE
         if self.hits is not None:
-            # Evidence, not a verdict: a ray through a cell takes one unit of evidence
-            # away (not from the cells this same scan returns from: ROS frees the end
-            # cell, then marks it); a cell with enough evidence left stays marked.
-            keep = self._returns
-            passed = np.unique(flat) if keep is None else np.setdiff1d(flat, keep)
+            # Evidence, not a verdict: every ray through a cell takes one unit of
+            # evidence away (a ray's own end cell excepted: ROS frees it, then marks
+            # it); a cell with enough evidence left stays marked.
+            passed, n_pass = np.unique(flat, return_counts=True)
+            if self._returns is not None and len(self._returns[0]):
+                rc, rn = self._returns
+                at = np.minimum(np.searchsorted(rc, passed), len(rc) - 1)
+                own = np.where(rc[at] == passed, rn[at], 0)
+                n_pass = np.maximum(n_pass - own, 0)
             hits = self.hits.reshape(-1)
-            hits[passed] = np.maximum(hits[passed].astype(np.int16) - 1, 0).astype(np.uint8)
-            still = passed[hits[passed] >= 2 * self.params.marking_confirmations]
+            left = np.maximum(hits[passed].astype(np.int32) - n_pass, 0)
+            hits[passed] = left.astype(np.uint8)
+            still = passed[left >= RETURN_WEIGHT * self.params.marking_confirmations]
             self.data.reshape(-1)[still] = LETHAL_OBSTACLE
         # a (capped) Bresenham line stays inside the box of its two end cells
         self._touch(
@@ -659,8 +668,8 @@ class ObstacleLayer:
             self.last_marked[cy, cx] = float(stamp)
         self._touch(_cells_box(cx, cy))
 
-    def _return_cells(self, points: ArrayLike) -> NDArray[np.int64]:
-        """Flat indices of the cells holding ``points`` (on the grid)."""
+    def _return_cells(self, points: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+        """Flat indices of the cells holding ``points`` (on the grid), and how many each."""
         m = self.master
         h, w = self.data.shape
         p = np.asarray(points, dtype=float).reshape(-1, 2)
@@ -668,27 +677,33 @@ class ObstacleLayer:
         cx = np.floor((p[:, 0] - gx) / m.resolution).astype(np.int64)
         cy = np.floor((p[:, 1] - gy) / m.resolution).astype(np.int64)
         ok = (cx >= 0) & (cy >= 0) & (cx < w) & (cy < h)
-        return np.unique(cy[ok] * w + cx[ok])
+        return np.unique(cy[ok] * w + cx[ok], return_counts=True)
 
     def _confirmed(self, cx: NDArray, cy: NDArray, stamp: float) -> tuple[NDArray, NDArray]:
         """navexec's ``marking_confirmations`` (k > 1): marking weighs evidence instead
         of trusting every return, like an occupancy grid in integer log-odds. A return
         in a cell adds two units, a ray through it takes one away, and the cell is
         LETHAL while it holds 2k units (capped at 2k + 4); evidence older than
-        ``confirmation_window`` s without a new return is forgotten. A wall is hit
-        every scan and seldom crossed; a cell a few centimetres inside a tight passage,
-        where the LD06's range error (about ±45 mm) now and then puts a return, is
-        crossed by more rays than it catches, and no longer closes the passage."""
+        ``confirmation_window`` s without a new return is forgotten. Every ray counts,
+        not every cell: a wall is hit by the rays that end on it and crossed only by
+        those whose error carries them behind it; a cell a few centimetres inside a
+        tight passage, where the LD06's range error (about ±45 mm) now and then puts a
+        return, is crossed by most of the rays aimed at the wall behind it, and no
+        longer closes the passage. (Counted per cell and scan instead, the cells just
+        in front of a wall near the robot, which several rays reach each scan, catch a
+        return in most scans and stay marked.)"""
         w = self.data.shape[1]
         k = self.params.marking_confirmations
-        flat = np.unique(cy * w + cx)
+        flat, n = np.unique(cy * w + cx, return_counts=True)
         hits = self.hits.reshape(-1)
         last = self.last_hit.reshape(-1)
         stale = stamp - last[flat] > self.params.confirmation_window
         hits[flat[stale]] = 0
-        hits[flat] = np.minimum(hits[flat].astype(np.int16) + 2, 2 * k + 4).astype(np.uint8)
+        cap = RETURN_WEIGHT * (k + 2)
+        more = hits[flat].astype(np.int32) + RETURN_WEIGHT * n
+        hits[flat] = np.minimum(more, cap).astype(np.uint8)
         last[flat] = stamp
-        ok = flat[hits[flat] >= 2 * k]
+        ok = flat[hits[flat] >= RETURN_WEIGHT * k]
         return ok % w, ok // w
 
     def clear_footprint(self, robot_pose: Pose2D | Sequence[float], footprint: ArrayLike) -> None:

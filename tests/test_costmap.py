@@ -491,6 +491,31 @@ def test_obstacle_timeout_clears_ghosts_only_when_on() -> None:
         assert (lc.cost_at(wall) == (FREE_SPACE if timeout else LETHAL_OBSTACLE)).all()
 
 
+def test_marking_confirmations_keep_a_noisy_wall_where_it_is() -> None:
+    """Evidence counts every ray: a wall 0.45 m beside the robot, seen by many rays a cell
+    with the LD06's 45 mm range noise, stays marked at (or just behind) its surface, and
+    the cells 5 cm and more in front of it are cleared. (Counting a cell once a scan, the
+    cells just in front of the wall catch a stray return in most scans and stay marked,
+    which closes a 0.95 m passage for the 0.69 m robot.)"""
+    rng = np.random.default_rng(7)
+    robot = Pose2D(0.0, 0.0, 0.0)
+    angles = np.linspace(-math.pi, math.pi, 450, endpoint=False)
+    lc = small_local(marking_confirmations=3, confirmation_window=1.0)
+    wall_y = -0.45
+    down = np.sin(angles) < -0.2  # the rays that reach the wall y = -0.45
+    true = np.where(down, wall_y / np.where(down, np.sin(angles), -1.0), np.nan)
+    true[np.abs(true) > 3.0] = np.nan
+    for k in range(30):
+        ranges = true + rng.normal(0.0, 0.045, true.shape)
+        lc.update(scan_of(angles, ranges), robot, robot, stamp=0.1 * k)
+    lethal = lc.lethal_points()
+    near = lethal[np.abs(lethal[:, 0]) < 1.0]
+    assert len(near) and near[:, 1].max() < wall_y + 0.05 - 1e-9  # nothing 5 cm inside
+    # the wall is continuous from x -1 to 1: every column has a mark within 5 cm of it
+    cols = np.unique(np.floor(near[np.abs(near[:, 1] - wall_y) < 0.05, 0] / 0.05))
+    assert len(cols) >= 40
+
+
 def test_marking_confirmations_ignore_single_noisy_returns() -> None:
     """navexec's marking_confirmations: a cell is marked once returns fell in it in that
     many scans within the window; a ray through it in between starts the count again."""
@@ -651,10 +676,12 @@ def test_local_costmap_from_reference_params() -> None:
     with pytest.raises(InputError, match="no obstacle layer has an observation source 'bumper'"):
         lc.update(scan, robot, robot, source="bumper")
     shipped = LocalCostmap.from_params(PROFILE.nav.local_costmap)  # 3 confirmations
+    counts = []
     for t in (0.0, 0.1, 0.2):
-        assert shipped.lethal_mask().sum() == 0  # not yet confirmed
         shipped.update(scan, robot.compose(LD06_MOUNT), robot, stamp=t)
-    assert shipped.lethal_mask().sum() > 100  # the third scan confirms the ring
+        counts.append(int(shipped.lethal_mask().sum()))
+    # about one ray a cell at 1.5 m: only the cells two rays reach are marked at once
+    assert counts[0] < counts[2] / 4 and counts[2] > 100  # the third scan confirms the ring
     with pytest.raises(InputError, match="unknown observation source 'bumper'"):
         layer.source("bumper")
 

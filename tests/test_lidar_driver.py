@@ -288,6 +288,11 @@ def test_self_filter_on_the_reference_footprint() -> None:
         self_filter(pts, FOOTPRINT, -0.1)
     with pytest.raises(ValueError):
         self_filter(pts, FOOTPRINT[:2], 0.0)
+    # depth: a return just inside the bumper (an obstacle touching it, read 3 cm short)
+    # is kept; the middle of the body and a return 8 cm inside are not
+    inner = np.array([[0.1835 - 0.03, 0.0], [0.1835 - 0.08, 0.0], [-0.3, 0.0], [0.25, 0.0]])
+    assert self_filter(inner, FOOTPRINT, 0.0, depth=0.06).tolist() == [True, False, False, True]
+    assert self_filter(inner, FOOTPRINT, 0.0).tolist() == [False, False, False, True]
 
 
 def test_blind_sectors_including_across_pi() -> None:
@@ -321,7 +326,9 @@ def test_pipeline_from_profile_filters_body_and_blind_sectors() -> None:
     pts = REFERENCE_MOUNT.transform_points(
         np.stack([0.5 * np.cos(raw.angles), 0.5 * np.sin(raw.angles)], axis=1)
     )
-    body = footprint_mask(pts, FOOTPRINT, 0.02)
+    # the profile's filter: inside the outline, but not the band 6 cm inside its edge
+    body = ~self_filter(pts, FOOTPRINT, 0.0, depth=0.06)
+    assert body.sum() < footprint_mask(pts, FOOTPRINT, 0.0).sum()  # the band is kept
     np.testing.assert_array_equal(filtered.valid, ~blind & ~body)
     assert blind.any() and body.any() and (~blind & ~body).any()
     # raw 0 (0.5 m behind the lidar, inside the body) is gone; raw 180 (in front) stays
@@ -574,7 +581,8 @@ def test_cli_scan_text_lines_and_filters(ptys, capsys) -> None:
     r = expected_ranges(pty.distances)
     a = wrap_angle(np.radians(raw_angles(N)))
     pts = REFERENCE_MOUNT.transform_points(np.stack([r * np.cos(a), r * np.sin(a)], axis=1))
-    body = footprint_mask(pts, FOOTPRINT, PROFILE.lidar["self_filter_margin"])
+    body = ~self_filter(pts, FOOTPRINT, PROFILE.lidar["self_filter_margin"],
+                        PROFILE.lidar["self_filter_depth"])
     valid = int(np.count_nonzero(np.isfinite(r) & ~body))
     assert int(m[1]) == N and int(m[2]) == valid
 

@@ -259,14 +259,34 @@ def footprint_mask(
 
 
 def self_filter(
-    points_base: ArrayLike, footprint: ArrayLike, margin: float = 0.0
+    points_base: ArrayLike, footprint: ArrayLike, margin: float = 0.0, depth: float = 0.0
 ) -> NDArray[np.bool_]:
     """(M,) True for the points to KEEP: outside the footprint and its ``margin``.
 
     ``points_base`` and ``footprint`` are both in base_link; returns from the robot's
-    own body (inside the outline, or within ``margin`` of it) come out False.
+    own body (inside the outline, or within ``margin`` of it) come out False, except,
+    with ``depth`` > 0, those less than ``depth`` inside the outline: a lidar with a
+    range error of a few centimetres sees an obstacle that touches the body partly
+    inside it, and the collision monitor must still see it.
     """
-    return ~footprint_mask(points_base, footprint, margin)
+    body = footprint_mask(points_base, footprint, margin)
+    if depth > 0.0:
+        body &= _edge_distance(points_base, footprint) >= depth
+    return ~body
+
+
+def _edge_distance(points: ArrayLike, footprint: ArrayLike) -> NDArray[np.float64]:
+    """(M,) distance from each point to the nearest edge of the outline."""
+    v = _polygon(footprint)
+    p = np.asarray(points, dtype=float).reshape(-1, 2)
+    px, py = p[:, :1], p[:, 1:]
+    x1, y1 = v[:, 0], v[:, 1]
+    dx = np.roll(v[:, 0], -1) - x1
+    dy = np.roll(v[:, 1], -1) - y1
+    length2 = np.maximum(dx * dx + dy * dy, 1e-300)
+    t = np.clip(((px - x1) * dx + (py - y1) * dy) / length2, 0.0, 1.0)
+    d2 = (px - x1 - t * dx) ** 2 + (py - y1 - t * dy) ** 2
+    return np.sqrt(np.min(d2, axis=1)) if len(p) else np.zeros(0)
 
 
 def _sectors(sectors: ArrayLike) -> NDArray[np.float64]:
@@ -339,6 +359,7 @@ class Ld06Pipeline:
         footprint: ArrayLike | None = None,
         self_filter_margin: float = 0.0,
         blind_sectors: ArrayLike = (),
+        self_filter_depth: float = 0.0,
     ) -> None:
         self.parser = Ld06Parser()
         self.assembler = ScanAssembler(frame_id, range_min, range_max)
@@ -347,6 +368,9 @@ class Ld06Pipeline:
         if self_filter_margin < 0.0:
             raise ValueError(f"self_filter_margin must be >= 0, got {self_filter_margin}")
         self.margin = float(self_filter_margin)
+        if self_filter_depth < 0.0:
+            raise ValueError(f"self_filter_depth must be >= 0, got {self_filter_depth}")
+        self.depth = float(self_filter_depth)
         self.sectors = _sectors(blind_sectors)
         self._self_filtered = 0
         self._blind_filtered = 0
@@ -365,6 +389,7 @@ class Ld06Pipeline:
             footprint=profile.footprint if filters else None,
             self_filter_margin=lidar["self_filter_margin"] if filters else 0.0,
             blind_sectors=lidar["blind_sectors"] if filters else (),
+            self_filter_depth=lidar["self_filter_depth"] if filters else 0.0,
         )
 
     def feed(self, data: bytes, stamp: float | None = None) -> list[LaserScan]:
@@ -387,7 +412,8 @@ class Ld06Pipeline:
             self._blind_filtered += int(np.count_nonzero(blind & valid))
             keep &= ~blind
         if self.footprint is not None:
-            body = footprint_mask(ray_points(scan, self.mount), self.footprint, self.margin)
+            body = ~self_filter(ray_points(scan, self.mount), self.footprint, self.margin,
+                                self.depth)
             self._self_filtered += int(np.count_nonzero(body & valid & keep))
             keep &= ~body
         return scan if keep.all() else scan.masked(keep)

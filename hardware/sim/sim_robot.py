@@ -65,6 +65,7 @@ class TruthRecord:
 
     poses: list[tuple[float, Pose2D]] = field(default_factory=list)
     min_clearance: float = math.inf
+    min_clearance_at: tuple[float, Pose2D] | None = None  # when and where
     collisions: int = 0
     collision_times: list[float] = field(default_factory=list)
     distance: float = 0.0
@@ -122,6 +123,7 @@ class SimRobot:
         self._scan: LaserScan | None = None
         self._lidar_t = 0.0
         self._k = 0
+        self._waited: dict[int, float] = {}  # person index -> seconds kept waiting
         self._estop_state = False
         self._shown_index = 0
         self._shown_since: float | None = None
@@ -209,7 +211,9 @@ class SimRobot:
             (t, float(self.twin.read("GVL.Vx")), float(self.twin.read("GVL.Vth")))
         )
         c = self.world.clearance(self.footprint, self.twin.true_pose, t)
-        self.truth.min_clearance = min(self.truth.min_clearance, c)
+        if c < self.truth.min_clearance:
+            self.truth.min_clearance = c
+            self.truth.min_clearance_at = (t, self.twin.true_pose)
         if c <= 0.0:
             if not self.truth.collision_times or t - self.truth.collision_times[-1] > 1.0:
                 self.truth.collisions += 1
@@ -217,18 +221,34 @@ class SimRobot:
 
     YIELD_LOOKAHEAD = 0.6  # s: how far ahead a person looks
     YIELD_GAP = 0.25  # m: the gap a person keeps to the robot's body
+    TURN_BACK_AFTER = 4.0  # s: a person kept waiting this long turns back
 
     def _people_yield(self, t: float, pose: Pose2D) -> None:
         """People walk their paths but, like people, do not walk into the robot: one
         whose position ``YIELD_LOOKAHEAD`` s ahead comes within ``YIELD_GAP`` of the
-        robot's body waits where they are (their schedule slips by one cycle)."""
+        robot's body waits where they are (their schedule slips by one cycle). One
+        kept waiting ``TURN_BACK_AFTER`` s (a robot that waits for them in turn) turns
+        back along their path (pingpong paths; on a loop they keep waiting)."""
         people = self.world.people
         ahead = np.array([p.position_at(t + self.YIELD_LOOKAHEAD) for p in people])
         local = pose.inverse().transform_points(ahead)
         radii = np.array([p.radius for p in people])
         gap = signed_distance_to_polygon(local, self.footprint) - radii
-        for i in np.flatnonzero(gap < self.YIELD_GAP):
-            people[i] = replace(people[i], start_delay=people[i].start_delay + self.PLC_DT)
+        waiting = set(np.flatnonzero(gap < self.YIELD_GAP).tolist())
+        for i in range(len(people)):
+            if i not in waiting:
+                self._waited.pop(i, None)
+                continue
+            p = people[i]
+            self._waited[i] = self._waited.get(i, 0.0) + self.PLC_DT
+            walked = float(p.distance_walked(t))
+            if (self._waited[i] >= self.TURN_BACK_AFTER and p.mode == "pingpong"
+                    and walked > 0.0 and p.length > 0.0 and p.speed > 0.0):
+                u = walked % (2.0 * p.length)
+                people[i] = replace(p, start_delay=t - (2.0 * p.length - u) / p.speed)
+                self._waited.pop(i)
+            else:
+                people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
 
     def _true_twist(self) -> tuple[float, float]:
         vr, vl = self.twin.true_wheel_speeds

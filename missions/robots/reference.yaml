@@ -48,7 +48,10 @@ lidar:
   samples_per_s: 4500
   range_noise: 0.045             # one standard deviation
   blind_sectors: []              # [[start, end], ...] in lidar_frame, rad; hidden by the body
-  self_filter_margin: 0.02       # returns this close inside the footprint are the robot
+  self_filter_margin: 0.0        # returns inside the footprint (or this close outside) are the robot
+  # navexec: ... except those less than this far inside it. With the LD06's +-45 mm an
+  # obstacle touching the body reads partly inside it; the collision monitor must see it.
+  self_filter_depth: 0.06
 
 camera:                          # looking straight down at the floor
   device: 0                      # index, or a path such as /dev/video0

@@ -193,7 +193,12 @@ LIDAR: Table = {
         "sectors the robot's body hides, [[start, end], ...] (rad, lidar_frame)",
     ),
     "self_filter_margin": real(
-        0.02, "points this close inside the footprint are the robot itself (m)", ge=0
+        0.0, "points inside the footprint or this close outside it are the robot itself (m)",
+        ge=0,
+    ),
+    "self_filter_depth": real(
+        0.06, "navexec: points less than this far inside the footprint are kept (m): an "
+        "obstacle touching the body, seen through the range error", ge=0,
     ),
 }
 

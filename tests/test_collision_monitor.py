@@ -1,0 +1,57 @@
+"""The collision monitor on the raw scan: stop, escape, approach and slow-down."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+import missions
+from behaviours.command import CollisionMonitor
+from nav_stack.config import load_profile
+
+FOOTPRINT = np.asarray(load_profile(missions.path("robots", "reference.yaml")).footprint, float)
+FRONT = 0.1835  # the bumper's x
+
+
+def wall_x(x: float, n: int = 20) -> np.ndarray:
+    """Points of a wall across the robot's path at x (base_link)."""
+    return np.stack([np.full(n, x), np.linspace(-0.3, 0.3, n)], axis=1)
+
+
+@pytest.fixture
+def monitor() -> CollisionMonitor:
+    return CollisionMonitor(FOOTPRINT)
+
+
+def test_free_space_passes_the_command(monitor) -> None:
+    assert monitor.clamp((0.3, 0.2), wall_x(FRONT + 2.0)) == ((0.3, 0.2), "none")
+
+
+def test_a_wall_in_the_stop_zone_stops_forward_motion_and_turning_into_it(monitor) -> None:
+    pts = wall_x(FRONT + 0.02)
+    assert monitor.clamp((0.1, 0.0), pts) == ((0.0, 0.0), "stop")
+    assert monitor.clamp((0.0, 0.3), pts)[1] == "stop"  # the front corners swing into it
+
+
+def test_backing_away_from_a_wall_in_the_stop_zone_is_let_through_slowly(monitor) -> None:
+    cmd, action = monitor.clamp((-0.1, 0.0), wall_x(FRONT + 0.02))
+    assert action == "escape" and cmd == pytest.approx((-0.05, 0.0))
+
+
+def test_noise_inside_the_body_edge_still_counts(monitor) -> None:
+    # an obstacle touching the bumper reads partly inside it (range error)
+    pts = wall_x(FRONT - 0.02)
+    assert monitor.clamp((0.1, 0.0), pts) == ((0.0, 0.0), "stop")
+
+
+def test_fewer_than_min_points_do_not_stop(monitor) -> None:
+    pts = wall_x(FRONT + 0.02, n=3)
+    assert monitor.clamp((0.1, 0.0), pts)[1] != "stop"
+
+
+def test_approach_and_slow_down(monitor) -> None:
+    cmd, action = monitor.clamp((0.3, 0.0), wall_x(FRONT + 0.2))
+    assert action == "approach" and 0.0 < cmd[0] < 0.3
+    beside = np.stack([np.linspace(-0.6, 0.1, 20), np.full(20, 0.32 + 0.045)], axis=1)
+    cmd, action = monitor.clamp((0.1, 0.0), beside)  # driving along a wall 4.5 cm away
+    assert action == "slow" and cmd[0] == pytest.approx(0.05)
