@@ -25,8 +25,9 @@ KEYS: dict[str, tuple[str, str, str, str]] = {
                  "newest PLC odometry (odom frame)"),
     "scan": ("LaserScan | None", "gather", "localise, costmaps, watch",
              "newest complete lidar scan (lidar_frame)"),
-    "scan_base": ("(M, 2) array", "gather", "collision monitor, costmaps",
-                  "valid scan points in base_link after self/blind filters"),
+    "scan_base": ("(M, 2) array", "gather", "collision monitor",
+                  "valid scan points in base_link after self/blind filters and a "
+                  "5-ray range median"),
     "detections": ("list[Sighting]", "gather", "localise_qr, fetch_goal",
                    "QR codes read by the camera this tick"),
     "health": ("dict[str, DeviceHealth]", "gather", "watch, safe stop",
@@ -69,6 +70,7 @@ class PoseEstimate:
     pose: Pose2D
     cov: np.ndarray
     stamp: float
+    settled: bool = False  # refined against the map since the robot last moved
 
 
 @dataclass(frozen=True)

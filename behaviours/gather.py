@@ -45,7 +45,9 @@ class OdometryToBlackboard(NavBehaviour):
 
 class ScanToBlackboard(NavBehaviour):
     """Blackboard Variables: writes ``scan`` (lidar_frame) and ``scan_base`` (the
-    valid points in base_link, for the collision monitor)."""
+    valid points in base_link, for the collision monitor, after a 5-ray range median:
+    with the LD06's ±45 mm a lone short return must not stop the robot in a passage,
+    and a surface's points must say where it really is)."""
 
     WRITES = ("scan", "scan_base")
 
@@ -58,7 +60,8 @@ class ScanToBlackboard(NavBehaviour):
         scan = self.robot.latest_scan()
         self.set("scan", scan)
         if scan is not None and scan is not self._last:
-            self.set("scan_base", scan.to_base_link(self.robot.lidar_mount))
+            self.set("scan_base",
+                     scan.median_filtered(5).to_base_link(self.robot.lidar_mount))
             self._last = scan
         elif scan is None:
             self.set("scan_base", None)

@@ -41,7 +41,8 @@ class UpdateLocalisation(NavBehaviour):
             self._last_scan = scan
         if self.localiser.filter.initialised:
             est = self.localiser.estimate()
-            self.set("pose", PoseEstimate(est.pose, est.cov, self.get("now", 0.0)))
+            self.set("pose", PoseEstimate(est.pose, est.cov, self.get("now", 0.0),
+                                          bool(getattr(self.localiser, "settled", False))))
             self.set("loc_quality", self.localiser.quality())
         else:
             self.set("pose", None)

@@ -26,6 +26,11 @@ from nav_stack.geometry import compose_arrays
 class NavigateToGoal(NavBehaviour):
     """Drive to ``current_goal``; SUCCESS within the goal tolerances.
 
+    When the localiser refines its estimate at rest (``refine_at_rest``), a goal the
+    controller calls reached is confirmed only on a settled estimate: the robot holds
+    still (up to ``settle_timeout`` s) until the scans taken there have been fitted to
+    the map; if the refined pose is outside the tolerances the controller drives on.
+
     Blackboard Variables: reads ``now``, ``pose``, ``odometry``, ``current_goal``,
     ``local_costmap``, ``global_costmap``; writes ``path``, ``dwa``, ``cmd_vel``,
     ``mission``.
@@ -38,7 +43,8 @@ class NavigateToGoal(NavBehaviour):
                  planner_patience: float = 5.0, controller_patience: float = 15.0,
                  progress_distance: float = 0.2, progress_time: float = 20.0,
                  xy_tolerance: float = 0.05, yaw_tolerance: float = 0.05,
-                 timeout: float = 300.0, name: str = "NavigateToGoal") -> None:
+                 timeout: float = 300.0, settle_timeout: float = 2.0,
+                 name: str = "NavigateToGoal") -> None:
         super().__init__(name)
         self.planner = planner
         self.dwa = dwa
@@ -51,6 +57,7 @@ class NavigateToGoal(NavBehaviour):
         self.xy_tolerance = xy_tolerance
         self.yaw_tolerance = yaw_tolerance
         self.timeout = timeout
+        self.settle_timeout = settle_timeout
         self._reset()
 
     def _reset(self) -> None:
@@ -62,6 +69,7 @@ class NavigateToGoal(NavBehaviour):
         self._progress_pose = None
         self._progress_at = None
         self._goal = None
+        self._settling_since = None
 
     def initialise(self) -> None:
         self._reset()
@@ -124,6 +132,10 @@ class NavigateToGoal(NavBehaviour):
         res = self.dwa.compute(odo.pose, (v, odo.vth), path_odom, self.get("local_costmap"),
                                goal_odom)
         self.set("dwa", res)
+        if res.goal_reached and self._must_settle(est, now):
+            self.set("cmd_vel", (0.0, 0.0))
+            self.feedback_message = "at the goal: settling the estimate"
+            return Status.RUNNING
         if res.goal_reached:
             self.set("cmd_vel", (0.0, 0.0))
             err = est.pose.between(goal.pose)
@@ -148,6 +160,16 @@ class NavigateToGoal(NavBehaviour):
                                    f"{self.progress_time:.0f} s)")
         self.feedback_message = f"{res.state}: v {res.cmd[0]:+.2f} w {res.cmd[1]:+.2f}"
         return Status.RUNNING
+
+    def _must_settle(self, est, now: float) -> bool:
+        """True while a reached goal waits for the estimate refined at rest."""
+        settings = getattr(self.localiser, "settings", None)
+        if not getattr(settings, "refine_at_rest", False) or getattr(est, "settled", True):
+            self._settling_since = None
+            return False
+        if self._settling_since is None:
+            self._settling_since = now
+        return now - self._settling_since < self.settle_timeout
 
     def terminate(self, new_status: Status) -> None:
         if new_status != Status.RUNNING:

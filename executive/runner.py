@@ -48,6 +48,8 @@ class RunOptions:
     progress: bool = True
     disturbances: Any = None  # hardware.sim.sim_robot.Disturbances
     world_override: Any = None  # a World object (tests)
+    record: Path | None = None  # a ROS bag of the run (executive.bag_record)
+    record_format: str = "ros2"  # or "ros1"
 
 
 @dataclass
@@ -85,7 +87,10 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     planner = GlobalPlanner.from_section(
         profile.nav.global_planner, footprint=fpt.from_params(profile.nav.global_costmap)
     )
-    dwa = DWAPlanner.from_profile(profile)
+    d = profile.nav.dwa
+    aim = float(d["goal_aim"])
+    dwa = DWAPlanner.from_profile(profile, xy_goal_tolerance=aim * d.xy_goal_tolerance,
+                                  yaw_goal_tolerance=aim * d.yaw_goal_tolerance)
     return Stack(robot, localiser, local, global_, planner, dwa, profile)
 
 
@@ -119,6 +124,11 @@ def run(opts: RunOptions) -> RunResult:
     bt = py_trees.trees.BehaviourTree(root)
     period = 1.0 / float(profile.nav.dwa.controller_frequency)
     max_time = opts.max_sim_time or mission.max_time
+    bag = None
+    if opts.record:
+        from executive.bag_record import BagRecorder
+
+        bag = BagRecorder(opts.record, ros1=opts.record_format == "ros1", profile=profile)
     recorder = None
     if opts.rrd or opts.viewer:
         from executive.rerun_log import RerunLogger
@@ -149,6 +159,8 @@ def run(opts: RunOptions) -> RunResult:
                 overruns += 1
             if recorder is not None:
                 recorder.tick(stack, root, bt.count)
+            if bag is not None:
+                bag.tick(stack, root, bt.count)
             now = robot.clock.now() - t_start
             if opts.progress and time.perf_counter() - wall0 >= next_progress:
                 next_progress += 1.0
@@ -162,10 +174,15 @@ def run(opts: RunOptions) -> RunResult:
                             time.perf_counter() - wall0, mission)
         if recorder is not None:
             recorder.finish(summary)
+        if bag is not None:
+            bag.close()
+            summary["recording"] = bag.describe()
     finally:
         robot.stop()
         if recorder is not None:
             recorder.close()  # after finish() a no-op; on an exception it seals the file
+        if bag is not None:
+            bag.close()  # idempotent; on an exception it still finishes the bag
         if opts.progress:
             sys.stderr.write("\n")
     return RunResult(summary, robot, root, _snapshot(), tick_ms)

@@ -90,6 +90,14 @@ class LocaliserParams:
     top; a larger step is a reset. ``odom_history`` (s) is how much odometry is kept
     for matching scans. ``scan_time_offset`` (s) is added to a scan's stamp to get
     the time its odometry is looked up at.
+
+    At rest: with ``refine_at_rest``, once the robot has stood still for
+    ``refine_scans`` scans, their points are fitted to the map's walls
+    (:func:`nav_stack.scan_refine.refine_pose`) and the filter is re-initialised at the
+    fitted pose when the fit is good and within ``refine_max_jump`` (metres, and the same
+    number in radians) of the estimate: a few millimetres instead of AMCL's few centimetres,
+    which is what a 5 cm goal tolerance needs. :attr:`Localiser.settled` says the
+    estimate was refined since the robot last moved.
     """
 
     qr_sigma_xy: float = 0.01
@@ -106,6 +114,9 @@ class LocaliserParams:
     odom_jump_margin: float = 0.05
     odom_history: float = 2.0
     scan_time_offset: float = -0.05
+    refine_at_rest: bool = True
+    refine_scans: int = 5
+    refine_max_jump: float = 0.2
 
     def __post_init__(self) -> None:
         problems = []
@@ -136,6 +147,11 @@ class LocaliserParams:
             problems.append(
                 f"localiser.odom_jump_margin: must be >= 0, got {self.odom_jump_margin}"
             )
+        if not (isinstance(self.refine_scans, int) and self.refine_scans >= 1):
+            problems.append(f"localiser.refine_scans: must be an integer >= 1, got "
+                            f"{self.refine_scans!r}")
+        if not (math.isfinite(self.refine_max_jump) and self.refine_max_jump > 0.0):
+            problems.append(f"localiser.refine_max_jump: must be > 0, got {self.refine_max_jump}")
         if self.qr_mode not in ("auto", "reinit"):
             problems.append(f"localiser.qr_mode: must be 'auto' or 'reinit', got {self.qr_mode!r}")
         if problems:
@@ -227,6 +243,13 @@ class Localiser:
         self.jumps: list[PoseJump] = []
         self.scans_used = 0
         self.scans_dropped = 0
+        self.mount = mount
+        self.grid = grid
+        self._sdf = None
+        self._rest_odom: Pose2D | None = None
+        self._rest_points: list[NDArray[np.float64]] = []
+        self.settled = False
+        self.refinements: list[Any] = []  # RefineResult of every fit tried
 
     @classmethod
     def from_profile(
@@ -324,7 +347,37 @@ class Localiser:
             return False
         updated = self.filter.update(odom, scan)
         self.scans_used += 1
+        if self.settings.refine_at_rest and self.filter.initialised:
+            self._at_rest(scan, odom)
         return updated
+
+    def _at_rest(self, scan: LaserScan, odom: Pose2D) -> None:
+        """Collect the scans taken standing still; fit them to the map once enough."""
+        still = (self._rest_odom is not None and odom.distance_to(self._rest_odom) < 0.002
+                 and abs(angle_diff(odom.theta, self._rest_odom.theta)) < 0.002)
+        if not still:
+            self._rest_odom, self._rest_points, self.settled = odom, [], False
+            return
+        if self.settled:
+            return
+        self._rest_points.append(scan.to_base_link(self.mount))
+        if len(self._rest_points) < self.settings.refine_scans:
+            return
+        from nav_stack.scan_refine import SignedDistanceField, refine_pose
+
+        if self._sdf is None:
+            self._sdf = SignedDistanceField(self.grid)
+        est = self.estimate().pose
+        res = refine_pose(self._sdf, np.vstack(self._rest_points), est)
+        self.refinements.append(res)
+        self.settled = True  # tried: a fit that is not good is not retried until it moves
+        jump = est.between(res.pose)
+        if (res.ok and math.hypot(jump.x, jump.y) <= self.settings.refine_max_jump
+                and abs(jump.theta) <= self.settings.refine_max_jump):
+            cov = np.diag(np.maximum(np.diag(res.cov), 0.0) + [0.003**2, 0.003**2, 0.002**2])
+            self.filter.initialise(res.pose, cov, odom_pose=self.last_odometry)
+            log.info("refined at rest: moved %.1f mm, %.2f deg", 1e3 * math.hypot(jump.x, jump.y),
+                     math.degrees(jump.theta))
 
     def global_localisation(self) -> None:
         """Spread the particles over the map's free space (the robot is lost)."""

@@ -26,6 +26,7 @@ another frame in two ways:
 from __future__ import annotations
 
 import dataclasses
+import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -148,6 +149,29 @@ class LaserScan:
         if keep.shape != self.ranges.shape:
             raise ValueError(f"LaserScan.masked: mask shape {keep.shape} != {self.ranges.shape}")
         return dataclasses.replace(self, ranges=np.where(keep, self.ranges, np.nan))
+
+    def median_filtered(self, window: int = 5, min_valid: int = 3) -> LaserScan:
+        """A copy with each valid range replaced by the median of the valid ranges of
+        the ``window`` rays around it (in angle order, wrapping round a full turn).
+
+        Against range noise on surfaces several rays wide (walls, people): a median of
+        five cuts a Gaussian error's σ to about 0.54 σ and drops lone outliers, while
+        an object keeps its range (its outermost ray or two each side may take the
+        range behind). Rays with fewer than ``min_valid`` valid neighbours keep theirs.
+        """
+        n = len(self)
+        if window < 2 or n < window:
+            return self
+        half = window // 2
+        r = np.where(self.valid, self.ranges, np.nan)
+        padded = np.concatenate([r[-half:], r, r[:half]])
+        win = np.lib.stride_tricks.sliding_window_view(padded, window)
+        count = np.count_nonzero(np.isfinite(win), axis=1)
+        with np.errstate(all="ignore"), warnings.catch_warnings():
+            warnings.simplefilter("ignore", RuntimeWarning)
+            med = np.nanmedian(win, axis=1)
+        out = np.where(self.valid & (count >= min_valid), med, self.ranges)
+        return dataclasses.replace(self, ranges=out)
 
     def replace(self, **changes: Any) -> LaserScan:
         """``dataclasses.replace`` (the arrays are checked and copied again)."""

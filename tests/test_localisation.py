@@ -371,7 +371,8 @@ def test_odometry_reset_after_an_estop_keeps_the_map_pose():
         initial_cov_yy=0.05**2,
         initial_cov_aa=0.05**2,
     )
-    sim = Sim(start, seed=5, params=params)
+    # (without the refinement at rest, which would rightly move the estimate meanwhile)
+    sim = Sim(start, seed=5, params=params, settings=LocaliserParams(refine_at_rest=False))
     route = Route(ROUTES["1-2"] + ROUTES["2-3"][1:])
     drive(sim, route, 8.0)
     odom_before = sim.plc.link.odometry
@@ -499,3 +500,26 @@ def test_from_profile_uses_the_profile():
     assert loc.filter.mount.as_array() == pytest.approx([0.0958, 0.0, math.pi])
     assert loc.filter.params.laser_sigma_hit == 0.045
     assert loc.settings.scan_time_offset == pytest.approx(-0.05)  # half a 10 Hz turn
+
+
+def test_standing_still_refines_the_estimate_to_millimetres():
+    """AMCL alone is a few centimetres off; after five scans at rest the estimate is
+    fitted to the map's walls (refine_at_rest) and is millimetres from the truth."""
+    start = WORLD.robot_start
+    params = amcl(initial_pose_x=start.x, initial_pose_y=start.y, initial_pose_a=start.theta,
+                  initial_cov_xx=0.05**2, initial_cov_yy=0.05**2, initial_cov_aa=0.05**2)
+    sim = Sim(start, seed=2, params=params)
+    drive(sim, Route(ROUTES["1-2"] + ROUTES["2-3"][1:]), 8.0)
+    for _ in range(60):  # stop
+        sim.step((0.0, 0.0))
+    assert not sim.loc.settled
+    before = sim.error()
+    for _ in range(100):  # 1 s at rest: ten scans
+        sim.step((0.0, 0.0))
+    assert sim.loc.settled and sim.loc.refinements and sim.loc.refinements[-1].ok
+    err = error(sim.loc.estimate().pose, sim.twin.true_pose)
+    assert err[0] < 0.01 and err[1] < 0.005 and err[0] < before[0]
+    sim.step((0.2, 0.0))
+    for _ in range(30):
+        sim.step((0.2, 0.0))
+    assert not sim.loc.settled  # moving again

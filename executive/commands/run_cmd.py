@@ -23,6 +23,11 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--seed", type=int, help="seed of the simulation (default: the mission's)")
     r.add_argument("--rrd", metavar="PATH", help="write a Rerun recording")
     r.add_argument("--viewer", action="store_true", help="open or serve a Rerun viewer")
+    r.add_argument("--record", metavar="PATH",
+                   help="record the run as a ROS bag (scans, odometry, tf, cmd_vel, QR codes, "
+                   "the pose estimate and, simulated, the true pose)")
+    r.add_argument("--record-format", choices=("ros2", "ros1"), default="ros2",
+                   help="ROS 2 bag (MCAP, default) or ROS 1 .bag")
     r.add_argument("--realtime", action="store_true", help="pace the simulation to the wall clock")
     r.add_argument("--max-sim-time", type=float, metavar="S", help="stop after S s of mission time")
     r.add_argument("--summary-json", metavar="PATH", help="write the summary as JSON")
@@ -53,6 +58,8 @@ def _run(args: argparse.Namespace) -> int:
         params=tuple(Path(p) for p in args.params),
         seed=args.seed,
         rrd=Path(args.rrd) if args.rrd else None,
+        record=Path(args.record) if args.record else None,
+        record_format=args.record_format,
         viewer=args.viewer,
         realtime=args.realtime,
         max_sim_time=args.max_sim_time,
@@ -61,6 +68,8 @@ def _run(args: argparse.Namespace) -> int:
     )
     result = run(opts)
     print(format_summary(result.summary))
+    if result.summary.get("recording"):
+        print("  " + result.summary["recording"])
     if args.summary_json:
         write_summary(Path(args.summary_json), result.summary)
     return 0 if result.summary["success"] else 1

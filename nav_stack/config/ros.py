@@ -427,6 +427,11 @@ DWA: Table = {
     "footprint_bulge": real(
         0.04, "navexec: overhang of the circle cover of the footprint check (m)", gt=0
     ),
+    "goal_aim": real(
+        1.0, "navexec: the controller stops within this fraction of xy_goal_tolerance and "
+        "yaw_goal_tolerance; the leg is still judged at the whole tolerances (on the estimate "
+        "refined at rest), so the true error has room for the estimate's", gt=0, le=1,
+    ),
 }
 #: Other names DWAPlannerROS accepts: (canonical name, deprecated?).
 DWA_ALIASES: dict[str, tuple[str, bool]] = {
