@@ -374,7 +374,8 @@ class Localiser:
         jump = est.between(res.pose)
         if (res.ok and math.hypot(jump.x, jump.y) <= self.settings.refine_max_jump
                 and abs(jump.theta) <= self.settings.refine_max_jump):
-            cov = np.diag(np.maximum(np.diag(res.cov), 0.0) + [0.003**2, 0.003**2, 0.002**2])
+            floor = np.array([0.003**2, 0.003**2, 0.002**2])
+            cov = np.diag(np.maximum(np.diag(res.cov), 0.0) + floor)
             self.filter.initialise(res.pose, cov, odom_pose=self.last_odometry)
             log.info("refined at rest: moved %.1f mm, %.2f deg", 1e3 * math.hypot(jump.x, jump.y),
                      math.degrees(jump.theta))
