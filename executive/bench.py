@@ -133,7 +133,11 @@ def machine_info() -> dict[str, Any]:
 
 def run_entry(e: Entry, quick: bool = False) -> Result:
     """Set up, warm up and time one entry."""
-    made = e.setup()
+    import inspect
+
+    # a setup may take ``quick`` (e.g. to run a shorter scenario)
+    takes_quick = "quick" in inspect.signature(e.setup).parameters
+    made = e.setup(quick=quick) if takes_quick else e.setup()
     fn, teardown = made if isinstance(made, tuple) else (made, None)
     try:
         for _ in range(e.warmup):
@@ -146,7 +150,10 @@ def run_entry(e: Entry, quick: bool = False) -> Result:
             out = fn()
             times[i] = time.perf_counter() - t0
             if isinstance(out, dict):
-                extra = out
+                extra = dict(out)
+                # an entry that must do untimed work each call times itself
+                if "elapsed_s" in extra:
+                    times[i] = float(extra.pop("elapsed_s"))
     finally:
         if teardown is not None:
             teardown()
@@ -182,9 +189,10 @@ def format_table(results: list[Result], machine: dict[str, Any]) -> str:
         f"{'entry':<{w}}  {'median ms':>10}  {'p99 ms':>10}  {'max ms':>10}  {'runs':>5}",
     ]
     for r in results:
+        value = r.extra.get("value")
         lines.append(
             f"{r.name:<{w}}  {r.median_ms:>10.3f}  {r.p99_ms:>10.3f}  {r.max_ms:>10.3f}  "
-            f"{r.runs:>5}"
+            f"{r.runs:>5}" + (f"  value {value:.2f}" if isinstance(value, int | float) else "")
         )
     return "\n".join(lines)
 

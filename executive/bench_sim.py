@@ -95,3 +95,58 @@ def _sim_clearance():
         world.clearance(footprint, Pose2D(*poses[i]), t=0.1 * i, max_distance=1.0)
 
     return run
+
+
+def _reference_session(seed: int = 0):
+    """The reference mission in the lab world, ready to tick."""
+    from executive.runner import RunOptions, prepare
+
+    ses = prepare(RunOptions(seed=seed, progress=False))
+    ses.robot.start()
+    return ses
+
+
+@entry(
+    "tick.full",
+    repeats=200,
+    quick_repeats=40,
+    warmup=0,
+    description="one control tick of the whole tree (gather, AMCL, costmaps, plan, DWA, "
+    "guards, monitor) in the reference mission, from 25 s in; the simulator's step untimed",
+)
+def _tick_full():
+    import time
+
+    ses = _reference_session()
+    t0 = ses.robot.clock.now()
+    while ses.robot.clock.now() - t0 < 25.0:  # localised, the goal fetched, driving leg 2
+        ses.robot.advance(ses.period)
+        ses.bt.tick()
+
+    def run() -> dict:
+        ses.robot.advance(ses.period)
+        t = time.perf_counter()
+        ses.bt.tick()
+        return {"elapsed_s": time.perf_counter() - t}
+
+    return run, ses.robot.stop
+
+
+@entry(
+    "sim.rtf",
+    repeats=1,
+    quick_repeats=1,
+    warmup=0,
+    description="simulated seconds per wall second: the reference mission run headless "
+    "(quick: its first 40 s); median_ms is the wall time of the run",
+)
+def _sim_rtf(quick: bool = False):
+    from executive.runner import RunOptions, run
+
+    def go() -> dict:
+        r = run(RunOptions(seed=0, progress=False, max_sim_time=40.0 if quick else None))
+        s = r.summary
+        return {"value": s["sim_time_s"] / s["wall_time_s"], "sim_time_s": s["sim_time_s"],
+                "mission_success": s["success"]}
+
+    return go

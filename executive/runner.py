@@ -94,8 +94,22 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     return Stack(robot, localiser, local, global_, planner, dwa, profile)
 
 
-def run(opts: RunOptions) -> RunResult:
-    """Run the mission to its end (or the time limit) and summarise it."""
+@dataclass
+class Session:
+    """Everything a run ticks: the robot, the navigation stack and the tree."""
+
+    mission: Mission
+    profile: RobotProfile
+    world: Any
+    robot: Any
+    stack: Stack
+    root: Any
+    bt: Any
+    period: float
+
+
+def prepare(opts: RunOptions) -> Session:
+    """Load the mission, build the robot (simulated or real), the stack and the tree."""
     mission, profile = load_setup(opts)
     py_trees.blackboard.Blackboard.clear()  # one mission per blackboard
     seed = mission.seed if opts.seed is None else opts.seed
@@ -123,6 +137,14 @@ def run(opts: RunOptions) -> RunResult:
     root = build_tree(mission, stack)
     bt = py_trees.trees.BehaviourTree(root)
     period = 1.0 / float(profile.nav.dwa.controller_frequency)
+    return Session(mission, profile, world, robot, stack, root, bt, period)
+
+
+def run(opts: RunOptions) -> RunResult:
+    """Run the mission to its end (or the time limit) and summarise it."""
+    ses = prepare(opts)
+    mission, profile, world, robot = ses.mission, ses.profile, ses.world, ses.robot
+    stack, root, bt, period = ses.stack, ses.root, ses.bt, ses.period
     max_time = opts.max_sim_time or mission.max_time
     bag = None
     if opts.record:
