@@ -1,0 +1,28 @@
+"""`navexec bench`: every entry the issues name exists; the JSON has the agreed keys."""
+
+from __future__ import annotations
+
+import json
+
+import pytest
+
+from executive import bench, cli
+
+REQUIRED = ("link.cycle", "ld06.parse", "sim.raycast", "qr.detect", "costmap.local_update",
+            "costmap.inflate_warehouse", "plan.warehouse", "dwa.heavy", "amcl.5000x30",
+            "amcl.500x30", "tick.full", "sim.rtf", "slam.scan_match", "slam.optimise")
+
+
+def test_every_named_entry_is_registered() -> None:
+    missing = [n for n in REQUIRED if n not in bench.registry()]
+    assert not missing, missing
+
+
+@pytest.mark.slow
+def test_tick_full_times_the_tree_only_and_reports_json(tmp_path, capsys) -> None:
+    out = tmp_path / "bench.json"
+    assert cli.main(["bench", "--quick", "--only", "tick.full", "--json", str(out)]) == 0
+    doc = json.loads(out.read_text())
+    (row,) = [r for r in doc["entries"] if r["name"] == "tick.full"]
+    assert row["runs"] == 40 and 0.0 < row["median_ms"] <= row["p99_ms"] <= row["max_ms"]
+    assert "tick.full" in capsys.readouterr().out
