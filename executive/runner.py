@@ -48,6 +48,7 @@ class RunOptions:
     progress: bool = True
     disturbances: Any = None  # hardware.sim.sim_robot.Disturbances
     world_override: Any = None  # a World object (tests)
+    robot_map: Path | None = None  # the robot's map when it is not the world's (a built one)
     record: Path | None = None  # a ROS bag of the run (executive.bag_record)
     record_format: str = "ros2"  # or "ros1"
 
@@ -133,6 +134,10 @@ def prepare(opts: RunOptions) -> Session:
                                                   or missions.path("worlds", "lab", "lab.yaml"))
         robot = SimRobot(world, profile, seed=seed, disturbances=opts.disturbances)
         grid = world.grid
+    if opts.robot_map is not None:
+        from nav_stack.maps import load_map
+
+        grid = load_map(opts.robot_map)  # the simulator keeps the world; the robot uses this
     stack = build_stack(robot, profile, grid, seed)
     root = build_tree(mission, stack)
     bt = py_trees.trees.BehaviourTree(root)

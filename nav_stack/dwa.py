@@ -52,6 +52,11 @@ in until the robot has moved ``oscillation_reset_dist`` or turned
 ``oscillation_reset_angle`` from where a lock was last set (here the turn is measured
 wrapped; ROS subtracts raw headings).
 
+``short_horizon_retries`` (navexec, 0 by default): when every sample collides within
+``sim_time``, score them again over ``sim_time / 2``, then ``/ 4``, ...: constant
+velocities for four seconds swing the long robot's rear through a wall where a short
+correcting turn is free (a robot wedged at a slight angle in a tight passage).
+
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
 the body reject a pose, not only on its outline), and its cost is an upper bound of
@@ -76,6 +81,7 @@ toward its walls still is.
 
 from __future__ import annotations
 
+import dataclasses
 import math
 from collections.abc import Sequence
 from dataclasses import dataclass, field
@@ -553,6 +559,17 @@ class DWAPlanner:
             gd = math.hypot(end[0] - pose[0], end[1] - pose[1])
         samples = sample_grid(p, dynamic_window(p, vel, gd))
         out = self._score(pose, vel, samples, cyc, oscillation=True)
+        # navexec: when every sample collides over sim_time, look at shorter horizons
+        # (halved, short_horizon_retries times): a robot wedged in a passage may have a
+        # turn that is free for one second but not for four.
+        for k in range(p.short_horizon_retries):
+            if np.isfinite(out["scores"]).any() or not np.any(out["rejections"] == COLLISION):
+                break
+            self.params = dataclasses.replace(p, sim_time=p.sim_time / 2 ** (k + 1))
+            try:
+                out = self._score(pose, vel, samples, cyc, oscillation=True)
+            finally:
+                self.params = p
         ro = out["rollout"]
         scores = out["scores"]
         fields_ = {

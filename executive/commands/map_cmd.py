@@ -255,6 +255,28 @@ class _BuildRecorder:
         self.stream.disconnect()
 
 
+def _anchor_to_estimate(log: Any, poses: Any) -> Any:
+    """``poses`` moved rigidly onto the recording's pose estimate (after its first 2 s:
+    the robot localises from a code first)."""
+    import numpy as np
+
+    from nav_stack.geometry import compose_arrays
+    from nav_stack.slam.trajectory import align_rigid
+
+    est = log.extras.get("amcl_pose")
+    if not est or len(est[0]) < 2:
+        raise InputError(f"{log.source}: --anchor estimate needs a pose estimate "
+                         "(/amcl_pose) in the recording")
+    times, pose_est = np.asarray(est[0], float), np.asarray(est[1], float)
+    stamps = log.stamps
+    keep = stamps >= times[0] + 2.0
+    if keep.sum() < 2:
+        raise InputError(f"{log.source}: too few scans after the first pose estimate to anchor")
+    idx = np.clip(np.searchsorted(times, stamps[keep]), 0, len(times) - 1)
+    tf = align_rigid(np.asarray(poses)[keep, :2], pose_est[idx, :2])
+    return compose_arrays(tf, np.asarray(poses))
+
+
 def build_map_from_log(
     log: Any,
     poses: str = "slam",
@@ -263,6 +285,7 @@ def build_map_from_log(
     max_range: float = 30.0,
     progress: Callable[[str], None] | None = None,
     recorder: _BuildRecorder | None = None,
+    anchor: str = "none",
 ) -> dict[str, Any]:
     """Poses (truth, odometry or SLAM) and the log-odds map of a DriveLog; returns a dict
     with ``grid``, ``poses``, ``slam`` (the SlamResult or None) and timings."""
@@ -306,6 +329,9 @@ def build_map_from_log(
         for k, scan in enumerate(log.scans):
             pts = Pose2D(*used[k]).compose(log.mount).transform_points(scan.points())
             recorder.scan(k, float(scan.stamp), used[k], pts[:: max(1, len(pts) // 200)])
+    if anchor == "estimate":
+        used = _anchor_to_estimate(log, used)
+        say("anchored to the recorded pose estimate")
     say(f"map: log-odds occupancy of {len(log)} scans at {resolution:g} m")
     t0 = time.perf_counter()
     try:
@@ -345,7 +371,7 @@ def _run_build(args: argparse.Namespace) -> int:
     say(f"{args.input}: {len(log)} scans; poses from {args.poses}")
     try:
         built = build_map_from_log(log, args.poses, args.resolution, odom, args.max_range,
-                                   say, recorder)
+                                   say, recorder, anchor=args.anchor)
         grid = built["grid"]
         save_map(grid, out)
     except ValueError as exc:
@@ -432,6 +458,10 @@ def _register_build(sub: Any) -> None:
     p.add_argument("--max-range", type=float, default=30.0,
                    help="longest return drawn into the map, m (30)")
     p.add_argument("--limit", type=int, metavar="N", help="use the first N scans only")
+    p.add_argument("--anchor", choices=("none", "estimate"), default="none",
+                   help="estimate: express the map in the frame of the recording's pose "
+                   "estimate (/amcl_pose; the frame the QR codes define) instead of where the "
+                   "first scan was taken")
     p.add_argument("--trajectory", metavar="PATH", help="also write the poses (t x y theta)")
     p.add_argument("--rrd", metavar="PATH", help="write a Rerun recording of the build")
     p.add_argument("--json", action="store_true", help="print one JSON object")

@@ -23,6 +23,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--seed", type=int, help="seed of the simulation (default: the mission's)")
     r.add_argument("--rrd", metavar="PATH", help="write a Rerun recording")
     r.add_argument("--viewer", action="store_true", help="open or serve a Rerun viewer")
+    r.add_argument("--map", metavar="MAP.yaml",
+                   help="the map the robot navigates on, when not the world's (e.g. one built "
+                   "with navexec map build); the simulator keeps the world")
     r.add_argument("--record", metavar="PATH",
                    help="record the run as a ROS bag (scans, odometry, tf, cmd_vel, QR codes, "
                    "the pose estimate and, simulated, the true pose)")
@@ -59,6 +62,7 @@ def _run(args: argparse.Namespace) -> int:
         seed=args.seed,
         rrd=Path(args.rrd) if args.rrd else None,
         record=Path(args.record) if args.record else None,
+        robot_map=Path(args.map) if args.map else None,
         record_format=args.record_format,
         viewer=args.viewer,
         realtime=args.realtime,

@@ -427,6 +427,10 @@ DWA: Table = {
     "footprint_bulge": real(
         0.04, "navexec: overhang of the circle cover of the footprint check (m)", gt=0
     ),
+    "short_horizon_retries": integer(
+        0, "navexec: when every sample collides within sim_time, score them again over "
+        "sim_time/2, sim_time/4, ... this many times", ge=0, le=4,
+    ),
     "goal_aim": real(
         1.0, "navexec: the controller stops within this fraction of xy_goal_tolerance and "
         "yaw_goal_tolerance; the leg is still judged at the whole tolerances (on the estimate "

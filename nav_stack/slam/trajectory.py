@@ -128,3 +128,19 @@ def associate(
             f"pose within {max_dt} s"
         )
     return e[ok], r[nearer[ok]], f"by stamp (within {max_dt} s; {int(ok.sum())} pairs)"
+
+
+def align_rigid(src: ArrayLike, dst: ArrayLike) -> NDArray[np.float64]:
+    """The rigid transform ``[x, y, θ]`` that best maps points ``src`` (N, 2) onto
+    ``dst`` (N, 2) in least squares (Umeyama / Kabsch in the plane, no scale)."""
+    a = np.asarray(src, dtype=float).reshape(-1, 2)
+    b = np.asarray(dst, dtype=float).reshape(-1, 2)
+    if len(a) != len(b) or len(a) < 2:
+        raise InputError(f"align_rigid: need two matching point sets of >= 2, got {len(a)}, "
+                         f"{len(b)}")
+    ca, cb = a.mean(axis=0), b.mean(axis=0)
+    h = (a - ca).T @ (b - cb)
+    th = math.atan2(h[0, 1] - h[1, 0], h[0, 0] + h[1, 1])
+    c, s = math.cos(th), math.sin(th)
+    t = cb - np.array([c * ca[0] - s * ca[1], s * ca[0] + c * ca[1]])
+    return np.array([t[0], t[1], th])
