@@ -32,6 +32,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "executive.commands.bench_cmd",
     "executive.commands.log_cmd",
     "executive.commands.localise_cmd",
+    "executive.commands.scenarios_cmd",
 )
 
 EXIT_OK = 0

@@ -43,7 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from nav_stack.config.schema import suggest
+from nav_stack.config.schema import show, suggest
 from nav_stack.config.yamlio import parse_yaml, read_yaml
 from nav_stack.errors import ConfigError, InputError
 
@@ -125,15 +125,19 @@ def _number(lo: float | None = None, hi: float | None = None, strict_lo: bool = 
             integer: bool = False) -> Check:
     def check(v: Any) -> str | None:
         if isinstance(v, bool) or not isinstance(v, int | float):
-            return f"must be {'an integer' if integer else 'a number'}, got {v!r}"
-        if integer and not float(v).is_integer():
-            return f"must be an integer, got {v!r}"
-        if not math.isfinite(v):
-            return f"must be finite, got {v!r}"
+            return f"must be {'an integer' if integer else 'a number'}, got {show(v)}"
+        try:
+            f = float(v)
+        except OverflowError:  # an integer of hundreds of digits
+            return f"is too large, got {show(v)}"
+        if integer and not f.is_integer():
+            return f"must be an integer, got {show(v)}"
+        if not math.isfinite(f):
+            return f"must be finite, got {show(v)}"
         if lo is not None and (v <= lo if strict_lo else v < lo):
-            return f"must be {'>' if strict_lo else '>='} {lo}, got {v!r}"
+            return f"must be {'>' if strict_lo else '>='} {lo}, got {show(v)}"
         if hi is not None and v > hi:
-            return f"must be <= {hi}, got {v!r}"
+            return f"must be <= {hi}, got {show(v)}"
         return None
     return check
 
@@ -142,32 +146,34 @@ def _choice(options: tuple[str, ...]) -> Check:
     def check(v: Any) -> str | None:
         if not isinstance(v, str) or v not in options:
             hint = suggest(v, options) if isinstance(v, str) else ""
-            return f"must be one of {', '.join(options)}, got {v!r}{hint}"
+            return f"must be one of {', '.join(options)}, got {show(v)}{hint}"
         return None
     return check
 
 
 def _string(v: Any) -> str | None:
-    return None if isinstance(v, str) and v.strip() else f"must be a non-empty string, got {v!r}"
+    if isinstance(v, str) and v.strip():
+        return None
+    return f"must be a non-empty string, got {show(v)}"
 
 
 def _boolean(v: Any) -> str | None:
-    return None if isinstance(v, bool) else f"must be true or false, got {v!r}"
+    return None if isinstance(v, bool) else f"must be true or false, got {show(v)}"
 
 
 def _pose(v: Any) -> str | None:
     if not isinstance(v, list | tuple) or len(v) != 3:
-        return f"must be a pose [x, y, th], got {v!r}"
+        return f"must be a pose [x, y, th], got {show(v)}"
     for c in v:
         p = _number()(c)
         if p:
-            return f"must be a pose [x, y, th] of finite numbers, got {v!r}"
+            return f"must be a pose [x, y, th] of finite numbers, got {show(v)}"
     return None
 
 
 def _poses(v: Any) -> str | None:
     if not isinstance(v, list) or not v:
-        return f"must be a non-empty list of poses [x, y, th], got {v!r}"
+        return f"must be a non-empty list of poses [x, y, th], got {show(v)}"
     for i, p in enumerate(v):
         bad = _pose(p)
         if bad:
@@ -177,7 +183,7 @@ def _poses(v: Any) -> str | None:
 
 def _recoveries(v: Any) -> str | None:
     if not isinstance(v, list):
-        return f"must be a list of recovery names, got {v!r}"
+        return f"must be a list of recovery names, got {show(v)}"
     for i, name in enumerate(v):
         bad = _choice(RECOVERIES)(name)
         if bad:
@@ -289,7 +295,7 @@ class _Checker:
                 item = {item: {}}
             if not isinstance(item, dict) or len(item) != 1:
                 self.add(k, f"a step is a mapping with exactly one kind "
-                            f"({', '.join(STEP_SCHEMAS)}), got {item!r}")
+                            f"({', '.join(STEP_SCHEMAS)}), got {show(item)}")
                 continue
             (kind, opts), = item.items()
             if kind not in STEP_SCHEMAS:
@@ -299,7 +305,7 @@ class _Checker:
             if opts is None:
                 opts = {}
             if not isinstance(opts, dict):
-                self.add((*k, kind), f"options must be a mapping, got {opts!r}")
+                self.add((*k, kind), f"options must be a mapping, got {show(opts)}")
                 continue
             checked = self.fields(opts, STEP_SCHEMAS[kind], (*k, kind))
             nested: tuple[Step, ...] = ()
@@ -333,7 +339,7 @@ def parse_mission(data: Any, lines: dict | None = None, source: str = "<mission>
         c.add(("steps",), "is required")
     for key, check in (("seed", _number(0, integer=True)), ("max_time", POSITIVE),
                        ("description", lambda v: None if isinstance(v, str) else
-                        f"must be text, got {v!r}")):
+                        f"must be text, got {show(v)}")):
         if key in data:
             bad = check(data[key])
             if bad:
@@ -345,8 +351,14 @@ def parse_mission(data: Any, lines: dict | None = None, source: str = "<mission>
         if bad:
             c.add(keys, bad)
             return None
-        p = (base / value).resolve() if not Path(value).is_absolute() else Path(value)
-        if check_files and not p.exists():
+        try:
+            p = (base / value).resolve() if not Path(value).is_absolute() else Path(value)
+            exists = p.exists()
+        except (OSError, ValueError) as exc:  # a NUL byte, a name too long, ...
+            why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+            c.add(keys, f"not a usable file name {show(value)}: {why}")
+            return None
+        if check_files and not exists:
             c.add(keys, f"file not found: {p}")
         return p
 
@@ -355,7 +367,7 @@ def parse_mission(data: Any, lines: dict | None = None, source: str = "<mission>
     params: list[Path] = []
     if "params" in data:
         if not isinstance(data["params"], list):
-            c.add(("params",), f"must be a list of ROS parameter files, got {data['params']!r}")
+            c.add(("params",), f"must be a list of ROS parameter files, got {show(data['params'])}")
         else:
             for i, v in enumerate(data["params"]):
                 p = file_field("params", v, ("params", i))
@@ -365,7 +377,7 @@ def parse_mission(data: Any, lines: dict | None = None, source: str = "<mission>
     if "recovery" in data:
         r = data["recovery"]
         if not isinstance(r, dict):
-            c.add(("recovery",), f"must be a mapping, got {r!r}")
+            c.add(("recovery",), f"must be a mapping, got {show(r)}")
         else:
             f = c.fields(r, RECOVERY_SCHEMA, ("recovery",))
             if not c.problems:

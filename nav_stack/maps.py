@@ -41,6 +41,7 @@ import json
 import math
 import os
 import re
+import reprlib
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
@@ -73,6 +74,21 @@ SAVE_SCALE_FREE_THRESH = 0.2
 _PGM_SUFFIXES = (".pgm", ".pnm")
 _WHITESPACE = b" \t\n\r\v\f"
 _MAX_HEADER_DIGITS = 9  # far above any real map; keeps int() and allocations sane
+#: The most cells a map image may have (10 000 x 10 000: 500 m x 500 m at 5 cm). A
+#: header claiming more is refused before any pixel memory is allocated.
+MAX_MAP_CELLS = 10**8
+
+_REPR = reprlib.Repr()
+_REPR.maxlevel, _REPR.maxlist, _REPR.maxdict, _REPR.maxstring, _REPR.maxother = 2, 6, 4, 60, 60
+
+
+def _show(value: Any, limit: int = 200) -> str:
+    """A bounded repr for messages (a YAML alias bomb must not make a huge message)."""
+    try:
+        text = _REPR.repr(value)
+    except Exception:  # e.g. an int too long to print
+        text = f"<{type(value).__name__}>"
+    return text if len(text) <= limit else text[: limit - 3] + "..."
 
 
 # --------------------------------------------------------------------------- grid
@@ -207,7 +223,10 @@ def _number(value: Any) -> float | None:
     if isinstance(value, bool):
         return None
     if isinstance(value, int | float):
-        out = float(value)
+        try:
+            out = float(value)
+        except OverflowError:  # an integer of hundreds of digits
+            return None
     elif isinstance(value, str):
         try:
             out = float(value.strip())
@@ -245,6 +264,11 @@ def read_map_yaml(yaml_path: str | os.PathLike[str]) -> MapMetadata:
         where = f"line {mark.line + 1}, column {mark.column + 1}: " if mark else ""
         problem = getattr(exc, "problem", None) or str(exc)
         raise MapError(f"{path}: {where}YAML syntax error: {problem}") from None
+    except RecursionError:
+        raise MapError(f"{path}: YAML error: the data is nested too deeply") from None
+    except Exception as exc:  # PyYAML's constructors: a date 2001-02-30, !!int abc, ...
+        why = " ".join(str(exc).split())[:120] or type(exc).__name__
+        raise MapError(f"{path}: YAML error: a value cannot be read: {why}") from None
 
     if doc is None:
         raise MapError(f"{path}: empty file, expected a mapping with image, resolution, ...")
@@ -273,15 +297,22 @@ def read_map_yaml(yaml_path: str | os.PathLike[str]) -> MapMetadata:
     image = required("image")
     if "image" in doc:
         if not isinstance(image, str) or not image.strip():
-            bad("image", f"must be a file name, got {image!r}")
+            bad("image", f"must be a file name, got {_show(image)}")
         else:
             image_path = Path(image)
             if not image_path.is_absolute():
                 image_path = path.parent / image_path
-            if not image_path.exists():
-                bad("image", f"image file not found: {image_path}")
-            elif not image_path.is_file():
-                bad("image", f"not a file: {image_path}")
+            try:
+                exists, is_file = image_path.exists(), image_path.is_file()
+            except (OSError, ValueError) as exc:  # a NUL byte, a name too long, ...
+                why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+                bad("image", f"not a usable file name {_show(image)}: {why}")
+                image_path = None
+            else:
+                if not exists:
+                    bad("image", f"image file not found: {image_path}")
+                elif not is_file:
+                    bad("image", f"not a file: {image_path}")
 
     # resolution
     resolution = math.nan
@@ -289,7 +320,7 @@ def read_map_yaml(yaml_path: str | os.PathLike[str]) -> MapMetadata:
     if "resolution" in doc:
         res = _number(raw)
         if res is None:
-            bad("resolution", f"must be a number (metres per cell), got {raw!r}")
+            bad("resolution", f"must be a number (metres per cell), got {_show(raw)}")
         elif res <= 0.0:
             bad("resolution", f"must be > 0, got {res}")
         else:
@@ -302,7 +333,7 @@ def read_map_yaml(yaml_path: str | os.PathLike[str]) -> MapMetadata:
         vals = [_number(v) for v in raw] if isinstance(raw, list) else []
         nums = [v for v in vals if v is not None]
         if len(vals) != 3 or len(nums) != 3:
-            bad("origin", f"must be a list of 3 numbers [x, y, yaw], got {raw!r}")
+            bad("origin", f"must be a list of 3 numbers [x, y, yaw], got {_show(raw)}")
         else:
             origin = (nums[0], nums[1], nums[2])
 
@@ -317,7 +348,7 @@ def read_map_yaml(yaml_path: str | os.PathLike[str]) -> MapMetadata:
         elif isinstance(raw, str) and raw.strip() in ("0", "1"):
             negate = raw.strip() == "1"
         else:
-            bad("negate", f"must be 0 or 1, got {raw!r}")
+            bad("negate", f"must be 0 or 1, got {_show(raw)}")
 
     # thresholds
     thresh: dict[str, float] = {}
@@ -327,7 +358,7 @@ def read_map_yaml(yaml_path: str | os.PathLike[str]) -> MapMetadata:
             continue
         val = _number(raw)
         if val is None:
-            bad(key, f"must be a number in [0, 1], got {raw!r}")
+            bad(key, f"must be a number in [0, 1], got {_show(raw)}")
         elif not 0.0 <= val <= 1.0:
             bad(key, f"must be in [0, 1], got {val}")
         else:
@@ -344,7 +375,7 @@ def read_map_yaml(yaml_path: str | os.PathLike[str]) -> MapMetadata:
     if "mode" in doc:
         raw = doc["mode"]
         if raw not in MODES:
-            bad("mode", f"unknown mode {raw!r}, expected one of {', '.join(MODES)}")
+            bad("mode", f"unknown mode {_show(raw)}, expected one of {', '.join(MODES)}")
         else:
             mode = raw
 
@@ -428,6 +459,11 @@ def parse_pgm(blob: bytes, source: str | os.PathLike[str] = "<bytes>") -> tuple[
     width, height, maxval = header["width"], header["height"], header["maxval"]
     if width == 0 or height == 0:
         raise MapError(f"{where}: bad header: empty image ({width} x {height} pixels)")
+    if width * height > MAX_MAP_CELLS:
+        raise MapError(
+            f"{where}: image too large: {width} x {height} pixels, at most "
+            f"{MAX_MAP_CELLS} cells are supported"
+        )
     if not 1 <= maxval <= 65535:
         raise MapError(f"{where}: bad maxval {maxval}: must be 1..65535")
 
@@ -552,6 +588,13 @@ def read_image(path: str | os.PathLike[str]) -> tuple[np.ndarray, int]:
         return parse_pgm(blob, p)
     if not blob:
         raise MapError(f"{p}: empty image file")
+    if blob[:8] == b"\x89PNG\r\n\x1a\n" and blob[12:16] == b"IHDR" and len(blob) >= 24:
+        width, height = int.from_bytes(blob[16:20], "big"), int.from_bytes(blob[20:24], "big")
+        if width * height > MAX_MAP_CELLS:
+            raise MapError(
+                f"{p}: image too large: {width} x {height} pixels, at most "
+                f"{MAX_MAP_CELLS} cells are supported"
+            )
     try:
         img = cv2.imdecode(np.frombuffer(blob, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
     except cv2.error as exc:

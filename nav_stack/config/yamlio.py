@@ -63,6 +63,42 @@ def _walk(
             _walk(item, (*keys, i), lines, dups, seen)
 
 
+def _bad_value(root: yaml.Node, exc: Exception) -> str:
+    """The message for a value PyYAML's constructors fail on without a YAML error (a
+    date such as ``2001-02-30``, ``!!int abc``, an integer of more than 4300 digits):
+    the first scalar that cannot be constructed on its own, with its line."""
+    probe = _Loader("")
+    try:
+        stack, seen = [root], set()
+        while stack:  # depth first, in document order
+            node = stack.pop()
+            if id(node) in seen:
+                continue
+            seen.add(id(node))
+            if isinstance(node, yaml.ScalarNode):
+                try:
+                    probe.construct_object(node, deep=True)
+                except Exception as err:
+                    value = node.value if len(node.value) <= 40 else node.value[:37] + "..."
+                    return (f"YAML error at line {node.start_mark.line + 1}, column "
+                            f"{node.start_mark.column + 1}: cannot read {value!r} as "
+                            f"{node.tag.rsplit(':', 1)[-1]}: {_reason(err)}")
+            elif isinstance(node, yaml.SequenceNode):
+                stack.extend(reversed(node.value))
+            elif isinstance(node, yaml.MappingNode):
+                stack.extend(n for pair in reversed(node.value) for n in reversed(pair))
+    finally:
+        probe.dispose()
+    return f"YAML error: a value cannot be read: {_reason(exc)}"
+
+
+def _reason(exc: Exception) -> str:
+    if isinstance(exc, KeyError):  # the bool constructor's look-up
+        return "not a value of that type"
+    text = " ".join(str(exc).split())
+    return (text[:120] + "...") if len(text) > 120 else (text or type(exc).__name__)
+
+
 def parse_yaml(text: str, source: str) -> tuple[Any, Lines, list[str]]:
     """Parse ``text``: (data, line of each key path, duplicate-key warnings).
 
@@ -78,7 +114,12 @@ def parse_yaml(text: str, source: str) -> tuple[Any, Lines, list[str]]:
         ) from None
     try:
         node = loader.get_single_node()
-        data = loader.construct_document(node) if node is not None else None
+        try:
+            data = loader.construct_document(node) if node is not None else None
+        except (yaml.YAMLError, RecursionError):
+            raise
+        except Exception as exc:  # PyYAML's own constructors: ValueError, KeyError, ...
+            raise ConfigError([_bad_value(node, exc)], source=source) from None
         lines: Lines = {}
         dups: list[str] = []
         if node is not None:

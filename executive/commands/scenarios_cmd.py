@@ -1,0 +1,77 @@
+"""``navexec scenarios [--seeds N] [--jobs J] [--json PATH] [--only PATTERN ...] [--quick]``.
+
+Runs the scenario matrix of :mod:`executive.scenarios` (missions x disturbances x
+seeds) in the simulator on all cores and prints a table per cell. Exit 0 when every
+feasible cell succeeded on every seed with zero collisions and every infeasible
+cell failed cleanly with a reason, 1 otherwise, 2 for bad arguments.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+from pathlib import Path
+
+from nav_stack.errors import InputError
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    p = sub.add_parser(
+        "scenarios",
+        help="run the scenario matrix (missions x disturbances x seeds) on all cores",
+        description="Run every mission of the scenario matrix under every disturbance "
+        "(people, lidar dropouts, PLC link drops, partly visible codes, odometry errors) "
+        "for seeds 0..N-1, each run in its own process, and print success rate, "
+        "collisions, mean sim and wall time and recoveries per cell. Exit 0 when every "
+        "cell meets its expectation, 1 when one does not, 2 on bad arguments. The full "
+        "matrix at --seeds 20 is a release job (hours); --quick is the CI slice.",
+    )
+    p.add_argument("--seeds", type=int, metavar="N",
+                   help="seeds 0..N-1 per cell (default 3; 1 with --quick)")
+    p.add_argument("--jobs", type=int, metavar="J",
+                   help=f"worker processes (default: the cores, {os.cpu_count()})")
+    p.add_argument("--json", metavar="PATH", help="also write the report as JSON ('-': stdout)")
+    p.add_argument("--only", nargs="+", metavar="PATTERN",
+                   help="run only cells matching these shell patterns, e.g. 'reference/*'")
+    p.add_argument("--quick", action="store_true",
+                   help="the CI slice: 1 seed, 2 short cells (link drops, infeasible goal)")
+    p.add_argument("--list", action="store_true", help="list the cells and exit")
+    p.set_defaults(func=_run)
+
+
+def _run(args: argparse.Namespace) -> int:
+    from executive import scenarios
+
+    seeds = args.seeds if args.seeds is not None else (1 if args.quick else 3)
+    if seeds < 1:
+        raise InputError(f"--seeds must be at least 1, got {seeds}")
+    jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
+    if jobs < 1:
+        raise InputError(f"--jobs must be at least 1, got {jobs}")
+    cells = scenarios.cells(args.only, quick=args.quick)
+    if not cells:
+        known = ", ".join(c.name for c in scenarios.cells(quick=args.quick))
+        raise InputError(f"--only {' '.join(args.only or [])}: no cell matches; cells: {known}")
+    if args.list:
+        for c in cells:
+            kind = "feasible" if c.feasible else "infeasible"
+            print(f"{c.name:<30} {kind:<10} {c.mission.description}; "
+                  f"{c.disturbance.description}")
+        return 0
+    matrix = scenarios.Matrix(cells, seeds=seeds, jobs=jobs)
+    to_stdout = args.json == "-"
+    est = matrix.estimate_s()
+    sys.stderr.write(f"navexec scenarios: {len(cells)} cells x {seeds} seeds = "
+                     f"{len(cells) * seeds} runs on {jobs} processes, about "
+                     f"{f'{est:.0f} s' if est < 120 else f'{est / 60:.0f} min'}\n")
+    report = scenarios.run_matrix(matrix, progress=True)
+    text = json.dumps(scenarios.finite_json(report), indent=2, default=str, allow_nan=False)
+    if to_stdout:
+        print(text)
+    else:
+        print(scenarios.format_table(report))
+        if args.json:
+            Path(args.json).write_text(text + "\n")
+    return 0 if report["ok"] else 1
