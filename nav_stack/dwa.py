@@ -57,6 +57,12 @@ wrapped; ROS subtracts raw headings).
 velocities for four seconds swing the long robot's rear through a wall where a short
 correcting turn is free (a robot wedged at a slight angle in a tight passage).
 
+``escape_margin`` (navexec, 0 by default): when the footprint check (which may
+overhang the footprint by ``footprint_bulge``) finds the robot's own pose in
+collision, every trajectory collides and ROS's DWA stops for good; with a margin, the
+lethal cells within it of the footprint count as inscribed for that cycle, so moving
+away or along becomes possible (a person who stopped a few centimetres from the body).
+
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
 the body reject a pose, not only on its outline), and its cost is an upper bound of
@@ -90,7 +96,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
+from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
 from nav_stack.dwa_mapgrid import DistanceField, MapGrid
 from nav_stack.dwa_params import DWAParams
 from nav_stack.dwa_trajectories import dynamic_window, rollout, sample_grid
@@ -407,6 +413,9 @@ class DWAPlanner:
         p = self.params
         res = costmap.resolution
         self.checker.prepare(costmap)
+        if p.escape_margin > 0.0 and bool(self.checker.collides(pose[None, :])[0]):
+            costmap = self._escape_costmap(pose, costmap)
+            self.checker.prepare(costmap)
         grid = MapGrid(costmap)
         targets = grid.plan_run(local[:, :2])
         path = grid.field(targets)
@@ -440,6 +449,23 @@ class DWAPlanner:
         code = lut[grid.labels].ravel()
         ref = self._plan_reference(pose, local) if p.plan_relative_obstacle_cost else None
         return _Cycle(costmap, grid, local, path, goal, front, local_goal, scales, code, ref)
+
+    def _escape_costmap(self, pose: NDArray, costmap: Costmap2D) -> Costmap2D:
+        """``escape_margin``: the robot's own pose collides under the (conservative)
+        footprint check, so every trajectory would. For this cycle, lethal cells within
+        the margin of the footprint count as inscribed: the ways out become valid, and
+        the collision monitor still guards the raw scan."""
+        from nav_stack import footprint as fpt
+
+        m = self.params.escape_margin
+        poly = Pose2D(*pose).transform_points(fpt.pad(self.footprint, m))
+        cells = fpt.rasterise(poly, costmap)
+        out = costmap.copy()
+        sub = out.data[cells[:, 1], cells[:, 0]]
+        lethal = sub == LETHAL_OBSTACLE
+        sub[lethal] = INSCRIBED_INFLATED_OBSTACLE - 1
+        out.data[cells[:, 1], cells[:, 0]] = sub
+        return out
 
     def _plan_reference(
         self, pose: NDArray, local: NDArray[np.float64]

@@ -5,7 +5,8 @@ Noetic defaults (``DWAPlanner.cfg`` and base_local_planner's ``LocalPlannerLimit
 Build it from a resolved profile section with :meth:`DWAParams.from_section`
 (``DWAParams.from_section(profile.nav.dwa)``) or from keywords. Three fields are
 navexec's own and keep ROS's behaviour by default: ``integration``,
-``plan_relative_obstacle_cost``, ``footprint_bulge`` and ``short_horizon_retries``.
+``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries`` and
+``escape_margin``.
 
 Parameters ROS reads but does not use in its DWA are accepted and ignored:
 ``scaling_speed`` and ``max_scaling_factor`` (the obstacle critic computes its
@@ -85,6 +86,7 @@ class DWAParams:
     plan_relative_obstacle_cost: bool = False
     footprint_bulge: float = 0.04
     short_horizon_retries: int = 0
+    escape_margin: float = 0.0
 
     def __post_init__(self) -> None:
         problems: list[str] = []

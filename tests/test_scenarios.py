@@ -8,7 +8,6 @@ robot stopped in time, the mission's reason when it fails.
 from __future__ import annotations
 
 import itertools
-import math
 from pathlib import Path
 
 import numpy as np
@@ -24,8 +23,9 @@ pytestmark = pytest.mark.slow
 
 LAB = missions.path("worlds", "lab", "lab.yaml")
 XY_TOL, YAW_TOL = 0.05, 0.05
-# The estimate, not the truth, decides "reached"; allow the localisation error on top.
-TRUE_XY, TRUE_YAW = 0.10, math.radians(5.0)
+# The estimate decides "reached", but it is refined against the map at rest and the
+# controller aims inside the tolerances (goal_aim): the true pose must be within them too.
+TRUE_XY, TRUE_YAW = XY_TOL, YAW_TOL
 
 
 def write_mission(tmp_path: Path, body: str) -> Path:
@@ -54,10 +54,8 @@ def check_success(s: dict, legs: int | None = None) -> None:
         assert ex <= TRUE_XY and eyaw <= TRUE_YAW, leg
 
 
-# Seeds 0-9 are the acceptance; today about half of them stall in the lab's 0.95 m
-# passage (the DWA's heading drifts with the lidar noise), so only seeds known to pass
-# guard against regressions here (issue 7 stays open until all ten do).
-@pytest.mark.parametrize("seed", [0, 3])
+# Seeds 0-9 are the acceptance of issue 7.
+@pytest.mark.parametrize("seed", range(10))
 def test_reference_mission_with_people(seed):
     res = run(RunOptions(seed=seed, progress=False))
     check_success(res.summary, legs=4)
@@ -118,6 +116,30 @@ def test_malformed_code_on_the_floor_is_ignored(tmp_path):
     check_success(res.summary, legs=1)
     assert any("goal 3.0 north 0 map" in w and "not a number" in w
                for w in res.summary["warnings"]), res.summary["warnings"]
+
+
+def test_blocked_passage_then_open_needs_recoveries_then_succeeds():
+    """missions/recoveries.yaml: the passage and the door are blocked for the first 45 s."""
+    res = run(RunOptions(mission=missions.path("recoveries.yaml"), progress=False))
+    s = res.summary
+    check_success(s, legs=2)
+    assert len(s["recoveries"]) >= 1  # it had to recover before it got through
+
+
+def test_goal_code_only_partly_in_view_on_arrival_is_found(tmp_path):
+    """At point 2 the next code lies 21.5 cm ahead of the robot's axis, half out of the
+    camera's view (which reaches 0.21 m ahead): the robot searches and reads it."""
+    world = load_world(LAB)
+    codes = [c for c in world.codes if c.text != "goal 9.3 2.55 0 map"]
+    half = FloorCode("goal 5.6 2.55 0 map", Pose2D(4.6 + 0.215, 2.55, 0.0), 0.06)
+    world = world.with_changes(codes=[*codes, half])
+    body = ("steps:\n  - localise_qr: {timeout: 30}\n"
+            "  - qr_tour: {first_goal: shown, until: legs, legs: 2, fetch_timeout: 40}\n"
+            "max_time: 300\n")
+    res = run(RunOptions(mission=write_mission(tmp_path, body), progress=False,
+                         world_override=world))
+    check_success(res.summary, legs=2)
+    assert res.summary["legs"][1]["goal"][:2] == pytest.approx([5.6, 2.55])
 
 
 def test_unreachable_goal_fails_cleanly_after_the_budget(tmp_path):

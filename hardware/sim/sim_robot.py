@@ -124,6 +124,7 @@ class SimRobot:
         self._lidar_t = 0.0
         self._k = 0
         self._waited: dict[int, float] = {}  # person index -> seconds kept waiting
+        self._wary: dict[int, float] = {}  # person index -> keeps the wider gap until
         self._estop_state = False
         self._shown_index = 0
         self._shown_since: float | None = None
@@ -222,19 +223,23 @@ class SimRobot:
     YIELD_LOOKAHEAD = 0.6  # s: how far ahead a person looks
     YIELD_GAP = 0.25  # m: the gap a person keeps to the robot's body
     TURN_BACK_AFTER = 4.0  # s: a person kept waiting this long turns back
+    WARY_GAP, WARY_FOR = 0.6, 20.0  # m, s: the gap kept after turning back, and how long
 
     def _people_yield(self, t: float, pose: Pose2D) -> None:
         """People walk their paths but, like people, do not walk into the robot: one
         whose position ``YIELD_LOOKAHEAD`` s ahead comes within ``YIELD_GAP`` of the
         robot's body waits where they are (their schedule slips by one cycle). One
         kept waiting ``TURN_BACK_AFTER`` s (a robot that waits for them in turn) turns
-        back along their path (pingpong paths; on a loop they keep waiting)."""
+        back along their path (pingpong paths; on a loop they keep waiting), and for
+        ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive round them."""
         people = self.world.people
         ahead = np.array([p.position_at(t + self.YIELD_LOOKAHEAD) for p in people])
         local = pose.inverse().transform_points(ahead)
         radii = np.array([p.radius for p in people])
         gap = signed_distance_to_polygon(local, self.footprint) - radii
-        waiting = set(np.flatnonzero(gap < self.YIELD_GAP).tolist())
+        keep = np.array([self.WARY_GAP if t < self._wary.get(i, -math.inf) else self.YIELD_GAP
+                         for i in range(len(people))])
+        waiting = set(np.flatnonzero(gap < keep).tolist())
         for i in range(len(people)):
             if i not in waiting:
                 self._waited.pop(i, None)
@@ -247,6 +252,7 @@ class SimRobot:
                 u = walked % (2.0 * p.length)
                 people[i] = replace(p, start_delay=t - (2.0 * p.length - u) / p.speed)
                 self._waited.pop(i)
+                self._wary[i] = t + self.WARY_FOR
             else:
                 people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
 

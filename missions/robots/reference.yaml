@@ -139,6 +139,7 @@ navigation:
     yaw_goal_tolerance: 0.05
     xy_goal_tolerance: 0.05
     short_horizon_retries: 2     # navexec: 4 s rollouts all collide -> try 2 s, then 1 s
+    escape_margin: 0.06          # navexec: a robot that finds itself "in collision" can move off
     goal_aim: 0.6                # navexec: stop within 3 cm / 0.03 rad, judged at 5 cm / 0.05
     latch_xy_goal_tolerance: false
     # The tuning reported sim_time 2.0, vx_samples 10, vth_samples 25 and a 10 Hz

@@ -431,6 +431,11 @@ DWA: Table = {
         0, "navexec: when every sample collides within sim_time, score them again over "
         "sim_time/2, sim_time/4, ... this many times", ge=0, le=4,
     ),
+    "escape_margin": real(
+        0.0, "navexec: when the robot's own pose collides in the footprint check, lethal "
+        "cells within this margin (m) of the footprint count as inscribed for that cycle",
+        ge=0, le=0.2,
+    ),
     "goal_aim": real(
         1.0, "navexec: the controller stops within this fraction of xy_goal_tolerance and "
         "yaw_goal_tolerance; the leg is still judged at the whole tolerances (on the estimate "
