@@ -16,6 +16,8 @@ from hardware.plc.transport import AdsTransport
 from hardware.plc.twin import PlcTwin
 from nav_stack.clock import WallClock
 
+pytestmark = pytest.mark.xdist_group("ads")  # one ADS port: never two of these at once
+
 
 class Probe:
     """Records what the PLC sees, once per PLC cycle."""

@@ -16,6 +16,8 @@ from executive import cli
 from executive.teleop import TeleopKeys, split_keys
 from hardware.plc.ads_server import TwinAdsServer
 
+pytestmark = pytest.mark.xdist_group("ads")  # one ADS port: never two of these at once
+
 
 @pytest.fixture
 def server():

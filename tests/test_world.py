@@ -643,3 +643,18 @@ def test_sim_camera_bad_input_exits_2(sim_only, tmp_path: Path, capsys) -> None:
 def test_sim_without_a_twin_prints_help_and_exits_2(sim_only, capsys) -> None:
     assert cli.main(["sim"]) == 2
     assert "lidar" in capsys.readouterr().err
+
+
+@pytest.mark.parametrize("mode, path", [("pingpong", [[0.0, 0.0], [4.0, 0.0]]),
+                                        ("loop", [[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]])])
+def test_a_person_turned_back_walks_the_other_way_from_where_they_are(mode, path) -> None:
+    from hardware.sim.world import Person
+
+    p = Person("x", 0.25, 1.0, np.array(path), mode, start_delay=1.0)
+    t = 10.3
+    back = p.turned_back(t)
+    here, ahead = np.array(p.position_at(t)), np.array(p.position_at(t + 0.5))
+    assert np.allclose(back.position_at(t), here)
+    step = np.array(back.position_at(t + 0.5)) - here
+    assert np.allclose(step, -(ahead - here))  # the same speed, the other way
+    assert Person("y", 0.25, 1.0, np.array(path), mode, start_delay=1.0).turned_back(0.5) is None

@@ -228,9 +228,10 @@ class SimRobot:
     def _people_yield(self, t: float, pose: Pose2D) -> None:
         """People walk their paths but, like people, do not walk into the robot: one
         whose position ``YIELD_LOOKAHEAD`` s ahead comes within ``YIELD_GAP`` of the
-        robot's body waits where they are (their schedule slips by one cycle). One
-        kept waiting ``TURN_BACK_AFTER`` s (a robot that waits for them in turn) turns
-        back along their path (pingpong paths; on a loop they keep waiting), and for
+        robot's body, nearer than they are now, waits where they are (their schedule
+        slips by one cycle). One kept waiting ``TURN_BACK_AFTER`` s (a robot that waits for them in turn), or that
+        the robot comes within ``YIELD_GAP`` of while they wait, turns back along their
+        path (:meth:`~hardware.sim.world.Person.turned_back`), and for
         ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive round them."""
         people = self.world.people
         ahead = np.array([p.position_at(t + self.YIELD_LOOKAHEAD) for p in people])
@@ -239,18 +240,23 @@ class SimRobot:
         gap = signed_distance_to_polygon(local, self.footprint) - radii
         keep = np.array([self.WARY_GAP if t < self._wary.get(i, -math.inf) else self.YIELD_GAP
                          for i in range(len(people))])
-        waiting = set(np.flatnonzero(gap < keep).tolist())
+        now_xy = np.array([p.position_at(t) for p in people])
+        now_gap = (signed_distance_to_polygon(pose.inverse().transform_points(now_xy),
+                                              self.footprint) - radii)
+        # wait only when walking on would bring them nearer (never when walking away)
+        waiting = set(np.flatnonzero((gap < keep) & (gap < now_gap)).tolist())
+        crowded = now_gap < self.YIELD_GAP  # the robot is closing in on them: step back
         for i in range(len(people)):
             if i not in waiting:
                 self._waited.pop(i, None)
                 continue
             p = people[i]
             self._waited[i] = self._waited.get(i, 0.0) + self.PLC_DT
-            walked = float(p.distance_walked(t))
-            if (self._waited[i] >= self.TURN_BACK_AFTER and p.mode == "pingpong"
-                    and walked > 0.0 and p.length > 0.0 and p.speed > 0.0):
-                u = walked % (2.0 * p.length)
-                people[i] = replace(p, start_delay=t - (2.0 * p.length - u) / p.speed)
+            tired = self._waited[i] >= self.TURN_BACK_AFTER
+            fresh = t >= self._wary.get(i, -math.inf)  # not already stepping back
+            back = p.turned_back(t) if tired or (crowded[i] and fresh) else None
+            if back is not None:
+                people[i] = back
                 self._waited.pop(i)
                 self._wary[i] = t + self.WARY_FOR
             else:

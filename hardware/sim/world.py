@@ -43,7 +43,7 @@ import dataclasses
 import difflib
 import math
 from collections.abc import Iterable, Sequence
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from pathlib import Path
 from typing import Any
 
@@ -211,9 +211,10 @@ class FloorCode:
 class Person:
     """A person walking at constant ``speed`` along a polyline ``path`` (K >= 2, map).
 
-    ``mode`` "loop" walks back from the last point to the first and round again;
-    "pingpong" turns round at each end. Before ``start_delay`` seconds the person
-    stands at the first point. A disc of ``radius`` for the lidar and for collisions.
+    ``mode`` "loop" walks back from the last point to the first and round again
+    (``direction`` -1: the other way round); "pingpong" turns round at each end.
+    Before ``start_delay`` seconds the person stands at the first point. A disc of
+    ``radius`` for the lidar and for collisions.
     """
 
     name: str
@@ -222,8 +223,11 @@ class Person:
     path: NDArray[np.float64]
     mode: str = "pingpong"
     start_delay: float = 0.0
+    direction: int = 1  # loop: +1 along the path, -1 against it
 
     def __post_init__(self) -> None:
+        if self.direction not in (1, -1):
+            raise ValueError(f"Person {self.name!r}: direction must be 1 or -1")
         path = np.array(self.path, dtype=float)
         if path.ndim != 2 or path.shape[1] != 2 or len(path) < 2:
             raise ValueError(f"Person {self.name!r}: path must be (K >= 2, 2), got {path.shape}")
@@ -263,13 +267,31 @@ class Person:
         if total <= 0.0:
             s = np.zeros_like(s)
         elif self.mode == "loop":
-            s = np.mod(s, total)
+            s = np.mod(s * self.direction, total)
         else:
             u = np.mod(s, 2.0 * total)
             s = np.where(u <= total, u, 2.0 * total - u)
         x = np.interp(s, self._cum, self._walk[:, 0])
         y = np.interp(s, self._cum, self._walk[:, 1])
         return np.stack([x, y], axis=-1)
+
+    def turned_back(self, t: float) -> Person | None:
+        """The same person walking the other way from where they are at ``t`` (None
+        when that cannot be expressed: before they started, or too early in the run)."""
+        walked = float(self.distance_walked(t))
+        total = self.length
+        if walked <= 0.0 or total <= 0.0 or self.speed <= 0.0:
+            return None
+        if self.mode == "pingpong":
+            u = walked % (2.0 * total)
+            delay, direction = t - (2.0 * total - u) / self.speed, self.direction
+        else:
+            s0 = (walked * self.direction) % total
+            direction = -self.direction
+            delay = t - ((total - s0) if direction < 0 else s0) / self.speed
+        if delay < 0.0:
+            return None
+        return replace(self, start_delay=delay, direction=direction)
 
     def position_at(self, t: float) -> tuple[float, float]:
         """Position ``(x, y)`` in map at time ``t``."""
