@@ -229,10 +229,11 @@ class SimRobot:
         """People walk their paths but, like people, do not walk into the robot: one
         whose position ``YIELD_LOOKAHEAD`` s ahead comes within ``YIELD_GAP`` of the
         robot's body, nearer than they are now, waits where they are (their schedule
-        slips by one cycle). One kept waiting ``TURN_BACK_AFTER`` s (a robot that waits for them in turn), or that
-        the robot comes within ``YIELD_GAP`` of while they wait, turns back along their
-        path (:meth:`~hardware.sim.world.Person.turned_back`), and for
-        ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive round them."""
+        slips by one cycle). One kept waiting ``TURN_BACK_AFTER`` s (a robot that waits
+        for them in turn), or that the robot comes within ``YIELD_GAP`` of while they
+        wait, turns back along their path (:meth:`~hardware.sim.world.Person.turned_back`),
+        and for ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive
+        round them."""
         people = self.world.people
         ahead = np.array([p.position_at(t + self.YIELD_LOOKAHEAD) for p in people])
         local = pose.inverse().transform_points(ahead)
