@@ -43,7 +43,7 @@ class NavigateToGoal(NavBehaviour):
                  planner_patience: float = 5.0, controller_patience: float = 15.0,
                  progress_distance: float = 0.2, progress_time: float = 20.0,
                  xy_tolerance: float = 0.05, yaw_tolerance: float = 0.05,
-                 timeout: float = 300.0, settle_timeout: float = 2.0,
+                 timeout: float = 300.0, settle_timeout: float = 4.0,
                  name: str = "NavigateToGoal") -> None:
         super().__init__(name)
         self.planner = planner

@@ -112,14 +112,14 @@ def _reference_session(seed: int = 0):
     quick_repeats=40,
     warmup=0,
     description="one control tick of the whole tree (gather, AMCL, costmaps, plan, DWA, "
-    "guards, monitor) in the reference mission, from 25 s in; the simulator's step untimed",
+    "guards, monitor) in the reference mission, from 12 s in; the simulator's step untimed",
 )
 def _tick_full():
     import time
 
     ses = _reference_session()
     t0 = ses.robot.clock.now()
-    while ses.robot.clock.now() - t0 < 25.0:  # localised, the goal fetched, driving leg 2
+    while ses.robot.clock.now() - t0 < 12.0:  # localised, the goal fetched, driving leg 1
         ses.robot.advance(ses.period)
         ses.bt.tick()
 
@@ -138,13 +138,13 @@ def _tick_full():
     quick_repeats=1,
     warmup=0,
     description="simulated seconds per wall second: the reference mission run headless "
-    "(quick: its first 40 s); median_ms is the wall time of the run",
+    "(quick: its first 30 s); median_ms is the wall time of the run",
 )
 def _sim_rtf(quick: bool = False):
     from executive.runner import RunOptions, run
 
     def go() -> dict:
-        r = run(RunOptions(seed=0, progress=False, max_sim_time=40.0 if quick else None))
+        r = run(RunOptions(seed=0, progress=False, max_sim_time=30.0 if quick else None))
         s = r.summary
         return {"value": s["sim_time_s"] / s["wall_time_s"], "sim_time_s": s["sim_time_s"],
                 "mission_success": s["success"]}

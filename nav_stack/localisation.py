@@ -250,6 +250,7 @@ class Localiser:
         self._rest_points: list[NDArray[np.float64]] = []
         self.settled = False
         self.refinements: list[Any] = []  # RefineResult of every fit tried
+        self.refinement_stamps: list[float] = []  # and the stamp of its last scan
 
     @classmethod
     def from_profile(
@@ -353,8 +354,10 @@ class Localiser:
 
     def _at_rest(self, scan: LaserScan, odom: Pose2D) -> None:
         """Collect the scans taken standing still; fit them to the map once enough."""
-        still = (self._rest_odom is not None and odom.distance_to(self._rest_odom) < 0.002
-                 and abs(angle_diff(odom.theta, self._rest_odom.theta)) < 0.002)
+        # Still: within 1 mm and 1 mrad of where this rest began (not merely of the
+        # scan before: a slow creep or turn would pass that test scan by scan).
+        still = (self._rest_odom is not None and odom.distance_to(self._rest_odom) < 0.001
+                 and abs(angle_diff(odom.theta, self._rest_odom.theta)) < 0.001)
         if not still:
             self._rest_odom, self._rest_points, self.settled = odom, [], False
             return
@@ -370,6 +373,7 @@ class Localiser:
         est = self.estimate().pose
         res = refine_pose(self._sdf, np.vstack(self._rest_points), est)
         self.refinements.append(res)
+        self.refinement_stamps.append(float(scan.stamp))
         self.settled = True  # tried: a fit that is not good is not retried until it moves
         jump = est.between(res.pose)
         if (res.ok and math.hypot(jump.x, jump.y) <= self.settings.refine_max_jump

@@ -67,9 +67,11 @@ people:
     mode: pingpong
     start_delay: 5.0
     path: [[2.0, 5.1], [6.5, 5.1]]
-  - name: bob            # crosses the east room (legs 2 -> 3 and 3 -> 4)
+  - name: bob            # crosses the east room (the routes of legs 2 -> 3 and 3 -> 4),
+                         # turning 0.7 m short of the door (pacing in the doorway he
+                         # would block the long robot, which must turn there)
     radius: 0.25
     speed: 0.8
     mode: pingpong
     start_delay: 0.0
-    path: [[10.3, 1.3], [10.3, 3.7]]
+    path: [[10.3, 1.3], [10.3, 3.3]]
