@@ -9,7 +9,7 @@ has run, so navigation is tried again, and FAILURE when the budget for this goal
 spent — then the mission fails with the reason.
 
 Blackboard Variables: reads ``now``, ``odometry``, ``pose``, ``current_goal``,
-``global_costmap``; writes ``cmd_vel``, ``mission``.
+``global_costmap``, ``local_costmap``; writes ``cmd_vel``, ``dwa``, ``mission``.
 """
 
 from __future__ import annotations
@@ -29,11 +29,11 @@ log = logging.getLogger(__name__)
 class Recover(NavBehaviour):
     """Run the next recovery of ``policy`` (an :class:`executive.mission.RecoveryPolicy`)."""
 
-    READS = ("now", "odometry", "pose", "current_goal", "global_costmap")
-    WRITES = ("cmd_vel", "mission")
+    READS = ("now", "odometry", "pose", "current_goal", "global_costmap", "local_costmap")
+    WRITES = ("cmd_vel", "dwa", "mission")
 
     def __init__(self, policy, local_costmap, global_costmap, planner=None, checker=None,
-                 name: str = "Recover") -> None:
+                 dwa=None, name: str = "Recover") -> None:
         super().__init__(name)
         self.checker = checker  # a nav_stack.footprint_check.FootprintChecker, or None
         self._sign = 1.0
@@ -41,6 +41,11 @@ class Recover(NavBehaviour):
         self.local = local_costmap
         self.global_ = global_costmap
         self.planner = planner
+        self.dwa = dwa  # a nav_stack.dwa.DWAPlanner, to drive to the closest reachable point
+        self._target = None  # closest_reachable: where to, the path, and the phase
+        self._path = None
+        self._best = None  # (distance left, when) of the last progress
+        self._phase = "look"
         self._kind: str | None = None
         self._t0 = 0.0
         self._start = None
@@ -82,7 +87,9 @@ class Recover(NavBehaviour):
             self._turned = 0.0
             self._last_th = odo.pose.theta if odo else 0.0
             m.phase = f"recovering: {self._kind}"
-            room = self._room(self._kind, odo)
+            if self._kind == "closest_reachable":
+                self._plan_closest(goal, m, now)
+            room = None if self._phase == "drive" else self._room(self._kind, odo)
             if room is not None:  # the long robot cannot do this move here: skip it
                 m.events.append((now, f"recovery {self._kind} skipped: {room}"))
                 log.warning("recovery %s skipped: %s", self._kind, room)
@@ -130,9 +137,78 @@ class Recover(NavBehaviour):
             return self._closest_reachable(now, odo, elapsed)
         return True
 
+    def _plan_closest(self, goal, m, now: float) -> None:
+        """Choose the reachable point closest to the goal on the global costmap and plan
+        there; without one (or already there) only look around."""
+        from scipy import ndimage
+
+        from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE
+        from nav_stack.geometry import Pose2D
+
+        self._phase, self._target, self._path = "look", None, None
+        est, cm = self.get("pose"), self.get("global_costmap")
+        if goal is None or est is None or cm is None or self.planner is None or self.dwa is None:
+            return
+        data = cm.data
+        col, row = (int(v) for v in cm.world_to_cell([est.pose.x, est.pose.y]).reshape(-1)[:2])
+        if not (0 <= row < data.shape[0] and 0 <= col < data.shape[1]):
+            return
+        labels, _ = ndimage.label(data < INSCRIBED_INFLATED_OBSTACLE)
+        mine = labels == labels[row, col]
+        if labels[row, col] == 0:
+            return
+        comfy = mine & (data <= 128)  # room for the body, not against a wall
+        rows, cols = np.nonzero(comfy if comfy.any() else mine)
+        xy = cm.cell_to_world(np.stack([cols, rows], axis=1))
+        g = np.array([goal.pose.x, goal.pose.y])
+        k = int(np.argmin(np.hypot(*(xy - g).T)))
+        if np.hypot(*(xy[k] - [est.pose.x, est.pose.y])) < 0.3:
+            return  # already as close as it gets: look around here
+        target = Pose2D(float(xy[k, 0]), float(xy[k, 1]),
+                        math.atan2(g[1] - xy[k, 1], g[0] - xy[k, 0]))
+        plan = self.planner.make_plan(cm, est.pose, target)
+        if not plan.found:
+            return
+        self._target, self._path, self._phase = target, np.asarray(plan.path), "drive"
+        self._best = None
+        self.dwa.reset()
+        m.events.append((now, f"closest reachable point {target.x:.2f} {target.y:.2f}, "
+                              f"{float(np.hypot(*(xy[k] - g))):.2f} m from the goal"))
+
+    def _drive_closest(self, now: float, odo, elapsed: float) -> bool:
+        """One DWA step toward the closest reachable point; True when there (or stuck)."""
+        from nav_stack.geometry import compose_arrays
+
+        est, local = self.get("pose"), self.get("local_costmap")
+        if est is None or local is None:
+            self.set("cmd_vel", (0.0, 0.0))
+            return elapsed > 10.0
+        o2m = est.pose.compose(odo.pose.inverse()).inverse()  # odom_T_map
+        path_odom = compose_arrays(o2m.as_array(), self._path)
+        th = odo.pose.theta
+        v = odo.vx * math.cos(th) + odo.vy * math.sin(th)
+        res = self.dwa.compute(odo.pose, (v, odo.vth), path_odom, local, o2m @ self._target)
+        self.set("dwa", res)
+        left = odo.pose.distance_to(o2m @ self._target)
+        if self._best is None or left < self._best[0] - 0.2:
+            self._best = (left, now)  # progress: 0.2 m nearer
+        stuck = now - self._best[1] > 20.0  # no progress for 20 s (a person, a ghost)
+        if res.goal_reached or stuck or elapsed > 90.0:
+            self.set("cmd_vel", (0.0, 0.0))
+            return True
+        self.set("cmd_vel", (0.0, 0.0) if res.reason else tuple(float(c) for c in res.cmd))
+        return False
+
     def _closest_reachable(self, now: float, odo, elapsed: float) -> bool:
-        """Look around from here: the closest reachable point is where navigation's
-        tolerant replanning will lead; here it is a 360° look with the costmap kept."""
+        """Drive to the reachable point closest to the goal, then look around (360°)."""
+        if self._phase == "drive":
+            if not self._drive_closest(now, odo, elapsed):
+                return False
+            self._phase = "look"
+            if self._room("spin_360", odo) is not None:
+                return True  # no room to turn there
+            self._turned, self._last_th, self._t0 = 0.0, odo.pose.theta, now
+            elapsed = 0.0
         self._turned += abs(float(angle_diff(odo.pose.theta, self._last_th)))
         self._last_th = odo.pose.theta
         if self._turned >= 2 * math.pi - 0.05 or elapsed > 40.0:

@@ -88,7 +88,7 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
                                    stack.local_costmap.costmap.resolution)
     recover = py_trees.composites.Sequence("RecoverThenRetry", memory=True, children=[
         Recover(mission.recovery, stack.local_costmap, stack.global_costmap, stack.planner,
-                checker),
+                checker, dwa=stack.dwa),
         py_trees.behaviours.Failure("Retry"),
     ])
     tries = py_trees.composites.Selector("NavigateOrRecover", memory=True,

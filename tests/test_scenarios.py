@@ -8,6 +8,7 @@ robot stopped in time, the mission's reason when it fails.
 from __future__ import annotations
 
 import itertools
+import math
 from pathlib import Path
 
 import numpy as np
@@ -154,3 +155,21 @@ def test_unreachable_goal_fails_cleanly_after_the_budget(tmp_path):
     assert [r["kind"] for r in s["recoveries"]] == ["clear_costmap", "wait", "spin_90"]
     assert s["collisions"] == 0
     assert s["sim_time_s"] < 300  # it gave up; it did not time out
+
+
+def test_closest_reachable_drives_up_to_the_unreachable_goal_then_gives_up(tmp_path):
+    """A goal inside the island desk: no plan, so the robot drives to the reachable
+    point closest to it, looks round there, and only then gives up (limitation 2)."""
+    body = ("steps:\n  - localise_qr: {timeout: 30}\n"
+            "  - goto: {pose: [8.6, 6.0, 0.0], frame: map, timeout: 300}\n"
+            "recovery: {behaviours: [closest_reachable], budget: 1}\n"
+            "max_time: 400\n")
+    res = run(RunOptions(mission=write_mission(tmp_path, body), progress=False))
+    s = res.summary
+    assert not s["success"] and "gave up after 1 recoveries" in s["reason"]
+    assert s["collisions"] == 0
+    assert any("closest reachable point" in e["event"] for e in s["events"]), s["events"]
+    _, end = res.robot.truth.poses[-1]
+    # it drove toward the desk (from 7.3 m away; alice walking the corridor may stop it)
+    assert math.hypot(end.x - 8.6, end.y - 6.0) < 3.5
+    assert s["sim_time_s"] < 200
