@@ -627,15 +627,18 @@ class ObstacleLayer:
         flat = fpt.bresenham_flat((x0, y0), ends_c, w, max_cells=math.ceil(raytrace_range / res))
         self.data.reshape(-1)[flat] = FREE_SPACE
         if self.hits is not None:
-            # Evidence, not a verdict: every ray through a cell takes one unit of
-            # evidence away (a ray's own end cell excepted: ROS frees it, then marks
-            # it); a cell with enough evidence left stays marked.
+            # Evidence, not a verdict: a scan whose rays pass through a cell takes one
+            # unit of evidence away (rays ending in it do not count: ROS frees the end
+            # cell, then marks it); a cell with enough evidence left stays marked.
             passed, n_pass = np.unique(flat, return_counts=True)
             if self._returns is not None and len(self._returns[0]):
                 rc, rn = self._returns
                 at = np.minimum(np.searchsorted(rc, passed), len(rc) - 1)
                 own = np.where(rc[at] == passed, rn[at], 0)
                 n_pass = np.maximum(n_pass - own, 0)
+            # at most two units a scan: a pillar or a corner that grazing rays run past
+            # keeps the evidence its returns gave it
+            n_pass = np.minimum(n_pass, 2)
             hits = self.hits.reshape(-1)
             left = np.maximum(hits[passed].astype(np.int32) - n_pass, 0)
             hits[passed] = left.astype(np.uint8)
