@@ -14,13 +14,25 @@ cannot be made for ``planner_patience`` seconds, no valid command for
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import NavBehaviour, mission_state
 from behaviours.blackboard import LegRecord
-from nav_stack.geometry import compose_arrays
+from nav_stack.geometry import Pose2D, compose_arrays
+
+
+def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: Any, goal_map: Pose2D,
+             local_costmap: Any) -> Any:
+    """One DWA cycle in ``odom`` (the local costmap's frame) for a path and a goal
+    given in ``map``; ``odo`` is the newest odometry sample (its velocity in odom)."""
+    o2m = map_to_odom.inverse()
+    path_odom = compose_arrays(o2m.as_array(), np.asarray(path_map))
+    th = odo.pose.theta
+    v = odo.vx * math.cos(th) + odo.vy * math.sin(th)
+    return dwa.compute(odo.pose, (v, odo.vth), path_odom, local_costmap, o2m @ goal_map)
 
 
 class NavigateToGoal(NavBehaviour):
@@ -123,14 +135,7 @@ class NavigateToGoal(NavBehaviour):
                     self.set("cmd_vel", (0.0, 0.0))
                     return Status.RUNNING
 
-        # Local control in odom.
-        o2m = m2o.inverse()
-        path_odom = compose_arrays(o2m.as_array(), np.asarray(self._path))
-        goal_odom = o2m @ goal.pose
-        th = odo.pose.theta
-        v = odo.vx * math.cos(th) + odo.vy * math.sin(th)
-        res = self.dwa.compute(odo.pose, (v, odo.vth), path_odom, self.get("local_costmap"),
-                               goal_odom)
+        res = dwa_step(self.dwa, m2o, odo, self._path, goal.pose, self.get("local_costmap"))
         self.set("dwa", res)
         if res.goal_reached and self._must_settle(est, now):
             self.set("cmd_vel", (0.0, 0.0))

@@ -21,6 +21,7 @@ import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import NavBehaviour, mission_state
+from behaviours.navigate import dwa_step
 from nav_stack.geometry import angle_diff
 
 log = logging.getLogger(__name__)
@@ -177,19 +178,14 @@ class Recover(NavBehaviour):
 
     def _drive_closest(self, now: float, odo, elapsed: float) -> bool:
         """One DWA step toward the closest reachable point; True when there (or stuck)."""
-        from nav_stack.geometry import compose_arrays
-
         est, local = self.get("pose"), self.get("local_costmap")
         if est is None or local is None:
             self.set("cmd_vel", (0.0, 0.0))
             return elapsed > 10.0
-        o2m = est.pose.compose(odo.pose.inverse()).inverse()  # odom_T_map
-        path_odom = compose_arrays(o2m.as_array(), self._path)
-        th = odo.pose.theta
-        v = odo.vx * math.cos(th) + odo.vy * math.sin(th)
-        res = self.dwa.compute(odo.pose, (v, odo.vth), path_odom, local, o2m @ self._target)
+        m2o = est.pose.compose(odo.pose.inverse())  # the estimate is map_T_odom ∘ odometry
+        res = dwa_step(self.dwa, m2o, odo, self._path, self._target, local)
         self.set("dwa", res)
-        left = odo.pose.distance_to(o2m @ self._target)
+        left = est.pose.distance_to(self._target)
         if self._best is None or left < self._best[0] - 0.2:
             self._best = (left, now)  # progress: 0.2 m nearer
         stuck = now - self._best[1] > 20.0  # no progress for 20 s (a person, a ghost)

@@ -88,10 +88,7 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     planner = GlobalPlanner.from_section(
         profile.nav.global_planner, footprint=fpt.from_params(profile.nav.global_costmap)
     )
-    d = profile.nav.dwa
-    aim = float(d["goal_aim"])
-    dwa = DWAPlanner.from_profile(profile, xy_goal_tolerance=aim * d.xy_goal_tolerance,
-                                  yaw_goal_tolerance=aim * d.yaw_goal_tolerance)
+    dwa = DWAPlanner.from_profile(profile)
     return Stack(robot, localiser, local, global_, planner, dwa, profile)
 
 

@@ -270,9 +270,15 @@ class DWAPlanner:
 
     @classmethod
     def from_profile(cls, profile: Any, **overrides: Any) -> DWAPlanner:
-        """From a robot profile: ``nav.dwa``, and the local costmap's padded footprint
-        (costmap_2d ``padFootprint``) and inflation layer as the cost model."""
-        params = DWAParams.from_section(profile.nav.dwa, **overrides)
+        """From a robot profile: ``nav.dwa`` (goal tolerances times ``goal_aim``), and the
+        local costmap's padded footprint (costmap_2d ``padFootprint``) and inflation
+        layer as the cost model."""
+        section = profile.nav.dwa
+        # navexec's goal_aim: the controller stops inside the tolerances it is judged at
+        aim = float(section["goal_aim"])
+        for key in ("xy_goal_tolerance", "yaw_goal_tolerance"):
+            overrides.setdefault(key, aim * float(section[key]))
+        params = DWAParams.from_section(section, **overrides)
         lc = profile.nav.local_costmap
         fp = lc.footprint_array()
         if fp is None:
@@ -497,11 +503,13 @@ class DWAPlanner:
 
     # -- scoring -------------------------------------------------------------------
     def _score(
-        self, pose: NDArray, vel: NDArray, samples: NDArray, cyc: _Cycle, oscillation: bool
+        self, pose: NDArray, vel: NDArray, samples: NDArray, cyc: _Cycle, oscillation: bool,
+        params: DWAParams | None = None,
     ) -> dict[str, Any]:
         """Roll out and score ``samples`` ``(S, 3)``: every critic, vectorised over all
-        samples and steps (arrays are time-major, ``(T, S)``)."""
-        p = self.params
+        samples and steps (arrays are time-major, ``(T, S)``); ``params`` overrides the
+        planner's own for this call (a shorter ``sim_time``)."""
+        p = self.params if params is None else params
         cm = cyc.costmap
         res = cm.resolution
         ox, oy = cm.origin
@@ -591,11 +599,8 @@ class DWAPlanner:
         for k in range(p.short_horizon_retries):
             if np.isfinite(out["scores"]).any() or not np.any(out["rejections"] == COLLISION):
                 break
-            self.params = dataclasses.replace(p, sim_time=p.sim_time / 2 ** (k + 1))
-            try:
-                out = self._score(pose, vel, samples, cyc, oscillation=True)
-            finally:
-                self.params = p
+            short = dataclasses.replace(p, sim_time=p.sim_time / 2 ** (k + 1))
+            out = self._score(pose, vel, samples, cyc, oscillation=True, params=short)
         ro = out["rollout"]
         scores = out["scores"]
         fields_ = {

@@ -7,6 +7,8 @@ turns it into exit code 2; the executive logs it and carries on safely.
 
 from __future__ import annotations
 
+import math
+
 
 class InputError(ValueError):
     """Bad input from outside; the message names what was wrong and where."""
@@ -32,3 +34,26 @@ class ConfigError(InputError):
 
 class FrameError(LookupError):
     """A transform was asked between frames that are unknown, unconnected or stale."""
+
+
+def finite_floats(
+    tokens: list[str], where: str, error: type[InputError] = InputError
+) -> list[float]:
+    """The words of a text line as finite floats, or ``error`` naming ``where`` and the
+    first word that is not a number (for the line-based log and trajectory readers)."""
+    try:
+        values = [float(t) for t in tokens]
+    except ValueError:
+        bad = next(t for t in tokens if not _is_float(t))
+        raise error(f"{where}: {bad!r} is not a number") from None
+    if not all(math.isfinite(v) for v in values):
+        raise error(f"{where}: values must be finite")
+    return values
+
+
+def _is_float(text: str) -> bool:
+    try:
+        float(text)
+    except ValueError:
+        return False
+    return True

@@ -11,11 +11,9 @@ import json
 import math
 import os
 import re
-import select
 import shutil
 import subprocess
 import sys
-import time
 from pathlib import Path
 
 import numpy as np
@@ -468,21 +466,7 @@ def test_record_command_ros1(tmp_path, capsys):
     assert cli.main(["record", str(tmp_path / "x"), "--duration", "0"]) == 2
 
 
-def _read_until(fd: int, pattern: str, timeout: float) -> str:
-    buf, end = "", time.monotonic() + timeout
-    while time.monotonic() < end:
-        r, _, _ = select.select([fd], [], [], 0.1)
-        if r:
-            try:
-                buf += os.read(fd, 4096).decode(errors="ignore")
-            except OSError:
-                break
-            if re.search(pattern, buf):
-                return buf
-    return buf
-
-
-def test_teleop_record_in_a_terminal(tmp_path):
+def test_teleop_record_in_a_terminal(tmp_path, read_until):
     """``navexec teleop --sim --record`` in a real pseudo-terminal, in real time."""
     bag = tmp_path / "teleop"
     master, slave = os.openpty()
@@ -493,12 +477,12 @@ def test_teleop_record_in_a_terminal(tmp_path):
     )
     os.close(slave)
     try:
-        out = _read_until(master, r"link ready", 30.0)
+        out = read_until(master, r"link ready", 30.0)
         assert "link ready" in out, out
         os.write(master, b"wwww")  # 0.2 m/s forward
-        out = _read_until(master, r"odom x\s+\+0\.[2-9]", 15.0)
+        out = read_until(master, r"odom x\s+\+0\.[2-9]", 15.0)
         os.write(master, b"q")
-        out += _read_until(master, r"ended at", 15.0)
+        out += read_until(master, r"ended at", 15.0)
         assert proc.wait(timeout=15) == 0, out[-500:]
     finally:
         if proc.poll() is None:

@@ -511,6 +511,8 @@ def test_from_profile_takes_the_reference_robot():
     p = pl.params
     assert (p.sim_time, p.vx_samples, p.vth_samples, p.controller_frequency) == (4.0, 20, 40, 5.0)
     assert (p.acc_lim_th, p.max_vel_theta, p.sim_granularity) == (0.7, 0.5, 0.075)
+    # goal_aim 0.6: the controller stops within 3 cm / 0.03 rad of the 5 cm / 0.05 rad
+    assert (p.xy_goal_tolerance, p.yaw_goal_tolerance) == pytest.approx((0.03, 0.03))
     assert pl.footprint[:, 0].min() == pytest.approx(-0.762)  # padded by 0.01
     model = pl.checker.cost_model
     assert model.inscribed_radius == pytest.approx(INSCRIBED)

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import re
-import select
 import subprocess
 import sys
 import time
@@ -81,22 +80,8 @@ def test_teleop_without_terminal_says_so():
     assert "needs an interactive terminal" in res.stderr
 
 
-def _read_until(fd: int, pattern: str, timeout: float) -> str:
-    buf, end = "", time.monotonic() + timeout
-    while time.monotonic() < end:
-        r, _, _ = select.select([fd], [], [], 0.1)
-        if r:
-            try:
-                buf += os.read(fd, 4096).decode(errors="ignore")
-            except OSError:
-                break
-            if re.search(pattern, buf):
-                return buf
-    return buf
-
-
 @pytest.mark.slow
-def test_teleop_drives_the_simulated_robot_in_a_terminal():
+def test_teleop_drives_the_simulated_robot_in_a_terminal(read_until):
     master, slave = os.openpty()
     proc = subprocess.Popen(
         [sys.executable, "-m", "executive.cli", "teleop", "--sim", "--ip", "127.0.0.11"],
@@ -104,14 +89,14 @@ def test_teleop_drives_the_simulated_robot_in_a_terminal():
     )
     os.close(slave)
     try:
-        out = _read_until(master, r"link ready", 30.0)
+        out = read_until(master, r"link ready", 30.0)
         assert "link ready" in out, out
         os.write(master, b"www")  # 0.15 m/s forward
-        out = _read_until(master, r"odom x\s+\+(0\.[3-9]|[1-9])", 15.0)
+        out = read_until(master, r"odom x\s+\+(0\.[3-9]|[1-9])", 15.0)
         xs = [float(x) for x in re.findall(r"odom x\s+([+-]\d+\.\d+)", out)]
         assert xs and max(xs) >= 0.3, out[-500:]
         os.write(master, b"q")
-        out += _read_until(master, r"ended at", 15.0)
+        out += read_until(master, r"ended at", 15.0)
         assert proc.wait(timeout=15) == 0
         end = re.search(r"ended at \(([-\d.]+), ([-\d.]+)", out)
         assert end and float(end.group(1)) >= 0.3

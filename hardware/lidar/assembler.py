@@ -251,10 +251,7 @@ def footprint_mask(
         inside = crossings % 2 == 1
         if margin == 0.0:
             return inside
-        length2 = np.maximum(dx * dx + dy * dy, 1e-300)
-        t = np.clip(((px - x1) * dx + (py - y1) * dy) / length2, 0.0, 1.0)
-        d2 = (px - x1 - t * dx) ** 2 + (py - y1 - t * dy) ** 2
-        near = np.min(d2, axis=1) < margin * margin
+        near = _edge_distance(p, v) < margin
     return inside | near
 
 
@@ -279,14 +276,17 @@ def _edge_distance(points: ArrayLike, footprint: ArrayLike) -> NDArray[np.float6
     """(M,) distance from each point to the nearest edge of the outline."""
     v = _polygon(footprint)
     p = np.asarray(points, dtype=float).reshape(-1, 2)
+    if len(p) == 0:
+        return np.zeros(0)
     px, py = p[:, :1], p[:, 1:]
     x1, y1 = v[:, 0], v[:, 1]
     dx = np.roll(v[:, 0], -1) - x1
     dy = np.roll(v[:, 1], -1) - y1
-    length2 = np.maximum(dx * dx + dy * dy, 1e-300)
-    t = np.clip(((px - x1) * dx + (py - y1) * dy) / length2, 0.0, 1.0)
-    d2 = (px - x1 - t * dx) ** 2 + (py - y1 - t * dy) ** 2
-    return np.sqrt(np.min(d2, axis=1)) if len(p) else np.zeros(0)
+    with np.errstate(invalid="ignore"):
+        length2 = np.maximum(dx * dx + dy * dy, 1e-300)
+        t = np.clip(((px - x1) * dx + (py - y1) * dy) / length2, 0.0, 1.0)
+        d2 = (px - x1 - t * dx) ** 2 + (py - y1 - t * dy) ** 2
+    return np.sqrt(np.min(d2, axis=1))
 
 
 def _sectors(sectors: ArrayLike) -> NDArray[np.float64]:

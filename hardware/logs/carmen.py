@@ -71,6 +71,7 @@ import numpy as np
 
 from hardware.logs.errors import LogError
 from nav_stack.drivelog import DriveLog
+from nav_stack.errors import finite_floats
 from nav_stack.geometry import Pose2D
 from nav_stack.scan import LaserScan
 
@@ -135,22 +136,7 @@ def _open_lines(path: Path) -> Iterator[tuple[int, str]]:
 
 
 def _floats(tokens: list[str], where: str, what: str) -> list[float]:
-    try:
-        values = [float(t) for t in tokens]
-    except ValueError:
-        bad = next(t for t in tokens if not _is_float(t))
-        raise LogError(f"{where}: {what}: {bad!r} is not a number") from None
-    if not all(math.isfinite(v) for v in values):
-        raise LogError(f"{where}: {what}: values must be finite")
-    return values
-
-
-def _is_float(t: str) -> bool:
-    try:
-        float(t)
-    except ValueError:
-        return False
-    return True
+    return finite_floats(tokens, f"{where}: {what}", LogError)
 
 
 def _count(token: str, where: str, what: str) -> int:

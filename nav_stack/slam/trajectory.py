@@ -26,7 +26,7 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.errors import InputError
+from nav_stack.errors import InputError, finite_floats
 from nav_stack.geometry import quaternion_to_yaw
 
 HEADER = "# navexec trajectory: t x y theta (s, m, m, rad), map_T_base_link"
@@ -69,13 +69,7 @@ def read_trajectory(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64],
         body = line.split("#", 1)[0].replace(",", " ").split()
         if not body:
             continue
-        try:
-            v = [float(x) for x in body]
-        except ValueError:
-            bad = next(x for x in body if not _is_float(x))
-            raise InputError(f"{src}: line {n}: {bad!r} is not a number") from None
-        if not all(math.isfinite(x) for x in v):
-            raise InputError(f"{src}: line {n}: values must be finite")
+        v = finite_floats(body, f"{src}: line {n}")
         if len(v) == 4:
             stamps.append(v[0])
             poses.append(v[1:4])
@@ -94,14 +88,6 @@ def read_trajectory(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64],
     if not poses:
         raise InputError(f"{src}: no poses")
     return np.array(stamps), np.array(poses)
-
-
-def _is_float(x: str) -> bool:
-    try:
-        float(x)
-    except ValueError:
-        return False
-    return True
 
 
 def associate(
