@@ -33,9 +33,10 @@ class UpdateCostmaps(NavBehaviour):
         if scan is not None and scan is not self._last_scan and odo is not None:
             self._last_scan = scan
             robot_odom = self.localiser.odometry_at(scan.stamp) or odo.pose
+            m2o = self.localiser.map_to_odom() if self.get("localised", False) else None
+            self.local.set_map_pose(m2o)  # a static layer in the local costmap follows it
             self.local.update(scan, robot_odom @ self.mount, robot_odom, now)
-            m2o = self.localiser.map_to_odom()
-            if m2o is not None and self.get("localised", False):
+            if m2o is not None:
                 robot_map = m2o @ robot_odom
                 self.global_.update(scan, robot_map @ self.mount, robot_map, now)
         elif odo is not None:

@@ -50,11 +50,24 @@ def _room_ranges(pose: tuple[float, float, float], angles: np.ndarray) -> np.nda
     return r
 
 
+def _room_map():
+    """The room of :func:`_room_ranges` as a 0.05 m map (walls 0.1 m thick)."""
+    from nav_stack.maps import OccupancyGrid
+
+    res = 0.05
+    xs = -3.2 + (np.arange(128) + 0.5) * res
+    ys = -1.7 + (np.arange(68) + 0.5) * res
+    X, Y = np.meshgrid(xs, ys)
+    occupied = (np.abs(X) > 3.0) | (np.abs(Y) > 1.5) | ((X - 1.2) ** 2 + (Y - 0.6) ** 2 < 0.09)
+    return OccupancyGrid(np.where(occupied, 100, 0), res, (-3.2, -1.7, 0.0))
+
+
 @entry(
     "costmap.local_update",
     repeats=500,
     quick_repeats=60,
-    description="local costmap cycle from one 450-point scan (4 m x 4 m at 0.025 m)",
+    description="local costmap cycle from one 450-point scan (4 m x 4 m at 0.025 m, "
+    "with the map placed through map -> odom)",
 )
 def _local_update():
     import missions
@@ -64,7 +77,9 @@ def _local_update():
     from nav_stack.scan import LaserScan
 
     profile = load_profile(missions.path("robots", "reference.yaml"))
-    costmap = LocalCostmap.from_params(profile.nav.local_costmap)
+    costmap = LocalCostmap.from_params(profile.nav.local_costmap, _room_map())
+    # odom a little off map, as after some driving
+    costmap.set_map_pose(Pose2D(0.03, -0.02, 0.01))
     mount = Pose2D(*_LD06_MOUNT)
     rng = np.random.default_rng(5)
     angles = np.linspace(-math.pi, math.pi, 450, endpoint=False)

@@ -81,7 +81,7 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     from nav_stack.planner import GlobalPlanner
 
     localiser = Localiser.from_profile(grid, profile, seed=seed)
-    local = LocalCostmap.from_params(profile.nav.local_costmap)
+    local = LocalCostmap.from_params(profile.nav.local_costmap, grid)
     # navexec plans on the whole static map (a rolling 8 m global window, as on the
     # first robot, cannot hold a goal farther than 4 m away: limitation 2).
     global_ = GlobalCostmap.from_params(profile.nav.global_costmap, grid, rolling_window=False)

@@ -18,7 +18,8 @@ takes the maximum, the inflation layer inflates the combined LETHAL cells.
   map's size, resolution and origin. An update redoes only the box the layers
   changed, grown by the inflation radius: the result is the same as redoing all.
 
-:class:`LocalCostmap` (rolling, no static layer: the robot's ``local_costmap``) and
+:class:`LocalCostmap` (rolling, in ``odom``: the robot's ``local_costmap``; a static
+layer there is placed through map -> odom) and
 :class:`GlobalCostmap` (the static map plus observations) build one from plain values
 or from a resolved costmap parameter section (``XCostmap.from_params``).
 ``.costmap`` is the master grid as a read-only view for the planners; it follows the
@@ -268,6 +269,18 @@ class LayeredCostmap:
                     layer.clear_footprint(robot_pose, self.footprint)
         self.update_map()
 
+    def set_map_pose(self, frame_in_map: Pose2D | None) -> None:
+        """Place the static layers' map in this costmap's frame (``map_T_frame``).
+
+        A costmap kept in ``odom`` with a static layer (a local costmap with
+        ``static_map``) samples the map through the current map -> odom; None (not
+        localised) leaves the map out. The next update redoes the whole grid.
+        """
+        for layer in self.layers:
+            if isinstance(layer, StaticLayer):
+                layer.set_frame_in_map(frame_in_map)
+                self._dirty = full_box(self.shape)
+
     def update_map(self) -> Box | None:
         """Recombine the layers where something changed; returns the box redone."""
         dirty = self._dirty
@@ -360,7 +373,7 @@ def _layers_from_params(
 
 
 class LocalCostmap(LayeredCostmap):
-    """The robot's rolling local costmap: obstacle and inflation layers, no map.
+    """The robot's rolling local costmap: obstacle and inflation layers (and the map).
 
     Plain constructor: size in metres (``int(size / resolution)`` cells, as ROS);
     ``footprint`` is the *padded* footprint (see :func:`nav_stack.footprint.from_params`).
@@ -401,14 +414,22 @@ class LocalCostmap(LayeredCostmap):
         )
 
     @classmethod
-    def from_params(cls, params: Any, *, engine: str = "opencv") -> LocalCostmap:
+    def from_params(
+        cls, params: Any, static_map: OccupancyGrid | None = None, *, engine: str = "opencv"
+    ) -> LocalCostmap:
         """From a resolved costmap section, e.g. ``profile.nav.local_costmap``.
 
-        Layers follow its ``plugins`` (a static layer there needs a map: use
-        :class:`GlobalCostmap`).
+        Layers follow its ``plugins``. A static layer there (``static_map: true``)
+        needs ``static_map``; in a costmap kept in another frame than ``map`` it is
+        placed with :meth:`set_map_pose` before each update (until then it writes
+        nothing), as costmap_2d's rolling static layer follows tf.
         """
         where = getattr(params, "key_path", "local_costmap")
-        layers = _layers_from_params(params, None, engine, where)
+        layers = _layers_from_params(params, static_map, engine, where)
+        if str(params["global_frame"]).lstrip("/") != "map":
+            for layer in layers:
+                if isinstance(layer, StaticLayer):
+                    layer.needs_frame = True
         return cls(
             float(params["width"]),
             float(params["height"]),

@@ -351,6 +351,13 @@ class StaticLayer:
         self.costs = interpret_map(grid.data, params)
         self.costs.flags.writeable = False
         self._rolling = False
+        #: Pose of the master's frame in the map frame, for a costmap kept in another
+        #: frame (a local costmap in ``odom``: the map is placed through map -> odom,
+        #: as costmap_2d's rolling static layer does through tf). None: same frame.
+        self.frame_in_map: Pose2D | None = None
+        #: True when the master is in another frame, so nothing is written until
+        #: :meth:`set_frame_in_map` has placed the map (before localisation).
+        self.needs_frame = False
 
     @property
     def enabled(self) -> bool:
@@ -371,6 +378,10 @@ class StaticLayer:
                     "and origin"
                 )
 
+    def set_frame_in_map(self, pose: Pose2D | None) -> None:
+        """Place the map in the master's frame (``map_T_frame``; None: not placed)."""
+        self.frame_in_map = pose
+
     def shift(self, dcol: int, drow: int) -> None:
         """The map does not move."""
 
@@ -389,7 +400,7 @@ class StaticLayer:
         m = self.map
         xs = ox + (np.arange(c0, c1) + 0.5) * res
         ys = oy + (np.arange(r0, r1) + 0.5) * res
-        if m.origin[2] == 0.0:  # axis-aligned: rows and columns separate
+        if self.frame_in_map is None and m.origin[2] == 0.0:  # axis-aligned: separable
             cols = np.floor((xs - m.origin[0]) / m.resolution).astype(np.int64)
             rows = np.floor((ys - m.origin[1]) / m.resolution).astype(np.int64)
             inside = ((rows >= 0) & (rows < m.height))[:, None] & (
@@ -401,6 +412,8 @@ class StaticLayer:
         centres = np.empty((len(ys), len(xs), 2))
         centres[..., 0] = xs[None, :]
         centres[..., 1] = ys[:, None]
+        if self.frame_in_map is not None:
+            centres = self.frame_in_map.transform_points(centres)
         cells = m.world_to_cell(centres)
         inside = m.in_bounds(cells)
         vals = np.full(inside.shape, NO_INFORMATION, dtype=np.uint8)
@@ -411,6 +424,8 @@ class StaticLayer:
         """Write the map into ``box`` of the master grid (overwrite, or maximum)."""
         if not self.enabled:
             return
+        if self.needs_frame and self.frame_in_map is None:
+            return  # the map is not placed in this frame yet
         c0, r0, c1, r1 = box
         dst = master.data[r0:r1, c0:c1]
         if self._rolling:

@@ -61,7 +61,9 @@ correcting turn is free (a robot wedged at a slight angle in a tight passage).
 overhang the footprint by ``footprint_bulge``) finds the robot's own pose in
 collision, every trajectory collides and ROS's DWA stops for good; with a margin, the
 lethal cells within it of the footprint count as inscribed for that cycle, so moving
-away or along becomes possible (a person who stopped a few centimetres from the body).
+away or along becomes possible (a person who stopped a few centimetres from the body);
+no rollout may bring one of those cells nearer the body than it is, or than half a
+cell's diagonal (:mod:`nav_stack.dwa_escape`): out, never deeper.
 
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
@@ -97,6 +99,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
+from nav_stack.dwa_escape import EscapeGuard
 from nav_stack.dwa_mapgrid import DistanceField, MapGrid
 from nav_stack.dwa_params import DWAParams
 from nav_stack.dwa_trajectories import dynamic_window, rollout, sample_grid
@@ -236,6 +239,7 @@ class _Cycle:
     scales: dict[str, float]
     failure_code: NDArray[np.uint8]  # bit 1 blocked, 2 / 4 cut off from path / goal
     plan_ref: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # points, cost
+    escape: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # cells, limits
 
 
 class DWAPlanner:
@@ -262,6 +266,7 @@ class DWAPlanner:
             footprint, resolution, bulge=params.footprint_bulge, cost_model=cost_model
         )
         self.footprint = self.checker.footprint
+        self._guard: EscapeGuard | None = None  # built on the first escape
         self._osc = _Oscillation()
         self._latched = False
         self._rotating = False
@@ -419,8 +424,9 @@ class DWAPlanner:
         p = self.params
         res = costmap.resolution
         self.checker.prepare(costmap)
+        escape = None
         if p.escape_margin > 0.0 and bool(self.checker.collides(pose[None, :])[0]):
-            costmap = self._escape_costmap(pose, costmap)
+            costmap, escape = self._escape_costmap(pose, costmap)
             self.checker.prepare(costmap)
         grid = MapGrid(costmap)
         targets = grid.plan_run(local[:, :2])
@@ -454,13 +460,17 @@ class DWAPlanner:
             lut |= goal.unreached_labels().astype(np.uint8) << 2
         code = lut[grid.labels].ravel()
         ref = self._plan_reference(pose, local) if p.plan_relative_obstacle_cost else None
-        return _Cycle(costmap, grid, local, path, goal, front, local_goal, scales, code, ref)
+        return _Cycle(
+            costmap, grid, local, path, goal, front, local_goal, scales, code, ref, escape
+        )
 
-    def _escape_costmap(self, pose: NDArray, costmap: Costmap2D) -> Costmap2D:
-        """``escape_margin``: the robot's own pose collides under the (conservative)
-        footprint check, so every trajectory would. For this cycle, lethal cells within
-        the margin of the footprint count as inscribed: the ways out become valid, and
-        the collision monitor still guards the raw scan."""
+    def _escape_costmap(
+        self, pose: NDArray, costmap: Costmap2D
+    ) -> tuple[Costmap2D, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+        """``escape_margin``: the robot's own pose collides under the footprint check,
+        so every trajectory would. For this cycle, lethal cells within the margin of the
+        footprint count as inscribed, so the ways out become valid; returned with them
+        are those cells' centres and how near each may come (:class:`EscapeGuard`)."""
         from nav_stack import footprint as fpt
 
         m = self.params.escape_margin
@@ -471,7 +481,10 @@ class DWAPlanner:
         lethal = sub == LETHAL_OBSTACLE
         sub[lethal] = INSCRIBED_INFLATED_OBSTACLE - 1
         out.data[cells[:, 1], cells[:, 0]] = sub
-        return out
+        if self._guard is None:
+            self._guard = EscapeGuard(self.footprint, m + costmap.resolution)
+        pts = costmap.cell_to_world(cells[lethal])
+        return out, (pts, self._guard.limits(pose, pts, costmap.resolution))
 
     def _plan_reference(
         self, pose: NDArray, local: NDArray[np.float64]
@@ -570,6 +583,8 @@ class DWAPlanner:
             )
             reject(alive & fp.off_map, OFF_MAP)
             reject(alive & ~fp.valid, COLLISION)
+            if cyc.escape is not None and len(cyc.escape[0]):
+                reject(self._goes_deeper(ro, used, rej == SCORED, cyc.escape), COLLISION)
             occ = np.where(np.isfinite(fp.cost), fp.cost, 0.0)
             if cyc.plan_ref is not None:
                 pts, ref = cyc.plan_ref
@@ -583,6 +598,20 @@ class DWAPlanner:
                 total += v
         scores = np.where(rej == SCORED, total, np.inf)
         return {"rollout": ro, "rejections": rej, "scores": scores, "costs": costs}
+
+    def _goes_deeper(
+        self, ro: Any, used: NDArray[np.bool_], alive: NDArray[np.bool_],
+        escape: tuple[NDArray[np.float64], NDArray[np.float64]],
+    ) -> NDArray[np.bool_]:
+        """``(S,)`` rollouts that bring a suppressed cell nearer than its limit."""
+        assert self._guard is not None
+        out = np.zeros(alive.shape, dtype=bool)
+        steps, owner = np.nonzero(used & alive[None, :])
+        if owner.size:
+            poses = np.stack([ro.x[steps, owner], ro.y[steps, owner], ro.theta[steps, owner]], 1)
+            bad = self._guard.violates(poses, *escape)
+            out[owner[bad]] = True
+        return out
 
     # -- the two controllers -----------------------------------------------------------
     def _dwa(self, pose: NDArray, vel: NDArray, cyc: _Cycle, base: dict) -> DWAResult:

@@ -62,24 +62,34 @@ def as_polygon(fp: ArrayLike, name: str = "footprint") -> NDArray[np.float64]:
     return arr
 
 
-def _segment_distances(fp: NDArray[np.float64], p: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Distance from point ``p`` to each edge segment ``fp[i] -> fp[i+1]`` (closed)."""
-    a = fp
-    b = np.roll(fp, -1, axis=0)
-    ab = b - a
-    ap = p - a
-    len_sq = np.einsum("ij,ij->i", ab, ab)
+def edge_distance(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.float64]:
+    """Distance from each point ``(..., 2)`` to the nearest edge of ``polygon`` (closed).
+
+    The projection of ``p`` on edge ``a -> b`` is ``a + t·(b - a)`` with
+    ``t = clip((p - a)·(b - a) / |b - a|², 0, 1)``; the distance is the least over edges.
+    """
+    poly = as_polygon(polygon, "polygon")
+    p = np.asarray(pts, dtype=float)
+    px, py = p[..., 0, None], p[..., 1, None]
+    ax, ay = poly[:, 0], poly[:, 1]
+    dx = np.roll(ax, -1) - ax
+    dy = np.roll(ay, -1) - ay
+    len_sq = dx * dx + dy * dy
     with np.errstate(invalid="ignore", divide="ignore"):
-        t = np.einsum("ij,ij->i", ap, ab) / len_sq
+        t = ((px - ax) * dx + (py - ay) * dy) / len_sq
     t = np.where(len_sq > 0.0, np.clip(t, 0.0, 1.0), 0.0)  # a zero-length edge is its vertex
-    closest = a + t[:, None] * ab
-    return np.hypot(*(p - closest).T)
+    return np.sqrt(((px - ax - t * dx) ** 2 + (py - ay - t * dy) ** 2).min(axis=-1))
+
+
+def signed_distance(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.float64]:
+    """Distance from each point ``(..., 2)`` to the outline, negative inside the polygon."""
+    d = edge_distance(polygon, pts)
+    return np.where(polygon_contains(polygon, pts), -d, d)
 
 
 def inscribed_radius(fp: ArrayLike) -> float:
     """Smallest distance from ``base_link`` (the origin) to the footprint's edges."""
-    poly = as_polygon(fp)
-    return float(_segment_distances(poly, np.zeros(2)).min())
+    return float(edge_distance(fp, np.zeros(2)))
 
 
 def circumscribed_radius(fp: ArrayLike) -> float:

@@ -55,6 +55,7 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nav_stack import footprint as fpt
 from nav_stack.costmap2d import (
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
@@ -135,36 +136,9 @@ def footprint_radii(footprint: ArrayLike) -> tuple[float, float]:
     """costmap_2d's (inscribed, circumscribed) radii: the smallest distance from
     ``base_link`` to an edge segment, the largest distance to a vertex."""
     poly = np.asarray(footprint, dtype=float)
-    return float(_boundary_distance(poly, np.zeros((1, 2)))[0]), float(
+    return float(fpt.edge_distance(poly, np.zeros(2))), float(
         np.hypot(poly[:, 0], poly[:, 1]).max()
     )
-
-
-def _boundary_distance(poly: NDArray[np.float64], pts: NDArray[np.float64]) -> NDArray[np.float64]:
-    """Distance from each point ``(M, 2)`` to the polygon's outline."""
-    a = poly
-    b = np.roll(poly, -1, axis=0)
-    ab = b - a
-    ab2 = np.einsum("ij,ij->i", ab, ab)
-    ap = pts[:, None, :] - a[None, :, :]
-    t = np.clip(np.einsum("mij,ij->mi", ap, ab) / ab2, 0.0, 1.0)
-    d = ap - t[..., None] * ab[None]
-    return np.sqrt(np.einsum("mij,mij->mi", d, d)).min(axis=1)
-
-
-def _contains(poly: NDArray[np.float64], pts: NDArray[np.float64]) -> NDArray[np.bool_]:
-    """Even-odd point-in-polygon test for ``(M, 2)`` points."""
-    x, y = pts[:, 0], pts[:, 1]
-    inside = np.zeros(len(pts), dtype=bool)
-    n = len(poly)
-    for i in range(n):
-        (x1, y1), (x2, y2) = poly[i], poly[(i + 1) % n]
-        if y1 == y2:
-            continue
-        crosses = (y1 > y) != (y2 > y)
-        xi = x1 + (y - y1) * (x2 - x1) / (y2 - y1)
-        inside ^= crosses & (x < xi)
-    return inside
 
 
 def convex_pieces(footprint: ArrayLike) -> list[NDArray[np.float64]]:
@@ -305,15 +279,15 @@ def _circle_cover_cached(key: tuple) -> CircleCover:
     xs = np.arange(lo[0], hi[0] + g, g)
     ys = np.arange(lo[1], hi[1] + g, g)
     z = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
-    near = _contains(poly, z) | (_boundary_distance(poly, z) <= half_diag)
+    near = fpt.polygon_contains(poly, z) | (fpt.edge_distance(poly, z) <= half_diag)
     z = z[near]
     gc = 1.5 * g
     xs = np.arange(lo[0], hi[0] + gc, gc)
     ys = np.arange(lo[1], hi[1] + gc, gc)
     cand = np.stack(np.meshgrid(xs, ys), axis=-1).reshape(-1, 2)
     cand = np.concatenate([cand, poly])  # vertices help cover thin parts and corners
-    inner = _boundary_distance(poly, cand)
-    inside = _contains(poly, cand) | (inner <= 1e-12)
+    inner = fpt.edge_distance(poly, cand)
+    inside = fpt.polygon_contains(poly, cand) | (inner <= 1e-12)
     cand, inner = cand[inside], inner[inside]
     radius = inner + bulge
     dist = np.hypot(cand[:, None, 0] - z[None, :, 0], cand[:, None, 1] - z[None, :, 1])

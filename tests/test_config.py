@@ -126,6 +126,13 @@ def test_shipped_profile_equals_reference_params(caplog):
         return []
 
     got, ref_d = shipped.to_dict(), ref.to_dict()
+    # One ROS value differs on purpose: the map's walls go into the local costmap too
+    # (static_map, see the profile's comment), which adds a static layer there.
+    local, ref_local = got["navigation"]["local_costmap"], ref_d["navigation"]["local_costmap"]
+    assert (local.pop("static_map"), ref_local.pop("static_map")) == (True, False)
+    for section in (local, ref_local):
+        section.pop("plugins", None)
+        section.pop("static_layer", None)
     for key, (shipped_value, ros_default) in extensions.items():
         assert set(values_of(got["navigation"], key)) == {shipped_value}, key
         assert set(values_of(ref_d["navigation"], key)) == {ros_default}, key

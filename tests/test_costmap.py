@@ -28,7 +28,7 @@ from nav_stack.costmap_layers import (
     interpret_map,
     lethal_distance_sq,
 )
-from nav_stack.errors import InputError, MapError
+from nav_stack.errors import ConfigError, InputError, MapError
 from nav_stack.geometry import Pose2D
 from nav_stack.maps import OccupancyGrid, load_map
 from nav_stack.scan import LaserScan
@@ -675,7 +675,10 @@ def test_local_costmap_from_reference_params() -> None:
     )
     with pytest.raises(InputError, match="no obstacle layer has an observation source 'bumper'"):
         lc.update(scan, robot, robot, source="bumper")
-    shipped = LocalCostmap.from_params(PROFILE.nav.local_costmap)  # 3 confirmations
+    with pytest.raises(ConfigError, match="static layer but no map"):
+        LocalCostmap.from_params(PROFILE.nav.local_costmap)  # static_map: true
+    free = OccupancyGrid(np.zeros((200, 200), np.int8), 0.05, (-5.0, -5.0, 0.0))
+    shipped = LocalCostmap.from_params(PROFILE.nav.local_costmap, free)  # 3 confirmations
     counts = []
     for t in (0.0, 0.1, 0.2):
         shipped.update(scan, robot.compose(LD06_MOUNT), robot, stamp=t)
@@ -684,6 +687,32 @@ def test_local_costmap_from_reference_params() -> None:
     assert counts[0] < counts[2] / 4 and counts[2] > 100  # the third scan confirms the ring
     with pytest.raises(InputError, match="unknown observation source 'bumper'"):
         layer.source("bumper")
+
+
+def test_local_static_layer_follows_map_to_odom() -> None:
+    """With ``static_map`` the map's walls show in the odom costmap where map -> odom
+    puts them, nowhere before localisation, and clearing never removes them."""
+    data = np.zeros((100, 100), np.int8)
+    data[40:60, 50] = 100  # a wall at x 0.00 .. 0.05, y -1.0 .. 0.0 (map frame)
+    grid = OccupancyGrid(data, 0.05, (-2.5, -3.0, 0.0))
+    lc = LocalCostmap.from_params(PROFILE.nav.local_costmap, grid)
+    assert lc.layers[0].name == "static_layer"
+    robot = Pose2D(0.0, 0.0, 0.0)  # in odom
+    lc.update(None, None, robot, 0.0)
+    assert not lc.lethal_mask().any()  # not placed: not localised yet
+    map_from_odom = Pose2D(0.5, 0.2, math.pi / 2)  # odom = map turned a quarter, moved
+    lc.set_map_pose(map_from_odom)
+    lc.update(None, None, robot, 0.1)
+    pts = lc.lethal_points()
+    in_map = map_from_odom.transform_points(pts)
+    assert len(pts) == 2 * 40  # 1.0 m x 0.05 m at 0.025 m
+    assert in_map[:, 0].min() > 0.0 and in_map[:, 0].max() < 0.05
+    assert in_map[:, 1].min() > -1.0 and in_map[:, 1].max() < 0.0
+    lc.clear_outside(0.0, (robot.x, robot.y))  # clearing is for observations only
+    assert len(lc.lethal_points()) == 80
+    lc.set_map_pose(None)
+    lc.update(None, None, robot, 0.2)
+    assert not lc.lethal_mask().any()
 
 
 def test_layered_costmap_checks_its_input() -> None:

@@ -30,6 +30,7 @@ from nav_stack.dwa import (
     DWAParams,
     DWAPlanner,
 )
+from nav_stack.dwa_escape import EscapeGuard
 from nav_stack.dwa_mapgrid import BLOCKED, OK, UNREACHABLE, MapGrid, densify, wavefront
 from nav_stack.dwa_scenes import World, corridor_world
 from nav_stack.dwa_trajectories import (
@@ -695,3 +696,31 @@ def test_with_ros_absolute_obstacle_cost_it_creeps_before_the_corridor():
         world, start, goal, line_plan((-1.0, 0.0), (4.0, 0.0), 201), limit=20.0
     )
     assert true.x < -0.3  # the bumper never reaches the walls' ends at x = 0
+
+
+def test_escaping_a_touch_never_pushes_deeper(monkeypatch):
+    """``escape_margin``: the right wheel's housing touches a shelf corner ahead of it
+    (the lidar's blind spot). The way out may back off or turn away, never press on:
+    without the guard of :mod:`nav_stack.dwa_escape` the chosen rollout drives into it."""
+    xs = -5.0 + (np.arange(400) + 0.5) * RES
+    X, Y = np.meshgrid(xs, xs)
+    occ = (X > 0.0) & (X < 1.5) & (Y < -0.35) & (Y > -1.5)  # corner at (0, -0.35)
+    cm = World(occ, RES, (-5.0, -5.0)).local_costmap((0.0, 0.0), 4.0, inscribed_radius=INSCRIBED)
+    corner = np.array([[0.0125, -0.3625]])  # the corner cell's centre, touching the body
+    guard = EscapeGuard(PADDED, 0.1)
+    d0 = float(guard.distance([[0.0, 0.0, 0.0]], corner)[0, 0])
+    assert abs(d0 - 0.0125) < 1e-3
+
+    def chosen():
+        p = planner(escape_margin=0.06)
+        p.checker.prepare(cm)
+        assert p.checker.collides(np.zeros((1, 3)))[0]  # it starts "in collision"
+        res = p.compute((0.0, 0.0, 0.0), (0.0, 0.0), line_plan((0, 0), (1.9, 0)), cm,
+                        Pose2D(1.9, 0, 0))
+        assert res.state == "driving", res.reason
+        return float(guard.distance(res.trajectory, corner).min())
+
+    assert chosen() >= min(d0, RES / math.sqrt(2.0)) - 1e-3
+    monkeypatch.setattr(DWAPlanner, "_goes_deeper",
+                        lambda self, ro, used, alive, esc: np.zeros(alive.shape, bool))
+    assert chosen() < -0.01  # unguarded, it runs the housing into the shelf

@@ -119,11 +119,6 @@ def test_malformed_code_on_the_floor_is_ignored(tmp_path):
                for w in res.summary["warnings"]), res.summary["warnings"]
 
 
-@pytest.mark.xfail(strict=True, reason=(
-    "known defect (issue 7 stays open): on the detour north of the blocked passage the "
-    "robot's right side clips the convex corner of the north shelving at (6.0, 4.5) at "
-    "t = 60 s; the corner is worn away in the obstacle evidence by grazing rays and the "
-    "collision monitor sees fewer than min_points returns there"))
 def test_blocked_passage_then_open_needs_recoveries_then_succeeds():
     """missions/recoveries.yaml: the passage and the door are blocked for the first 45 s."""
     res = run(RunOptions(mission=missions.path("recoveries.yaml"), progress=False))

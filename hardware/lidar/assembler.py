@@ -47,6 +47,7 @@ from hardware.lidar.ld06 import (
     Packet,
     packet_angles_deg,
 )
+from nav_stack import footprint as fpt
 from nav_stack.geometry import Pose2D, quaternion_to_yaw, wrap_angle
 from nav_stack.scan import LIDAR_FRAME, LaserScan
 
@@ -251,7 +252,7 @@ def footprint_mask(
         inside = crossings % 2 == 1
         if margin == 0.0:
             return inside
-        near = _edge_distance(p, v) < margin
+        near = fpt.edge_distance(v, p) < margin
     return inside | near
 
 
@@ -268,25 +269,8 @@ def self_filter(
     """
     body = footprint_mask(points_base, footprint, margin)
     if depth > 0.0:
-        body &= _edge_distance(points_base, footprint) >= depth
+        body &= fpt.edge_distance(_polygon(footprint), points_base) >= depth
     return ~body
-
-
-def _edge_distance(points: ArrayLike, footprint: ArrayLike) -> NDArray[np.float64]:
-    """(M,) distance from each point to the nearest edge of the outline."""
-    v = _polygon(footprint)
-    p = np.asarray(points, dtype=float).reshape(-1, 2)
-    if len(p) == 0:
-        return np.zeros(0)
-    px, py = p[:, :1], p[:, 1:]
-    x1, y1 = v[:, 0], v[:, 1]
-    dx = np.roll(v[:, 0], -1) - x1
-    dy = np.roll(v[:, 1], -1) - y1
-    with np.errstate(invalid="ignore"):
-        length2 = np.maximum(dx * dx + dy * dy, 1e-300)
-        t = np.clip(((px - x1) * dx + (py - y1) * dy) / length2, 0.0, 1.0)
-        d2 = (px - x1 - t * dx) ** 2 + (py - y1 - t * dy) ** 2
-    return np.sqrt(np.min(d2, axis=1))
 
 
 def _sectors(sectors: ArrayLike) -> NDArray[np.float64]:

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nav_stack import footprint as fpt
 from nav_stack.config.yamlio import read_yaml
 from nav_stack.errors import ConfigError, MapError
 from nav_stack.geometry import Pose2D
@@ -102,16 +103,7 @@ def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_
 def distance_to_polygon_edges(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.float64]:
     """(M,) distance from each point to the nearest edge of ``polygon`` (unsigned)."""
     pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    poly = _as_polygon(polygon)
-    a = poly[None, :, :]
-    ab = (np.roll(poly, -1, axis=0) - poly)[None, :, :]
-    ap = pts[:, None, :] - a
-    len2 = np.einsum("...k,...k->...", ab, ab)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        u = np.where(len2 > 0.0, np.einsum("...k,...k->...", ap, ab) / len2, 0.0)
-    u = np.clip(u, 0.0, 1.0)
-    d = ap - u[..., None] * ab
-    return np.sqrt(np.min(np.einsum("...k,...k->...", d, d), axis=1))
+    return fpt.edge_distance(_as_polygon(polygon), pts)
 
 
 def signed_distance_to_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.float64]:

@@ -109,7 +109,11 @@ navigation:
     robot_base_frame: base_link
     update_frequency: 10.0
     publish_frequency: 2.0
-    static_map: false
+    # navexec's choice (the robot's file said false): the map's walls go into the
+    # local costmap too, placed through map -> odom. The lidar cannot see beside its
+    # wheels (limitation 3) and grazing rays thin a corner's cells, so without the map
+    # the side of the body could clip a shelf corner the map knows.
+    static_map: true
     rolling_window: true
     width: 4.0
     height: 4.0

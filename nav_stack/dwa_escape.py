@@ -1,0 +1,94 @@
+"""Leaving a collision without going deeper: the guard of DWA's ``escape_margin``.
+
+When the robot's own pose overlaps lethal cells (a noisy wall marked a cell in front
+of its surface, or the robot stopped touching a corner), every rollout collides and
+ROS's DWA stops for good. ``escape_margin`` lets the cells within the margin of the
+body count as inscribed for one cycle. Left at that, a rollout may drive *into* those
+cells: a corner beside the wheels, which the lidar cannot see, is then pushed into.
+
+The guard keeps the way out a way out. For each suppressed cell centre ``q`` with
+distance ``d₀(q)`` to the outline at the start pose (negative inside), every pose of a
+rollout must keep ``d(q) ≥ min(d₀(q), s) − ε``, where ``s = res/√2`` (beyond it the
+cell's square cannot reach the outline, and the cell may come that close like any
+other) and ``ε`` = 1 mm. So a cell the body overlaps may only be left or kept, never
+entered further, and the others stay outside the body.
+
+Distances come from the footprint's signed distance field sampled once on a fine
+grid in ``base_link`` (bilinear, ~0.1 mm off the exact value); cells off that grid are
+farther than the margin and pass.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from nav_stack import footprint as fpt
+
+#: Spacing of the distance field in base_link (metres).
+FIELD_RESOLUTION = 0.002
+#: How much nearer than allowed a cell may come (metres): interpolation slack.
+TOLERANCE = 0.001
+#: Poses checked per chunk (bounds the (poses x cells) temporaries).
+_CHUNK = 4096
+
+
+class EscapeGuard:
+    """The footprint's signed distance field in ``base_link`` and the escape rule."""
+
+    def __init__(self, footprint: ArrayLike, reach: float) -> None:
+        poly = fpt.as_polygon(footprint)
+        pad = float(reach) + 4.0 * FIELD_RESOLUTION
+        lo = poly.min(axis=0) - pad
+        hi = poly.max(axis=0) + pad
+        nx, ny = (np.ceil((hi - lo) / FIELD_RESOLUTION).astype(int) + 1).tolist()
+        xs = lo[0] + np.arange(nx) * FIELD_RESOLUTION
+        ys = lo[1] + np.arange(ny) * FIELD_RESOLUTION
+        grid = np.stack(np.meshgrid(xs, ys), axis=-1)  # (ny, nx, 2)
+        self.footprint = poly
+        self.origin = lo
+        self.shape = (ny, nx)
+        self.field = fpt.signed_distance(poly, grid)
+        self.far = pad  # what a point off the field reads: farther than the margin
+
+    def distance(self, poses: ArrayLike, pts: ArrayLike) -> NDArray[np.float64]:
+        """Signed distance ``(P, K)`` from world points ``(K, 2)`` to the outline at each
+        of ``(P, 3)`` poses (points off the field read :attr:`far`)."""
+        p = np.asarray(poses, dtype=float).reshape(-1, 3)
+        q = np.asarray(pts, dtype=float).reshape(-1, 2)
+        c, s = np.cos(p[:, 2:3]), np.sin(p[:, 2:3])
+        dx = q[None, :, 0] - p[:, 0:1]
+        dy = q[None, :, 1] - p[:, 1:2]
+        u = (c * dx + s * dy - self.origin[0]) / FIELD_RESOLUTION  # base_link, field units
+        v = (-s * dx + c * dy - self.origin[1]) / FIELD_RESOLUTION
+        ny, nx = self.shape
+        on = (u >= 0.0) & (u < nx - 1) & (v >= 0.0) & (v < ny - 1)
+        i = np.clip(np.floor(u), 0, nx - 2).astype(np.intp)
+        j = np.clip(np.floor(v), 0, ny - 2).astype(np.intp)
+        fu, fv = u - i, v - j
+        f = self.field
+        d = (
+            f[j, i] * (1 - fu) * (1 - fv)
+            + f[j, i + 1] * fu * (1 - fv)
+            + f[j + 1, i] * (1 - fu) * fv
+            + f[j + 1, i + 1] * fu * fv
+        )
+        return np.where(on, d, self.far)
+
+    def limits(self, pose: ArrayLike, pts: ArrayLike, resolution: float) -> NDArray[np.float64]:
+        """Per cell, the least distance the rollouts from ``pose`` may bring it to."""
+        d0 = self.distance(np.asarray(pose, dtype=float)[None, :], pts)[0]
+        return np.minimum(d0, resolution / math.sqrt(2.0)) - TOLERANCE
+
+    def violates(
+        self, poses: ArrayLike, pts: ArrayLike, limits: ArrayLike
+    ) -> NDArray[np.bool_]:
+        """``(P,)`` whether each pose brings a cell nearer than its limit."""
+        p = np.asarray(poses, dtype=float).reshape(-1, 3)
+        lim = np.asarray(limits, dtype=float)[None, :]
+        out = np.zeros(len(p), dtype=bool)
+        for a in range(0, len(p), _CHUNK):
+            out[a : a + _CHUNK] = (self.distance(p[a : a + _CHUNK], pts) < lim).any(axis=1)
+        return out
