@@ -658,3 +658,45 @@ def test_a_person_turned_back_walks_the_other_way_from_where_they_are(mode, path
     step = np.array(back.position_at(t + 0.5)) - here
     assert np.allclose(step, -(ahead - here))  # the same speed, the other way
     assert Person("y", 0.25, 1.0, np.array(path), mode, start_delay=1.0).turned_back(0.5) is None
+
+
+def test_sim_robot_casts_each_plc_cycle_from_its_own_pose():
+    """SimRobot casts a control period's lidar packets at once, each from the pose of
+    the PLC cycle that sent it, with the people as they were then: the bytes and the
+    stamps fed to the driver are those of casting cycle by cycle, while a person waits
+    for the robot too."""
+    from hardware.sim.sim_robot import SimRobot
+    from hardware.sim.world import Person, load_world
+
+    world = load_world(LAB)
+    # a person walking at the robot, who will stop and wait for it
+    start = world.robot_start
+    walker = Person("dan", 0.25, 0.6, ((start.x + 1.6, start.y), (start.x - 3.0, start.y)))
+    world = world.with_changes(people=[walker])
+    profile = load_profile(missions.path("robots", "reference.yaml"))
+    robot = SimRobot(world, profile, seed=4)
+    fed: list[tuple[bytes, float]] = []
+    feed = robot.pipeline.feed
+    robot.pipeline.feed = lambda data, stamp=None: (fed.append((data, stamp)), feed(data, stamp))[1]
+    cycles: list[tuple[float, float, Pose2D, tuple]] = []
+    tick = robot.plc.tick
+
+    def traced_tick():
+        t0 = robot.clock.now()
+        tick()
+        cycles.append((t0, robot.clock.now(), robot.twin.true_pose, tuple(robot.world.people)))
+
+    robot.plc.tick = traced_tick
+    robot.start()
+    robot.link.command(0.2, 0.4)
+    for _ in range(10):
+        robot.advance(0.2)
+    assert robot._waited or robot.world.people[0] is not walker  # someone waited
+    twin = robot.lidar_twin
+    expected = []
+    for t0, t1, pose, people in cycles:
+        twin.world.people = list(people)
+        data = twin.packets_between(t0, t1, pose)
+        if data:
+            expected.append((data, t1))
+    assert len(fed) > 100 and fed == expected

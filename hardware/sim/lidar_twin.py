@@ -90,6 +90,14 @@ class PacketBatch:
     def __len__(self) -> int:
         return len(self.start_cdeg)
 
+    def packets(self, a: int, b: int) -> PacketBatch:
+        """Packets ``first + a .. first + b - 1`` of this batch."""
+        return PacketBatch(
+            self.first + a, self.speed_dps, self.start_cdeg[a:b], self.end_cdeg[a:b],
+            self.timestamp_ms[a:b], self.distances_mm[a:b], self.intensities[a:b],
+            self.angles_rad[a:b], self.times[a:b], self.true_ranges[a:b],
+        )
+
     def to_bytes(self) -> bytes:
         """The packets as the sensor sends them (47 bytes each)."""
         out = bytearray()
@@ -216,8 +224,14 @@ class LidarTwin:
             parts.append(tuple(a[lo * _N : hi * _N] for a in arrays))
         return tuple(np.concatenate([p[i] for p in parts]) for i in range(3))
 
-    def simulate(self, p0: int, p1: int, robot_pose_at: PosePath | Pose2D) -> PacketBatch:
-        """Packets ``p0 .. p1 - 1``: every sample cast at its own time and pose."""
+    def simulate(
+        self, p0: int, p1: int, robot_pose_at: PosePath | Pose2D | NDArray[np.float64]
+    ) -> PacketBatch:
+        """Packets ``p0 .. p1 - 1``: every sample cast at its own time and pose.
+
+        ``robot_pose_at``: a fixed pose, a function of time, or ``(p1 - p0, 3)`` poses,
+        one per packet (the simulator's pose at the PLC cycle that sent it).
+        """
         p0, p1 = int(p0), int(p1)
         if p0 < 0 or p1 < p0:
             raise ValueError(f"need 0 <= p0 <= p1, got {p0}, {p1}")
@@ -233,6 +247,11 @@ class LidarTwin:
         flat_t = times.reshape(-1)
         if isinstance(robot_pose_at, Pose2D):
             poses = np.broadcast_to(robot_pose_at.as_array(), (len(flat_t), 3))
+        elif isinstance(robot_pose_at, np.ndarray):
+            per_packet = np.asarray(robot_pose_at, dtype=float)
+            if per_packet.shape != (count, 3):
+                raise ValueError(f"need one pose per packet, ({count}, 3), got {per_packet.shape}")
+            poses = np.repeat(per_packet, _N, axis=0)
         else:
             poses = np.array([tuple(robot_pose_at(float(t))) for t in flat_t]).reshape(-1, 3)
         c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])

@@ -119,9 +119,11 @@ class SimRobot:
         )
         self._detector = QrDetector()
         self.footprint = profile.footprint
+        self._body_reach = float(np.hypot(*np.asarray(self.footprint, float).T).max())
         self.truth = TruthRecord()
         self._scan: LaserScan | None = None
         self._lidar_t = 0.0
+        self._pending: list[tuple[int, int, float, Pose2D]] = []  # lidar packets to cast
         self._k = 0
         self._waited: dict[int, float] = {}  # person index -> seconds kept waiting
         self._wary: dict[int, float] = {}  # person index -> keeps the wider gap until
@@ -167,9 +169,35 @@ class SimRobot:
 
     # -- time ------------------------------------------------------------------------
     def advance(self, dt: float) -> None:
-        """Step the world ``dt`` seconds in 10 ms PLC cycles."""
+        """Step the world ``dt`` seconds in 10 ms PLC cycles.
+
+        The lidar's packets of each cycle are cast from the robot's pose in that cycle
+        but all at once at the end (one ray cast instead of one a cycle; nothing reads
+        the scan in between), then fed to the driver cycle by cycle, as they came.
+        """
         for _ in range(max(1, round(dt / self.PLC_DT))):
             self._cycle()
+        self._flush_lidar()
+
+    def _flush_lidar(self) -> None:
+        """Cast the packets of the cycles since the last flush and feed them in."""
+        pending, self._pending = self._pending, []
+        runs: list[list[tuple[int, int, float, Pose2D]]] = []
+        for item in pending:  # contiguous packet ranges (a silent lidar leaves gaps)
+            if runs and runs[-1][-1][1] == item[0]:
+                runs[-1].append(item)
+            else:
+                runs.append([item])
+        for run in runs:
+            first = run[0][0]
+            poses = np.concatenate(
+                [np.repeat(pose.as_array()[None, :], p1 - p0, axis=0) for p0, p1, _, pose in run]
+            )
+            batch = self.lidar_twin.simulate(first, run[-1][1], poses)
+            for p0, p1, stamp, _ in run:
+                for scan in self.pipeline.feed(batch.packets(p0 - first, p1 - first).to_bytes(),
+                                               stamp=stamp):
+                    self._scan = scan
 
     def _cycle(self) -> None:
         t0 = self.clock.now()
@@ -179,9 +207,10 @@ class SimRobot:
         self._k += 1
         pose = self.twin.true_pose
         if not _active(self.dist.lidar_silent, t0):
-            data = self.lidar_twin.packets_between(self._lidar_t, t1, pose)
-            for scan in self.pipeline.feed(data, stamp=t1):
-                self._scan = scan
+            p0 = self.lidar_twin.first_packet_at(self._lidar_t)
+            p1 = max(p0, self.lidar_twin.first_packet_at(t1))
+            if p1 > p0:  # cast in _flush_lidar
+                self._pending.append((p0, p1, t1, pose))
         self._lidar_t = t1
         self.truth.distance += math.hypot(pose.x - self._last_pose.x, pose.y - self._last_pose.y)
         self._last_pose = pose
@@ -236,17 +265,27 @@ class SimRobot:
         round them."""
         people = self.world.people
         ahead = np.array([p.position_at(t + self.YIELD_LOOKAHEAD) for p in people])
-        local = pose.inverse().transform_points(ahead)
+        now_xy = np.array([p.position_at(t) for p in people])
         radii = np.array([p.radius for p in people])
+        # Nobody within reach (the body's farthest corner plus the widest gap): no one
+        # waits, the exact test below would find the same.
+        reach = self._body_reach + self.WARY_GAP
+        near = np.minimum(np.hypot(ahead[:, 0] - pose.x, ahead[:, 1] - pose.y),
+                          np.hypot(now_xy[:, 0] - pose.x, now_xy[:, 1] - pose.y)) - radii
+        if near.min() > reach:
+            self._waited.clear()
+            return
+        local = pose.inverse().transform_points(ahead)
         gap = signed_distance_to_polygon(local, self.footprint) - radii
         keep = np.array([self.WARY_GAP if t < self._wary.get(i, -math.inf) else self.YIELD_GAP
                          for i in range(len(people))])
-        now_xy = np.array([p.position_at(t) for p in people])
         now_gap = (signed_distance_to_polygon(pose.inverse().transform_points(now_xy),
                                               self.footprint) - radii)
         # wait only when walking on would bring them nearer (never when walking away)
         waiting = set(np.flatnonzero((gap < keep) & (gap < now_gap)).tolist())
         crowded = now_gap < self.YIELD_GAP  # the robot is closing in on them: step back
+        if waiting:
+            self._flush_lidar()  # the packets so far saw the people as they were
         for i in range(len(people)):
             if i not in waiting:
                 self._waited.pop(i, None)
