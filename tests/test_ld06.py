@@ -25,6 +25,7 @@ from hardware.lidar.ld06 import (
     crc8,
     decode_packet,
     encode_packet,
+    encode_packets,
     encode_revolution,
     packet_angles_deg,
     packet_crcs,
@@ -159,6 +160,26 @@ def test_encode_decode_round_trip(speed, start, end, ts, dist, inten) -> None:
         p.speed_dps, p.start_deg, p.end_deg, p.distances_mm, p.intensities, p.timestamp_ms
     )
     assert again == raw
+
+
+@settings(max_examples=50)
+@given(
+    n=st.integers(0, 6),
+    speed=st.integers(0, 0xFFFF),
+    seed=st.integers(0, 2**32 - 1),
+)
+def test_encode_packets_is_encode_packet_for_each(n, speed, seed) -> None:
+    rng = np.random.default_rng(seed)
+    start, end = rng.integers(0, 72000, n), rng.integers(0, 72000, n)  # beyond 360 too
+    dist, inten = rng.integers(0, 0x10000, (n, 12)), rng.integers(0, 0x100, (n, 12))
+    ts = rng.integers(0, 0x10000, n)
+    one_by_one = b"".join(
+        encode_packet(speed, start[k] / 100, end[k] / 100, dist[k], inten[k], int(ts[k]))
+        for k in range(n)
+    )
+    assert encode_packets(speed, start, end, dist, inten, ts) == one_by_one
+    with pytest.raises(ValueError, match="distances_mm"):
+        encode_packets(speed, [0], [0], [[70000] * 12], [[0] * 12], [0])
 
 
 @pytest.mark.parametrize(

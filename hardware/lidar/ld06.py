@@ -281,6 +281,47 @@ def encode_packet(
     return body + bytes((crc8(body),))
 
 
+def encode_packets(
+    speed_dps: int,
+    start_cdeg: ArrayLike,
+    end_cdeg: ArrayLike,
+    distances_mm: ArrayLike,
+    intensities: ArrayLike,
+    timestamps_ms: ArrayLike,
+) -> bytes:
+    """:func:`encode_packet` for ``P`` packets at once (angles in whole 0.01 degree,
+    taken modulo 360; ``(P, 12)`` distances and intensities; ``(P,)`` stamps)."""
+    speed = _u16(speed_dps, "speed_dps")
+    d = np.rint(np.asarray(distances_mm, dtype=float))
+    i = np.rint(np.asarray(intensities, dtype=float))
+    stamps = np.asarray(timestamps_ms)
+    n = len(stamps)
+    if d.shape != (n, POINTS_PER_PACKET) or i.shape != (n, POINTS_PER_PACKET):
+        raise ValueError(
+            f"{n} packets need ({n}, {POINTS_PER_PACKET}) distances and intensities, got "
+            f"{d.shape} and {i.shape}"
+        )
+    if n == 0:
+        return b""
+    if not (np.all(np.isfinite(d)) and d.min() >= 0 and d.max() <= 0xFFFF):
+        raise ValueError("distances_mm must be 0..65535 mm")
+    if not (np.all(np.isfinite(i)) and i.min() >= 0 and i.max() <= 0xFF):
+        raise ValueError("intensities must be 0..255")
+    if not (np.all(stamps == np.floor(stamps)) and stamps.min() >= 0 and stamps.max() <= 0xFFFF):
+        raise ValueError("timestamps_ms must be integers 0..65535")
+    rec = np.zeros(n, dtype=PACKET_DTYPE)
+    rec["header"] = HEADER
+    rec["ver_len"] = VER_LEN
+    rec["speed"] = speed
+    rec["start"] = np.asarray(start_cdeg, dtype=np.int64) % FULL_TURN_CDEG
+    rec["points"]["distance"] = d.astype(np.uint16)
+    rec["points"]["intensity"] = i.astype(np.uint8)
+    rec["end"] = np.asarray(end_cdeg, dtype=np.int64) % FULL_TURN_CDEG
+    rec["timestamp"] = stamps.astype(np.uint16)
+    rec["crc"] = packet_crcs(rec.view(np.uint8).reshape(n, PACKET_SIZE))
+    return rec.tobytes()
+
+
 def wrap_timestamp_ms(t_ms: float) -> int:
     """A time in ms as the sensor's counter shows it (0 .. TIMESTAMP_WRAP_MS-1)."""
     return math.floor(t_ms) % TIMESTAMP_WRAP_MS

@@ -56,7 +56,7 @@ from hardware.lidar.assembler import REFERENCE_MOUNT, blind_sector_mask, mount_p
 from hardware.lidar.ld06 import (
     PACKET_SIZE,
     POINTS_PER_PACKET,
-    encode_packet,
+    encode_packets,
     packet_angles_deg,
     wrap_timestamp_ms,
 )
@@ -100,17 +100,10 @@ class PacketBatch:
 
     def to_bytes(self) -> bytes:
         """The packets as the sensor sends them (47 bytes each)."""
-        out = bytearray()
-        for p in range(len(self)):
-            out += encode_packet(
-                self.speed_dps,
-                int(self.start_cdeg[p]) / 100.0,
-                int(self.end_cdeg[p]) / 100.0,
-                self.distances_mm[p],
-                self.intensities[p],
-                int(self.timestamp_ms[p]),
-            )
-        return bytes(out)
+        return encode_packets(
+            self.speed_dps, self.start_cdeg, self.end_cdeg, self.distances_mm,
+            self.intensities, self.timestamp_ms,
+        )
 
 
 class LidarTwin:
