@@ -290,12 +290,18 @@ def _circle_cover_cached(key: tuple) -> CircleCover:
     inside = fpt.polygon_contains(poly, cand) | (inner <= 1e-12)
     cand, inner = cand[inside], inner[inside]
     radius = inner + bulge
-    dist = np.hypot(cand[:, None, 0] - z[None, :, 0], cand[:, None, 1] - z[None, :, 1])
-    covers = dist + half_diag <= radius[:, None]
+    # |c - z| + h <= r  <=>  |c - z|² <= (r - h)² with r >= h (squares, no root)
+    reach = np.maximum(radius - half_diag, 0.0)
+    dx = cand[:, None, 0] - z[None, :, 0]
+    dx *= dx
+    dy = cand[:, None, 1] - z[None, :, 1]
+    dy *= dy
+    dx += dy
+    covers = (dx <= (reach * reach)[:, None]) & (radius >= half_diag)[:, None]
     uncovered = np.ones(len(z), dtype=bool)
     chosen: list[int] = []
+    gain = covers.sum(axis=1)  # squares each candidate would newly cover
     while uncovered.any():
-        gain = covers[:, uncovered].sum(axis=1)
         best = int(np.argmax(gain + 1e-3 * radius))
         if gain[best] == 0:
             raise InputError(
@@ -303,7 +309,9 @@ def _circle_cover_cached(key: tuple) -> CircleCover:
                 "use a larger bulge or a finer spacing"
             )
         chosen.append(best)
-        uncovered &= ~covers[best]
+        newly = covers[best] & uncovered
+        gain -= covers[:, newly].sum(axis=1)
+        uncovered &= ~newly
     c = cand[chosen]
     return CircleCover(c, radius[chosen], inner[chosen], bulge)
 

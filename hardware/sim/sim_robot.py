@@ -125,6 +125,7 @@ class SimRobot:
         self._lidar_t = 0.0
         self._pending: list[tuple[int, int, float, Pose2D]] = []  # lidar packets to cast
         self._k = 0
+        self._yield_next = 0  # first PLC cycle at which people look at the robot again
         self._waited: dict[int, float] = {}  # person index -> seconds kept waiting
         self._wary: dict[int, float] = {}  # person index -> keeps the wider gap until
         self._estop_state = False
@@ -250,6 +251,7 @@ class SimRobot:
             self.truth.collision_times.append(t)
 
     YIELD_LOOKAHEAD = 0.6  # s: how far ahead a person looks
+    ROBOT_TOP_SPEED = 1.0  # m/s: more than base_link can go (0.5 m/s a wheel)
     YIELD_GAP = 0.25  # m: the gap a person keeps to the robot's body
     TURN_BACK_AFTER = 4.0  # s: a person kept waiting this long turns back
     WARY_GAP, WARY_FOR = 0.6, 20.0  # m, s: the gap kept after turning back, and how long
@@ -263,17 +265,23 @@ class SimRobot:
         wait, turns back along their path (:meth:`~hardware.sim.world.Person.turned_back`),
         and for ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive
         round them."""
+        if self._k < self._yield_next:
+            return  # nobody can be within reach yet (see below)
         people = self.world.people
         ahead = np.array([p.position_at(t + self.YIELD_LOOKAHEAD) for p in people])
         now_xy = np.array([p.position_at(t) for p in people])
         radii = np.array([p.radius for p in people])
         # Nobody within reach (the body's farthest corner plus the widest gap): no one
-        # waits, the exact test below would find the same.
+        # waits, the exact test below would find the same; and nobody can be before
+        # the gap closes at the people's and the robot's top speeds.
         reach = self._body_reach + self.WARY_GAP
         near = np.minimum(np.hypot(ahead[:, 0] - pose.x, ahead[:, 1] - pose.y),
                           np.hypot(now_xy[:, 0] - pose.x, now_xy[:, 1] - pose.y)) - radii
-        if near.min() > reach:
+        slack = float(near.min()) - reach
+        if slack > 0.0:
             self._waited.clear()
+            closing = max(p.speed for p in people) + self.ROBOT_TOP_SPEED
+            self._yield_next = self._k + int(slack / (closing * self.PLC_DT))
             return
         local = pose.inverse().transform_points(ahead)
         gap = signed_distance_to_polygon(local, self.footprint) - radii
