@@ -124,6 +124,7 @@ class NavigateToGoal(NavBehaviour):
             self._planned_at = now
             if res.found:
                 self._path = res.path
+                self.dwa.new_plan()
                 self._plan_failing_since = None
                 self.set("path", res.path)
             else:

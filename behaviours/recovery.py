@@ -215,7 +215,9 @@ class Recover(NavBehaviour):
     def _room(self, kind: str, odo) -> str | None:
         """Why ``kind`` cannot be done from here without the footprint touching an
         obstacle on the local costmap (None: it can; the spin direction is chosen).
-        Recoveries are blind moves, and the long robot sweeps a large area."""
+        Recoveries are blind moves, and the long robot sweeps a large area. The pose
+        it starts from is not checked: a robot touching a wall (the reason it is stuck)
+        may still back or turn away from it."""
         self._sign = 1.0
         if self.checker is None or odo is None or kind in ("clear_costmap", "wait"):
             return None
@@ -223,7 +225,7 @@ class Recover(NavBehaviour):
         self.checker.prepare(self.local.costmap)
         if kind in ("spin_90", "spin_360", "closest_reachable"):
             target = math.pi / 2 if kind == "spin_90" else 2 * math.pi
-            steps = np.arange(0.0, target + 0.05, 0.05)
+            steps = np.arange(0.05, target + 0.05, 0.05)
             for sign in (1.0, -1.0):
                 poses = np.column_stack([np.full_like(steps, x), np.full_like(steps, y),
                                          th + sign * steps])
@@ -232,7 +234,7 @@ class Recover(NavBehaviour):
                     return None
             return "no room to turn in place"
         if kind == "back_up":
-            d = np.arange(0.0, self.policy.backup_distance + 0.02, 0.02)
+            d = np.arange(0.02, self.policy.backup_distance + 0.02, 0.02)
             poses = np.column_stack([x - d * math.cos(th), y - d * math.sin(th),
                                      np.full_like(d, th)])
             if self.checker.collides(poses).any():

@@ -389,6 +389,14 @@ class DWAPlanner:
     def _fail(self, reason: str, **kw: Any) -> DWAResult:
         return DWAResult((0.0, 0.0), "no_valid_trajectory", reason=reason, **kw)
 
+    def new_plan(self) -> None:
+        """``setPlan``: move_base hands the controller every plan its planner makes (at
+        ``planner_frequency``), the same path or not, and each resets the oscillation
+        flags and the latch. Call it on each replan: with only changed plans resetting
+        them, a robot standing still (an unchanged plan) keeps a locked direction for
+        good and can crawl for ever."""
+        self._plan = None
+
     def _take_plan(self, plan: NDArray[np.float64]) -> None:
         """``setPlan`` on a new plan: reset the oscillation flags and the latch."""
         if self._plan is None or self._plan.shape != plan.shape or not np.array_equal(

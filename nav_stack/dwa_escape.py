@@ -8,10 +8,10 @@ cells: a corner beside the wheels, which the lidar cannot see, is then pushed in
 
 The guard keeps the way out a way out. For each suppressed cell centre ``q`` with
 distance ``d₀(q)`` to the outline at the start pose (negative inside), every pose of a
-rollout must keep ``d(q) ≥ min(d₀(q), s) − ε``, where ``s = res/√2`` (beyond it the
-cell's square cannot reach the outline, and the cell may come that close like any
-other) and ``ε`` = 1 mm. So a cell the body overlaps may only be left or kept, never
-entered further, and the others stay outside the body.
+rollout must keep ``d(q) ≥ min(d₀(q), s + 2ε) − ε``, where ``s = res/√2`` (beyond it
+the cell's square cannot reach the outline, and the cell may come that close like any
+other, with ``ε`` to spare) and ``ε`` = 1 mm. So a cell the body overlaps may only be
+left or kept, never entered further, and the others stay outside the body.
 
 Distances come from the footprint's signed distance field sampled once on a fine
 grid in ``base_link`` (bilinear, ~0.1 mm off the exact value); cells off that grid are
@@ -80,7 +80,7 @@ class EscapeGuard:
     def limits(self, pose: ArrayLike, pts: ArrayLike, resolution: float) -> NDArray[np.float64]:
         """Per cell, the least distance the rollouts from ``pose`` may bring it to."""
         d0 = self.distance(np.asarray(pose, dtype=float)[None, :], pts)[0]
-        return np.minimum(d0, resolution / math.sqrt(2.0)) - TOLERANCE
+        return np.minimum(d0, resolution / math.sqrt(2.0) + 2.0 * TOLERANCE) - TOLERANCE
 
     def violates(
         self, poses: ArrayLike, pts: ArrayLike, limits: ArrayLike

@@ -567,6 +567,15 @@ def test_the_planner_rejects_locked_directions_and_a_new_plan_clears_them():
         (0.0, 0.0, 0.0), (-0.01, 0.0), line_plan((0, 0.01), (1.9, 0)), cm, Pose2D(1.9, 0, 0)
     )
     assert not pl.oscillation_locked and fresh.cmd[0] > 0
+    # move_base hands over every plan it makes: the same path again clears them too
+    assert pl.compute((0.0, 0.0, 0.0), (0.05, 0.0), plan, cm, Pose2D(1.9, 0, 0)).cmd[0] > 0
+    pl.compute((0.0, 0.0, 0.0), (0.0, 0.0), plan, blocked, Pose2D(1.9, 0, 0))
+    assert pl.oscillation_locked
+    pl.compute((0.0, 0.0, 0.0), (-0.01, 0.0), plan, cm, Pose2D(1.9, 0, 0))
+    assert pl.oscillation_locked  # an unchanged plan keeps the lock
+    pl.new_plan()
+    same = pl.compute((0.0, 0.0, 0.0), (-0.01, 0.0), plan, cm, Pose2D(1.9, 0, 0))
+    assert not pl.oscillation_locked and same.cmd[0] > 0
 
 
 # --------------------------------------------------------------------------- the goal

@@ -14,7 +14,7 @@ from behaviours.recovery import Recover
 from executive.mission import RecoveryPolicy
 from nav_stack import footprint as fpt
 from nav_stack.config import load_profile
-from nav_stack.costmap import LocalCostmap
+from nav_stack.costmap import LocalCostmap, ObstacleParams
 from nav_stack.footprint_check import FootprintChecker
 from nav_stack.geometry import Pose2D
 
@@ -68,3 +68,21 @@ def test_no_backing_into_a_wall_behind():
     assert recover_with_wall(0.85, behind=True)._room("back_up", ODO) == "no room behind the robot"
     assert recover_with_wall(1.3, behind=True)._room("back_up", ODO) is None
     assert recover_with_wall(0.5)._room("wait", ODO) is None  # waiting needs no room
+
+
+def test_a_robot_touching_a_wall_ahead_may_still_back_away():
+    """Stuck against a wall (its own pose collides): backing up leaves the wall, so it
+    is allowed; the pose it starts from is not held against it."""
+    py_trees.blackboard.Blackboard.clear()
+    footprint = fpt.from_params(PROFILE.nav.local_costmap)
+    local = LocalCostmap(4.0, 4.0, 0.025, footprint=footprint,
+                         obstacle=ObstacleParams(footprint_clearing_enabled=False))
+    robot = Pose2D(0.0, 0.0, 0.0)
+    ys = np.linspace(-0.12, 0.12, 25)
+    wall = np.column_stack([np.full_like(ys, 0.19), ys])  # just inside the padded front
+    local.update(wall, robot, robot, stamp=0.0)
+    checker = FootprintChecker(footprint, local.costmap.resolution)
+    r = Recover(RecoveryPolicy(), local, None, checker=checker)
+    checker.prepare(local.costmap)
+    assert checker.collides(np.zeros((1, 3)))[0]  # touching
+    assert r._room("back_up", ODO) is None
