@@ -409,15 +409,23 @@ class StaticLayer:
             rows = np.clip(rows, 0, m.height - 1)
             vals = self.costs[rows[:, None], np.clip(cols, 0, m.width - 1)]
             return vals, inside
-        centres = np.empty((len(ys), len(xs), 2))
-        centres[..., 0] = xs[None, :]
-        centres[..., 1] = ys[:, None]
+        # Rotated: one rigid map from this frame into the map's grid (in cells),
+        # grid_T_frame = (map origin)^-1 · map_T_frame, applied to rows and columns.
+        t = Pose2D(*m.origin).inverse()
         if self.frame_in_map is not None:
-            centres = self.frame_in_map.transform_points(centres)
-        cells = m.world_to_cell(centres)
-        inside = m.in_bounds(cells)
-        vals = np.full(inside.shape, NO_INFORMATION, dtype=np.uint8)
-        vals[inside] = self.costs[cells[..., 1][inside], cells[..., 0][inside]]
+            t = t @ self.frame_in_map
+        c, s = math.cos(t.theta) / m.resolution, math.sin(t.theta) / m.resolution
+        gx = (t.x / m.resolution + c * xs)[None, :] - (s * ys)[:, None]
+        gy = (t.y / m.resolution + s * xs)[None, :] + (c * ys)[:, None]
+        cols = np.floor(gx).astype(np.int32)
+        rows = np.floor(gy).astype(np.int32)
+        inside = (cols >= 0) & (cols < m.width) & (rows >= 0) & (rows < m.height)
+        np.clip(cols, 0, m.width - 1, out=cols)
+        np.clip(rows, 0, m.height - 1, out=rows)
+        rows *= np.int32(m.width)
+        rows += cols
+        vals = np.take(self.costs, rows)
+        vals[~inside] = NO_INFORMATION
         return vals, inside
 
     def update_costs(self, master: Any, box: Box) -> None:
@@ -488,6 +496,17 @@ def observation_from(
         raise InputError(f"obstacle layer: points must have shape (M, 2), got {pts.shape}")
     pts = pts[np.isfinite(pts).all(axis=1)]
     return Observation((pose.x, pose.y), pts, np.empty((0, 2)))
+
+
+def _counts(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """``np.unique(flat, return_counts=True)`` for cell indices ``0 .. size - 1``: a
+    histogram when the grid is small next to the data (a rolling local costmap), which
+    is many times faster than numpy's sort-based unique."""
+    if size <= 8 * len(flat) + 65536:
+        c = np.bincount(flat, minlength=size)
+        cells = np.flatnonzero(c)
+        return cells, c[cells]
+    return np.unique(flat, return_counts=True)
 
 
 def _pose(p: Sequence[float]) -> Pose2D:
@@ -645,7 +664,7 @@ class ObstacleLayer:
             # Evidence, not a verdict: a scan whose rays pass through a cell takes one
             # unit of evidence away (rays ending in it do not count: ROS frees the end
             # cell, then marks it); a cell with enough evidence left stays marked.
-            passed, n_pass = np.unique(flat, return_counts=True)
+            passed, n_pass = _counts(flat, self.data.size)
             if self._returns is not None and len(self._returns[0]):
                 rc, rn = self._returns
                 at = np.minimum(np.searchsorted(rc, passed), len(rc) - 1)
@@ -695,7 +714,7 @@ class ObstacleLayer:
         cx = np.floor((p[:, 0] - gx) / m.resolution).astype(np.int64)
         cy = np.floor((p[:, 1] - gy) / m.resolution).astype(np.int64)
         ok = (cx >= 0) & (cy >= 0) & (cx < w) & (cy < h)
-        return np.unique(cy[ok] * w + cx[ok], return_counts=True)
+        return _counts(cy[ok] * w + cx[ok], self.data.size)
 
     def _confirmed(self, cx: NDArray, cy: NDArray, stamp: float) -> tuple[NDArray, NDArray]:
         """navexec's ``marking_confirmations`` (k > 1): marking weighs evidence instead
@@ -712,7 +731,7 @@ class ObstacleLayer:
         return in most scans and stay marked.)"""
         w = self.data.shape[1]
         k = self.params.marking_confirmations
-        flat, n = np.unique(cy * w + cx, return_counts=True)
+        flat, n = _counts(cy * w + cx, self.data.size)
         hits = self.hits.reshape(-1)
         last = self.last_hit.reshape(-1)
         stale = stamp - last[flat] > self.params.confirmation_window
