@@ -128,16 +128,16 @@ steps:
 
 MISSIONS: dict[str, MissionSpec] = {m.name: m for m in (
     MissionSpec("reference", "the reference QR tour 1-2-3-4-1 in the lab",
-                file="reference.yaml", floor_goal_codes=True, wall_s=70.0),
+                file="reference.yaml", floor_goal_codes=True, wall_s=30.0),
     MissionSpec("depot_patrol", "waypoint patrol on the depot map, twice round",
-                file="depot_patrol.yaml", wall_s=150.0),
+                file="depot_patrol.yaml", wall_s=60.0),
     MissionSpec("recoveries", "the lab's passage blocked for 45 s, then open",
-                file="recoveries.yaml", wall_s=60.0),
+                file="recoveries.yaml", wall_s=35.0),
     MissionSpec("depot_short", "localise, one 4 m leg on the depot map",
-                text=_DEPOT_SHORT, wall_s=15.0),
+                text=_DEPOT_SHORT, wall_s=3.0),
     MissionSpec("unreachable", "a goal inside a desk: infeasible by design",
                 text=_UNREACHABLE, feasible=False,
-                expect_reason=r"no global plan.*gave up after \d+ recover", wall_s=20.0),
+                expect_reason=r"no global plan.*gave up after \d+ recover", wall_s=4.0),
 )}
 
 DISTURBANCES: dict[str, DisturbanceSpec] = {d.name: d for d in (
@@ -164,7 +164,7 @@ MATRIX: dict[str, tuple[str, ...]] = {
     "unreachable": ("none", "people", "link_drops"),
 }
 #: The CI slice (``--quick``, 1 seed): a short depot mission with PLC link drops and the
-#: infeasible mission (about 15 s of wall time each).
+#: infeasible mission (a few seconds of wall time each).
 QUICK: tuple[str, ...] = ("depot_short/link_drops", "unreachable/none")
 
 #: Walkers keep this far from anything solid (m): open floor only, no passages.
