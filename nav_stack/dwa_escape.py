@@ -8,10 +8,11 @@ cells: a corner beside the wheels, which the lidar cannot see, is then pushed in
 
 The guard keeps the way out a way out. For each suppressed cell centre ``q`` with
 distance ``d₀(q)`` to the outline at the start pose (negative inside), every pose of a
-rollout must keep ``d(q) ≥ min(d₀(q), s + 2ε) − ε``, where ``s = res/√2`` (beyond it
-the cell's square cannot reach the outline, and the cell may come that close like any
-other, with ``ε`` to spare) and ``ε`` = 1 mm. So a cell the body overlaps may only be
-left or kept, never entered further, and the others stay outside the body.
+rollout must keep ``d(q) ≥ d₀(q)`` when ``d₀(q) < s``, else ``d(q) ≥ s``, where
+``s = res/√2 + ε`` (beyond ``res/√2`` the cell's square cannot reach the outline; ``ε``
+= 1 mm to spare). So a cell the body overlaps or nearly touches may only be left or
+kept, never approached (with no slack, which, granted again every cycle, would let
+the robot creep onto it), and the others stay outside the body.
 
 Distances come from the footprint's signed distance field sampled once on a fine
 grid in ``base_link`` (bilinear, ~0.1 mm off the exact value); cells off that grid are
@@ -31,6 +32,8 @@ from nav_stack import footprint as fpt
 FIELD_RESOLUTION = 0.002
 #: How much nearer than allowed a cell may come (metres): interpolation slack.
 TOLERANCE = 0.001
+#: Float slack on a limit (m): the start pose itself always passes.
+_ROUNDING = 1e-9
 #: Poses checked per chunk (bounds the (poses x cells) temporaries).
 _CHUNK = 4096
 
@@ -80,7 +83,10 @@ class EscapeGuard:
     def limits(self, pose: ArrayLike, pts: ArrayLike, resolution: float) -> NDArray[np.float64]:
         """Per cell, the least distance the rollouts from ``pose`` may bring it to."""
         d0 = self.distance(np.asarray(pose, dtype=float)[None, :], pts)[0]
-        return np.minimum(d0, resolution / math.sqrt(2.0) + 2.0 * TOLERANCE) - TOLERANCE
+        safe = resolution / math.sqrt(2.0) + TOLERANCE
+        # No slack for a cell already that near: a slack re-granted every cycle would
+        # let the robot creep onto it a millimetre a cycle.
+        return np.where(d0 < safe, d0, safe) - _ROUNDING
 
     def violates(
         self, poses: ArrayLike, pts: ArrayLike, limits: ArrayLike
