@@ -135,10 +135,7 @@ def _segments_intersect(p1: NDArray, p2: NDArray, q1: NDArray, q2: NDArray) -> b
 def footprint_radii(footprint: ArrayLike) -> tuple[float, float]:
     """costmap_2d's (inscribed, circumscribed) radii: the smallest distance from
     ``base_link`` to an edge segment, the largest distance to a vertex."""
-    poly = np.asarray(footprint, dtype=float)
-    return float(fpt.edge_distance(poly, np.zeros(2))), float(
-        np.hypot(poly[:, 0], poly[:, 1]).max()
-    )
+    return fpt.inscribed_radius(footprint), fpt.circumscribed_radius(footprint)
 
 
 def convex_pieces(footprint: ArrayLike) -> list[NDArray[np.float64]]:

@@ -250,7 +250,6 @@ class Localiser:
         self._rest_points: list[NDArray[np.float64]] = []
         self.settled = False
         self.refinements: list[Any] = []  # RefineResult of every fit tried
-        self.refinement_stamps: list[float] = []  # and the stamp of its last scan
 
     @classmethod
     def from_profile(
@@ -373,7 +372,6 @@ class Localiser:
         est = self.estimate().pose
         res = refine_pose(self._sdf, np.vstack(self._rest_points), est)
         self.refinements.append(res)
-        self.refinement_stamps.append(float(scan.stamp))
         self.settled = True  # tried: a fit that is not good is not retried until it moves
         jump = est.between(res.pose)
         if (res.ok and math.hypot(jump.x, jump.y) <= self.settings.refine_max_jump

@@ -284,10 +284,14 @@ class LidarTwin:
             true_ranges=true.reshape(count, _N),
         )
 
+    def packet_range(self, t0: float, t1: float) -> tuple[int, int]:
+        """Indices ``(p0, p1)`` of the packets sent in ``[t0, t1)`` (``p1 - p0`` of them)."""
+        p0 = self.first_packet_at(t0)
+        return p0, max(p0, self.first_packet_at(t1))
+
     def batch_between(self, t0: float, t1: float, robot_pose_at: PosePath | Pose2D) -> PacketBatch:
         """The packets sent in ``[t0, t1)`` as arrays (see :meth:`packets_between`)."""
-        p0 = self.first_packet_at(t0)
-        p1 = max(p0, self.first_packet_at(t1))
+        p0, p1 = self.packet_range(t0, t1)
         return self.simulate(p0, p1, robot_pose_at)
 
     def packets_between(self, t0: float, t1: float, robot_pose_at: PosePath | Pose2D) -> bytes:

@@ -29,6 +29,7 @@ from hardware.robot import DeviceHealth, device_health
 from hardware.sim.camera_twin import CameraTwin
 from hardware.sim.lidar_twin import LidarTwin
 from hardware.sim.world import FloorCode, World, signed_distance_to_polygon
+from nav_stack import footprint as fpt
 from nav_stack.clock import SimClock
 from nav_stack.geometry import Pose2D
 from nav_stack.kinematics import body_twist
@@ -119,7 +120,7 @@ class SimRobot:
         )
         self._detector = QrDetector()
         self.footprint = profile.footprint
-        self._body_reach = float(np.hypot(*np.asarray(self.footprint, float).T).max())
+        self._body_reach = fpt.circumscribed_radius(self.footprint)
         self.truth = TruthRecord()
         self._scan: LaserScan | None = None
         self._lidar_t = 0.0
@@ -208,8 +209,7 @@ class SimRobot:
         self._k += 1
         pose = self.twin.true_pose
         if not _active(self.dist.lidar_silent, t0):
-            p0 = self.lidar_twin.first_packet_at(self._lidar_t)
-            p1 = max(p0, self.lidar_twin.first_packet_at(t1))
+            p0, p1 = self.lidar_twin.packet_range(self._lidar_t, t1)
             if p1 > p0:  # cast in _flush_lidar
                 self._pending.append((p0, p1, t1, pose))
         self._lidar_t = t1
