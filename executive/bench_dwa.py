@@ -6,7 +6,9 @@ vth_samples 40, sim_time 4.0 s, sim_granularity 0.075 m, a 4 m × 4 m local cost
 0.025 m, the real padded footprint), driving through a cluttered room.
 ``dwa.heavy_corridor`` is the hard case: the same in a 0.95 m corridor the robot only
 just fits, where most footprint poses are too close for the circle cover to decide and
-go to the exact scanline. ``footprint.16k`` times the checker alone on 16 000 poses.
+go to the exact scanline. ``dwa.escape`` is the same corridor with the robot's side
+pressed onto a wall, so ``escape_margin`` and its guard (:mod:`nav_stack.dwa_escape`)
+run. ``footprint.16k`` times the checker alone on 16 000 poses.
 """
 
 from __future__ import annotations
@@ -72,6 +74,29 @@ def _dwa_corridor():
     n = 201
     plan = np.column_stack([np.linspace(-1, 4, n), np.zeros(n), np.zeros(n)])
     return _cycle(planner, pose, (0.3, 0.0), plan, costmap, Pose2D(4.0, 0.0, 0.0))
+
+
+@entry(
+    "dwa.escape",
+    repeats=200,
+    quick_repeats=30,
+    description="one DWA cycle, heavy set, in the 0.95 m corridor with the body 1 cm into a "
+    "wall (escape_margin and its guard)",
+)
+def _dwa_escape():
+    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.geometry import Pose2D
+
+    planner = _planner(plan_relative_obstacle_cost=True)
+    world = corridor_world(width=0.95, length=3.0, margin=4.0)
+    pose = (1.0, -0.108, 0.0)  # the padded wheel housing 1 cm into the wall at y -0.475
+    costmap = world.local_costmap(pose[:2], inscribed_radius=planner.checker.inscribed_radius)
+    planner.checker.prepare(costmap)
+    if not planner.checker.collides(np.array([pose]))[0]:
+        raise RuntimeError("bench scene is broken: the robot does not touch the wall")
+    n = 201
+    plan = np.column_stack([np.linspace(-1, 4, n), np.zeros(n), np.zeros(n)])
+    return _cycle(planner, pose, (0.0, 0.0), plan, costmap, Pose2D(4.0, 0.0, 0.0))
 
 
 @entry(

@@ -700,3 +700,36 @@ def test_sim_robot_casts_each_plc_cycle_from_its_own_pose():
         if data:
             expected.append((data, t1))
     assert len(fed) > 100 and fed == expected
+
+
+def test_people_far_from_the_robot_skip_the_yield_test_without_changing_anything():
+    """The simulator looks at people far from the robot again only when they could have
+    come within reach: walkers that wait for the robot do so exactly as when every
+    person is tested every PLC cycle."""
+    from hardware.sim.sim_robot import SimRobot
+    from hardware.sim.world import Person, load_world
+
+    start = load_world(LAB).robot_start
+    walkers = [Person("dan", 0.25, 0.8, ((start.x + 4.0, start.y), (start.x - 3.0, start.y))),
+               Person("eve", 0.25, 0.6, ((start.x + 0.3, start.y + 3.0),
+                                         (start.x + 0.3, start.y - 0.3)))]
+    profile = load_profile(missions.path("robots", "reference.yaml"))
+
+    def drive(exhaustive: bool):
+        world = load_world(LAB).with_changes(people=list(walkers))
+        robot = SimRobot(world, profile, seed=2)
+        if exhaustive:
+            robot._body_reach = 1e9  # everyone always within reach: the exact test each cycle
+        robot.start()
+        robot.link.command(0.15, 0.0)
+        for _ in range(40):
+            robot.advance(0.2)
+        return robot
+
+    def state(robot):
+        return [(p.name, p.start_delay, p.direction) for p in robot.world.people]
+
+    fast, slow = drive(False), drive(True)
+    assert state(fast) == state(slow)
+    assert any(p.start_delay > 0.0 for p in fast.world.people)  # somebody waited
+    assert fast.twin.true_pose == slow.twin.true_pose
