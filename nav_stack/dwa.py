@@ -68,7 +68,9 @@ cell's diagonal (:mod:`nav_stack.dwa_escape`): out, never deeper.
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
 the body reject a pose, not only on its outline), and its cost is an upper bound of
-the outline's largest cost (see :mod:`nav_stack.footprint_check`); rejected samples
+the outline's largest cost (see :mod:`nav_stack.footprint_check`); the pose at
+``sim_time`` must be free too (ROS keeps only the poses before each step, so a slow
+sample's single pose is the robot's own and its motion goes unchecked); rejected samples
 are reported with the first failing test in navexec's order (limits, oscillation,
 off-map, blocked, unreachable, collision), cheapest first, where ROS stops at the
 first failing critic in its own order; ``DWAResult.state`` adds ``"stopping"`` for the
@@ -591,6 +593,14 @@ class DWAPlanner:
             )
             reject(alive & fp.off_map, OFF_MAP)
             reject(alive & ~fp.valid, COLLISION)
+            # navexec: the pose at sim_time too (ROS never checks it). A slow sample has
+            # a single step, its one pose the robot's own, so its motion went unchecked
+            # and a robot at a wall could creep into it a few millimetres a cycle.
+            ends = np.flatnonzero(rej == SCORED)
+            if ends.size:
+                bad = np.zeros(s_n, dtype=bool)
+                bad[ends] = self.checker.collides(ro.end[ends])
+                reject(bad, COLLISION)
             if cyc.escape is not None and len(cyc.escape[0]):
                 reject(self._goes_deeper(ro, used, rej == SCORED, cyc.escape), COLLISION)
             occ = np.where(np.isfinite(fp.cost), fp.cost, 0.0)
@@ -617,6 +627,9 @@ class DWAPlanner:
         steps, owner = np.nonzero(used & alive[None, :])
         if owner.size:
             poses = np.stack([ro.x[steps, owner], ro.y[steps, owner], ro.theta[steps, owner]], 1)
+            tail = np.flatnonzero(alive)  # and each pose at sim_time
+            poses = np.concatenate([poses, ro.end[tail]])
+            owner = np.concatenate([owner, tail])
             bad = self._guard.violates(poses, *escape)
             out[owner[bad]] = True
         return out

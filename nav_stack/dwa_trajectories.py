@@ -18,6 +18,9 @@ This is base_local_planner's ``SimpleTrajectoryGenerator`` and ``VelocityIterato
   steps. The rollout has ``n_s = ceil(max(|v|·T / sim_granularity,
   |vθ|·T / angular_sim_granularity))`` steps of ``dt_s = T / n_s`` and keeps the
   ``n_s`` poses *before* each step: the robot's pose first, the pose at ``T`` never.
+  navexec keeps the pose at ``T`` apart (``Rollout.end``): a slow sample has one step,
+  so ROS checks only the pose the robot already stands in, and the planner checks
+  the end as well (see :mod:`nav_stack.dwa`).
 * **Motion**: with ``use_dwa`` the velocity is the sample throughout; without, it
   moves toward the sample by at most ``a·dt_s`` per step (ROS applies the ramp twice
   before the first move, and reports the velocity after one ramp). Positions follow
@@ -110,7 +113,9 @@ class Rollout:
     rows; later rows repeat its last pose (all the start pose for samples not
     generated). ``velocity`` ``(S, 3)``: the velocity each trajectory commands (ROS
     ``xv_``, ``yv_``, ``thetav_``); ``generated``: the sample passed the limits and has
-    steps; ``dt``: its time step.
+    steps; ``dt``: its time step; ``end`` ``(S, 3)``: the pose at ``sim_time``, after
+    the last step (not part of the trajectory; the start pose for samples not
+    generated).
     """
 
     x: NDArray[np.float64]
@@ -120,6 +125,7 @@ class Rollout:
     velocity: NDArray[np.float64]
     generated: NDArray[np.bool_]
     dt: NDArray[np.float64]
+    end: NDArray[np.float64]
 
     @property
     def poses(self) -> NDArray[np.float64]:
@@ -183,26 +189,31 @@ def rollout(
         vy = samples[None, :, 1]
         vth = samples[None, :, 2]
         cmd = samples.copy()
+        # Row t_n: the pose after each trajectory's last step (``end``).
+        kc = np.vstack([kc, lengths[None, :].astype(float)])
         theta = th0 + (vth * dtr) * kc
         if p.integration == "arc":
             x, y = _arc(x0, y0, th0, vx, vy, vth, dtr * kc)
         else:
             x, y = _euler_constant(x0, y0, th0, vx, vy, vth * dtr, dtr, kc)
+        end = np.stack([x[-1], y[-1], theta[-1]], axis=-1)
+        x, y, theta = x[:-1], y[:-1], theta[:-1]
     else:
         acc = np.array([p.acc_lim_x, p.acc_lim_y, p.acc_lim_th])
-        k = np.arange(t_n, dtype=float)[:, None, None]
+        k = np.arange(t_n + 1, dtype=float)[:, None, None]
         ramp = acc[None, None, :] * dt[None, :, None] * (k + 2.0)
         diff = samples[None, :, :] - vel[None, None, :]
         v = vel[None, None, :] + np.clip(diff, -ramp, ramp)  # (T, S, 3): velocity of step k
         cmd = vel[None, :] + np.clip(samples - vel[None, :], -acc * dt[:, None], acc * dt[:, None])
         theta = th0 + _exclusive_cumsum(v[..., 2] * dtr)
         x, y = _euler(x0, y0, theta, v[..., 0], v[..., 1], dtr)
+        cols = np.arange(s_n)
+        end = np.stack([x[lengths, cols], y[lengths, cols], theta[lengths, cols]], axis=-1)
         rows = np.minimum(np.arange(t_n)[:, None], last[None, :])
-        cols = np.arange(s_n)[None, :]
-        x, y, theta = x[rows, cols], y[rows, cols], theta[rows, cols]
+        x, y, theta = x[rows, cols[None, :]], y[rows, cols[None, :]], theta[rows, cols[None, :]]
     return Rollout(
         np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(theta),
-        lengths.astype(np.int64), cmd, gen, dt,
+        lengths.astype(np.int64), cmd, gen, dt, end,
     )
 
 

@@ -733,3 +733,26 @@ def test_escaping_a_touch_never_pushes_deeper(monkeypatch):
     monkeypatch.setattr(DWAPlanner, "_goes_deeper",
                         lambda self, ro, used, alive, esc: np.zeros(alive.shape, bool))
     assert chosen() < -0.01  # unguarded, it runs the housing into the shelf
+
+
+def test_a_slow_command_never_ends_in_a_wall():
+    """The tail stands 1.3 cm from a wall and the plan leads back through it. A sample
+    slow enough for one rollout step keeps only the robot's own pose (ROS's rule),
+    so its motion went unchecked and the robot crept into the wall a few millimetres a
+    cycle; navexec checks the pose at ``sim_time`` too."""
+    xs = -5.0 + (np.arange(400) + 0.5) * RES
+    X, _ = np.meshgrid(xs, xs)
+    cm = World(X < -0.775, RES, (-5.0, -5.0)).local_costmap((0.0, 0.0), 4.0,
+                                                             inscribed_radius=INSCRIBED)
+    p = planner()
+    p.checker.prepare(cm)
+    assert not p.checker.collides(np.zeros((1, 3)))[0]
+    res = p.compute((0.0, 0.0, 0.0), (0.0, 0.0), line_plan((0, 0), (-0.45, 0)), cm,
+                    Pose2D(-0.45, 0, 0))
+    assert res.state == "driving", res.reason
+    v, w = res.cmd
+    t = p.params.sim_time
+    end = Pose2D(v * t * math.cos(w * t / 2), v * t * math.sin(w * t / 2), w * t)
+    assert not p.checker.collides(np.array([[end.x, end.y, end.theta]]))[0], res.cmd
+    scored = np.flatnonzero(res.rejections == SCORED)
+    assert scored.size and (res.samples[scored, 0] >= 0.0).all()  # nothing backs up
