@@ -258,16 +258,13 @@ def add_walkers(world: World, n: int, seed: int, keep_off: Sequence[tuple[float,
     every point is ``clearance`` from anything solid (walls, obstacles, timed ones
     too) and ``keep_off_m`` from each point of ``keep_off``. Fewer when the world has
     no room for ``n``. Vectorised rejection sampling over candidate segments."""
-    from scipy.ndimage import distance_transform_edt
-
     from hardware.sim.world import Person
 
     if n <= 0:
         return world
     rng = np.random.default_rng([seed, 0x5CE1])
     grid = world.grid
-    blocked = world.blocked_for_key((1 << len(world.timed_obstacles)) - 1)
-    room = distance_transform_edt(~blocked) * grid.resolution - 0.5 * grid.resolution
+    room = world.room_for_key((1 << len(world.timed_obstacles)) - 1)
     rows, cols = np.nonzero(room >= clearance)
     if len(rows) == 0:
         return world

@@ -733,3 +733,36 @@ def test_people_far_from_the_robot_skip_the_yield_test_without_changing_anything
     assert state(fast) == state(slow)
     assert any(p.start_delay > 0.0 for p in fast.world.people)  # somebody waited
     assert fast.twin.true_pose == slow.twin.true_pose
+
+
+def test_a_person_the_robot_blocks_at_the_end_of_their_line_steps_aside_and_comes_back():
+    """A person at the end of their line with the robot across it cannot turn back
+    (that leads into the robot again): they step a metre square to the robot's heading,
+    stand there, come back and go on with their walk, never touching the robot."""
+    from hardware.sim import step_aside
+    from hardware.sim.sim_robot import SimRobot
+    from hardware.sim.world import Person, load_world, signed_distance_to_polygon
+
+    world = load_world(LAB)
+    start = world.robot_start
+    home = start.transform_points(np.array([[0.75, 0.0]]))[0]
+    far = start.transform_points(np.array([[-2.5, 0.0]]))[0]
+    line = np.array([home, far])
+    world = world.with_changes(people=[Person("fay", 0.25, 0.6, line)])
+    robot = SimRobot(world, load_profile(missions.path("robots", "reference.yaml")), seed=1)
+    robot.start()
+    seen = []
+    for _ in range(110):  # 22 s, the robot standing still
+        robot.advance(0.2)
+        t = robot.clock.now()
+        person = robot.world.people[0]
+        seen.append((t, np.array(person.position_at(t)), np.array_equal(person.path, line)))
+    body = start.transform_points(robot.footprint)
+    gaps = np.array([signed_distance_to_polygon(xy[None, :], body)[0] - 0.25 for _, xy, _ in seen])
+    assert gaps.min() > 0.0
+    t_aside = SimRobot.TURN_BACK_AFTER + step_aside.STEP / 0.6 + 1.0
+    local = start.inverse().transform_points(np.array([xy for t, xy, _ in seen if t > t_aside][:5]))
+    assert np.allclose(local[:, 0], 0.75, atol=0.05) and np.allclose(local[:, 1], 1.0, atol=0.05)
+    back = [t for t, xy, own in seen if t > t_aside + step_aside.STAND and own
+            and np.allclose(xy, home, atol=0.05)]
+    assert back  # home again, on their own walk (waiting for the robot again)

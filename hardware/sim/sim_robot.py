@@ -26,9 +26,10 @@ from hardware.plc.factory import link_kwargs, twin_from_profile
 from hardware.plc.lockstep import LockstepPlc
 from hardware.plc.twin import WheelErrors
 from hardware.robot import DeviceHealth, device_health
+from hardware.sim import step_aside
 from hardware.sim.camera_twin import CameraTwin
 from hardware.sim.lidar_twin import LidarTwin
-from hardware.sim.world import FloorCode, World, signed_distance_to_polygon
+from hardware.sim.world import FloorCode, Person, World, signed_distance_to_polygon
 from nav_stack import footprint as fpt
 from nav_stack.clock import SimClock
 from nav_stack.geometry import Pose2D
@@ -128,6 +129,7 @@ class SimRobot:
         self._k = 0
         self._yield_next = 0  # first PLC cycle at which people look at the robot again
         self._waited: dict[int, float] = {}  # person index -> seconds kept waiting
+        self._aside: dict[int, step_aside.Aside] = {}  # person index -> stepping aside
         self._wary: dict[int, float] = {}  # person index -> keeps the wider gap until
         self._estop_state = False
         self._shown_index = 0
@@ -221,6 +223,8 @@ class SimRobot:
             self.truth.poses.append((t1, pose))
         self._show_codes(t1, pose)
         if self.dist.polite_people and self.world.people:
+            if self._aside:
+                self._aside_legs(t1)
             self._people_yield(t1, pose)
 
     def _disturb(self, t: float) -> None:
@@ -264,7 +268,9 @@ class SimRobot:
         for them in turn), or that the robot comes within ``YIELD_GAP`` of while they
         wait, turns back along their path (:meth:`~hardware.sim.world.Person.turned_back`),
         and for ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive
-        round them."""
+        round them. One whose way back would close on the robot too (the end of their
+        line) steps aside instead (:mod:`hardware.sim.step_aside`); while aside they
+        only wait."""
         if self._k < self._yield_next:
             return  # nobody can be within reach yet (see below)
         people = self.world.people
@@ -299,16 +305,47 @@ class SimRobot:
                 self._waited.pop(i, None)
                 continue
             p = people[i]
+            if i in self._aside:
+                people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
+                continue
             self._waited[i] = self._waited.get(i, 0.0) + self.PLC_DT
             tired = self._waited[i] >= self.TURN_BACK_AFTER
             fresh = t >= self._wary.get(i, -math.inf)  # not already stepping back
             back = p.turned_back(t) if tired or (crowded[i] and fresh) else None
+            if tired and (back is None or not self._walks_away(back, t, pose, now_gap[i])):
+                spot = step_aside.find_spot(self.world, t, p.position_at(t), p.radius, pose,
+                                            pose.transform_points(self.footprint), keep[i])
+                if spot is not None:
+                    people[i], self._aside[i] = step_aside.leave(p, t, spot)
+                    self._waited.pop(i)
+                    continue
             if back is not None:
                 people[i] = back
                 self._waited.pop(i)
                 self._wary[i] = t + self.WARY_FOR
             else:
                 people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
+
+    def _walks_away(self, person: Person, t: float, pose: Pose2D, gap: float) -> bool:
+        """Whether ``person``, walking on from ``t``, is farther from the body than
+        ``gap`` in ``YIELD_LOOKAHEAD`` s."""
+        ahead = pose.inverse().transform_points(
+            np.array([person.position_at(t + self.YIELD_LOOKAHEAD)]))
+        return float(signed_distance_to_polygon(ahead, self.footprint)[0]) - person.radius > gap
+
+    def _aside_legs(self, t: float) -> None:
+        """People stepping aside take their next leg when they finish one."""
+        people = self.world.people
+        for i, aside in list(self._aside.items()):
+            nxt = step_aside.advance(people[i], aside, t)
+            if nxt is None:
+                continue
+            self._flush_lidar()  # the packets so far saw the leg they leave
+            people[i], rec = nxt
+            if rec is None:
+                del self._aside[i]
+            else:
+                self._aside[i] = rec
 
     def _true_twist(self) -> tuple[float, float]:
         vr, vl = self.twin.true_wheel_speeds

@@ -405,6 +405,23 @@ class World:
         """(H, W) cells that block the robot and the rays at time ``t`` (read-only)."""
         return self.blocked_for_key(int(self.active_key(t)))
 
+    def room_for_key(self, key: int) -> NDArray[np.float64]:
+        """(H, W) distance from each cell's centre to the nearest edge of a cell
+        blocked with the timed obstacles of ``key``, metres (cached; read-only)."""
+        from scipy.ndimage import distance_transform_edt
+
+        ck = ("room", int(key))
+        if ck not in self._cache:
+            res = self.resolution
+            room = distance_transform_edt(~self.blocked_for_key(key)) * res - 0.5 * res
+            room.flags.writeable = False
+            self._cache[ck] = room
+        return self._cache[ck]
+
+    def room(self, t: float = 0.0) -> NDArray[np.float64]:
+        """:meth:`room_for_key` at time ``t``."""
+        return self.room_for_key(int(self.active_key(t)))
+
     def obstacles_at(self, t: float) -> list[NDArray[np.float64]]:
         """The obstacle polygons present at ``t`` (static ones and active timed ones)."""
         return [*self.obstacles, *(o.polygon for o in self.timed_obstacles if o.is_active(t))]
