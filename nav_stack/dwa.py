@@ -65,6 +65,12 @@ away or along becomes possible (a person who stopped a few centimetres from the 
 no rollout may bring one of those cells nearer the body than it is, or than half a
 cell's diagonal (:mod:`nav_stack.dwa_escape`): out, never deeper.
 
+``tail_point_distance`` (navexec, 0 by default): a point that far behind base_link at
+each rollout's end is scored against the plan, as ``alignment`` scores the forward
+point (weight ``path_distance_bias``). The long robot pivots at its front, so the
+forward point alone lets the body hang off the plan at an angle; entering a tight
+passage so, it wedges.
+
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
 the body reject a pose, not only on its outline), and its cost is an upper bound of
@@ -459,6 +465,7 @@ class DWAPlanner:
             "goal": p.goal_distance_bias * res,
             "goal_front": p.goal_distance_bias * res,
             "alignment": p.path_distance_bias * res if align_on else 0.0,
+            "tail": p.path_distance_bias * res if align_on and p.tail_point_distance else 0.0,
             "obstacle": p.occdist_scale,
             "twirling": p.twirling_scale,
         }
@@ -587,6 +594,12 @@ class DWAPlanner:
                         v = np.zeros(s_n)
                         v[idx] = sc[name] * fld.values(nc, nr)
                         costs[name] = v
+            if sc["tail"]:
+                tpd = p.tail_point_distance
+                tc, tr, _ = cells(ex - tpd * np.cos(eth), ey - tpd * np.sin(eth))
+                v = np.zeros(s_n)
+                v[idx] = sc["tail"] * cyc.path.values(tc, tr)
+                costs["tail"] = v
             alive = rej == SCORED
             fp = self.checker.evaluate_time_major(
                 ro.x, ro.y, ro.theta, ro.lengths, alive, sum_scores=p.sum_scores

@@ -5,8 +5,8 @@ Noetic defaults (``DWAPlanner.cfg`` and base_local_planner's ``LocalPlannerLimit
 Build it from a resolved profile section with :meth:`DWAParams.from_section`
 (``DWAParams.from_section(profile.nav.dwa)``) or from keywords. Three fields are
 navexec's own and keep ROS's behaviour by default: ``integration``,
-``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries`` and
-``escape_margin``.
+``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries``,
+``escape_margin`` and ``tail_point_distance``.
 
 Parameters ROS reads but does not use in its DWA are accepted and ignored:
 ``scaling_speed`` and ``max_scaling_factor`` (the obstacle critic computes its
@@ -87,6 +87,7 @@ class DWAParams:
     footprint_bulge: float = 0.04
     short_horizon_retries: int = 0
     escape_margin: float = 0.0
+    tail_point_distance: float = 0.0
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -104,7 +105,7 @@ class DWAParams:
                         "theta_stopped_vel", "trans_stopped_vel", "yaw_goal_tolerance",
                         "xy_goal_tolerance", "path_distance_bias", "goal_distance_bias",
                         "occdist_scale", "twirling_scale", "oscillation_reset_dist",
-                        "oscillation_reset_angle", "cheat_factor")
+                        "oscillation_reset_angle", "cheat_factor", "tail_point_distance")
         for name in non_negative:
             v = getattr(self, name)
             if isinstance(v, int | float) and v < 0:

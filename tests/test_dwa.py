@@ -756,3 +756,22 @@ def test_a_slow_command_never_ends_in_a_wall():
     assert not p.checker.collides(np.array([[end.x, end.y, end.theta]]))[0], res.cmd
     scored = np.flatnonzero(res.rejections == SCORED)
     assert scored.size and (res.samples[scored, 0] >= 0.0).all()  # nothing backs up
+
+
+def test_the_tail_point_lines_the_body_up_with_the_plan():
+    """``tail_point_distance``: with only the forward point scored, the robot 40 cm off
+    a straight plan and angled 0.9 rad toward it ends its best rollout with the rear
+    23 cm off the plan; scoring a point 0.7 m behind base_link too brings the rear
+    nearer (the body more along the plan)."""
+    cm = open_costmap()
+    pose = (0.0, -0.4, 0.9)
+    plan = line_plan((-1.0, 0.0), (1.9, 0.0), 200)
+
+    def rear(tail):
+        res = planner(tail_point_distance=tail).compute(pose, (0.2, 0.0), plan, cm,
+                                                         Pose2D(1.9, 0.0, 0.0))
+        assert res.state == "driving", res.reason
+        _, y, th = res.trajectory[-1]
+        return abs(y - 0.7 * math.sin(th))
+
+    assert rear(0.7) < rear(0.0) - 0.04

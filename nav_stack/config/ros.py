@@ -436,6 +436,11 @@ DWA: Table = {
         "cells within this margin (m) of the footprint count as inscribed for that cycle",
         ge=0, le=0.2,
     ),
+    "tail_point_distance": real(
+        0.0, "navexec: a point this far (m) behind base_link, at each rollout's end, is "
+        "scored against the plan as the forward point is (path_distance_bias): the long "
+        "body lines up with the plan, 0 = off", ge=0, le=2.0,
+    ),
     "goal_aim": real(
         1.0, "navexec: the controller stops within this fraction of xy_goal_tolerance and "
         "yaw_goal_tolerance; the leg is still judged at the whole tolerances (on the estimate "
