@@ -278,6 +278,8 @@ class DWAPlanner:
         self._osc = _Oscillation()
         self._latched = False
         self._rotating = False
+        self._near = 0  # cycles in a row within the judged tolerance but not the aimed one
+        self._settled = False
         self._plan: NDArray[np.float64] | None = None
         self._pruned = 0
 
@@ -317,6 +319,7 @@ class DWAPlanner:
         """Forget the goal latch, the stop/rotate phase and the oscillation flags (a new goal)."""
         self._latched = False
         self._rotating = False
+        self._near, self._settled = 0, False
         self._osc.reset()
         self._plan = None
         self._pruned = 0
@@ -342,7 +345,9 @@ class DWAPlanner:
     def _position_reached(self, pose: NDArray, goal: NDArray) -> bool:
         p = self.params
         dist = math.hypot(goal[0] - pose[0], goal[1] - pose[1])
-        if (p.latch_xy_goal_tolerance and self._latched) or dist <= p.xy_goal_tolerance:
+        if self._settled or (p.latch_xy_goal_tolerance and self._latched) or (
+            dist <= p.xy_goal_tolerance
+        ):
             self._latched = True
             return True
         return False
@@ -378,6 +383,7 @@ class DWAPlanner:
             raise InputError(f"DWA: costmap must be a Costmap2D, got {type(costmap).__name__}")
         self._take_plan(plan)
         # move_base asks isGoalReached() before computeVelocityCommands().
+        self._count_near(pose_a, goal_a)
         if self.is_goal_reached(pose_a, goal_a, vel):
             return DWAResult((0.0, 0.0), "goal_reached", goal_reached=True)
         if len(plan) == 0:
@@ -393,6 +399,22 @@ class DWAPlanner:
         if self._position_reached(pose_a, goal_a):
             return self._stop_rotate(pose_a, vel, goal_a, cyc, base)
         return self._dwa(pose_a, vel, cyc, base)
+
+    SETTLE_TIME = 5.0  # s within the judged tolerance, short of the aimed one
+
+    def _count_near(self, pose: NDArray, goal: NDArray) -> None:
+        """``goal_aim`` < 1: a robot that stays ``SETTLE_TIME`` within the tolerance it is
+        judged at (``xy_goal_tolerance / goal_aim``) without reaching the aimed one takes
+        its position as reached (a few centimetres sideways are a whole manoeuvre for a
+        differential drive, and DWA's arcs may never find it)."""
+        p = self.params
+        dist = math.hypot(goal[0] - pose[0], goal[1] - pose[1])
+        if p.goal_aim < 1.0 and p.xy_goal_tolerance < dist <= p.xy_goal_tolerance / p.goal_aim:
+            self._near += 1
+            if self._near >= self.SETTLE_TIME * p.controller_frequency:
+                self._settled = True
+        else:
+            self._near = 0
 
     def _fail(self, reason: str, **kw: Any) -> DWAResult:
         return DWAResult((0.0, 0.0), "no_valid_trajectory", reason=reason, **kw)

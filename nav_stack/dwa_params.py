@@ -6,7 +6,9 @@ Build it from a resolved profile section with :meth:`DWAParams.from_section`
 (``DWAParams.from_section(profile.nav.dwa)``) or from keywords. Three fields are
 navexec's own and keep ROS's behaviour by default: ``integration``,
 ``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries``,
-``escape_margin`` and ``tail_point_distance``.
+``escape_margin``, ``tail_point_distance`` and ``goal_aim`` (the tolerances here are
+already the aimed ones; the planner divides by it for the tolerance a leg is judged
+at).
 
 Parameters ROS reads but does not use in its DWA are accepted and ignored:
 ``scaling_speed`` and ``max_scaling_factor`` (the obstacle critic computes its
@@ -88,6 +90,7 @@ class DWAParams:
     short_horizon_retries: int = 0
     escape_margin: float = 0.0
     tail_point_distance: float = 0.0
+    goal_aim: float = 1.0
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -118,6 +121,8 @@ class DWAParams:
             a, b = getattr(self, lo), getattr(self, hi)
             if isinstance(a, int | float) and isinstance(b, int | float) and a > b:
                 problems.append(f"{lo} ({a}) must be <= {hi} ({b})")
+        if not 0.0 < self.goal_aim <= 1.0:
+            problems.append(f"goal_aim must be in (0, 1], got {self.goal_aim}")
         if self.integration not in INTEGRATIONS:
             problems.append(f"integration must be one of {INTEGRATIONS}, got {self.integration!r}")
         if problems:

@@ -775,3 +775,23 @@ def test_the_tail_point_lines_the_body_up_with_the_plan():
         return abs(y - 0.7 * math.sin(th))
 
     assert rear(0.7) < rear(0.0) - 0.04
+
+
+def test_stuck_short_of_the_aimed_tolerance_it_settles_within_the_judged_one():
+    """``goal_aim`` 0.6: the controller aims at 3 cm and a leg is judged at 5 cm. A robot
+    4 cm from the goal and across its heading that cannot close the last centimetre
+    (here: it does not move) keeps driving for good without the rule; after
+    ``SETTLE_TIME`` it takes the position as reached and turns to the goal heading."""
+    p = planner(goal_aim=0.6, xy_goal_tolerance=0.03, yaw_goal_tolerance=0.03)
+    cm = open_costmap()
+    goal = Pose2D(0.0, 0.04, 0.0)
+    pose = (0.0, 0.0, 1.0)
+    plan = line_plan((0.0, 0.0), (0.0, 0.04), 5)
+    cycles = int(DWAPlanner.SETTLE_TIME * p.params.controller_frequency)
+    states = [p.compute(pose, (0.0, 0.0), plan, cm, goal).state for _ in range(cycles)]
+    assert "rotating_to_goal" not in states[:-1] and states[-1] == "rotating_to_goal"
+    far = planner(goal_aim=0.6, xy_goal_tolerance=0.03, yaw_goal_tolerance=0.03)
+    away = Pose2D(0.0, 0.06, 0.0)  # outside the judged 5 cm: no settling
+    states = [far.compute(pose, (0.0, 0.0), line_plan((0, 0), (0, 0.06), 5), cm, away).state
+              for _ in range(cycles + 1)]
+    assert "rotating_to_goal" not in states
