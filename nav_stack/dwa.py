@@ -71,6 +71,11 @@ point (weight ``path_distance_bias``). The long robot pivots at its front, so th
 forward point alone lets the body hang off the plan at an angle; entering a tight
 passage so, it wedges.
 
+``goal_aim`` (navexec, 1 by default; :meth:`DWAPlanner.from_profile` scales the goal
+tolerances by it): a robot that stays ``SETTLE_TIME`` within the tolerance a leg is
+judged at but short of the aimed one takes its position as reached, and turns to the
+goal heading.
+
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
 the body reject a pose, not only on its outline), and its cost is an upper bound of

@@ -3,7 +3,7 @@
 :class:`DWAParams` holds the ``DWAPlannerROS`` parameters the planner uses, with the
 Noetic defaults (``DWAPlanner.cfg`` and base_local_planner's ``LocalPlannerLimits``).
 Build it from a resolved profile section with :meth:`DWAParams.from_section`
-(``DWAParams.from_section(profile.nav.dwa)``) or from keywords. Three fields are
+(``DWAParams.from_section(profile.nav.dwa)``) or from keywords. These fields are
 navexec's own and keep ROS's behaviour by default: ``integration``,
 ``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries``,
 ``escape_margin``, ``tail_point_distance`` and ``goal_aim`` (the tolerances here are
