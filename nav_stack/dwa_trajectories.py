@@ -189,15 +189,17 @@ def rollout(
         vy = samples[None, :, 1]
         vth = samples[None, :, 2]
         cmd = samples.copy()
-        # Row t_n: the pose after each trajectory's last step (``end``).
-        kc = np.vstack([kc, lengths[None, :].astype(float)])
-        theta = th0 + (vth * dtr) * kc
-        if p.integration == "arc":
-            x, y = _arc(x0, y0, th0, vx, vy, vth, dtr * kc)
-        else:
-            x, y = _euler_constant(x0, y0, th0, vx, vy, vth * dtr, dtr, kc)
-        end = np.stack([x[-1], y[-1], theta[-1]], axis=-1)
-        x, y, theta = x[:-1], y[:-1], theta[:-1]
+
+        def before(k: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
+            """Poses before step ``k`` (any ``(R, S)`` step indices)."""
+            if p.integration == "arc":
+                px, py = _arc(x0, y0, th0, vx, vy, vth, dtr * k)
+            else:
+                px, py = _euler_constant(x0, y0, th0, vx, vy, vth * dtr, dtr, k)
+            return px, py, th0 + (vth * dtr) * k
+
+        x, y, theta = before(kc)
+        end = np.stack(before(lengths[None, :].astype(float)), axis=-1)[0]
     else:
         acc = np.array([p.acc_lim_x, p.acc_lim_y, p.acc_lim_th])
         k = np.arange(t_n + 1, dtype=float)[:, None, None]
