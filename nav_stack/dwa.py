@@ -71,10 +71,11 @@ point (weight ``path_distance_bias``). The long robot pivots at its front, so th
 forward point alone lets the body hang off the plan at an angle; entering a tight
 passage so, it wedges.
 
-``goal_aim`` (navexec, 1 by default; :meth:`DWAPlanner.from_profile` scales the goal
-tolerances by it): a robot that stays ``SETTLE_TIME`` within the tolerance a leg is
-judged at but short of the aimed one takes its position as reached, and turns to the
-goal heading.
+``judged_xy_goal_tolerance`` (navexec, 0 = off; :meth:`DWAPlanner.from_profile` aims
+inside the profile's tolerances by ``goal_aim`` and sets this to the profile's
+``xy_goal_tolerance``): a robot that stays ``SETTLE_TIME`` within it but short of the
+aimed ``xy_goal_tolerance`` takes its position as reached, and turns to the goal
+heading.
 
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
@@ -296,6 +297,7 @@ class DWAPlanner:
         section = profile.nav.dwa
         # navexec's goal_aim: the controller stops inside the tolerances it is judged at
         aim = float(section["goal_aim"])
+        overrides.setdefault("judged_xy_goal_tolerance", float(section["xy_goal_tolerance"]))
         for key in ("xy_goal_tolerance", "yaw_goal_tolerance"):
             overrides.setdefault(key, aim * float(section[key]))
         params = DWAParams.from_section(section, **overrides)
@@ -408,13 +410,13 @@ class DWAPlanner:
     SETTLE_TIME = 5.0  # s within the judged tolerance, short of the aimed one
 
     def _count_near(self, pose: NDArray, goal: NDArray) -> None:
-        """``goal_aim`` < 1: a robot that stays ``SETTLE_TIME`` within the tolerance it is
-        judged at (``xy_goal_tolerance / goal_aim``) without reaching the aimed one takes
-        its position as reached (a few centimetres sideways are a whole manoeuvre for a
-        differential drive, and DWA's arcs may never find it)."""
+        """A robot that stays ``SETTLE_TIME`` within ``judged_xy_goal_tolerance`` without
+        reaching the aimed ``xy_goal_tolerance`` takes its position as reached (a few
+        centimetres sideways are a whole manoeuvre for a differential drive, and DWA's
+        arcs may never find it)."""
         p = self.params
         dist = math.hypot(goal[0] - pose[0], goal[1] - pose[1])
-        if p.goal_aim < 1.0 and p.xy_goal_tolerance < dist <= p.xy_goal_tolerance / p.goal_aim:
+        if p.xy_goal_tolerance < dist <= p.judged_xy_goal_tolerance:
             self._near += 1
             if self._near >= self.SETTLE_TIME * p.controller_frequency:
                 self._settled = True

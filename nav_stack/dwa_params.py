@@ -6,9 +6,9 @@ Build it from a resolved profile section with :meth:`DWAParams.from_section`
 (``DWAParams.from_section(profile.nav.dwa)``) or from keywords. These fields are
 navexec's own and keep ROS's behaviour by default: ``integration``,
 ``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries``,
-``escape_margin``, ``tail_point_distance`` and ``goal_aim`` (the tolerances here are
-already the aimed ones; the planner divides by it for the tolerance a leg is judged
-at).
+``escape_margin``, ``tail_point_distance`` and ``judged_xy_goal_tolerance`` (0: off;
+:meth:`~nav_stack.dwa.DWAPlanner.from_profile` sets it to the profile's
+``xy_goal_tolerance`` when ``goal_aim`` shrinks the one the planner aims at).
 
 Parameters ROS reads but does not use in its DWA are accepted and ignored:
 ``scaling_speed`` and ``max_scaling_factor`` (the obstacle critic computes its
@@ -90,7 +90,7 @@ class DWAParams:
     short_horizon_retries: int = 0
     escape_margin: float = 0.0
     tail_point_distance: float = 0.0
-    goal_aim: float = 1.0
+    judged_xy_goal_tolerance: float = 0.0
 
     def __post_init__(self) -> None:
         problems: list[str] = []
@@ -108,7 +108,8 @@ class DWAParams:
                         "theta_stopped_vel", "trans_stopped_vel", "yaw_goal_tolerance",
                         "xy_goal_tolerance", "path_distance_bias", "goal_distance_bias",
                         "occdist_scale", "twirling_scale", "oscillation_reset_dist",
-                        "oscillation_reset_angle", "cheat_factor", "tail_point_distance")
+                        "oscillation_reset_angle", "cheat_factor", "tail_point_distance",
+                        "judged_xy_goal_tolerance")
         for name in non_negative:
             v = getattr(self, name)
             if isinstance(v, int | float) and v < 0:
@@ -121,8 +122,6 @@ class DWAParams:
             a, b = getattr(self, lo), getattr(self, hi)
             if isinstance(a, int | float) and isinstance(b, int | float) and a > b:
                 problems.append(f"{lo} ({a}) must be <= {hi} ({b})")
-        if not 0.0 < self.goal_aim <= 1.0:
-            problems.append(f"goal_aim must be in (0, 1], got {self.goal_aim}")
         if self.integration not in INTEGRATIONS:
             problems.append(f"integration must be one of {INTEGRATIONS}, got {self.integration!r}")
         if problems:

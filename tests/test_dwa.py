@@ -514,6 +514,7 @@ def test_from_profile_takes_the_reference_robot():
     assert (p.acc_lim_th, p.max_vel_theta, p.sim_granularity) == (0.7, 0.5, 0.075)
     # goal_aim 0.6: the controller stops within 3 cm / 0.03 rad of the 5 cm / 0.05 rad
     assert (p.xy_goal_tolerance, p.yaw_goal_tolerance) == pytest.approx((0.03, 0.03))
+    assert p.judged_xy_goal_tolerance == pytest.approx(0.05)  # where it may settle
     assert pl.footprint[:, 0].min() == pytest.approx(-0.762)  # padded by 0.01
     model = pl.checker.cost_model
     assert model.inscribed_radius == pytest.approx(INSCRIBED)
@@ -778,11 +779,12 @@ def test_the_tail_point_lines_the_body_up_with_the_plan():
 
 
 def test_stuck_short_of_the_aimed_tolerance_it_settles_within_the_judged_one():
-    """``goal_aim`` 0.6: the controller aims at 3 cm and a leg is judged at 5 cm. A robot
+    """``goal_aim`` 0.6: the controller aims at 3 cm and a leg is judged at 5 cm
+    (``judged_xy_goal_tolerance``, as :meth:`DWAPlanner.from_profile` sets it). A robot
     4 cm from the goal and across its heading that cannot close the last centimetre
     (here: it does not move) keeps driving for good without the rule; after
     ``SETTLE_TIME`` it takes the position as reached and turns to the goal heading."""
-    p = planner(goal_aim=0.6, xy_goal_tolerance=0.03, yaw_goal_tolerance=0.03)
+    p = planner(judged_xy_goal_tolerance=0.05, xy_goal_tolerance=0.03, yaw_goal_tolerance=0.03)
     cm = open_costmap()
     goal = Pose2D(0.0, 0.04, 0.0)
     pose = (0.0, 0.0, 1.0)
@@ -790,7 +792,7 @@ def test_stuck_short_of_the_aimed_tolerance_it_settles_within_the_judged_one():
     cycles = int(DWAPlanner.SETTLE_TIME * p.params.controller_frequency)
     states = [p.compute(pose, (0.0, 0.0), plan, cm, goal).state for _ in range(cycles)]
     assert "rotating_to_goal" not in states[:-1] and states[-1] == "rotating_to_goal"
-    far = planner(goal_aim=0.6, xy_goal_tolerance=0.03, yaw_goal_tolerance=0.03)
+    far = planner(judged_xy_goal_tolerance=0.05, xy_goal_tolerance=0.03, yaw_goal_tolerance=0.03)
     away = Pose2D(0.0, 0.06, 0.0)  # outside the judged 5 cm: no settling
     states = [far.compute(pose, (0.0, 0.0), line_plan((0, 0), (0, 0.06), 5), cm, away).state
               for _ in range(cycles + 1)]
