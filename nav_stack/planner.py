@@ -594,11 +594,13 @@ class GlobalPlanner:
             result.length_m = _length(path)
             result.footprint_conflicts = new_conflicts
 
+    START_SLACK = 0.3  # m: footprint conflicts this near the start are the local planner's
+
     def _badness(
         self, conflicts: list[FootprintConflict], start: Pose2D, path: NDArray[np.float64]
     ) -> tuple[int, int]:
         """How bad a path's conflicts are: first those that count, then all of them.
-        Conflicts within the body's reach of the start do not count unless the path
+        Conflicts within ``START_SLACK`` of the start do not count unless the path
         turns back there: the grid path's first steps shift a cell or two sideways
         with 45° moves, which the local planner drives as a gentle curve with the real
         footprint. Searching again for them made the planner trade a short path for a
@@ -607,14 +609,14 @@ class GlobalPlanner:
         turns the robot round at the start is another matter: the search again finds
         it a place to turn."""
         assert self.footprint is not None
-        reach = float(np.max(np.hypot(self.footprint[:, 0], self.footprint[:, 1])))
+        near = self.START_SLACK
         arc = np.cumsum(np.hypot(*np.diff(path[:, :2], axis=0).T))
-        k = min(int(np.searchsorted(arc, reach)) + 1, len(path) - 1)
-        away = path[k, :2] - path[0, :2]  # where the path heads over the body's reach
+        k = min(int(np.searchsorted(arc, near)) + 1, len(path) - 1)
+        away = path[k, :2] - path[0, :2]  # where the path heads from the start
         back = bool(np.any(away)) and abs(
             wrap_angle(math.atan2(away[1], away[0]) - start.theta)) > math.pi / 2
         far = sum(1 for c in conflicts
-                  if back or math.hypot(c.pose.x - start.x, c.pose.y - start.y) > reach)
+                  if back or math.hypot(c.pose.x - start.x, c.pose.y - start.y) > near)
         return far, len(conflicts)
 
     def fit_weights(self, costmap: Costmap2D, start: tuple[int, int]) -> WindowWeights:

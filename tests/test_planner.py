@@ -572,9 +572,8 @@ def test_a_fitted_path_that_trades_conflicts_at_the_start_for_ones_farther_on_is
     checked = GlobalPlanner(p, footprint=body, footprint_mode="check").make_plan(
         cm, start, goal)
     assert checked.found and checked.length_m < 5.0
-    reach = float(np.max(np.hypot(body[:, 0], body[:, 1])))
     assert checked.footprint_conflicts
-    assert all(math.hypot(c.pose.x - start.x, c.pose.y - start.y) <= reach
+    assert all(math.hypot(c.pose.x - start.x, c.pose.y - start.y) <= GlobalPlanner.START_SLACK
                for c in checked.footprint_conflicts)
     r = GlobalPlanner(p, footprint=body).make_plan(cm, start, goal)
     assert r.found and not r.footprint_replanned
