@@ -9,6 +9,13 @@ per tick (the tick runs at ``controller_frequency``). Like move_base, a plan tha
 cannot be made for ``planner_patience`` seconds, no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
 ``progress_time``) fails the behaviour, and recovery takes over.
+
+With a ``line_up_footprint``, a tight passage ahead on the path
+(:mod:`nav_stack.approach`) is driven straight: unless the robot is already on its
+axis, DWA first drives to the approach pose before the mouth and turns to face
+along the axis; then the robot follows the axis at ``line_up_speed`` until its tail
+is out of the passage (each command checked with the footprint over the next
+``1.5 s``; it waits while that would touch something), and DWA takes over again.
 """
 
 from __future__ import annotations
@@ -21,6 +28,7 @@ from py_trees.common import Status
 
 from behaviours.base import NavBehaviour, mission_state
 from behaviours.blackboard import LegRecord
+from nav_stack.approach import Approach, axis_offsets, find_approach, follow_axis, lined_up
 from nav_stack.geometry import Pose2D, compose_arrays
 
 
@@ -56,7 +64,8 @@ class NavigateToGoal(NavBehaviour):
                  progress_distance: float = 0.2, progress_time: float = 20.0,
                  xy_tolerance: float = 0.05, yaw_tolerance: float = 0.05,
                  timeout: float = 300.0, settle_timeout: float = 4.0,
-                 name: str = "NavigateToGoal") -> None:
+                 line_up_footprint: Any = None, line_up_tight: float | None = None,
+                 line_up_speed: float = 0.15, name: str = "NavigateToGoal") -> None:
         super().__init__(name)
         self.planner = planner
         self.dwa = dwa
@@ -70,6 +79,14 @@ class NavigateToGoal(NavBehaviour):
         self.yaw_tolerance = yaw_tolerance
         self.timeout = timeout
         self.settle_timeout = settle_timeout
+        self.line_up_footprint = None if line_up_footprint is None else np.asarray(
+            line_up_footprint, dtype=float)
+        if line_up_tight is None and self.line_up_footprint is not None:
+            # a passage: less than 12 cm to spare beside the body on either side (the
+            # lab's 0.95 m passage, not its 1.25 m corridors)
+            line_up_tight = float(np.max(np.abs(self.line_up_footprint[:, 1]))) + 0.12
+        self.line_up_tight = line_up_tight
+        self.line_up_speed = line_up_speed
         self._reset()
 
     def _reset(self) -> None:
@@ -82,6 +99,11 @@ class NavigateToGoal(NavBehaviour):
         self._progress_at = None
         self._goal = None
         self._settling_since = None
+        self._approach: Approach | None = None
+        self._approach_path = None
+        self._lined_up: list[tuple[float, float]] = []
+        self._traverse: Approach | None = None
+        self._blocked_since: float | None = None
 
     def initialise(self) -> None:
         self._reset()
@@ -126,7 +148,9 @@ class NavigateToGoal(NavBehaviour):
                 self._path = res.path
                 self.dwa.new_plan()
                 self._plan_failing_since = None
-                self.set("path", res.path)
+                self._plan_approach(est.pose)
+                self.set("path", res.path if self._approach_path is None
+                         else self._approach_path)
             else:
                 self._plan_failing_since = self._plan_failing_since or now
                 if self._path is None or now - self._plan_failing_since > self.planner_patience:
@@ -136,8 +160,21 @@ class NavigateToGoal(NavBehaviour):
                     self.set("cmd_vel", (0.0, 0.0))
                     return Status.RUNNING
 
-        res = dwa_step(self.dwa, m2o, odo, self._path, goal.pose, self.get("local_costmap"))
+        target, path = goal.pose, self._path
+        if self._approach is not None and lined_up(est.pose, self._approach):
+            self._done_lining_up(m, now)
+        if self._traverse is not None and self._traversing(est.pose, goal.pose, now):
+            return self._drive_axis(est.pose, odo, now)
+        approaching = self._approach is not None and self._approach_path is not None
+        if approaching:
+            target, path = self._approach.pose, self._approach_path
+        res = dwa_step(self.dwa, m2o, odo, path, target, self.get("local_costmap"))
         self.set("dwa", res)
+        if res.goal_reached and approaching:
+            self._done_lining_up(m, now)
+            self.set("cmd_vel", (0.0, 0.0))
+            self.feedback_message = "lined up with the passage"
+            return Status.RUNNING
         if res.goal_reached and self._must_settle(est, now):
             self.set("cmd_vel", (0.0, 0.0))
             self.feedback_message = "at the goal: settling the estimate"
@@ -165,6 +202,82 @@ class NavigateToGoal(NavBehaviour):
             return self._fail(leg, f"no progress ({self.progress_distance:.2f} m in "
                                    f"{self.progress_time:.0f} s)")
         self.feedback_message = f"{res.state}: v {res.cmd[0]:+.2f} w {res.cmd[1]:+.2f}"
+        return Status.RUNNING
+
+    def _plan_approach(self, pose: Pose2D) -> None:
+        """On a new plan: the approach pose of a tight passage ahead, and a plan to it
+        (none when the robot is lined up already, or lined up for it before)."""
+        self._approach_path = None
+        if self.line_up_footprint is None:
+            return
+        costmap = self.get("global_costmap")
+        a = find_approach(self._path, costmap, self.line_up_footprint, tight=self.line_up_tight)
+        if a is None or lined_up(pose, a) or any(
+            math.hypot(a.entry[0] - e[0], a.entry[1] - e[1]) < 0.5 for e in self._lined_up
+        ):
+            self._approach = None
+            return
+        if self._approach is None or self._approach.pose.distance_to(a.pose) > 0.1:
+            self._approach = a
+            self.dwa.reset()
+        res = self.planner.make_plan(costmap, pose, self._approach.pose)
+        if res.found:
+            self._approach_path = res.path
+        else:
+            self._approach = None
+
+    def _done_lining_up(self, m: Any, now: float) -> None:
+        """The robot stands on the passage's axis: drive it."""
+        assert self._approach is not None
+        e = self._approach.entry
+        m.events.append((now, f"lined up for the passage at {e[0]:.2f} {e[1]:.2f}"))
+        self._lined_up.append(self._approach.entry)
+        self._traverse, self._blocked_since = self._approach, None
+        self._approach, self._approach_path = None, None
+
+    def _traversing(self, pose: Pose2D, goal: Pose2D, now: float) -> bool:
+        """Whether the passage drive goes on: until the tail is out of its straight
+        part, or 0.3 m before a goal on the axis, or after 10 s blocked."""
+        a = self._traverse
+        assert a is not None and self.line_up_footprint is not None
+        tail = float(-np.min(self.line_up_footprint[:, 0]))
+        end = a.length + tail + 0.1
+        g_along, g_across, _ = axis_offsets(goal, a)
+        if abs(g_across) < 0.3 and g_along < end + 0.3:
+            end = g_along - 0.3
+        along, _, _ = axis_offsets(pose, a)
+        blocked = self._blocked_since is not None and now - self._blocked_since > 10.0
+        if along < end and not blocked:
+            return True
+        self._traverse = None
+        self.dwa.reset()
+        self._planned_at = -math.inf  # replan now
+        return False
+
+    def _drive_axis(self, pose: Pose2D, odo: Any, now: float) -> Status:
+        """One cycle of the passage drive, checked with the footprint on the local
+        costmap over the next 1.5 s (straight on if the correction would touch)."""
+        assert self._traverse is not None
+        v, w = follow_axis(pose, self._traverse, self.line_up_speed)
+        checker = self.dwa.checker
+        checker.prepare(self.get("local_costmap"))
+        t = np.arange(0.1, 1.51, 0.1)
+        cmd = (0.0, 0.0)
+        for ww in (w, 0.0):
+            th = odo.pose.theta + ww * t
+            ahead = np.column_stack([
+                odo.pose.x + v * t * np.cos(odo.pose.theta + ww * t / 2),
+                odo.pose.y + v * t * np.sin(odo.pose.theta + ww * t / 2), th,
+            ])
+            if not checker.collides(ahead).any():
+                cmd = (v, ww)
+                break
+        self._blocked_since = None if cmd[0] else (self._blocked_since or now)
+        self.set("cmd_vel", cmd)
+        if pose.distance_to(self._progress_pose) >= self.progress_distance:
+            self._progress_pose, self._progress_at = pose, now
+        self.feedback_message = (f"passage: v {cmd[0]:+.2f} w {cmd[1]:+.2f}" if cmd[0]
+                                 else "passage: blocked ahead, waiting")
         return Status.RUNNING
 
     def _must_settle(self, est, now: float) -> bool:

@@ -127,6 +127,25 @@ def test_blocked_passage_then_open_needs_recoveries_then_succeeds():
     assert len(s["recoveries"]) >= 1  # it had to recover before it got through
 
 
+def test_coming_at_the_passage_from_the_side_it_lines_up_and_drives_it_straight(tmp_path):
+    """From north of the tight passage (as after the recoveries mission's detour), the
+    path bends 90° into it 0.6 m before the mouth: driven by DWA the long body swung
+    in at an angle and wedged. It stops on the axis first, turns, and follows the
+    axis through (nav_stack.approach)."""
+    body = ("steps:\n  - localise_qr: {timeout: 30}\n"
+            "  - goto: {pose: [5.3, 3.7, -1.5708], frame: map, timeout: 120}\n"
+            "  - goto: {pose: [9.3, 2.55, 0.0], frame: map, timeout: 200}\n"
+            "max_time: 400\n")
+    res = run(RunOptions(mission=write_mission(tmp_path, body), progress=False))
+    s = res.summary
+    check_success(s, legs=2)
+    assert any("lined up for the passage" in e["event"] for e in s["events"]), s["events"]
+    inside = [p for _, p in res.robot.truth.poses if 6.0 + 0.76 <= p.x <= 7.5]  # all in
+    assert inside
+    assert max(abs(p.y - 2.525) for p in inside) < 0.04
+    assert max(abs(math.remainder(p.theta, 2 * math.pi)) for p in inside) < 0.06
+
+
 def test_goal_code_only_partly_in_view_on_arrival_is_found(tmp_path):
     """At point 2 the next code lies 21.5 cm ahead of the robot's axis, half out of the
     camera's view (which reaches 0.21 m ahead): the robot searches and reads it."""

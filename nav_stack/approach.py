@@ -1,0 +1,145 @@
+"""Approach poses: line the long body up before a tight passage.
+
+The reference robot turns about an axle near its front and its body trails 0.75 m
+behind, like a trailer. It follows a grid path with the axle, so where the path bends
+into a passage barely wider than the body, the rear is still swinging when it reaches
+the mouth and wedges against the side. An approach pose stands on the passage's axis,
+some way before its mouth and facing into it: stopping there and turning first, the
+robot drives in straight.
+
+A path point is *tight* where its clearance (distance to the nearest lethal cell) is
+below ``tight``; a *passage* is a run of tight points at least ``min_run`` long. The
+axis is the direction of the path over its first ``axis_length`` inside. The pose is
+checked with the footprint, together with the straight way from it to the mouth.
+
+Once lined up, the robot drives the passage on its axis (:func:`follow_axis`, a
+line-following law on the axle: ``ω = −v·(k_e·e + k_ψ·ψ)`` for a lateral error ``e``
+and heading error ``ψ``, so that along the distance ``s`` driven
+``e'' + k_ψ·e' + k_e·e = 0``, critically damped for ``k_ψ² = 4·k_e``) until its
+tail is out of the straight part, ``length`` metres along the axis from the approach
+pose: the body trails the axle like a trailer and settles onto the line, where a
+sampling controller's four-second arcs swing the rear into the side.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import cv2
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+from nav_stack.geometry import Pose2D, angle_diff
+from nav_stack.planner_footprint import FootprintRaster, check_path
+
+
+@dataclass(frozen=True)
+class Approach:
+    """Where to stand before a passage: ``pose`` faces along its axis; ``entry`` is
+    the mouth (the first tight path point), ``index`` its index in the path."""
+
+    pose: Pose2D
+    entry: tuple[float, float]
+    index: int
+    length: float = 0.0  # along the axis from ``pose`` to the straight part's end (m)
+
+
+def clearance(costmap: Costmap2D, points: ArrayLike) -> NDArray[np.float64]:
+    """Distance (m) from each point's cell to the nearest lethal cell (inf if none)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    lethal = costmap.data == LETHAL_OBSTACLE
+    if not lethal.any():
+        return np.full(len(pts), np.inf)
+    free = np.where(lethal, np.uint8(0), np.uint8(1))
+    dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    c = costmap.world_to_cell(pts)
+    inside = (c[:, 0] >= 0) & (c[:, 0] < costmap.width) & (c[:, 1] >= 0) & (
+        c[:, 1] < costmap.height)
+    c = np.clip(c, 0, [costmap.width - 1, costmap.height - 1])
+    out = dist[c[:, 1], c[:, 0]].astype(float) * costmap.resolution
+    return np.where(inside, out, np.inf)
+
+
+def find_approach(
+    path: ArrayLike,
+    costmap: Costmap2D,
+    footprint: ArrayLike | FootprintRaster,
+    *,
+    tight: float,
+    distances: tuple[float, ...] = (1.0, 0.8, 0.6, 0.4),
+    min_run: float = 0.5,
+    axis_length: float = 0.5,
+    horizon: float = 4.0,
+    straight_tolerance: float = 0.05,
+) -> Approach | None:
+    """The approach pose of the first passage along ``path`` ``(N, 2+)`` that starts
+    after the path's first point and within ``horizon`` metres of it; None if there is
+    none, or no pose in ``distances`` (m before the mouth) where the body fits with a
+    straight way in."""
+    pts = np.asarray(path, dtype=float)
+    if pts.ndim != 2 or len(pts) < 3:
+        return None
+    xy = pts[:, :2]
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    narrow = clearance(costmap, xy) < tight
+    starts = np.flatnonzero(narrow[1:] & ~narrow[:-1]) + 1
+    for i in starts:
+        if arc[i] > horizon:
+            return None
+        end = i + int(np.argmax(~narrow[i:])) if (~narrow[i:]).any() else len(xy) - 1
+        if arc[end] - arc[i] < min_run:
+            continue
+        j = min(int(np.searchsorted(arc, arc[i] + axis_length)), end)
+        d = xy[j] - xy[i]
+        if not np.any(d):
+            continue
+        h = math.atan2(d[1], d[0])
+        u = np.array([math.cos(h), math.sin(h)])
+        rel = xy[i : end + 1] - xy[i]
+        off = np.abs(rel[:, 1] * u[0] - rel[:, 0] * u[1]) > straight_tolerance
+        k = int(np.argmax(off)) - 1 if off.any() else len(rel) - 1
+        straight = float(rel[max(k, 0)] @ u)
+        for dist in distances:
+            s = np.arange(0.0, dist + 1e-9, costmap.resolution)
+            way = xy[i] - (dist - s)[:, None] * u
+            poses = np.column_stack([way, np.full(len(way), h)])
+            if not check_path(poses, costmap, footprint, sweep=False):
+                p = xy[i] - dist * u
+                return Approach(Pose2D(float(p[0]), float(p[1]), h),
+                                (float(xy[i, 0]), float(xy[i, 1])), int(i), dist + straight)
+        return None
+    return None
+
+
+def lined_up(pose: Pose2D, approach: Approach, *, lateral: float = 0.03,
+             heading: float = 0.05) -> bool:
+    """Whether ``pose`` is already on the passage's axis, before its mouth and facing
+    into it (within ``lateral`` m and ``heading`` rad): no need to stop and turn."""
+    h = approach.pose.theta
+    dx, dy = approach.entry[0] - pose.x, approach.entry[1] - pose.y
+    along = dx * math.cos(h) + dy * math.sin(h)
+    across = -dx * math.sin(h) + dy * math.cos(h)
+    return along >= 0.0 and abs(across) <= lateral and abs(
+        float(angle_diff(pose.theta, h))) <= heading
+
+
+def axis_offsets(pose: Pose2D, approach: Approach) -> tuple[float, float, float]:
+    """``pose`` against the passage's axis: how far along it from the approach pose,
+    how far to its left (m), and the heading error (rad)."""
+    h = approach.pose.theta
+    dx, dy = pose.x - approach.pose.x, pose.y - approach.pose.y
+    along = dx * math.cos(h) + dy * math.sin(h)
+    across = -dx * math.sin(h) + dy * math.cos(h)
+    return along, across, float(angle_diff(pose.theta, h))
+
+
+def follow_axis(pose: Pose2D, approach: Approach, speed: float, *, k_across: float = 44.0,
+                k_heading: float = 13.3, max_turn: float = 0.2) -> tuple[float, float]:
+    """``(v, ω)`` that keep the axle on the axis at ``speed`` (the law in the module
+    docstring; the gains here, per m² and per m, settle an error within 3 % in
+    0.6 m driven, without overshoot)."""
+    _, e, psi = axis_offsets(pose, approach)
+    w = -speed * (k_across * e + k_heading * psi)
+    return speed, float(np.clip(w, -max_turn, max_turn))

@@ -1,0 +1,96 @@
+"""Approach poses before tight passages (nav_stack.approach)."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from nav_stack.approach import (
+    Approach,
+    axis_offsets,
+    clearance,
+    find_approach,
+    follow_axis,
+    lined_up,
+)
+from nav_stack.dwa_scenes import corridor_world
+from nav_stack.geometry import Pose2D
+
+BODY = np.array(
+    [[0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325], [0.123, -0.1325],
+     [0.123, -0.32], [0.0, -0.32], [0.0, -0.3675], [-0.662, -0.3675], [-0.662, -0.115],
+     [-0.752, -0.115], [-0.752, 0.115], [-0.662, 0.115], [-0.662, 0.32]]
+)
+TIGHT = 0.3675 + 0.15
+
+
+def passage():
+    """A 0.95 m passage along +x from x = 0 to 6 (walls 0.1 m thick, open rooms of 3 m
+    at both ends), as the global costmap holds it (5 cm cells)."""
+    world = corridor_world(width=0.95, length=6.0, resolution=0.05)
+    return world.local_costmap((3.0, 0.0), 12.0)
+
+
+def bent_path():
+    """From the north-west room down to the mouth, then straight through."""
+    down = np.column_stack([np.full(30, -0.8), np.linspace(1.5, 0.05, 30)])
+    turn = np.column_stack([np.linspace(-0.8, -0.55, 6), np.zeros(6)])
+    along = np.column_stack([np.linspace(-0.5, 6.5, 141), np.zeros(141)])
+    return np.vstack([down, turn, along])
+
+
+def test_clearance_is_the_distance_to_the_nearest_wall():
+    cm = passage()
+    c = clearance(cm, [[3.0, 0.0], [3.0, 0.2], [-2.0, 0.0]])
+    assert abs(c[0] - 0.475) < 0.05 and abs(c[1] - 0.275) < 0.05
+    assert c[2] > 1.5
+
+
+def test_the_approach_stands_on_the_axis_before_the_mouth_facing_in():
+    cm = passage()
+    a = find_approach(bent_path(), cm, BODY, tight=TIGHT)
+    assert a is not None
+    assert -0.35 < a.entry[0] < 0.0 and abs(a.entry[1]) < 0.03  # the mouth
+    assert abs(a.pose.theta) < 0.05 and abs(a.pose.y) < 0.03  # on the axis, facing in
+    assert 0.9 < a.entry[0] - a.pose.x < 1.1  # 1 m before it: the body has room to turn
+    assert not lined_up(Pose2D(-0.8, 0.6, -math.pi / 2), a)  # coming down from the north
+    assert lined_up(Pose2D(-2.0, 0.02, 0.05), a)  # already on the axis, facing in
+    assert not lined_up(Pose2D(-2.0, 0.2, 0.0), a)  # beside it
+    assert not lined_up(Pose2D(1.0, 0.0, 0.0), a)  # past the mouth
+
+
+def test_no_approach_without_a_passage_or_from_inside_one():
+    cm = passage()
+    assert find_approach(bent_path(), cm, BODY, tight=0.2) is None  # nothing that tight
+    inside = np.column_stack([np.linspace(1.0, 6.5, 111), np.zeros(111)])
+    assert find_approach(inside, cm, BODY, tight=TIGHT) is None
+    far = np.column_stack([np.linspace(-2.9, 6.5, 189), np.zeros(189)])
+    assert find_approach(far, cm, BODY, tight=TIGHT, horizon=2.0) is None  # mouth 2.7 m on
+    assert find_approach(far, cm, BODY, tight=TIGHT) is not None
+
+
+def test_a_mouth_with_no_room_before_it_has_no_approach():
+    cm = passage()
+    box = cm.world_to_cell([[-1.6, -1.0], [-1.2, 1.0]])  # a wall 0.4 m before the mouth
+    cm.data[box[0, 1]: box[1, 1] + 1, box[0, 0]: box[1, 0] + 1] = 254
+    path = np.column_stack([np.linspace(-1.0, 6.5, 151), np.zeros(151)])
+    assert find_approach(path, cm, BODY, tight=TIGHT, distances=(1.0, 0.8)) is None
+
+
+def test_following_the_axis_settles_onto_it_without_overshoot():
+    """The axle starts 5 cm beside the axis and 3° off it, away from it; driven at
+    0.15 m/s with :func:`follow_axis` (unicycle steps of 0.1 s), it is within a
+    centimetre of the line after 0.6 m, within 3 mm after 0.9 m, and never crosses to
+    the other side by more than a few millimetres."""
+    a = Approach(Pose2D(0.0, 0.0, 0.3), (1.0 * math.cos(0.3), 1.0 * math.sin(0.3)), 0, 2.0)
+    x, y, th = -0.05 * math.sin(0.3), 0.05 * math.cos(0.3), 0.3 + math.radians(3.0)
+    errors = []
+    for _ in range(60):
+        v, w = follow_axis(Pose2D(x, y, th), a, 0.15)
+        x, y, th = x + v * 0.1 * math.cos(th), y + v * 0.1 * math.sin(th), th + w * 0.1
+        _, e, psi = axis_offsets(Pose2D(x, y, th), a)
+        errors.append((e, psi))
+    e = np.array(errors)
+    assert abs(e[39, 0]) < 0.01 and abs(e[-1, 0]) < 0.003 and abs(e[-1, 1]) < 0.01
+    assert e[:, 0].min() > -0.003
