@@ -16,6 +16,8 @@ axis, DWA first drives to the approach pose before the mouth and turns to face
 along the axis; then the robot follows the axis at ``line_up_speed`` until its tail
 is out of the passage (each command checked with the footprint over the next
 ``1.5 s``; it waits while that would touch something), and DWA takes over again.
+A tight corner (:func:`nav_stack.approach.find_pivot`) is driven the same way: up
+to the corner, a turn in place there to face the way out, and out along it.
 """
 
 from __future__ import annotations
@@ -28,7 +30,14 @@ from py_trees.common import Status
 
 from behaviours.base import NavBehaviour, mission_state
 from behaviours.blackboard import LegRecord
-from nav_stack.approach import Approach, axis_offsets, find_approach, follow_axis, lined_up
+from nav_stack.approach import (
+    Approach,
+    axis_offsets,
+    find_approach,
+    find_pivot,
+    follow_axis,
+    lined_up,
+)
 from nav_stack.geometry import Pose2D, compose_arrays
 
 
@@ -205,22 +214,34 @@ class NavigateToGoal(NavBehaviour):
         return Status.RUNNING
 
     def _plan_approach(self, pose: Pose2D) -> None:
-        """On a new plan: the approach pose of a tight passage ahead, and a plan to it
-        (none when the robot is lined up already, or lined up for it before)."""
+        """On a new plan: the approach pose of a tight passage or corner ahead, and a
+        plan to it (none when the robot is lined up already, or lined up for it
+        before). One found is kept while the new path still passes its mouth or
+        corner: close to a corner its incoming leg is too short to find it again."""
         self._approach_path = None
         if self.line_up_footprint is None:
             return
         costmap = self.get("global_costmap")
-        a = find_approach(self._path, costmap, self.line_up_footprint, tight=self.line_up_tight)
+        a = self._approach
+        if a is not None and not np.any(
+            np.hypot(self._path[:, 0] - a.entry[0], self._path[:, 1] - a.entry[1]) < 0.3
+        ):
+            a = None
+        if a is None:
+            fp = self.line_up_footprint
+            a = find_approach(self._path, costmap, fp, tight=self.line_up_tight)
+            if a is None:  # a tight corner: up to it, turn there, out straight
+                near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
+                a = find_pivot(self._path, costmap, fp, near=near)
         if a is None or lined_up(pose, a) or any(
             math.hypot(a.entry[0] - e[0], a.entry[1] - e[1]) < 0.5 for e in self._lined_up
         ):
             self._approach = None
             return
-        if self._approach is None or self._approach.pose.distance_to(a.pose) > 0.1:
+        if a is not self._approach:
             self._approach = a
             self.dwa.reset()
-        res = self.planner.make_plan(costmap, pose, self._approach.pose)
+        res = self.planner.make_plan(costmap, pose, a.pose)
         if res.found:
             self._approach_path = res.path
         else:
@@ -230,7 +251,7 @@ class NavigateToGoal(NavBehaviour):
         """The robot stands on the passage's axis: drive it."""
         assert self._approach is not None
         e = self._approach.entry
-        m.events.append((now, f"lined up for the passage at {e[0]:.2f} {e[1]:.2f}"))
+        m.events.append((now, f"lined up for the {self._approach.kind} at {e[0]:.2f} {e[1]:.2f}"))
         self._lined_up.append(self._approach.entry)
         self._traverse, self._blocked_since = self._approach, None
         self._approach, self._approach_path = None, None

@@ -44,6 +44,7 @@ class Approach:
     entry: tuple[float, float]
     index: int
     length: float = 0.0  # along the axis from ``pose`` to the straight part's end (m)
+    kind: str = "passage"  # or "corner" (find_pivot)
 
 
 def clearance(costmap: Costmap2D, points: ArrayLike) -> NDArray[np.float64]:
@@ -110,6 +111,78 @@ def find_approach(
                 return Approach(Pose2D(float(p[0]), float(p[1]), h),
                                 (float(xy[i, 0]), float(xy[i, 1])), int(i), dist + straight)
         return None
+    return None
+
+
+def find_pivot(
+    path: ArrayLike,
+    costmap: Costmap2D,
+    footprint: ArrayLike | FootprintRaster,
+    *,
+    near: float,
+    turn: float = 0.9,
+    tolerance: float = 0.08,
+    min_leg: float = 0.3,
+    max_bend: float = 0.8,
+    out_limit: float = 1.5,
+    horizon: float = 4.0,
+) -> Approach | None:
+    """The first corner along ``path`` within ``horizon`` m, as an :class:`Approach`
+    standing on it facing the way out, where the path turns by more than ``turn``
+    rad and rounds it within ``near`` of an obstacle.
+
+    The grid path rounds a corner on a diagonal, which a sampling controller cuts
+    further and parks the front against the obstacle. The long robot drives a corner
+    as a forklift does: up the incoming line to where it meets the outgoing one, a
+    turn in place, and out along it. The path is reduced to straight legs (Douglas–
+    Peucker, ``tolerance``); a corner is where a leg of at least ``min_leg`` m meets
+    the next one that long after legs shorter than ``max_bend`` (the rounding). None
+    if there is no such corner, or it has no room for the body, the turn in place or
+    the straight ways in and out (the way out checked up to ``out_limit`` m).
+    """
+    pts = np.asarray(path, dtype=float)
+    if pts.ndim != 2 or len(pts) < 3:
+        return None
+    xy = pts[:, :2]
+    keep = cv2.approxPolyDP(xy.astype(np.float32).reshape(-1, 1, 2), tolerance, False)
+    v = keep.reshape(-1, 2).astype(float)
+    if len(v) < 3:
+        return None
+    seg = np.diff(v, axis=0)
+    length = np.hypot(seg[:, 0], seg[:, 1])
+    head = np.arctan2(seg[:, 1], seg[:, 0])
+    start = np.concatenate([[0.0], np.cumsum(length)])
+    for k in range(len(seg) - 1):
+        if start[k + 1] > horizon:
+            return None
+        if length[k] < min_leg or abs(float(angle_diff(head[k + 1], head[k]))) < 0.3:
+            continue
+        j = k + 1
+        while j < len(seg) and length[j] < max_bend and j < len(seg) - 1:
+            j += 1
+        if length[j] < min_leg or abs(float(angle_diff(head[j], head[k]))) < turn:
+            continue
+        u_in = np.array([math.cos(head[k]), math.sin(head[k])])
+        u_out = np.array([math.cos(head[j]), math.sin(head[j])])
+        denom = float(u_in[0] * u_out[1] - u_in[1] * u_out[0])
+        d = v[j] - v[k]
+        t = float(d[0] * u_out[1] - d[1] * u_out[0]) / denom
+        corner = v[k] + t * u_in
+        out_len = min(float((v[j + 1] - corner) @ u_out), out_limit)
+        ik, ij = (int(np.argmin(np.hypot(*(xy - v[m]).T))) for m in (k + 1, j))
+        if t <= 0 or out_len <= 0 or clearance(costmap, xy[ik : ij + 1]).min() >= near:
+            return None
+        step = costmap.resolution
+        w_in = corner[None] - np.arange(0.0, t + 1e-9, step)[::-1, None] * u_in
+        w_out = corner[None] + np.arange(0.0, out_len + 1e-9, step)[:, None] * u_out
+        poses = np.vstack([
+            np.column_stack([w_in, np.full(len(w_in), head[k])]),
+            np.column_stack([w_out, np.full(len(w_out), head[j])]),
+        ])
+        if check_path(poses, costmap, footprint):  # the turn in place at the corner too
+            return None
+        return Approach(Pose2D(float(corner[0]), float(corner[1]), float(head[j])),
+                        (float(corner[0]), float(corner[1])), ik, out_len, "corner")
     return None
 
 
