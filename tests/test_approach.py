@@ -11,10 +11,11 @@ from nav_stack.approach import (
     axis_offsets,
     clearance,
     find_approach,
+    find_pivot,
     follow_axis,
     lined_up,
 )
-from nav_stack.dwa_scenes import corridor_world
+from nav_stack.dwa_scenes import World, corridor_world
 from nav_stack.geometry import Pose2D
 
 BODY = np.array(
@@ -94,3 +95,37 @@ def test_following_the_axis_settles_onto_it_without_overshoot():
     e = np.array(errors)
     assert abs(e[39, 0]) < 0.01 and abs(e[-1, 0]) < 0.003 and abs(e[-1, 1]) < 0.01
     assert e[:, 0].min() > -0.003
+
+
+def l_corner(north: float = 1.3):
+    """A corridor along +x (y from -0.5 to ``north``) whose south side ends at x = 1,
+    where a 1.8 m door leads south; an east wall at x = 2.8 (5 cm cells)."""
+    world = World(np.zeros((160, 160), dtype=bool), 0.05, (-4.0, -4.0))
+    world.add_box(-4.0, -4.0, 1.0, -0.5)  # south of the corridor, up to the door
+    world.add_box(2.8, -4.0, 3.2, 2.0)  # east wall
+    world.add_box(-4.0, north, 3.2, north + 0.3)  # north wall
+    return world.local_costmap((0.0, 0.0), 8.0)
+
+
+def rounded_path():
+    """East along y = 0.25, a 45° diagonal round the corner, south along x = 1.9."""
+    east = np.column_stack([np.linspace(-2.0, 1.55, 72), np.full(72, 0.25)])
+    diag = np.column_stack([np.linspace(1.6, 1.9, 7), np.linspace(0.2, -0.1, 7)])
+    south = np.column_stack([np.full(50, 1.9), np.linspace(-0.15, -2.6, 50)])
+    return np.vstack([east, diag, south])
+
+
+def test_a_tight_corner_is_driven_up_to_where_its_legs_meet():
+    a = find_pivot(rounded_path(), l_corner(), BODY, near=0.92)
+    assert a is not None and a.kind == "corner"
+    assert abs(a.pose.x - 1.9) < 0.05 and abs(a.pose.y - 0.25) < 0.05  # not on the diagonal
+    assert abs(a.pose.theta + math.pi / 2) < 0.05  # facing the way out
+    assert a.length > 1.0
+
+
+def test_no_pivot_in_the_open_nor_where_the_body_cannot_turn():
+    open_room = World(np.zeros((160, 160), dtype=bool), 0.05, (-4.0, -4.0))
+    assert find_pivot(rounded_path(), open_room.local_costmap((0.0, 0.0), 8.0), BODY,
+                      near=0.92) is None  # DWA rounds it
+    # the north wall 0.65 m from the corner: the tail (0.76 m) would sweep it
+    assert find_pivot(rounded_path(), l_corner(north=0.9), BODY, near=0.92) is None
