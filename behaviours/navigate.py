@@ -215,9 +215,10 @@ class NavigateToGoal(NavBehaviour):
 
     def _plan_approach(self, pose: Pose2D) -> None:
         """On a new plan: the approach pose of a tight passage or corner ahead, and a
-        plan to it (none when the robot is lined up already, or lined up for it
-        before). One found is kept while the new path still passes its mouth or
-        corner: close to a corner its incoming leg is too short to find it again."""
+        plan to it (none when the robot is lined up already, then it drives it from
+        where it is; none if it lined up for it before). One found is kept while the
+        new path still passes its mouth or corner: close to a corner its incoming leg
+        is too short to find it again."""
         self._approach_path = None
         if self.line_up_footprint is None:
             return
@@ -233,7 +234,7 @@ class NavigateToGoal(NavBehaviour):
             if a is None:  # a tight corner: up to it, turn there, out straight
                 near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
                 a = find_pivot(self._path, costmap, fp, near=near)
-        if a is None or lined_up(pose, a) or any(
+        if a is None or any(
             math.hypot(a.entry[0] - e[0], a.entry[1] - e[1]) < 0.5 for e in self._lined_up
         ):
             self._approach = None
@@ -241,6 +242,8 @@ class NavigateToGoal(NavBehaviour):
         if a is not self._approach:
             self._approach = a
             self.dwa.reset()
+        if lined_up(pose, a):  # drive it from here (update() starts the drive)
+            return
         res = self.planner.make_plan(costmap, pose, a.pose)
         if res.found:
             self._approach_path = res.path
