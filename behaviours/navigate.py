@@ -110,7 +110,7 @@ class NavigateToGoal(NavBehaviour):
         self._settling_since = None
         self._approach: Approach | None = None
         self._approach_path = None
-        self._lined_up: list[tuple[float, float]] = []
+        self._lined_up: list[Approach] = []  # passages driven on this leg
         self._traverse: Approach | None = None
         self._blocked_since: float | None = None
 
@@ -217,8 +217,8 @@ class NavigateToGoal(NavBehaviour):
         """On a new plan: the approach pose of a tight passage or corner ahead, and a
         plan to it (none when the robot is lined up already, then it drives it from
         where it is; none if it lined up for it before). One found is kept while the
-        new path still passes its mouth or corner: close to a corner its incoming leg
-        is too short to find it again."""
+        new path still passes its mouth or corner (near a corner its incoming leg is
+        too short to find it again)."""
         self._approach_path = None
         if self.line_up_footprint is None:
             return
@@ -234,9 +234,7 @@ class NavigateToGoal(NavBehaviour):
             if a is None:  # a tight corner: up to it, turn there, out straight
                 near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
                 a = find_pivot(self._path, costmap, fp, near=near)
-        if a is None or any(
-            math.hypot(a.entry[0] - e[0], a.entry[1] - e[1]) < 0.5 for e in self._lined_up
-        ):
+        if a is None or any(_same_passage(a, done) for done in self._lined_up):
             self._approach = None
             return
         if a is not self._approach:
@@ -255,7 +253,7 @@ class NavigateToGoal(NavBehaviour):
         assert self._approach is not None
         e = self._approach.entry
         m.events.append((now, f"lined up for the {self._approach.kind} at {e[0]:.2f} {e[1]:.2f}"))
-        self._lined_up.append(self._approach.entry)
+        self._lined_up.append(self._approach)
         self._traverse, self._blocked_since = self._approach, None
         self._approach, self._approach_path = None, None
 
@@ -317,3 +315,12 @@ class NavigateToGoal(NavBehaviour):
     def terminate(self, new_status: Status) -> None:
         if new_status != Status.RUNNING:
             self.set("cmd_vel", (0.0, 0.0))
+
+
+def _same_passage(a: Approach, done: Approach) -> bool:
+    """Whether ``a`` starts in the passage ``done`` was lined up for: its mouth on that
+    axis, between that mouth and the end of its straight part (a lidar mark or a
+    person makes the clearance dip back under the threshold inside a passage)."""
+    along, across, _ = axis_offsets(Pose2D(a.entry[0], a.entry[1], 0.0), done)
+    mouth, _, _ = axis_offsets(Pose2D(done.entry[0], done.entry[1], 0.0), done)
+    return abs(across) < 0.15 and mouth - 0.5 <= along <= done.length + 0.5

@@ -78,7 +78,7 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         xy_tolerance=dwa.xy_goal_tolerance,
         yaw_tolerance=dwa.yaw_goal_tolerance,
         timeout=timeout,
-        line_up_footprint=stack.planner.footprint,
+        line_up_footprint=getattr(stack.planner, "footprint", None),
     )
     checker = None
     if stack.local_costmap is not None:

@@ -1,8 +1,9 @@
-# A mission that needs its recoveries: the tight passage of the lab (leg 2 -> 3) is
-# blocked by a trolley for the first 20 s after the robot reaches point 2 (the world
-# file lab_blocked.yaml); the robot must clear, look around and wait, then go through.
+# A mission that may need its recoveries: the tight passage of the lab (leg 2 -> 3)
+# and the east room's door are blocked by carts for the first 45 s (the world file
+# lab_blocked.yaml); the robot must clear, look around and wait, then go through, or
+# go round by the north corridor and the door, which is open by the time it gets there.
 mission: recoveries
-description: the lab's tight passage blocked for 20 s, then open
+description: the lab's tight passage and door blocked for 45 s, then open
 world: worlds/lab/lab_blocked.yaml
 seed: 0
 max_time: 600

@@ -31,6 +31,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+from nav_stack.footprint import pad
 from nav_stack.geometry import Pose2D, angle_diff
 from nav_stack.planner_footprint import FootprintRaster, check_path
 
@@ -126,6 +127,7 @@ def find_pivot(
     max_bend: float = 0.8,
     out_limit: float = 1.5,
     horizon: float = 4.0,
+    margin: float = 0.07,
 ) -> Approach | None:
     """The first corner along ``path`` within ``horizon`` m, as an :class:`Approach`
     standing on it facing the way out, where the path turns by more than ``turn``
@@ -137,8 +139,10 @@ def find_pivot(
     turn in place, and out along it. The path is reduced to straight legs (Douglas–
     Peucker, ``tolerance``); a corner is where a leg of at least ``min_leg`` m meets
     the next one that long after legs shorter than ``max_bend`` (the rounding). None
-    if there is no such corner, or it has no room for the body, the turn in place or
-    the straight ways in and out (the way out checked up to ``out_limit`` m).
+    if there is no such corner, or it has no room for the body grown by ``margin``
+    (the controller's way to the corner is not the straight one checked, the estimate
+    is a centimetre or two off and the cells are 5 cm) for the turn in place or the
+    straight ways in and out (the way out checked up to ``out_limit`` m).
     """
     pts = np.asarray(path, dtype=float)
     if pts.ndim != 2 or len(pts) < 3:
@@ -179,7 +183,8 @@ def find_pivot(
             np.column_stack([w_in, np.full(len(w_in), head[k])]),
             np.column_stack([w_out, np.full(len(w_out), head[j])]),
         ])
-        if check_path(poses, costmap, footprint):  # the turn in place at the corner too
+        body = footprint if isinstance(footprint, FootprintRaster) else pad(footprint, margin)
+        if check_path(poses, costmap, body):  # the turn in place at the corner too
             return None
         return Approach(Pose2D(float(corner[0]), float(corner[1]), float(head[j])),
                         (float(corner[0]), float(corner[1])), ik, out_len, "corner")
