@@ -74,7 +74,7 @@ class NavigateToGoal(NavBehaviour):
                  xy_tolerance: float = 0.05, yaw_tolerance: float = 0.05,
                  timeout: float = 300.0, settle_timeout: float = 4.0,
                  line_up_footprint: Any = None, line_up_tight: float | None = None,
-                 line_up_speed: float = 0.15, name: str = "NavigateToGoal") -> None:
+                 line_up_speed: float = 0.25, name: str = "NavigateToGoal") -> None:
         super().__init__(name)
         self.planner = planner
         self.dwa = dwa
