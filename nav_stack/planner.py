@@ -83,7 +83,6 @@ from nav_stack.planner_footprint import (
     blocked_cells,
     check_path,
     fit_maps,
-    without_body,
 )
 from nav_stack.planner_graph import (
     MOVE_HEADING,
@@ -562,14 +561,10 @@ class GlobalPlanner:
         goal: Pose2D,
         planner: str,
     ) -> None:
-        """Check the path with the footprint; search again where it does not fit.
-        Lethal cells under the body where it stands are not held against a path."""
-        costmap = without_body(costmap, start, self._footprint_raster(costmap.resolution))
+        """Check the path with the footprint; search again where it does not fit."""
         conflicts = self._check(costmap, result.path, start)
         result.footprint_conflicts = conflicts
-        if self._badness(conflicts, start, result.path)[0] == 0 or (
-            self.footprint_mode != "replan"
-        ):
+        if not conflicts or self.footprint_mode != "replan":
             return
         s = (int(cells[0, 0]), int(cells[0, 1]))
         g = (int(cells[-1, 0]), int(cells[-1, 1]))
@@ -586,38 +581,11 @@ class GlobalPlanner:
             return
         path = self._poses(costmap, fitted, start, goal)
         new_conflicts = self._check(costmap, path, start)
-        if self._badness(new_conflicts, start, path) <= self._badness(
-            conflicts, start, result.path
-        ):
+        if len(new_conflicts) <= len(conflicts):
             result.path = path
             result.cost = path_cost(fitted, tc)
             result.length_m = _length(path)
             result.footprint_conflicts = new_conflicts
-
-    START_SLACK = 0.3  # m: footprint conflicts this near the start are the local planner's
-
-    def _badness(
-        self, conflicts: list[FootprintConflict], start: Pose2D, path: NDArray[np.float64]
-    ) -> tuple[int, int]:
-        """How bad a path's conflicts are: first those that count, then all of them.
-        Conflicts within ``START_SLACK`` of the start do not count unless the path
-        turns back there: the grid path's first steps shift a cell or two sideways
-        with 45° moves, which the local planner drives as a gentle curve with the real
-        footprint. Searching again for them made the planner trade a short path for a
-        12 m loop (conflicts at its far U-turn), or for the other way round the
-        building, and the robot drove back and forth between the two. A path that
-        turns the robot round at the start is another matter: the search again finds
-        it a place to turn."""
-        assert self.footprint is not None
-        near = self.START_SLACK
-        arc = np.cumsum(np.hypot(*np.diff(path[:, :2], axis=0).T))
-        k = min(int(np.searchsorted(arc, near)) + 1, len(path) - 1)
-        away = path[k, :2] - path[0, :2]  # where the path heads from the start
-        back = bool(np.any(away)) and abs(
-            wrap_angle(math.atan2(away[1], away[0]) - start.theta)) > math.pi / 2
-        far = sum(1 for c in conflicts
-                  if back or math.hypot(c.pose.x - start.x, c.pose.y - start.y) > near)
-        return far, len(conflicts)
 
     def fit_weights(self, costmap: Costmap2D, start: tuple[int, int]) -> WindowWeights:
         """Window edge weights with the footprint rule: a step in direction d is kept

@@ -153,21 +153,6 @@ def footprint_costs(
     return out
 
 
-def without_body(costmap: Costmap2D, pose: Pose2D, raster: FootprintRaster) -> Costmap2D:
-    """A copy of ``costmap`` with the lethal cells under the footprint at ``pose`` made
-    free: what the body covers now cannot be what it runs into when it moves (ROS's
-    footprint clearing; in a coarse global costmap they are mostly a wall's lidar marks
-    a few centimetres off, or a conservative outline cell)."""
-    out = costmap.copy()
-    cell = costmap.world_to_cell([pose.x, pose.y])
-    off = raster.offsets[int(raster.bin(np.array([pose.theta]))[0])]
-    rows, cols = off[:, 0] + cell[1], off[:, 1] + cell[0]
-    ok = (rows >= 0) & (rows < costmap.height) & (cols >= 0) & (cols < costmap.width)
-    sub = out.data[rows[ok], cols[ok]]
-    out.data[rows[ok], cols[ok]] = np.where(sub == LETHAL_OBSTACLE, 0, sub)
-    return out
-
-
 def sweep_poses(path: ArrayLike, step: float) -> tuple[NDArray[np.float64], NDArray[np.int64]]:
     """The path's poses plus the in-place turns between them, sampled ``step`` apart.
 

@@ -16,7 +16,6 @@ from scipy import ndimage
 from scipy.sparse import csgraph
 
 import missions
-from nav_stack import footprint as fpt
 from nav_stack.config import load_profile
 from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.errors import InputError
@@ -553,43 +552,3 @@ def test_no_way_for_the_body_keeps_the_path_and_says_so() -> None:
     assert r.found and r.footprint_replanned
     assert r.footprint_conflicts
     assert "footprint does not fit" in r.reason
-
-
-def test_a_fitted_path_that_trades_conflicts_at_the_start_for_ones_farther_on_is_refused() -> None:
-    """The global costmap of a scenario run (recoveries/lidar_dropout seed 1, 62 s): the
-    robot in the 1 m corridor north of the lab's shelving, its goal through the east
-    room's door. The direct path's footprint conflicts lie beside the start (its first
-    45° steps, a lane change the local planner drives as a curve); searching again,
-    the 8-heading search 'fitted' a 12 m loop west and back to shift one cell sideways,
-    with conflicts at its far U-turn, and the robot drove it back and forth. The direct
-    path is kept, without a second search."""
-    z = np.load(Path(__file__).parent / "data" / "lab_corridor_costmap.npz")
-    cm = Costmap2D(z["data"], float(z["resolution"]), tuple(z["origin"]), "map")
-    start, goal = Pose2D(*z["start"]), Pose2D(*z["goal"])
-    profile = load_profile(Path(missions.__file__).parent / "robots" / "reference.yaml")
-    p = PlannerParams.from_section(profile.nav.global_planner)
-    body = fpt.from_params(profile.nav.global_costmap)
-    checked = GlobalPlanner(p, footprint=body, footprint_mode="check").make_plan(
-        cm, start, goal)
-    assert checked.found and checked.length_m < 5.0
-    assert checked.footprint_conflicts
-    assert all(math.hypot(c.pose.x - start.x, c.pose.y - start.y) <= GlobalPlanner.START_SLACK
-               for c in checked.footprint_conflicts)
-    r = GlobalPlanner(p, footprint=body).make_plan(cm, start, goal)
-    assert r.found and not r.footprint_replanned
-    assert r.length_m < 5.0  # not 12 m round the corridor and back
-    np.testing.assert_allclose(r.path, checked.path)
-
-
-def test_cells_under_the_body_where_it_stands_are_no_conflict() -> None:
-    """A lidar mark under the robot (a wall's return a few centimetres off, in 5 cm
-    cells) would make every path conflict at its start; the body cannot run into what
-    it already covers."""
-    cm = Costmap2D.empty(4.0, 4.0, 0.05)
-    start, goal = Pose2D(2.0, 2.0, 0.0), Pose2D(3.5, 2.0, 0.0)
-    planner = GlobalPlanner(PlannerParams(), footprint=FOOTPRINT, footprint_mode="check")
-    assert planner.make_plan(cm, start, goal).footprint_conflicts == []
-    cm.data[40, 30] = LETHAL_OBSTACLE  # 0.45 m behind base_link: under the body
-    assert planner.make_plan(cm, start, goal).footprint_conflicts == []
-    cm.data[40, 46] = LETHAL_OBSTACLE  # 0.35 m ahead, on the way: the body runs into it
-    assert planner.make_plan(cm, start, (2.9, 2.0, 0.0)).footprint_conflicts
