@@ -19,6 +19,9 @@ and heading error ``ψ``, so that along the distance ``s`` driven
 tail is out of the straight part, ``length`` metres along the axis from the approach
 pose: the body trails the axle like a trailer and settles onto the line, where a
 sampling controller's four-second arcs swing the rear into the side.
+
+:func:`find_pivot` does the same for a tight corner: the approach pose stands where
+the path's straight legs meet, facing the way out, which is then driven the same way.
 """
 
 from __future__ import annotations
@@ -169,6 +172,8 @@ def find_pivot(
         u_in = np.array([math.cos(head[k]), math.sin(head[k])])
         u_out = np.array([math.cos(head[j]), math.sin(head[j])])
         denom = float(u_in[0] * u_out[1] - u_in[1] * u_out[0])
+        if abs(denom) < 1e-3:  # legs nearly parallel (a U-turn): no corner where they meet
+            return None
         d = v[j] - v[k]
         t = float(d[0] * u_out[1] - d[1] * u_out[0]) / denom
         corner = v[k] + t * u_in
