@@ -39,6 +39,7 @@ from nav_stack.approach import (
     lined_up,
 )
 from nav_stack.geometry import Pose2D, compose_arrays
+from nav_stack.kinematics import arc_pose
 
 
 def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: Any, goal_map: Pose2D,
@@ -96,6 +97,11 @@ class NavigateToGoal(NavBehaviour):
             line_up_tight = float(np.max(np.abs(self.line_up_footprint[:, 1]))) + 0.12
         self.line_up_tight = line_up_tight
         self.line_up_speed = line_up_speed
+        if self.line_up_footprint is not None:
+            fp = self.line_up_footprint
+            self._tail = float(-np.min(fp[:, 0]))  # base_link to the rear (m)
+            # a tight corner: rounded within the body's reach + 15 cm of an obstacle
+            self._corner_near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
         self._reset()
 
     def _reset(self) -> None:
@@ -232,8 +238,7 @@ class NavigateToGoal(NavBehaviour):
             fp = self.line_up_footprint
             a = find_approach(self._path, costmap, fp, tight=self.line_up_tight)
             if a is None:  # a tight corner: up to it, turn there, out straight
-                near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
-                a = find_pivot(self._path, costmap, fp, near=near)
+                a = find_pivot(self._path, costmap, fp, near=self._corner_near)
         if a is None or any(_same_passage(a, done) for done in self._lined_up):
             self._approach = None
             return
@@ -261,9 +266,8 @@ class NavigateToGoal(NavBehaviour):
         """Whether the passage drive goes on: until the tail is out of its straight
         part, or 0.3 m before a goal on the axis, or after 10 s blocked."""
         a = self._traverse
-        assert a is not None and self.line_up_footprint is not None
-        tail = float(-np.min(self.line_up_footprint[:, 0]))
-        end = a.length + tail + 0.1
+        assert a is not None
+        end = a.length + self._tail + 0.1
         g_along, g_across, _ = axis_offsets(goal, a)
         if abs(g_across) < 0.3 and g_along < end + 0.3:
             end = g_along - 0.3
@@ -284,14 +288,10 @@ class NavigateToGoal(NavBehaviour):
         checker = self.dwa.checker
         checker.prepare(self.get("local_costmap"))
         t = np.arange(0.1, 1.51, 0.1)
+        start = (odo.pose.x, odo.pose.y, odo.pose.theta)
         cmd = (0.0, 0.0)
         for ww in (w, 0.0):
-            th = odo.pose.theta + ww * t
-            ahead = np.column_stack([
-                odo.pose.x + v * t * np.cos(odo.pose.theta + ww * t / 2),
-                odo.pose.y + v * t * np.sin(odo.pose.theta + ww * t / 2), th,
-            ])
-            if not checker.collides(ahead).any():
+            if not checker.collides(arc_pose(v, ww, t, start)).any():
                 cmd = (v, ww)
                 break
         self._blocked_since = None if cmd[0] else (self._blocked_since or now)
@@ -322,5 +322,4 @@ def _same_passage(a: Approach, done: Approach) -> bool:
     axis, between that mouth and the end of its straight part (a lidar mark or a
     person makes the clearance dip back under the threshold inside a passage)."""
     along, across, _ = axis_offsets(Pose2D(a.entry[0], a.entry[1], 0.0), done)
-    mouth, _, _ = axis_offsets(Pose2D(done.entry[0], done.entry[1], 0.0), done)
-    return abs(across) < 0.15 and mouth - 0.5 <= along <= done.length + 0.5
+    return abs(across) < 0.15 and done.mouth - 0.5 <= along <= done.length + 0.5

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+from nav_stack.costmap_layers import lethal_distance_sq
 from nav_stack.footprint import pad
 from nav_stack.geometry import Pose2D, angle_diff
 from nav_stack.planner_footprint import FootprintRaster, check_path
@@ -50,6 +51,13 @@ class Approach:
     length: float = 0.0  # along the axis from ``pose`` to the straight part's end (m)
     kind: str = "passage"  # or "corner" (find_pivot)
 
+    @property
+    def mouth(self) -> float:
+        """How far along the axis from ``pose`` the mouth (``entry``) lies (m)."""
+        h = self.pose.theta
+        return (self.entry[0] - self.pose.x) * math.cos(h) + (
+            self.entry[1] - self.pose.y) * math.sin(h)
+
 
 def clearance(costmap: Costmap2D, points: ArrayLike) -> NDArray[np.float64]:
     """Distance (m) from each point's cell to the nearest lethal cell (inf if none)."""
@@ -57,8 +65,7 @@ def clearance(costmap: Costmap2D, points: ArrayLike) -> NDArray[np.float64]:
     lethal = costmap.data == LETHAL_OBSTACLE
     if not lethal.any():
         return np.full(len(pts), np.inf)
-    free = np.where(lethal, np.uint8(0), np.uint8(1))
-    dist = cv2.distanceTransform(free, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
+    dist = np.sqrt(lethal_distance_sq(lethal))
     c = costmap.world_to_cell(pts)
     inside = (c[:, 0] >= 0) & (c[:, 0] < costmap.width) & (c[:, 1] >= 0) & (
         c[:, 1] < costmap.height)
@@ -200,12 +207,8 @@ def lined_up(pose: Pose2D, approach: Approach, *, lateral: float = 0.03,
              heading: float = 0.05) -> bool:
     """Whether ``pose`` is already on the passage's axis, before its mouth and facing
     into it (within ``lateral`` m and ``heading`` rad): no need to stop and turn."""
-    h = approach.pose.theta
-    dx, dy = approach.entry[0] - pose.x, approach.entry[1] - pose.y
-    along = dx * math.cos(h) + dy * math.sin(h)
-    across = -dx * math.sin(h) + dy * math.cos(h)
-    return along >= 0.0 and abs(across) <= lateral and abs(
-        float(angle_diff(pose.theta, h))) <= heading
+    along, across, psi = axis_offsets(pose, approach)
+    return along <= approach.mouth and abs(across) <= lateral and abs(psi) <= heading
 
 
 def axis_offsets(pose: Pose2D, approach: Approach) -> tuple[float, float, float]:
