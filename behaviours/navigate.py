@@ -33,6 +33,8 @@ from behaviours.blackboard import LegRecord
 from nav_stack.approach import (
     Approach,
     axis_offsets,
+    axis_rollout,
+    centre_line,
     find_approach,
     find_pivot,
     follow_axis,
@@ -179,7 +181,7 @@ class NavigateToGoal(NavBehaviour):
         if self._approach is not None and lined_up(est.pose, self._approach):
             self._done_lining_up(m, now)
         if self._traverse is not None and self._traversing(est.pose, goal.pose, now):
-            return self._drive_axis(est.pose, odo, now)
+            return self._drive_axis(est.pose, odo, m2o, now)
         approaching = self._approach is not None and self._approach_path is not None
         if approaching:
             target, path = self._approach.pose, self._approach_path
@@ -280,25 +282,38 @@ class NavigateToGoal(NavBehaviour):
         self._planned_at = -math.inf  # replan now
         return False
 
-    def _drive_axis(self, pose: Pose2D, odo: Any, now: float) -> Status:
-        """One cycle of the passage drive, checked with the footprint on the local
-        costmap over the next 1.5 s (straight on if the correction would touch)."""
-        assert self._traverse is not None
-        v, w = follow_axis(pose, self._traverse, self.line_up_speed)
+    def _drive_axis(self, pose: Pose2D, odo: Any, m2o: Pose2D, now: float) -> Status:
+        """One cycle of the passage drive, on the centre line between the walls as the
+        local costmap shows them where it can (:func:`centre_line`; the map's axis
+        otherwise), checked with the footprint on the local costmap: the line-following
+        law driven in closed loop over the next 1.5 s, else straight on for 1.5 s, else
+        wait."""
+        a = self._traverse
+        assert a is not None
+        local = self.get("local_costmap")
+        o2m = m2o.inverse()
+        axis = o2m @ a.pose  # the map's axis, in odom
+        seen = centre_line(local, odo.pose, axis.theta)
+        if seen is not None and abs(axis_offsets(seen.pose, Approach(axis, (0, 0), -1))[1]) > 0.15:
+            seen = None  # not this passage's walls
+        line = seen or Approach(axis, (axis.x, axis.y), -1)
+        v, w = follow_axis(odo.pose, line, self.line_up_speed)
         checker = self.dwa.checker
-        checker.prepare(self.get("local_costmap"))
-        t = np.arange(0.1, 1.51, 0.1)
-        start = (odo.pose.x, odo.pose.y, odo.pose.theta)
+        checker.prepare(local)
+        ahead = axis_rollout(odo.pose, line, v, 1.5)
+        straight = arc_pose(v, 0.0, np.arange(0.1, 1.51, 0.1),
+                            (odo.pose.x, odo.pose.y, odo.pose.theta))
         cmd = (0.0, 0.0)
-        for ww in (w, 0.0):
-            if not checker.collides(arc_pose(v, ww, t, start)).any():
-                cmd = (v, ww)
+        for c, poses in (((v, w), ahead), ((v, 0.0), straight)):
+            if not checker.collides(poses).any():
+                cmd = c
                 break
         self._blocked_since = None if cmd[0] else (self._blocked_since or now)
         self.set("cmd_vel", cmd)
         if pose.distance_to(self._progress_pose) >= self.progress_distance:
             self._progress_pose, self._progress_at = pose, now
-        self.feedback_message = (f"passage: v {cmd[0]:+.2f} w {cmd[1]:+.2f}" if cmd[0]
+        by = "walls" if seen is not None else "map"
+        self.feedback_message = (f"passage ({by}): v {cmd[0]:+.2f} w {cmd[1]:+.2f}" if cmd[0]
                                  else "passage: blocked ahead, waiting")
         return Status.RUNNING
 

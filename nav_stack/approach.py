@@ -37,6 +37,7 @@ from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
 from nav_stack.costmap_layers import lethal_distance_sq
 from nav_stack.footprint import pad
 from nav_stack.geometry import Pose2D, angle_diff
+from nav_stack.kinematics import arc_pose
 from nav_stack.planner_footprint import FootprintRaster, check_path
 
 
@@ -229,3 +230,71 @@ def follow_axis(pose: Pose2D, approach: Approach, speed: float, *, k_across: flo
     _, e, psi = axis_offsets(pose, approach)
     w = -speed * (k_across * e + k_heading * psi)
     return speed, float(np.clip(w, -max_turn, max_turn))
+
+
+def axis_rollout(pose: Pose2D, approach: Approach, speed: float, horizon: float,
+                 dt: float = 0.1) -> NDArray[np.float64]:
+    """The poses ``(N, 3)`` at ``dt``, ``2·dt`` … ``horizon`` s of :func:`follow_axis`
+    driven in closed loop from ``pose`` (each step an exact arc). This, not the first
+    command held as a constant arc, is what to check with the footprint: the law
+    turns only until the heading is right, so a held turn overstates the tail's swing."""
+    steps = max(1, round(horizon / dt))
+    out = np.empty((steps, 3))
+    p = pose
+    for i in range(steps):  # a short horizon: 15 steps, each depends on the last
+        v, w = follow_axis(p, approach, speed)
+        out[i] = arc_pose(v, w, dt, (p.x, p.y, p.theta))
+        p = Pose2D(*out[i])
+    return out
+
+
+def centre_line(costmap: Costmap2D, pose: Pose2D, heading: float, *, behind: float = 0.85,
+                ahead: float = 1.2, max_half_width: float = 0.7, min_span: float = 0.4,
+                max_angle: float = 0.15) -> Approach | None:
+    """The passage's centre line as the sensors see it, in the costmap's frame.
+
+    Inside a passage the walls are the truth: a map → odom estimate a few centimetres
+    or degrees off (after a turn with wheel-base error, say) would have the body follow
+    an axis that is not the passage's. Here the lethal cells of ``costmap`` from
+    ``behind`` m behind to ``ahead`` m ahead of ``pose``, across the expected axis
+    direction ``heading``, give each wall's inner face (the nearest cell per slice of
+    one cell along), a straight line is fitted to each (least squares), and the line
+    half way between is returned as an :class:`Approach` standing beside ``pose``
+    (kind ``"measured"``). None unless both walls are seen over ``min_span`` m, within
+    ``max_half_width`` of the robot, and nearly parallel to ``heading`` (a person, an
+    open side, a flared mouth: then the map's axis is all there is)."""
+    cells = np.argwhere(costmap.data == LETHAL_OBSTACLE)[:, ::-1]
+    if len(cells) == 0:
+        return None
+    xy = costmap.cell_to_world(cells)
+    c, s = math.cos(heading), math.sin(heading)
+    dx, dy = xy[:, 0] - pose.x, xy[:, 1] - pose.y
+    along, across = dx * c + dy * s, -dx * s + dy * c
+    near = (along >= -behind) & (along <= ahead) & (np.abs(across) <= max_half_width)
+    along, across = along[near], across[near]
+    res = costmap.resolution
+    lines = []
+    for side in (1.0, -1.0):  # the left wall, then the right
+        mine = side * across > 0
+        a, d = along[mine], side * across[mine]
+        if len(a) == 0:
+            return None
+        slot = np.floor((a + behind) / res).astype(int)
+        inner = np.full(slot.max() + 1, np.inf)
+        np.minimum.at(inner, slot, d)  # the wall's inner face in each slice
+        ok = np.isfinite(inner)
+        if ok.sum() * res < min_span:
+            return None
+        a_s = (np.nonzero(ok)[0] + 0.5) * res - behind
+        slope, offset = np.polyfit(a_s, side * inner[ok], 1)
+        lines.append((offset, slope))
+    (off_l, sl_l), (off_r, sl_r) = lines
+    if off_l - off_r > 2.0 * max_half_width or abs(math.atan(sl_l - sl_r)) > max_angle:
+        return None
+    slope = 0.5 * (sl_l + sl_r)
+    if abs(math.atan(slope)) > max_angle:
+        return None
+    mid = 0.5 * (off_l + off_r)  # the centre line crosses along = 0 this far left
+    th = heading + math.atan(slope)
+    x, y = pose.x - mid * s, pose.y + mid * c
+    return Approach(Pose2D(x, y, th), (x, y), -1, kind="measured")
