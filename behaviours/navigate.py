@@ -42,6 +42,7 @@ from nav_stack.approach import (
 )
 from nav_stack.geometry import Pose2D, compose_arrays
 from nav_stack.kinematics import arc_pose
+from nav_stack.planner import remaining
 
 
 def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: Any, goal_map: Pose2D,
@@ -108,6 +109,7 @@ class NavigateToGoal(NavBehaviour):
 
     def _reset(self) -> None:
         self._path = None
+        self._path_goal: Pose2D | None = None
         self._planned_at = -math.inf
         self._plan_failing_since = None
         self._valid_at = None
@@ -161,8 +163,10 @@ class NavigateToGoal(NavBehaviour):
         if now - self._planned_at >= self.planner_period or self._path is None:
             res = self.planner.make_plan(self.get("global_costmap"), est.pose, goal.pose)
             self._planned_at = now
-            if res.found:
-                self._path = res.path
+            if res.found and self._keeps_path(res, est.pose, goal.pose):
+                self._plan_failing_since = None
+            elif res.found:
+                self._path, self._path_goal = res.path, goal.pose
                 self.dwa.new_plan()
                 self._plan_failing_since = None
                 self._plan_approach(est.pose)
@@ -221,6 +225,17 @@ class NavigateToGoal(NavBehaviour):
         self.feedback_message = f"{res.state}: v {res.cmd[0]:+.2f} w {res.cmd[1]:+.2f}"
         return Status.RUNNING
 
+    def _keeps_path(self, res: Any, pose: Pose2D, goal: Pose2D) -> bool:
+        """Whether to go on with the path being followed rather than the new plan
+        ``res``: it leads to the same goal, nothing has been seen across it since, and
+        the new one is more than half again as long plus a metre (a detour that won
+        by a small margin this time; taking it and then the old one again drives the
+        robot back and forth). A retry after a failure plans afresh."""
+        if self._path is None or self._path_goal != goal:
+            return False
+        left = remaining(self._path, pose, self.get("global_costmap"))
+        return math.isfinite(left) and res.length_m > 1.5 * left + 1.0
+
     def _plan_approach(self, pose: Pose2D) -> None:
         """On a new plan: the approach pose of a tight passage or corner ahead, and a
         plan to it (none when the robot is lined up already, then it drives it from
@@ -232,8 +247,11 @@ class NavigateToGoal(NavBehaviour):
             return
         costmap = self.get("global_costmap")
         a = self._approach
+        # a corner's path from a pose the controller has swung wide of it may round it
+        # half a metre off: still the same corner
+        keep = 1.0 if a is not None and a.kind == "corner" else 0.3
         if a is not None and not np.any(
-            np.hypot(self._path[:, 0] - a.entry[0], self._path[:, 1] - a.entry[1]) < 0.3
+            np.hypot(self._path[:, 0] - a.entry[0], self._path[:, 1] - a.entry[1]) < keep
         ):
             a = None
         if a is None:

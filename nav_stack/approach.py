@@ -296,5 +296,5 @@ def centre_line(costmap: Costmap2D, pose: Pose2D, heading: float, *, behind: flo
         return None
     mid = 0.5 * (off_l + off_r)  # the centre line crosses along = 0 this far left
     th = heading + math.atan(slope)
-    x, y = pose.x - mid * s, pose.y + mid * c
+    x, y = float(pose.x - mid * s), float(pose.y + mid * c)
     return Approach(Pose2D(x, y, th), (x, y), -1, kind="measured")

@@ -9,6 +9,8 @@ import numpy as np
 from nav_stack.approach import (
     Approach,
     axis_offsets,
+    axis_rollout,
+    centre_line,
     clearance,
     find_approach,
     find_pivot,
@@ -129,3 +131,30 @@ def test_no_pivot_in_the_open_nor_where_the_body_cannot_turn():
                       near=0.92) is None  # DWA rounds it
     # the north wall 0.65 m from the corner: the tail (0.76 m) would sweep it
     assert find_pivot(rounded_path(), l_corner(north=0.9), BODY, near=0.92) is None
+
+
+def test_the_centre_line_comes_from_the_walls_not_from_the_pose_guess():
+    """Inside the 0.95 m passage (2.5 cm cells, as the local costmap holds it), 4 cm
+    right of the centre and 3 degrees off its axis, with an axis guess 0.05 rad off:
+    the line found is the passage's centre line to within half a cell and 0.01 rad.
+    In the open room before the mouth (walls only far ahead) there is none."""
+    cm = corridor_world(width=0.95, length=6.0).local_costmap((3.0, 0.0), 12.0)
+    pose = Pose2D(2.0, -0.04, math.radians(3.0))
+    line = centre_line(cm, pose, 0.05)
+    assert line is not None and line.kind == "measured"
+    _, across, psi = axis_offsets(Pose2D(2.0, 0.0, 0.0), line)
+    assert abs(across) < 0.0125 and abs(psi) < 0.01
+    assert centre_line(cm, Pose2D(-2.5, 0.0, 0.0), 0.0) is None
+
+
+def test_the_closed_loop_rollout_turns_only_until_the_heading_is_right():
+    """5 cm left of the axis, facing along it: the first command is a full turn, which
+    held for 1.5 s would swing the tail 0.3 rad; driven in closed loop the heading
+    never gets 0.15 rad off and the axle ends nearer the axis."""
+    a = Approach(Pose2D(0.0, 0.0, 0.0), (1.0, 0.0), 0, 3.0)
+    start = Pose2D(0.5, 0.05, 0.0)
+    assert follow_axis(start, a, 0.25)[1] == -0.2
+    poses = axis_rollout(start, a, 0.25, 1.5)
+    assert poses.shape == (15, 3)
+    assert np.abs(poses[:, 2]).max() < 0.15
+    assert abs(poses[-1, 1]) < 0.03 and poses[-1, 0] > 0.8
