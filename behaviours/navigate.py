@@ -8,14 +8,18 @@ DWA local planner (:class:`nav_stack.dwa.DWAPlanner`) on the local costmap, once
 per tick (the tick runs at ``controller_frequency``). Like move_base, a plan that
 cannot be made for ``planner_patience`` seconds, no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
-``progress_time``) fails the behaviour, and recovery takes over.
+``progress_time``) fails the behaviour, and recovery takes over. A new plan
+replaces the path being followed only if it is not much longer than what is left of
+that, or that is blocked: near-equal plans winning by turns drive the robot back and
+forth between them.
 
 With a ``line_up_footprint``, a tight passage ahead on the path
 (:mod:`nav_stack.approach`) is driven straight: unless the robot is already on its
 axis, DWA first drives to the approach pose before the mouth and turns to face
 along the axis; then the robot follows the axis at ``line_up_speed`` until its tail
-is out of the passage (each command checked with the footprint over the next
-``1.5 s``; it waits while that would touch something), and DWA takes over again.
+is out of the passage (on the centre line between the walls the local costmap
+shows; each command checked with the footprint over the next ``1.5 s`` of the law in
+closed loop; it waits while that would touch something), and DWA takes over again.
 A tight corner (:func:`nav_stack.approach.find_pivot`) is driven the same way: up
 to the corner, a turn in place there to face the way out, and out along it.
 """
