@@ -8,10 +8,7 @@ DWA local planner (:class:`nav_stack.dwa.DWAPlanner`) on the local costmap, once
 per tick (the tick runs at ``controller_frequency``). Like move_base, a plan that
 cannot be made for ``planner_patience`` seconds, no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
-``progress_time``) fails the behaviour, and recovery takes over. A new plan
-replaces the path being followed only if it is not much longer than what is left of
-that, or that is blocked: near-equal plans winning by turns drive the robot back and
-forth between them.
+``progress_time``) fails the behaviour, and recovery takes over.
 
 With a ``line_up_footprint``, a tight passage ahead on the path
 (:mod:`nav_stack.approach`) is driven straight: unless the robot is already on its
@@ -46,7 +43,6 @@ from nav_stack.approach import (
 )
 from nav_stack.geometry import Pose2D, compose_arrays
 from nav_stack.kinematics import arc_pose
-from nav_stack.planner import remaining
 
 
 def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: Any, goal_map: Pose2D,
@@ -113,7 +109,6 @@ class NavigateToGoal(NavBehaviour):
 
     def _reset(self) -> None:
         self._path = None
-        self._path_goal: Pose2D | None = None
         self._planned_at = -math.inf
         self._plan_failing_since = None
         self._valid_at = None
@@ -167,10 +162,8 @@ class NavigateToGoal(NavBehaviour):
         if now - self._planned_at >= self.planner_period or self._path is None:
             res = self.planner.make_plan(self.get("global_costmap"), est.pose, goal.pose)
             self._planned_at = now
-            if res.found and self._keeps_path(res, est.pose, goal.pose):
-                self._plan_failing_since = None
-            elif res.found:
-                self._path, self._path_goal = res.path, goal.pose
+            if res.found:
+                self._path = res.path
                 self.dwa.new_plan()
                 self._plan_failing_since = None
                 self._plan_approach(est.pose)
@@ -228,17 +221,6 @@ class NavigateToGoal(NavBehaviour):
                                    f"{self.progress_time:.0f} s)")
         self.feedback_message = f"{res.state}: v {res.cmd[0]:+.2f} w {res.cmd[1]:+.2f}"
         return Status.RUNNING
-
-    def _keeps_path(self, res: Any, pose: Pose2D, goal: Pose2D) -> bool:
-        """Whether to go on with the path being followed rather than the new plan
-        ``res``: it leads to the same goal, nothing has been seen across it since, and
-        the new one is more than half again as long plus a metre (a detour that won
-        by a small margin this time; taking it and then the old one again drives the
-        robot back and forth). A retry after a failure plans afresh."""
-        if self._path is None or self._path_goal != goal:
-            return False
-        left = remaining(self._path, pose, self.get("global_costmap"))
-        return math.isfinite(left) and res.length_m > 1.5 * left + 1.0
 
     def _plan_approach(self, pose: Pose2D) -> None:
         """On a new plan: the approach pose of a tight passage or corner ahead, and a

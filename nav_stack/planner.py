@@ -74,12 +74,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap2d import (
-    INSCRIBED_INFLATED_OBSTACLE,
-    LETHAL_OBSTACLE,
-    NO_INFORMATION,
-    Costmap2D,
-)
+from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D, angle_diff, wrap_angle
 from nav_stack.planner_footprint import (
@@ -631,29 +626,6 @@ def _start_components(labels: NDArray[np.int32], r: int, c: int) -> set[int]:
             found.add(int(labels[rr, cc]))
     found.discard(0)
     return found
-
-
-def remaining(path: ArrayLike, pose: Pose2D, costmap: Costmap2D | None = None,
-              *, blocked_cost: int = INSCRIBED_INFLATED_OBSTACLE) -> float:
-    """Length (m) of ``path`` from its point nearest ``pose`` to its end, or inf when
-    that part (beyond 0.3 m of ``pose``) crosses a cell of ``costmap`` at
-    ``blocked_cost`` or more (an obstacle seen since it was planned) or leaves the
-    map. Replanning uses it to keep a path it is following unless the new one is not
-    much longer: two near-equal plans that win by turns make the robot drive back and
-    forth between them."""
-    p = np.asarray(path, dtype=float)
-    if len(p) == 0:
-        return math.inf
-    i = int(np.argmin(np.hypot(p[:, 0] - pose.x, p[:, 1] - pose.y)))
-    ahead = p[i:]
-    if costmap is not None:  # not where the robot stands: it may be near a wall
-        c = costmap.world_to_cell(ahead[np.hypot(ahead[:, 0] - pose.x,
-                                                 ahead[:, 1] - pose.y) > 0.3, :2])
-        h, w = costmap.data.shape
-        inside = (c[:, 0] >= 0) & (c[:, 0] < w) & (c[:, 1] >= 0) & (c[:, 1] < h)
-        if not inside.all() or (costmap.data[c[:, 1], c[:, 0]] >= blocked_cost).any():
-            return math.inf
-    return _length(ahead)
 
 
 def _length(path: NDArray[np.float64]) -> float:

@@ -32,7 +32,6 @@ from nav_stack.planner import (
     GlobalPlanner,
     PlannerParams,
     orient_path,
-    remaining,
 )
 from nav_stack.planner_footprint import FootprintRaster, check_path
 
@@ -553,20 +552,3 @@ def test_no_way_for_the_body_keeps_the_path_and_says_so() -> None:
     assert r.found and r.footprint_replanned
     assert r.footprint_conflicts
     assert "footprint does not fit" in r.reason
-
-
-def test_remaining_is_the_path_ahead_unless_something_blocks_it() -> None:
-    """What replanning compares a new plan with: the length of the path still ahead of
-    the robot, infinite once an obstacle has been seen on it (but not one beside where
-    the robot stands, nor one on the part already driven)."""
-    cm = Costmap2D(np.zeros((40, 100), dtype=np.uint8), 0.05, (0.0, 0.0))
-    path = np.column_stack([np.linspace(0.2, 4.8, 47), np.full(47, 1.0), np.zeros(47)])
-    at = Pose2D(2.0, 1.05, 0.0)
-    assert remaining(path, at, cm) == pytest.approx(2.8, abs=1e-9)
-    assert remaining(path, at) == pytest.approx(2.8, abs=1e-9)  # no costmap: length only
-    cm.data[20, 10] = LETHAL_OBSTACLE  # behind, at x = 0.5
-    cm.data[20, 41] = LETHAL_OBSTACLE  # beside the robot, at x = 2.05
-    assert remaining(path, at, cm) == pytest.approx(2.8, abs=1e-9)
-    cm.data[20, 70] = 253  # ahead, at x = 3.5: inscribed
-    assert remaining(path, at, cm) == math.inf
-    assert remaining(path[:30], at, cm) == pytest.approx(1.1, abs=1e-9)  # ends at 3.1
