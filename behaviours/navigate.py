@@ -318,10 +318,13 @@ class NavigateToGoal(NavBehaviour):
 
     def _traversing(self, pose: Pose2D, goal: Pose2D, now: float) -> bool:
         """Whether the passage drive goes on: until the tail is out of its straight
-        part, or 0.3 m before a goal on the axis, or after 10 s blocked."""
+        part (a corner: to the end of its way out), or 0.3 m before a goal on the axis,
+        or after 10 s blocked."""
         a = self._traverse
         assert a is not None
-        end = a.length + self._tail + 0.1
+        # a passage: until the tail is out; a corner: to the end of the way out that
+        # find_pivot checked (beyond it the leg may run along a wall)
+        end = a.length + (self._tail + 0.1 if a.kind == "passage" else 0.0)
         g_along, g_across, _ = axis_offsets(goal, a)
         if abs(g_across) < 0.3 and g_along < end + 0.3:
             end = g_along - 0.3
@@ -346,8 +349,10 @@ class NavigateToGoal(NavBehaviour):
         o2m = m2o.inverse()
         axis = o2m @ a.pose  # the map's axis, in odom
         seen = centre_line(local, odo.pose, axis.theta)
-        if seen is not None and abs(axis_offsets(seen.pose, Approach(axis, (0, 0), -1))[1]) > 0.15:
-            seen = None  # not this passage's walls
+        # not this passage's walls (a corner's way out is a straight leg fitted to the
+        # grid path: up to 0.2 m beside the corridor's centre line)
+        if seen is not None and abs(axis_offsets(seen.pose, Approach(axis, (0, 0), -1))[1]) > 0.25:
+            seen = None
         line = seen or Approach(axis, (axis.x, axis.y), -1)
         v, w = follow_axis(odo.pose, line, self.line_up_speed)
         checker = self.dwa.checker

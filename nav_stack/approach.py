@@ -249,7 +249,7 @@ def axis_rollout(pose: Pose2D, approach: Approach, speed: float, horizon: float,
 
 
 def centre_line(costmap: Costmap2D, pose: Pose2D, heading: float, *, behind: float = 0.85,
-                ahead: float = 1.2, max_half_width: float = 0.7, min_span: float = 0.4,
+                ahead: float = 1.2, max_half_width: float = 0.9, min_span: float = 0.4,
                 max_angle: float = 0.15) -> Approach | None:
     """The passage's centre line as the sensors see it, in the costmap's frame.
 
