@@ -10,6 +10,12 @@ cannot be made for ``planner_patience`` seconds, no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
 ``progress_time``) fails the behaviour, and recovery takes over.
 
+With a ``follow_speed``, where the robot is on the path (within 0.25 m and 0.35 rad
+of its local axis), more than a metre from the goal, and the closed-loop
+line-following law of :mod:`nav_stack.follow` keeps the footprint clear over the
+next 0.9 m, that law drives instead of DWA: DWA's arcs of constant turn held for
+4 s cannot steer the long body off a wall without swinging its tail into it.
+
 With a ``line_up_footprint``, a tight passage ahead on the path
 (:mod:`nav_stack.approach`) is driven straight: unless the robot is already on its
 axis, DWA first drives to the approach pose before the mouth and turns to face
