@@ -3,8 +3,9 @@
 The matrix is data: :data:`MISSIONS` (what to run), :data:`DISTURBANCES` (what goes
 wrong) and :data:`MATRIX` (which disturbances each mission runs with) define the
 cells; a cell is named ``mission/disturbance``. Each cell runs once per seed (0 ..
-N-1), every run in its own fresh process (a process pool, one task per process),
-so runs are independent and each is deterministic for its seed.
+N-1, or from a first seed S: a release matrix split over machines), every run in
+its own fresh process (a process pool, one task per process), so runs are
+independent and each is deterministic for its seed.
 
 A cell is *feasible* (every run must succeed with zero collisions) or *infeasible*
 by design (e.g. a goal inside a desk: every run must fail cleanly, i.e. give up by
@@ -536,6 +537,7 @@ class Matrix:
     cells: list[Cell]
     seeds: int = 1
     jobs: int = field(default_factory=lambda: os.cpu_count() or 1)
+    first_seed: int = 0  # seeds first_seed .. first_seed + seeds - 1
 
     def estimate_s(self) -> float:
         """Rough wall time of the whole matrix (s), from the missions' ``wall_s``."""
@@ -560,7 +562,7 @@ def run_matrix(matrix: Matrix, progress: bool = True) -> dict[str, Any]:
         paths = {m.name: str(mission_file(m, Path(folder)))
                  for m in {c.mission.name: c.mission for c in matrix.cells}.values()}
         jobs = [Job(c, s, paths[c.mission.name]) for c in matrix.cells
-                for s in range(matrix.seeds)]
+                for s in range(matrix.first_seed, matrix.first_seed + matrix.seeds)]
         records = run_jobs(jobs, matrix.jobs, tell)
     by_cell: dict[str, list[dict[str, Any]]] = {c.name: [] for c in matrix.cells}
     for r in records:
@@ -570,6 +572,7 @@ def run_matrix(matrix: Matrix, progress: bool = True) -> dict[str, Any]:
     return {
         "ok": ok,
         "seeds": matrix.seeds,
+        "first_seed": matrix.first_seed,
         "jobs": matrix.jobs,
         "machine": machine_info(),
         "totals": {

@@ -159,8 +159,10 @@ def test_bad_arguments_exit_2(capsys: pytest.CaptureFixture[str]) -> None:
     assert cli.main(["scenarios", "--seeds", "0"]) == 2
     assert cli.main(["scenarios", "--jobs", "0", "--quick"]) == 2
     assert cli.main(["scenarios", "--only", "nothing/*"]) == 2
+    assert cli.main(["scenarios", "--first-seed", "-1"]) == 2
     err = capsys.readouterr().err
     assert "--seeds must be at least 1" in err and "no cell matches" in err
+    assert "--first-seed must be at least 0" in err
     assert "reference/none" in err  # the message lists the cells
 
 
@@ -197,3 +199,15 @@ def test_quick_slice_through_the_command(tmp_path, capsys: pytest.CaptureFixture
     assert row.split()[1:5] == ["clean", "fail", "1", "0%"] and row.endswith("PASS")
     assert lines[-1].startswith("2/2 cells pass") and lines[-1].endswith("PASS")
     assert "[2/2]" in captured.err  # progress, one line per finished run
+
+
+@pytest.mark.slow
+def test_first_seed_shifts_the_seeds(tmp_path) -> None:
+    """--first-seed 5 --seeds 2 runs seeds 5 and 6 (a release matrix split over
+    machines): the infeasible cell, a few seconds a run."""
+    out_json = tmp_path / "scenarios.json"
+    cli.main(["scenarios", "--only", "unreachable/none", "--seeds", "2", "--first-seed", "5",
+              "--jobs", "2", "--json", str(out_json)])
+    report = json.loads(out_json.read_text())
+    assert report["first_seed"] == 5 and report["seeds"] == 2
+    assert sorted(r["seed"] for r in report["runs"]) == [5, 6]

@@ -23,13 +23,16 @@ def register(sub: argparse._SubParsersAction) -> None:
         help="run the scenario matrix (missions x disturbances x seeds) on all cores",
         description="Run every mission of the scenario matrix under every disturbance "
         "(people, lidar dropouts, PLC link drops, partly visible codes, odometry errors) "
-        "for seeds 0..N-1, each run in its own process, and print success rate, "
+        "for seeds 0..N-1 (or S..S+N-1), each run in its own process, and print success rate, "
         "collisions, mean sim and wall time and recoveries per cell. Exit 0 when every "
         "cell meets its expectation, 1 when one does not, 2 on bad arguments. The full "
         "matrix at --seeds 20 is a release job (hours); --quick is the CI slice.",
     )
     p.add_argument("--seeds", type=int, metavar="N",
-                   help="seeds 0..N-1 per cell (default 3; 1 with --quick)")
+                   help="N seeds per cell, 0..N-1 (default 3; 1 with --quick)")
+    p.add_argument("--first-seed", type=int, default=0, metavar="S",
+                   help="start at seed S: seeds S..S+N-1 (default 0; to split the "
+                        "release matrix over machines, or extend a run)")
     p.add_argument("--jobs", type=int, metavar="J",
                    help=f"worker processes (default: the cores, {os.cpu_count()})")
     p.add_argument("--json", metavar="PATH", help="also write the report as JSON ('-': stdout)")
@@ -47,6 +50,8 @@ def _run(args: argparse.Namespace) -> int:
     seeds = args.seeds if args.seeds is not None else (1 if args.quick else 3)
     if seeds < 1:
         raise InputError(f"--seeds must be at least 1, got {seeds}")
+    if args.first_seed < 0:
+        raise InputError(f"--first-seed must be at least 0, got {args.first_seed}")
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
     if jobs < 1:
         raise InputError(f"--jobs must be at least 1, got {jobs}")
@@ -60,7 +65,7 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{c.name:<30} {kind:<10} {c.mission.description}; "
                   f"{c.disturbance.description}")
         return 0
-    matrix = scenarios.Matrix(cells, seeds=seeds, jobs=jobs)
+    matrix = scenarios.Matrix(cells, seeds=seeds, jobs=jobs, first_seed=args.first_seed)
     to_stdout = args.json == "-"
     est = matrix.estimate_s()
     sys.stderr.write(f"navexec scenarios: {len(cells)} cells x {seeds} seeds = "
