@@ -10,12 +10,6 @@ cannot be made for ``planner_patience`` seconds, no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
 ``progress_time``) fails the behaviour, and recovery takes over.
 
-With a ``follow_speed``, where the robot is on the path (within 0.25 m and 0.35 rad
-of its local axis), more than a metre from the goal, and the closed-loop
-line-following law of :mod:`nav_stack.follow` keeps the footprint clear over the
-next 0.9 m, that law drives instead of DWA: DWA's arcs of constant turn held for
-4 s cannot steer the long body off a wall without swinging its tail into it.
-
 With a ``line_up_footprint``, a tight passage ahead on the path
 (:mod:`nav_stack.approach`) is driven straight: unless the robot is already on its
 axis, DWA first drives to the approach pose before the mouth and turns to face
@@ -47,7 +41,6 @@ from nav_stack.approach import (
     follow_axis,
     lined_up,
 )
-from nav_stack.follow import follow_path, path_offsets, path_rollout
 from nav_stack.geometry import Pose2D, compose_arrays
 from nav_stack.kinematics import arc_pose
 
@@ -85,8 +78,7 @@ class NavigateToGoal(NavBehaviour):
                  xy_tolerance: float = 0.05, yaw_tolerance: float = 0.05,
                  timeout: float = 300.0, settle_timeout: float = 4.0,
                  line_up_footprint: Any = None, line_up_tight: float | None = None,
-                 line_up_speed: float = 0.25, follow_speed: float = 0.0,
-                 name: str = "NavigateToGoal") -> None:
+                 line_up_speed: float = 0.25, name: str = "NavigateToGoal") -> None:
         super().__init__(name)
         self.planner = planner
         self.dwa = dwa
@@ -108,7 +100,6 @@ class NavigateToGoal(NavBehaviour):
             line_up_tight = float(np.max(np.abs(self.line_up_footprint[:, 1]))) + 0.12
         self.line_up_tight = line_up_tight
         self.line_up_speed = line_up_speed
-        self.follow_speed = follow_speed  # 0: DWA follows the path everywhere
         if self.line_up_footprint is not None:
             fp = self.line_up_footprint
             self._tail = float(-np.min(fp[:, 0]))  # base_link to the rear (m)
@@ -195,8 +186,6 @@ class NavigateToGoal(NavBehaviour):
         approaching = self._approach is not None and self._approach_path is not None
         if approaching:
             target, path = self._approach.pose, self._approach_path
-        elif self._follow(path, m2o, odo, est.pose, goal.pose):
-            return self._followed(est.pose, now)
         res = dwa_step(self.dwa, m2o, odo, path, target, self.get("local_costmap"))
         self.set("dwa", res)
         if res.goal_reached and approaching:
@@ -231,49 +220,6 @@ class NavigateToGoal(NavBehaviour):
             return self._fail(leg, f"no progress ({self.progress_distance:.2f} m in "
                                    f"{self.progress_time:.0f} s)")
         self.feedback_message = f"{res.state}: v {res.cmd[0]:+.2f} w {res.cmd[1]:+.2f}"
-        return Status.RUNNING
-
-    def _follow(self, path: Any, m2o: Pose2D, odo: Any, pose: Pose2D, goal: Pose2D) -> bool:
-        """Follow the path with the line-following law (:mod:`nav_stack.follow`) and
-        set the command, if the robot is on it (within 0.25 m and 0.35 rad of its local
-        axis), more than a metre from the goal, and the law driven in closed loop for
-        the next 0.9 m leaves the footprint clear on the local costmap; False: DWA."""
-        if self.follow_speed <= 0.0 or pose.distance_to(goal) < 1.0:
-            return False
-        off = path_offsets(path, pose)
-        if off is None or abs(off[0]) > 0.25 or abs(off[1]) > 0.35:
-            return False
-        path_odom = compose_arrays(m2o.inverse().as_array(), np.asarray(path))
-        v = self.follow_speed
-        ahead = path_rollout(path_odom, odo.pose, v, 0.9 / v)
-        checker = self.dwa.checker
-        checker.prepare(self.get("local_costmap"))
-        if len(ahead) == 0 or checker.collides(ahead).any():
-            return False
-        cmd = follow_path(path_odom, odo.pose, v)
-        if cmd is None:
-            return False
-        # the controller's acceleration limits over one control period
-        prm = self.dwa.params
-        dt = 1.0 / prm.controller_frequency
-        th = odo.pose.theta
-        v_now = odo.vx * math.cos(th) + odo.vy * math.sin(th)
-        v_cmd = float(np.clip(cmd[0], v_now - prm.acc_lim_x * dt, v_now + prm.acc_lim_x * dt))
-        w_cmd = float(np.clip(cmd[1], odo.vth - prm.acc_lim_th * dt, odo.vth + prm.acc_lim_th * dt))
-        self.set("cmd_vel", (v_cmd, w_cmd))
-        self.feedback_message = f"following the path: v {v_cmd:+.2f} w {w_cmd:+.2f}"
-        return True
-
-    def _followed(self, pose: Pose2D, now: float) -> Status:
-        """Progress bookkeeping after a command of :meth:`_follow`."""
-        self._valid_at = now
-        if pose.distance_to(self._progress_pose) >= self.progress_distance:
-            self._progress_pose, self._progress_at = pose, now
-        elif now - self._progress_at > self.progress_time:
-            return self._fail(mission_state(self).legs[-1],
-                              f"no progress ({self.progress_distance:.2f} m in "
-                              f"{self.progress_time:.0f} s)")
-        self.dwa.new_plan()  # DWA starts afresh when it takes over
         return Status.RUNNING
 
     def _plan_approach(self, pose: Pose2D) -> None:

@@ -79,8 +79,6 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         yaw_tolerance=dwa.yaw_goal_tolerance,
         timeout=timeout,
         line_up_footprint=getattr(stack.planner, "footprint", None),
-        follow_speed=dwa.max_vel_x if getattr(stack.planner, "footprint", None) is not None
-        else 0.0,
     )
     checker = None
     if stack.local_costmap is not None:
