@@ -208,7 +208,9 @@ class NavigateToGoal(NavBehaviour):
         if res.reason is not None:
             self.set("cmd_vel", (0.0, 0.0))
             self.feedback_message = f"no valid command: {res.reason}"
-            if now - self._valid_at > self.controller_patience:
+            if approaching and now - self._valid_at > 3.0:
+                self._give_up_lining_up(m, now, res.reason)
+            elif now - self._valid_at > self.controller_patience:
                 return self._fail(leg, f"no valid command for {self.controller_patience:.0f} s: "
                                        f"{res.reason}")
             return Status.RUNNING
@@ -267,6 +269,19 @@ class NavigateToGoal(NavBehaviour):
         self._lined_up.append(self._approach)
         self._traverse, self._blocked_since = self._approach, None
         self._approach, self._approach_path = None, None
+
+    def _give_up_lining_up(self, m: Any, now: float, why: str) -> None:
+        """DWA has found no command toward the approach pose for 3 s (the turn in
+        place there is blocked from where it stopped, say): drive on without it, and
+        do not choose this passage or corner again on this leg."""
+        assert self._approach is not None
+        e = self._approach.entry
+        m.events.append((now, f"no lining up for the {self._approach.kind} at "
+                              f"{e[0]:.2f} {e[1]:.2f}: {why}"))
+        self._lined_up.append(self._approach)
+        self._approach, self._approach_path = None, None
+        self._valid_at = now
+        self.dwa.reset()
 
     def _traversing(self, pose: Pose2D, goal: Pose2D, now: float) -> bool:
         """Whether the passage drive goes on: until the tail is out of its straight
