@@ -315,12 +315,13 @@ class NavigateToGoal(NavBehaviour):
         local = self.get("local_costmap")
         o2m = m2o.inverse()
         axis = o2m @ a.pose  # the map's axis, in odom
+        by_map = Approach(axis, (axis.x, axis.y), -1)
         seen = centre_line(local, odo.pose, axis.theta)
         # not this passage's walls (a corner's way out is a straight leg fitted to the
         # grid path: up to 0.2 m beside the corridor's centre line)
-        if seen is not None and abs(axis_offsets(seen.pose, Approach(axis, (0, 0), -1))[1]) > 0.25:
+        if seen is not None and abs(axis_offsets(seen.pose, by_map)[1]) > 0.25:
             seen = None
-        line = seen or Approach(axis, (axis.x, axis.y), -1)
+        line = seen or by_map
         v, w = follow_axis(odo.pose, line, self.line_up_speed)
         checker = self.dwa.checker
         checker.prepare(local)

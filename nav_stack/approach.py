@@ -22,6 +22,11 @@ sampling controller's four-second arcs swing the rear into the side.
 
 :func:`find_pivot` does the same for a tight corner: the approach pose stands where
 the path's straight legs meet, facing the way out, which is then driven the same way.
+
+Driving it, :func:`centre_line` takes the line from the walls the lidar sees (the
+map → odom estimate may be centimetres off in a passage with centimetres to spare),
+and :func:`axis_rollout` gives the poses of the law in closed loop, to be checked
+with the footprint before each command.
 """
 
 from __future__ import annotations
@@ -289,7 +294,7 @@ def centre_line(costmap: Costmap2D, pose: Pose2D, heading: float, *, behind: flo
         slope, offset = np.polyfit(a_s, side * inner[ok], 1)
         lines.append((offset, slope))
     (off_l, sl_l), (off_r, sl_r) = lines
-    if off_l - off_r > 2.0 * max_half_width or abs(math.atan(sl_l - sl_r)) > max_angle:
+    if abs(math.atan(sl_l - sl_r)) > max_angle:  # the walls are not parallel
         return None
     slope = 0.5 * (sl_l + sl_r)
     if abs(math.atan(slope)) > max_angle:
