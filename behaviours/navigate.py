@@ -297,12 +297,26 @@ class NavigateToGoal(NavBehaviour):
             end = g_along - 0.3
         along, _, _ = axis_offsets(pose, a)
         blocked = self._blocked_since is not None and now - self._blocked_since > 10.0
-        if along < end and not blocked:
+        if along < end and not blocked and not self._path_leaves_axis(a, along):
             return True
         self._traverse = None
         self.dwa.reset()
         self._planned_at = -math.inf  # replan now
         return False
+
+    def _path_leaves_axis(self, a: Approach, along: float) -> bool:
+        """Whether the path replanned since the drive began strays more than 0.25 m
+        from its axis within the next metre (a corner found on an older path, whose
+        new path from the corner goes another way: driving on along the old leg would
+        take the robot off it)."""
+        if self._path is None:
+            return False
+        h = a.pose.theta
+        dx, dy = self._path[:, 0] - a.pose.x, self._path[:, 1] - a.pose.y
+        al = dx * math.cos(h) + dy * math.sin(h)
+        ac = -dx * math.sin(h) + dy * math.cos(h)
+        ahead = (al > along + 0.1) & (al < along + 1.0)
+        return bool(ahead.any() and np.abs(ac[ahead]).max() > 0.25)
 
     def _drive_axis(self, pose: Pose2D, odo: Any, m2o: Pose2D, now: float) -> Status:
         """One cycle of the passage drive, on the centre line between the walls as the
