@@ -18,7 +18,10 @@ is out of the passage (on the centre line between the walls the local costmap
 shows; each command checked with the footprint over the next ``1.5 s`` of the law in
 closed loop; it waits while that would touch something), and DWA takes over again.
 A tight corner (:func:`nav_stack.approach.find_pivot`) is driven the same way: up
-to the corner, a turn in place there to face the way out, and out along it.
+to the corner, a turn in place there to face the way out, and out along the part of
+it that was checked. A robot that gets no command toward its approach pose for 3 s
+drives on without lining up, and a drive ends early where the replanned path leaves
+its axis.
 """
 
 from __future__ import annotations
