@@ -314,10 +314,7 @@ class NavigateToGoal(NavBehaviour):
         take the robot off it)."""
         if self._path is None:
             return False
-        h = a.pose.theta
-        dx, dy = self._path[:, 0] - a.pose.x, self._path[:, 1] - a.pose.y
-        al = dx * math.cos(h) + dy * math.sin(h)
-        ac = -dx * math.sin(h) + dy * math.cos(h)
+        al, ac = a.pose.inverse().transform_points(self._path[:, :2]).T
         ahead = (al > along + 0.1) & (al < along + 1.0)
         return bool(ahead.any() and np.abs(ac[ahead]).max() > 0.25)
 

@@ -8,7 +8,10 @@ vth_samples 40, sim_time 4.0 s, sim_granularity 0.075 m, a 4 m × 4 m local cost
 just fits, where most footprint poses are too close for the circle cover to decide and
 go to the exact scanline. ``dwa.escape`` is the same corridor with the robot's side
 pressed onto a wall, so ``escape_margin`` and its guard (:mod:`nav_stack.dwa_escape`)
-run. ``footprint.16k`` times the checker alone on 16 000 poses.
+run. ``footprint.16k`` times the checker alone on 16 000 poses. ``approach.passage``
+is what one tick of the passage drive asks of ``nav_stack`` in that corridor (instead
+of a DWA cycle): the centre line from the walls, the line-following law's 1.5 s
+closed-loop rollout and the footprint check of it and of the straight-on fallback.
 """
 
 from __future__ import annotations
@@ -74,6 +77,38 @@ def _dwa_corridor():
     n = 201
     plan = np.column_stack([np.linspace(-1, 4, n), np.zeros(n), np.zeros(n)])
     return _cycle(planner, pose, (0.3, 0.0), plan, costmap, Pose2D(4.0, 0.0, 0.0))
+
+
+@entry(
+    "approach.passage",
+    repeats=200,
+    quick_repeats=30,
+    description="one tick of the passage drive in the 0.95 m corridor: centre line from "
+    "the walls, 1.5 s closed-loop rollout, footprint checks",
+)
+def _approach_passage():
+    from nav_stack.approach import Approach, axis_rollout, centre_line, follow_axis
+    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.geometry import Pose2D
+    from nav_stack.kinematics import arc_pose
+
+    checker = _planner().checker
+    world = corridor_world(width=0.95, length=3.0, margin=4.0)
+    pose = Pose2D(1.0, 0.02, 0.02)
+    costmap = world.local_costmap((pose.x, pose.y), inscribed_radius=checker.inscribed_radius)
+    by_map = Approach(Pose2D(0.0, 0.0, 0.0), (0.0, 0.0), -1)
+    if centre_line(costmap, pose, 0.0) is None:
+        raise RuntimeError("approach.passage: the bench corridor's walls are not seen")
+
+    def tick() -> bool:
+        line = centre_line(costmap, pose, 0.0) or by_map
+        v, _ = follow_axis(pose, line, 0.25)
+        checker.prepare(costmap)
+        ahead = axis_rollout(pose, line, v, 1.5)
+        straight = arc_pose(v, 0.0, np.arange(0.1, 1.51, 0.1), (pose.x, pose.y, pose.theta))
+        return bool(checker.collides(ahead).any()) and bool(checker.collides(straight).any())
+
+    return tick
 
 
 @entry(

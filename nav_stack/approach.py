@@ -271,10 +271,8 @@ def centre_line(costmap: Costmap2D, pose: Pose2D, heading: float, *, behind: flo
     cells = np.argwhere(costmap.data == LETHAL_OBSTACLE)[:, ::-1]
     if len(cells) == 0:
         return None
-    xy = costmap.cell_to_world(cells)
-    c, s = math.cos(heading), math.sin(heading)
-    dx, dy = xy[:, 0] - pose.x, xy[:, 1] - pose.y
-    along, across = dx * c + dy * s, -dx * s + dy * c
+    frame = Pose2D(pose.x, pose.y, heading)
+    along, across = frame.inverse().transform_points(costmap.cell_to_world(cells)).T
     near = (along >= -behind) & (along <= ahead) & (np.abs(across) <= max_half_width)
     along, across = along[near], across[near]
     res = costmap.resolution
@@ -300,6 +298,5 @@ def centre_line(costmap: Costmap2D, pose: Pose2D, heading: float, *, behind: flo
     if abs(math.atan(slope)) > max_angle:
         return None
     mid = 0.5 * (off_l + off_r)  # the centre line crosses along = 0 this far left
-    th = heading + math.atan(slope)
-    x, y = float(pose.x - mid * s), float(pose.y + mid * c)
-    return Approach(Pose2D(x, y, th), (x, y), -1, kind="measured")
+    x, y = (float(v) for v in frame.transform_points([0.0, mid]))
+    return Approach(Pose2D(x, y, heading + math.atan(slope)), (x, y), -1, kind="measured")

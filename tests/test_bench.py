@@ -10,7 +10,8 @@ from executive import bench, cli
 
 REQUIRED = ("link.cycle", "ld06.parse", "sim.raycast", "qr.detect", "costmap.local_update",
             "costmap.inflate_warehouse", "plan.warehouse", "dwa.heavy", "amcl.5000x30",
-            "amcl.500x30", "tick.full", "sim.rtf", "slam.scan_match", "slam.optimise")
+            "amcl.500x30", "tick.full", "sim.rtf", "slam.scan_match", "slam.optimise",
+            "approach.passage")
 
 
 def test_every_named_entry_is_registered() -> None:
@@ -26,3 +27,11 @@ def test_tick_full_times_the_tree_only_and_reports_json(tmp_path, capsys) -> Non
     (row,) = [r for r in doc["entries"] if r["name"] == "tick.full"]
     assert row["runs"] == 40 and 0.0 < row["median_ms"] <= row["p99_ms"] <= row["max_ms"]
     assert "tick.full" in capsys.readouterr().out
+
+
+def test_the_passage_tick_entry_runs_on_its_corridor(capsys) -> None:
+    """approach.passage: its scene is valid (both walls seen) and it reports a time."""
+    assert cli.main(["bench", "--quick", "--only", "approach.passage"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines()
+                if x.startswith("approach.passage"))
+    assert float(line.split()[1]) > 0.0

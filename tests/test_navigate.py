@@ -1,0 +1,74 @@
+"""NavigateToGoal's passage and corner drive: when it ends, and giving up lining up."""
+
+from __future__ import annotations
+
+import math
+from types import SimpleNamespace
+
+import numpy as np
+import py_trees
+
+from behaviours.blackboard import MissionState
+from behaviours.navigate import NavigateToGoal, _same_passage
+from nav_stack.approach import Approach
+from nav_stack.geometry import Pose2D
+
+BODY = np.array(
+    [[0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325], [0.123, -0.1325],
+     [0.123, -0.32], [0.0, -0.32], [0.0, -0.3675], [-0.662, -0.3675], [-0.662, -0.115],
+     [-0.752, -0.115], [-0.752, 0.115], [-0.662, 0.115], [-0.662, 0.32]]
+)
+FAR_GOAL = Pose2D(20.0, 20.0, 0.0)  # off every axis: it does not end a drive
+
+
+def navigator() -> NavigateToGoal:
+    py_trees.blackboard.Blackboard.clear()
+    dwa = SimpleNamespace(reset=lambda: None)
+    return NavigateToGoal(None, dwa, None, line_up_footprint=BODY)
+
+
+def driving(kind: str, path: np.ndarray) -> NavigateToGoal:
+    """A navigator in the middle of the drive along +x from the origin, 1.5 m long."""
+    nav = navigator()
+    nav._traverse = Approach(Pose2D(0.0, 0.0, 0.0), (0.0, 0.0), 0, 1.5, kind)
+    nav._path = path
+    return nav
+
+
+STRAIGHT = np.column_stack([np.linspace(0.0, 4.0, 81), np.zeros(81)])
+
+
+def test_a_passage_drive_ends_with_the_tail_out_a_corner_drive_at_its_checked_end():
+    """The passage: on until the tail (0.752 m) is 0.1 m past the straight part; the
+    corner: only as far as find_pivot checked its way out."""
+    at = lambda x: Pose2D(x, 0.0, 0.0)  # noqa: E731
+    nav = driving("passage", STRAIGHT)
+    assert nav._traversing(at(2.2), FAR_GOAL, 0.0)
+    assert not nav._traversing(at(2.4), FAR_GOAL, 0.0)
+    nav = driving("corner", STRAIGHT)
+    assert nav._traversing(at(1.4), FAR_GOAL, 0.0)
+    assert not nav._traversing(at(1.6), FAR_GOAL, 0.0)
+
+
+def test_the_drive_ends_when_the_replanned_path_leaves_its_axis():
+    """A new path turning south 0.5 m ahead of the robot (0.3 m off the axis within
+    the next metre) ends the corner drive half way; one that stays within 0.25 m
+    does not."""
+    turn = np.vstack([np.column_stack([np.linspace(0.0, 1.0, 21), np.zeros(21)]),
+                      np.column_stack([np.full(20, 1.0), -np.linspace(0.05, 1.0, 20)])])
+    assert not driving("corner", turn)._traversing(Pose2D(0.5, 0.0, 0.0), FAR_GOAL, 0.0)
+    wavy = np.column_stack([STRAIGHT[:, 0], 0.2 * np.sin(STRAIGHT[:, 0])])
+    assert driving("corner", wavy)._traversing(Pose2D(0.5, 0.0, 0.0), FAR_GOAL, 0.0)
+
+
+def test_giving_up_lining_up_drops_the_approach_and_does_not_pick_it_again():
+    nav = navigator()
+    m = MissionState()
+    a = Approach(Pose2D(0.0, 0.0, math.pi / 2), (0.0, 0.0), 0, 1.2, "corner")
+    nav._approach, nav._approach_path = a, STRAIGHT
+    nav._give_up_lining_up(m, 12.0, "rotating in place toward the goal heading would collide")
+    assert nav._approach is None and nav._approach_path is None
+    assert nav._lined_up == [a] and nav._valid_at == 12.0
+    assert _same_passage(a, nav._lined_up[0])  # what _plan_approach skips
+    (t, text), = m.events
+    assert t == 12.0 and text.startswith("no lining up for the corner at 0.00 0.00")
