@@ -122,6 +122,7 @@ class NavigateToGoal(NavBehaviour):
         self._settling_since = None
         self._approach: Approach | None = None
         self._approach_path = None
+        self._approach_since = -math.inf
         self._lined_up: list[Approach] = []  # passages driven on this leg
         self._traverse: Approach | None = None
         self._blocked_since: float | None = None
@@ -169,7 +170,7 @@ class NavigateToGoal(NavBehaviour):
                 self._path = res.path
                 self.dwa.new_plan()
                 self._plan_failing_since = None
-                self._plan_approach(est.pose)
+                self._plan_approach(est.pose, now)
                 self.set("path", res.path if self._approach_path is None
                          else self._approach_path)
             else:
@@ -227,7 +228,7 @@ class NavigateToGoal(NavBehaviour):
         self.feedback_message = f"{res.state}: v {res.cmd[0]:+.2f} w {res.cmd[1]:+.2f}"
         return Status.RUNNING
 
-    def _plan_approach(self, pose: Pose2D) -> None:
+    def _plan_approach(self, pose: Pose2D, now: float) -> None:
         """On a new plan: the approach pose of a tight passage or corner ahead, and a
         plan to it (none when the robot is lined up already, then it drives it from
         where it is; none if it lined up for it before). One found is kept while the
@@ -254,7 +255,7 @@ class NavigateToGoal(NavBehaviour):
             self._approach = None
             return
         if a is not self._approach:
-            self._approach = a
+            self._approach, self._approach_since = a, now
             self.dwa.reset()
         if lined_up(pose, a):  # drive it from here (update() starts the drive)
             return
@@ -268,7 +269,8 @@ class NavigateToGoal(NavBehaviour):
         """The robot stands on the passage's axis: drive it."""
         assert self._approach is not None
         e = self._approach.entry
-        m.events.append((now, f"lined up for the {self._approach.kind} at {e[0]:.2f} {e[1]:.2f}"))
+        m.events.append((now, f"lined up for the {self._approach.kind} at {e[0]:.2f} {e[1]:.2f}"
+                              f" ({now - self._approach_since:.1f} s)"))
         self._lined_up.append(self._approach)
         self._traverse, self._blocked_since = self._approach, None
         self._approach, self._approach_path = None, None

@@ -766,3 +766,60 @@ def test_a_person_the_robot_blocks_at_the_end_of_their_line_steps_aside_and_come
     back = [t for t, xy, own in seen if t > t_aside + step_aside.STAND and own
             and np.allclose(xy, home, atol=0.05)]
     assert back  # home again, on their own walk (waiting for the robot again)
+
+
+def test_the_way_home_from_a_second_step_aside_runs_back_the_way_the_person_came():
+    """Stepping aside again on the way out or on the way home: the new leg starts where
+    they stand, and the way home runs back through there along the floor walked."""
+    from hardware.sim import step_aside
+    from hardware.sim.world import Person
+
+    walk = Person("gus", 0.25, 0.5, ((0.0, 0.0), (4.0, 0.0)))
+    out, aside = step_aside.leave(walk, 2.0, (1.0, 1.0))  # at (1, 0) at t = 2: out to (1, 1)
+    here = out.position_at(3.0)  # half way out
+    out2, aside2 = step_aside.again(out, aside, 3.0, (2.0, 0.5))
+    assert np.allclose(out2.path, [here, (2.0, 0.5)]) and out2.start_delay == 3.0
+    assert aside2.home == aside.home and aside2.walk is walk and aside2.since == 2.0
+    t_there = 3.0 + out2.length / 0.5
+    back, aside3 = step_aside.advance(out2, aside2, t_there)
+    assert np.allclose(back.path, [(2.0, 0.5), here, aside.home])  # by the way they came
+    # kept waiting on the way home, between the spot and ``here``: out again from there,
+    # and home through the corner not passed yet
+    t_mid = back.start_delay + 0.5 * math.dist((2.0, 0.5), here) / 0.5
+    mid = back.position_at(t_mid)
+    out3, aside4 = step_aside.again(back, aside3, t_mid, (2.5, 1.5))
+    assert not aside4.back and np.allclose(aside4.way, [mid, here])
+    back2, _ = step_aside.advance(out3, aside4, t_mid + out3.length / 0.5)
+    assert np.allclose(back2.path, [(2.5, 1.5), mid, here, aside.home])
+
+
+def test_a_person_the_robot_comes_up_to_while_they_step_aside_steps_aside_again():
+    """A person on their way to a spot aside whom the robot stands in front of (it drove
+    up to them) does not wait there for good: after ``TURN_BACK_AFTER`` s they step
+    aside again, away from the robot, come home the way they went and walk on, never
+    touching it."""
+    from hardware.sim import step_aside
+    from hardware.sim.sim_robot import SimRobot
+    from hardware.sim.world import Person, load_world, signed_distance_to_polygon
+
+    world = load_world(LAB)
+    start = world.robot_start
+    home, spot, far = start.transform_points(np.array([[0.1, 1.6], [0.1, 0.2], [0.1, 3.0]]))
+    walk = Person("hal", 0.25, 0.6, (home, far))
+    robot = SimRobot(world.with_changes(people=[walk]),
+                     load_profile(missions.path("robots", "reference.yaml")), seed=1)
+    robot.world.people[0], robot._aside[0] = step_aside.leave(walk, 0.0, tuple(spot))
+    robot.start()
+    seen, spots = [], set()
+    for _ in range(125):  # 25 s, the robot standing still
+        robot.advance(0.2)
+        t = robot.clock.now()
+        seen.append(np.array(robot.world.people[0].position_at(t)))
+        if 0 in robot._aside:
+            spots.add(robot._aside[0].spot)
+    gaps = signed_distance_to_polygon(np.array(seen), start.transform_points(robot.footprint))
+    assert (gaps - 0.25).min() > 0.0
+    assert len(spots) == 2  # the first spot, then one away from the robot
+    (other,) = spots - {tuple(spot)}
+    assert math.dist(other, home) < math.dist(tuple(spot), home)
+    assert 0 not in robot._aside and np.array_equal(robot.world.people[0].path, walk.path)

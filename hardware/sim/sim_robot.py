@@ -269,8 +269,8 @@ class SimRobot:
         wait, turns back along their path (:meth:`~hardware.sim.world.Person.turned_back`),
         and for ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive
         round them. One whose way back would close on the robot too (the end of their
-        line) steps aside instead (:mod:`hardware.sim.step_aside`); while aside they
-        only wait."""
+        line) steps aside instead (:mod:`hardware.sim.step_aside`); one kept waiting
+        while aside steps aside again from where they stand."""
         if self._k < self._yield_next:
             return  # nobody can be within reach yet (see below)
         people = self.world.people
@@ -305,11 +305,18 @@ class SimRobot:
                 self._waited.pop(i, None)
                 continue
             p = people[i]
-            if i in self._aside:
-                people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
-                continue
             self._waited[i] = self._waited.get(i, 0.0) + self.PLC_DT
             tired = self._waited[i] >= self.TURN_BACK_AFTER
+            if i in self._aside:  # kept waiting while aside: step aside again from here
+                spot = None if not tired else step_aside.find_spot(
+                    self.world, t, p.position_at(t), p.radius, pose,
+                    pose.transform_points(self.footprint), keep[i])
+                if spot is not None:
+                    people[i], self._aside[i] = step_aside.again(p, self._aside[i], t, spot)
+                    self._waited.pop(i)
+                else:
+                    people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
+                continue
             fresh = t >= self._wary.get(i, -math.inf)  # not already stepping back
             back = p.turned_back(t) if tired or (crowded[i] and fresh) else None
             if tired and (back is None or not self._walks_away(back, t, pose, now_gap[i])):

@@ -6,7 +6,9 @@ At the end of their line turning back leads into the robot again, so person and
 robot could wait for each other for good, which real people do not. Such a person
 walks ``STEP`` m to a free spot away from the robot, stands there ``STAND`` s, walks
 back and goes on with their walk (their schedule slipped by the time it took). They
-step out of the robot's way: square to its heading, to the side they stand on.
+step out of the robot's way: square to its heading, to the side they stand on. One
+kept waiting on the way there or back (the robot has come up to them) steps aside
+again from where they stand, and comes home by the way they went.
 
 Each leg is an ordinary two-point :class:`~hardware.sim.world.Person`, so the lidar,
 the collision check and the waiting rule see the person as before.
@@ -38,6 +40,7 @@ class Aside:
     home: tuple[float, float]
     spot: tuple[float, float]
     back: bool = False  # on the way home
+    way: tuple[tuple[float, float], ...] = ()  # from the spot to home, in between
 
 
 def find_spot(
@@ -79,6 +82,24 @@ def leave(person: Person, t: float, spot: tuple[float, float]) -> tuple[Person, 
     return leg, Aside(person, t, home, spot)
 
 
+def again(person: Person, aside: Aside, t: float,
+          spot: tuple[float, float]) -> tuple[Person, Aside]:
+    """The person stepping aside once more, from where they stand at ``t`` on their way
+    to ``aside.spot`` or home, to ``spot``; their way home then runs back through here
+    along the floor they have walked."""
+    here = person.position_at(t)
+    if aside.back:  # the rest of the walk home: the corners not passed yet, and home
+        path = person.path
+        corner_at = np.cumsum(np.hypot(*np.diff(path, axis=0).T))  # arc length to path[1:]
+        rest = path[1:][corner_at > float(person.distance_walked(t))]
+        way = [tuple(map(float, xy)) for xy in rest[:-1]]
+    else:  # out: back to where this leg began, then the way home from there
+        way = list(aside.way)
+    leg = replace(person, path=np.array([here, spot]), mode="pingpong", start_delay=t,
+                  direction=1)
+    return leg, replace(aside, spot=spot, back=False, way=(here, *way))
+
+
 def advance(person: Person, aside: Aside, t: float) -> tuple[Person, Aside | None] | None:
     """The next leg once the current one has been walked (None: not yet): stand at the
     spot then walk home; at home, the walk they left, ``t − since`` s later (the
@@ -86,7 +107,8 @@ def advance(person: Person, aside: Aside, t: float) -> tuple[Person, Aside | Non
     if person.distance_walked(t) < person.length:
         return None
     if not aside.back:
-        leg = replace(person, path=np.array([aside.spot, aside.home]), start_delay=t + STAND)
+        leg = replace(person, path=np.array([aside.spot, *aside.way, aside.home]),
+                      start_delay=t + STAND)
         return leg, replace(aside, back=True)
     walk = aside.walk
     return replace(walk, start_delay=walk.start_delay + (t - aside.since)), None
