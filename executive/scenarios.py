@@ -405,6 +405,13 @@ _PRELOAD = ["executive.runner", "executive.tree", "hardware.sim.sim_robot",
             "hardware.sim.world", "nav_stack.planner", "nav_stack.dwa"]
 
 
+def _stop_workers(pool: ProcessPoolExecutor) -> None:
+    """Kill the pool's worker processes: a stopped matrix must not leave runs going
+    (the executor would otherwise wait for each to finish, minutes)."""
+    for proc in list((getattr(pool, "_processes", None) or {}).values()):
+        proc.kill()
+
+
 def run_jobs(jobs: Sequence[Job], workers: int,
              on_done: Callable[[dict[str, Any], int, int], None] | None = None,
              ) -> list[dict[str, Any]]:
@@ -436,6 +443,9 @@ def run_jobs(jobs: Sequence[Job], workers: int,
             records.append(rec)
             if on_done is not None:
                 on_done(rec, len(records), len(order))
+    except BaseException:  # interrupted (Ctrl-C, SIGTERM): stop the runs under way too
+        _stop_workers(pool)
+        raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
     key = {(j.cell.name, j.seed): i for i, j in enumerate(jobs)}

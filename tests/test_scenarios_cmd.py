@@ -10,6 +10,12 @@ from __future__ import annotations
 
 import json
 import math
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -211,3 +217,42 @@ def test_first_seed_shifts_the_seeds(tmp_path) -> None:
     report = json.loads(out_json.read_text())
     assert report["first_seed"] == 5 and report["seeds"] == 2
     assert sorted(r["seed"] for r in report["runs"]) == [5, 6]
+
+
+def _group(pgid: int) -> list[int]:
+    """Live processes in process group ``pgid`` (from /proc; zombies left out)."""
+    pids = []
+    for stat in Path("/proc").glob("[0-9]*/stat"):
+        try:
+            fields = stat.read_text().rsplit(")", 1)[1].split()
+        except OSError:
+            continue
+        if int(fields[2]) == pgid and fields[0] != "Z":
+            pids.append(int(stat.parent.name))
+    return pids
+
+
+@pytest.mark.slow
+@pytest.mark.skipif(not Path("/proc/self/stat").exists(), reason="needs /proc")
+def test_a_terminated_matrix_stops_its_runs_too() -> None:
+    """SIGTERM to ``navexec scenarios`` (a kill, a CI timeout) exits 130 and stops the
+    worker processes under way: none is left running the mission to its end."""
+    proc = subprocess.Popen(
+        [sys.executable, "-m", "executive.cli", "scenarios", "--only", "depot_patrol/none",
+         "--seeds", "2", "--jobs", "2"], start_new_session=True,
+        stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        deadline = time.monotonic() + 60.0
+        while len(_group(proc.pid)) < 4 and time.monotonic() < deadline:  # + server, 2 runs
+            time.sleep(0.2)
+        assert len(_group(proc.pid)) >= 4, "the workers never started"
+        time.sleep(1.0)
+        proc.send_signal(signal.SIGTERM)  # to the command only, not its group
+        assert proc.wait(timeout=30) == 130
+        deadline = time.monotonic() + 10.0
+        while _group(proc.pid) and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert _group(proc.pid) == []
+    finally:
+        if _group(proc.pid):
+            os.killpg(proc.pid, signal.SIGKILL)

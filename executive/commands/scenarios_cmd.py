@@ -11,6 +11,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import signal
 import sys
 from pathlib import Path
 
@@ -44,6 +45,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_run)
 
 
+def _interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt(f"signal {signum}")
+
+
 def _run(args: argparse.Namespace) -> int:
     from executive import scenarios
 
@@ -71,7 +76,12 @@ def _run(args: argparse.Namespace) -> int:
     sys.stderr.write(f"navexec scenarios: {len(cells)} cells x {seeds} seeds = "
                      f"{len(cells) * seeds} runs on {jobs} processes, about "
                      f"{f'{est:.0f} s' if est < 120 else f'{est / 60:.0f} min'}\n")
-    report = scenarios.run_matrix(matrix, progress=True)
+    # a terminated matrix (kill, a CI timeout) unwinds like Ctrl-C: its runs stop too
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        report = scenarios.run_matrix(matrix, progress=True)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
     text = json.dumps(scenarios.finite_json(report), indent=2, default=str, allow_nan=False)
     if to_stdout:
         print(text)
