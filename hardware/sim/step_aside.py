@@ -10,8 +10,9 @@ step out of the robot's way: square to its heading, to the side they stand on. O
 kept waiting on the way there or back (the robot has come up to them) steps aside
 again from where they stand, and comes home by the way they went.
 
-Each leg is an ordinary two-point :class:`~hardware.sim.world.Person`, so the lidar,
-the collision check and the waiting rule see the person as before.
+Each leg is an ordinary :class:`~hardware.sim.world.Person` (two points; the way home
+after a second step aside, a polyline), so the lidar, the collision check and the
+waiting rule see the person as before.
 """
 
 from __future__ import annotations
