@@ -307,23 +307,17 @@ class SimRobot:
             p = people[i]
             self._waited[i] = self._waited.get(i, 0.0) + self.PLC_DT
             tired = self._waited[i] >= self.TURN_BACK_AFTER
-            if i in self._aside:  # kept waiting while aside: step aside again from here
-                spot = None if not tired else step_aside.find_spot(
-                    self.world, t, p.position_at(t), p.radius, pose,
-                    pose.transform_points(self.footprint), keep[i])
-                if spot is not None:
-                    people[i], self._aside[i] = step_aside.again(p, self._aside[i], t, spot)
-                    self._waited.pop(i)
-                else:
-                    people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
-                continue
+            aside = self._aside.get(i)  # while aside they never turn back
             fresh = t >= self._wary.get(i, -math.inf)  # not already stepping back
-            back = p.turned_back(t) if tired or (crowded[i] and fresh) else None
-            if tired and (back is None or not self._walks_away(back, t, pose, now_gap[i])):
+            back = (p.turned_back(t) if aside is None and (tired or (crowded[i] and fresh))
+                    else None)
+            if tired and (aside is not None or back is None
+                          or not self._walks_away(back, t, pose, now_gap[i])):
                 spot = step_aside.find_spot(self.world, t, p.position_at(t), p.radius, pose,
                                             pose.transform_points(self.footprint), keep[i])
-                if spot is not None:
-                    people[i], self._aside[i] = step_aside.leave(p, t, spot)
+                if spot is not None:  # aside already: again, from where they stand
+                    people[i], self._aside[i] = (step_aside.leave(p, t, spot) if aside is None
+                                                 else step_aside.again(p, aside, t, spot))
                     self._waited.pop(i)
                     continue
             if back is not None:
