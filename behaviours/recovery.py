@@ -3,10 +3,12 @@
 Each call of :class:`Recover` runs the next recovery in the policy's list, once:
 clear the costmaps outside a radius (an obstacle that has gone may still be
 remembered), spin 90° or 360° in place (to look around), back up, wait (a person
-may walk away), or drive to the reachable point closest to the goal and look
-around there (``mission.md``, limitation 2). It returns SUCCESS when the recovery
-has run, so navigation is tried again, and FAILURE when the budget for this goal is
-spent — then the mission fails with the reason.
+may walk away), manoeuvre out of a pinch (a searched sequence of short forward,
+reverse and turning moves that puts the long body back on the global path past
+the place it stuck, :mod:`nav_stack.manoeuvre`), or drive to the reachable point
+closest to the goal and look around there (``mission.md``, limitation 2). It
+returns SUCCESS when the recovery has run, so navigation is tried again, and FAILURE
+when the budget for this goal is spent — then the mission fails with the reason.
 
 Blackboard Variables: reads ``now``, ``odometry``, ``pose``, ``current_goal``,
 ``global_costmap``, ``local_costmap``; writes ``cmd_vel``, ``dwa``, ``mission``.
@@ -23,8 +25,13 @@ from py_trees.common import Status
 from behaviours.base import NavBehaviour, mission_state
 from behaviours.navigate import dwa_step
 from nav_stack.geometry import angle_diff
+from nav_stack.kinematics import arc_pose
 
 log = logging.getLogger(__name__)
+
+#: How far out the cells a robot stuck touching stands on may be left (m): the moves
+#: of a manoeuvre may leave them, never go deeper (:mod:`nav_stack.dwa_escape`).
+ESCAPE_MARGIN = 0.05
 
 
 class Recover(NavBehaviour):
@@ -52,6 +59,12 @@ class Recover(NavBehaviour):
         self._start = None
         self._turned = 0.0
         self._last_th = 0.0
+        self._global_checker = None  # the footprint on the global costmap (manoeuvre)
+        self._guard = None
+        self._manoeuvre = None  # manoeuvre: the moves, which one, where it began
+        self._move = 0
+        self._move_start = None
+        self._blocked_since = None
 
     def _used(self, m, goal) -> list[str]:
         if not m.legs:
@@ -90,7 +103,10 @@ class Recover(NavBehaviour):
             m.phase = f"recovering: {self._kind}"
             if self._kind == "closest_reachable":
                 self._plan_closest(goal, m, now)
-            room = None if self._phase == "drive" else self._room(self._kind, odo)
+            if self._kind == "manoeuvre":
+                room = self._plan_manoeuvre(goal, odo, m, now)
+            else:
+                room = None if self._phase == "drive" else self._room(self._kind, odo)
             if room is not None:  # the long robot cannot do this move here: skip it
                 m.events.append((now, f"recovery {self._kind} skipped: {room}"))
                 log.warning("recovery %s skipped: %s", self._kind, room)
@@ -136,7 +152,115 @@ class Recover(NavBehaviour):
             return False
         if kind == "closest_reachable":
             return self._closest_reachable(now, odo, elapsed)
+        if kind == "manoeuvre":
+            return self._drive_manoeuvre(now, odo, elapsed)
         return True
+
+    def _plan_manoeuvre(self, goal, odo, m, now: float) -> str | None:
+        """Search a manoeuvre back onto a fresh global path, in ``odom``, with the
+        footprint checked on both costmaps (the local one sees people, the global one
+        the walls beside the wheels that the lidar cannot see); the reason when none."""
+        from nav_stack.dwa_escape import EscapeGuard, escape_costmap
+        from nav_stack.footprint_check import FootprintChecker
+        from nav_stack.geometry import compose_arrays
+        from nav_stack.manoeuvre import ManoeuvrePlanner
+
+        self._manoeuvre = None
+        est, cm = self.get("pose"), self.get("global_costmap")
+        if (goal is None or est is None or cm is None or odo is None or self.planner is None
+                or self.checker is None):
+            return "no pose, goal, costmap or planner"
+        plan = self.planner.make_plan(cm, est.pose, goal.pose)
+        if not plan.found:
+            return f"no global plan: {plan.reason}"
+        m2o = est.pose.compose(odo.pose.inverse())
+        path = compose_arrays(m2o.inverse().as_array(), np.asarray(plan.path)[:, :3])
+        path[-1, 2] = (m2o.inverse() @ goal.pose).theta
+        if self._global_checker is None or self._global_checker.resolution != cm.resolution:
+            self._global_checker = FootprintChecker(self.checker.footprint, cm.resolution)
+            self._guard = EscapeGuard(self.checker.footprint, ESCAPE_MARGIN + cm.resolution)
+        to_map = m2o.as_array()
+        parts = []  # (checker, poses odom -> its frame, escape cells and limits or None)
+        for checker, costmap, frame in ((self.checker, self.local.costmap, None),
+                                        (self._global_checker, cm, to_map)):
+            here = odo.pose.as_array() if frame is None else compose_arrays(
+                frame, odo.pose.as_array())
+            checker.prepare(costmap)
+            escape = None
+            if checker.collides(here[None])[0]:  # touching already: out, never deeper
+                costmap, escape = escape_costmap(costmap, self._guard, here, ESCAPE_MARGIN)
+                checker.prepare(costmap)
+            parts.append((checker, frame, escape))
+
+        def costs(poses):
+            out = np.zeros(len(poses))
+            for checker, frame, escape in parts:
+                p = poses if frame is None else compose_arrays(frame, poses)
+                c = checker.costs(p)
+                if escape is not None and len(escape[0]):
+                    c = np.where(self._guard.violates(p, *escape), -1.0, c)
+                out = np.where((out < 0) | (c < 0), -1.0, np.maximum(out, c))
+            return out
+
+        search = ManoeuvrePlanner(odo.pose.as_array(), path, costs)
+        found = search.solve()
+        if found is None:
+            return search.reason
+        self._manoeuvre, self._move = found, 0
+        self._move_start, self._turned = odo.pose, 0.0
+        self._last_th, self._blocked_since = odo.pose.theta, None
+        m.events.append((now, f"manoeuvre: {found.describe()}"))
+        return None
+
+    def _drive_manoeuvre(self, now: float, odo, elapsed: float) -> bool:
+        """One cycle of the manoeuvre: each move at its (v, ω) until odometry shows
+        its length (or angle) done; the rest of the move is checked with the footprint
+        on the newest local costmap first, and the robot waits while it would touch
+        something (it gives up after 5 s). True when done or given up."""
+        man = self._manoeuvre
+        total = sum(p.duration for p in man.moves) if man else 0.0
+        if man is None or elapsed > 2.0 * total + 10.0:
+            self.set("cmd_vel", (0.0, 0.0))
+            return True
+        left = 0.0  # seconds of the current move still to drive
+        while self._move < len(man.moves):
+            p = man.moves[self._move]
+            if p.v != 0.0:
+                left = (p.length - odo.pose.distance_to(self._move_start)) / abs(p.v)
+            else:
+                self._turned += abs(float(angle_diff(odo.pose.theta, self._last_th)))
+                self._last_th = odo.pose.theta
+                left = (p.angle - self._turned) / abs(p.w)
+            if left > 0.05:
+                break
+            self._move += 1
+            self._move_start, self._turned, self._last_th = odo.pose, 0.0, odo.pose.theta
+        if self._move >= len(man.moves):
+            self.set("cmd_vel", (0.0, 0.0))
+            return True
+        p = man.moves[self._move]
+        poses = arc_pose(p.v, p.w, np.linspace(0.0, left, 8)[1:], tuple(odo.pose.as_array()))
+        if self._touches(poses, odo.pose.as_array()):
+            self._blocked_since = self._blocked_since or now
+            self.set("cmd_vel", (0.0, 0.0))
+            return now - self._blocked_since > 5.0
+        self._blocked_since = None
+        self.set("cmd_vel", (p.v, p.w))
+        return False
+
+    def _touches(self, poses, here) -> bool:
+        """Whether the footprint at ``poses`` (odom) touches something on the newest
+        local costmap; from a pose touching already, whether they go deeper."""
+        from nav_stack.dwa_escape import escape_costmap
+
+        local = self.local.costmap
+        self.checker.prepare(local)
+        if not self.checker.collides(here[None])[0]:
+            return bool(self.checker.collides(poses).any())
+        local, (pts, limits) = escape_costmap(local, self._guard, here, ESCAPE_MARGIN)
+        self.checker.prepare(local)
+        deeper = self._guard.violates(poses, pts, limits).any() if len(pts) else False
+        return bool(deeper or self.checker.collides(poses).any())
 
     def _plan_closest(self, goal, m, now: float) -> None:
         """Choose the reachable point closest to the goal on the global costmap and plan

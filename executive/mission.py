@@ -56,9 +56,11 @@ RECOVERIES = (
     "wait",
     "closest_reachable",
     "code_search",
+    "manoeuvre",
 )
 DEFAULT_RECOVERIES = (
-    "clear_costmap", "spin_90", "wait", "back_up", "spin_360", "closest_reachable", "code_search"
+    "clear_costmap", "manoeuvre", "spin_90", "wait", "back_up", "spin_360", "closest_reachable",
+    "code_search",
 )
 
 

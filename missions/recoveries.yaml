@@ -14,6 +14,7 @@ steps:
   - goto: {pose: [9.3, 2.55, 0.0], frame: map, timeout: 300}
 
 recovery:
-  behaviours: [clear_costmap, wait, spin_90, back_up, wait, spin_360, closest_reachable]
-  budget: 8
+  behaviours: [clear_costmap, wait, manoeuvre, spin_90, back_up, wait, manoeuvre, spin_360,
+               closest_reachable]
+  budget: 9
   wait_time: 6.0

@@ -19,7 +19,8 @@ steps:
       leg_timeout: 300
 
 recovery:
-  behaviours: [clear_costmap, spin_90, wait, back_up, spin_360, closest_reachable]
-  budget: 6
+  behaviours: [clear_costmap, manoeuvre, spin_90, wait, back_up, manoeuvre, spin_360,
+               closest_reachable]
+  budget: 8
   clear_radius: 3.0
   wait_time: 5.0

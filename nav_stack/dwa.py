@@ -112,8 +112,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
-from nav_stack.dwa_escape import EscapeGuard
+from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
+from nav_stack.dwa_escape import EscapeGuard, escape_costmap
 from nav_stack.dwa_mapgrid import DistanceField, MapGrid
 from nav_stack.dwa_params import DWAParams
 from nav_stack.dwa_trajectories import dynamic_window, rollout, sample_grid
@@ -517,20 +517,10 @@ class DWAPlanner:
         so every trajectory would. For this cycle, lethal cells within the margin of the
         footprint count as inscribed, so the ways out become valid; returned with them
         are those cells' centres and how near each may come (:class:`EscapeGuard`)."""
-        from nav_stack import footprint as fpt
-
         m = self.params.escape_margin
-        poly = Pose2D(*pose).transform_points(fpt.pad(self.footprint, m))
-        cells = fpt.rasterise(poly, costmap)
-        out = costmap.copy()
-        sub = out.data[cells[:, 1], cells[:, 0]]
-        lethal = sub == LETHAL_OBSTACLE
-        sub[lethal] = INSCRIBED_INFLATED_OBSTACLE - 1
-        out.data[cells[:, 1], cells[:, 0]] = sub
         if self._guard is None:
             self._guard = EscapeGuard(self.footprint, m + costmap.resolution)
-        pts = costmap.cell_to_world(cells[lethal])
-        return out, (pts, self._guard.limits(pose, pts, costmap.resolution))
+        return escape_costmap(costmap, self._guard, pose, m)
 
     def _plan_reference(
         self, pose: NDArray, local: NDArray[np.float64]

@@ -27,6 +27,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack import footprint as fpt
+from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
+from nav_stack.geometry import Pose2D
 
 #: Spacing of the distance field in base_link (metres).
 FIELD_RESOLUTION = 0.002
@@ -98,3 +100,21 @@ class EscapeGuard:
         for a in range(0, len(p), _CHUNK):
             out[a : a + _CHUNK] = (self.distance(p[a : a + _CHUNK], pts) < lim).any(axis=1)
         return out
+
+
+def escape_costmap(
+    costmap: Costmap2D, guard: EscapeGuard, pose: ArrayLike, margin: float
+) -> tuple[Costmap2D, tuple[NDArray[np.float64], NDArray[np.float64]]]:
+    """A copy of ``costmap`` where the lethal cells within ``margin`` of the footprint
+    at ``pose`` count as inscribed, so moves out of a collision become valid; with
+    those cells' centres and how near each may come (:meth:`EscapeGuard.limits`),
+    for :meth:`EscapeGuard.violates` to keep the moves from going deeper."""
+    poly = Pose2D(*np.asarray(pose, dtype=float)).transform_points(fpt.pad(guard.footprint, margin))
+    cells = fpt.rasterise(poly, costmap)
+    out = costmap.copy()
+    sub = out.data[cells[:, 1], cells[:, 0]]
+    lethal = sub == LETHAL_OBSTACLE
+    sub[lethal] = INSCRIBED_INFLATED_OBSTACLE - 1
+    out.data[cells[:, 1], cells[:, 0]] = sub
+    pts = costmap.cell_to_world(cells[lethal])
+    return out, (pts, guard.limits(pose, pts, costmap.resolution))

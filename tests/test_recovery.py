@@ -86,3 +86,57 @@ def test_a_robot_touching_a_wall_ahead_may_still_back_away():
     checker.prepare(local.costmap)
     assert checker.collides(np.zeros((1, 3)))[0]  # touching
     assert r._room("back_up", ODO) is None
+
+
+def test_the_manoeuvre_drives_the_robot_out_of_a_pinch_beside_a_wall():
+    """In a 1.1 m corridor, 5 cm from a wall with its nose turned toward it (forward
+    touches the wall, turning away swings the tail into it), the manoeuvre recovery
+    drives its moves from odometry and leaves the robot on the path, lined up, with
+    the footprint clear of the walls all the way."""
+    from py_trees.common import Access, Status
+
+    from behaviours.blackboard import Goal, MissionState, PoseEstimate
+    from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+    from nav_stack.kinematics import arc_pose
+
+    py_trees.blackboard.Blackboard.clear()
+    footprint = fpt.from_params(PROFILE.nav.local_costmap)
+    local = LocalCostmap.from_params(PROFILE.nav.local_costmap)
+    xs = np.arange(-1.9, 1.9, 0.01)
+    ends = np.arange(-0.55, 0.56, 0.01)
+    walls = np.vstack([np.column_stack([xs, np.full_like(xs, 0.56)]),
+                       np.column_stack([xs, np.full_like(xs, -0.56)]),
+                       np.column_stack([np.full_like(ends, 1.9), ends]),  # rays along
+                       np.column_stack([np.full_like(ends, -1.9), ends])])  # the corridor
+    origin = Pose2D(0.0, 0.0, 0.0)
+    local.update(walls, origin, origin, stamp=0.0)
+    glob = Costmap2D.empty(6.0, 4.0, 0.05, origin=(-3.0, -2.0))
+    ys = -2.0 + (np.arange(glob.data.shape[0]) + 0.5) * 0.05
+    glob.data[np.abs(ys) > 0.55, :] = LETHAL_OBSTACLE
+    path = np.column_stack([np.linspace(-0.5, 1.7, 45), np.zeros(45), np.zeros(45)])
+    planner = SimpleNamespace(make_plan=lambda cm, a, b: SimpleNamespace(found=True, path=path))
+    checker = FootprintChecker(footprint, local.costmap.resolution)
+    r = Recover(RecoveryPolicy(behaviours=("manoeuvre",), budget=1), local, glob,
+                planner=planner, checker=checker)
+    bb = py_trees.blackboard.Client(name="test")
+    for key in ("now", "odometry", "pose", "current_goal", "global_costmap", "mission"):
+        bb.register_key(key, access=Access.WRITE)
+    bb.register_key("cmd_vel", access=Access.READ)
+    bb.mission, bb.global_costmap = MissionState(), glob
+    bb.current_goal = Goal(Pose2D(1.7, 0.0, 0.0), "mission")
+    pose = np.array([0.0, 0.13, 0.15])
+    wall_check = FootprintChecker(footprint, 0.05)
+    wall_check.prepare(glob)
+    for tick in range(600):
+        p = Pose2D(*pose)
+        bb.now, bb.odometry = tick * 0.1, SimpleNamespace(pose=p)
+        bb.pose = PoseEstimate(p, np.eye(3) * 1e-4, tick * 0.1)
+        r.tick_once()
+        if r.status != Status.RUNNING:
+            break
+        v, w = bb.cmd_vel
+        pose = arc_pose(v, w, [0.1], tuple(pose))[0]
+        assert not wall_check.collides(pose[None])[0], f"touched a wall at {pose}"
+    assert r.status == Status.SUCCESS
+    assert any("manoeuvre:" in e for _, e in bb.mission.events)
+    assert abs(pose[1]) < 0.12 and abs(pose[2]) < 0.4 and pose[0] > 0.7
