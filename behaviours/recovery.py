@@ -11,7 +11,8 @@ returns SUCCESS when the recovery has run, so navigation is tried again, and FAI
 when the budget for this goal is spent — then the mission fails with the reason.
 
 Blackboard Variables: reads ``now``, ``odometry``, ``pose``, ``current_goal``,
-``global_costmap``, ``local_costmap``; writes ``cmd_vel``, ``dwa``, ``mission``.
+``global_costmap``, ``local_costmap``; writes ``cmd_vel``, ``dwa``, ``mission`` and
+``path`` (a manoeuvre's poses in ``map``, for display).
 """
 
 from __future__ import annotations
@@ -38,7 +39,7 @@ class Recover(NavBehaviour):
     """Run the next recovery of ``policy`` (an :class:`executive.mission.RecoveryPolicy`)."""
 
     READS = ("now", "odometry", "pose", "current_goal", "global_costmap", "local_costmap")
-    WRITES = ("cmd_vel", "dwa", "mission")
+    WRITES = ("cmd_vel", "dwa", "mission", "path")
 
     def __init__(self, policy, local_costmap, global_costmap, planner=None, checker=None,
                  dwa=None, name: str = "Recover") -> None:
@@ -210,6 +211,7 @@ class Recover(NavBehaviour):
         self._move_start, self._turned = odo.pose, 0.0
         self._last_th, self._blocked_since = odo.pose.theta, None
         m.events.append((now, f"manoeuvre: {found.describe()}"))
+        self.set("path", compose_arrays(to_map, found.poses))
         return None
 
     def _drive_manoeuvre(self, now: float, odo, elapsed: float) -> bool:

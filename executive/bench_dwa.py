@@ -12,6 +12,9 @@ run. ``footprint.16k`` times the checker alone on 16 000 poses. ``approach.passa
 is what one tick of the passage drive asks of ``nav_stack`` in that corridor (instead
 of a DWA cycle): the centre line from the walls, the line-following law's 1.5 s
 closed-loop rollout and the footprint check of it and of the straight-on fallback.
+``manoeuvre.corridor`` is the whole search of the ``manoeuvre`` recovery
+(:mod:`nav_stack.manoeuvre`) out of a pinch beside a corridor wall, which the robot
+waits for standing still.
 """
 
 from __future__ import annotations
@@ -153,3 +156,31 @@ def _footprint_16k():
         [rng.uniform(-1.2, 1.2, 16000), rng.uniform(-1.2, 1.2, 16000), rng.uniform(-3, 3, 16000)]
     )
     return lambda: checker.costs(poses)
+
+
+@entry(
+    "manoeuvre.corridor",
+    repeats=30,
+    quick_repeats=5,
+    description="the manoeuvre recovery's search out of a pinch: 1.1 m corridor, the body "
+    "5 cm from a wall and turned toward it, back onto the path 0.8 m on",
+)
+def _manoeuvre_corridor():
+    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.manoeuvre import ManoeuvrePlanner
+
+    checker = _planner().checker
+    world = corridor_world(width=1.1, length=4.0, margin=3.0)
+    start = (1.0, 0.12, 0.15)
+    costmap = world.local_costmap(start[:2], inscribed_radius=checker.inscribed_radius)
+    checker.prepare(costmap)
+    if checker.collides(np.array([start]))[0]:
+        raise RuntimeError("bench scene is broken: the robot touches the wall")
+    n = 121
+    path = np.column_stack([np.linspace(0.0, 3.0, n), np.zeros(n), np.zeros(n)])
+
+    def search() -> None:
+        if ManoeuvrePlanner(start, path, checker.costs).solve() is None:
+            raise RuntimeError("manoeuvre.corridor: no manoeuvre found")
+
+    return search

@@ -9,7 +9,7 @@ A mission file says what the robot does, step by step, and how it recovers::
       - localise_qr: {timeout: 60, search: turn}
       - qr_tour: {first_goal: shown, until: return_to_start}
     recovery:
-      behaviours: [clear_costmap, spin_90, wait, back_up, spin_360, closest_reachable]
+      behaviours: [clear_costmap, manoeuvre, spin_90, wait, back_up, spin_360]
       budget: 6
 
 Step kinds (each a one-key mapping):

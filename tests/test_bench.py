@@ -35,3 +35,11 @@ def test_the_passage_tick_entry_runs_on_its_corridor(capsys) -> None:
     line = next(x for x in capsys.readouterr().out.splitlines()
                 if x.startswith("approach.passage"))
     assert float(line.split()[1]) > 0.0
+
+
+def test_the_manoeuvre_entry_finds_its_way_out(capsys) -> None:
+    """manoeuvre.corridor: its scene is a pinch it can leave, and it reports a time."""
+    assert cli.main(["bench", "--quick", "--only", "manoeuvre.corridor"]) == 0
+    line = next(x for x in capsys.readouterr().out.splitlines()
+                if x.startswith("manoeuvre.corridor"))
+    assert float(line.split()[1]) > 0.0
