@@ -88,11 +88,11 @@ def test_a_robot_touching_a_wall_ahead_may_still_back_away():
     assert r._room("back_up", ODO) is None
 
 
-def test_the_manoeuvre_drives_the_robot_out_of_a_pinch_beside_a_wall():
-    """In a 1.1 m corridor, 5 cm from a wall with its nose turned toward it (forward
-    touches the wall, turning away swings the tail into it), the manoeuvre recovery
-    drives its moves from odometry and leaves the robot on the path, lined up, with
-    the footprint clear of the walls all the way."""
+def drive_manoeuvre(start) -> tuple:
+    """Run the ``manoeuvre`` recovery in a 1.1 m corridor along x (walls at |y| > 0.55,
+    the path on its centre line) from ``start``, integrating its commands as odometry
+    at 10 Hz; returns the status, the poses driven (start first), the events and a
+    footprint checker on the walls."""
     from py_trees.common import Access, Status
 
     from behaviours.blackboard import Goal, MissionState, PoseEstimate
@@ -124,19 +124,56 @@ def test_the_manoeuvre_drives_the_robot_out_of_a_pinch_beside_a_wall():
     bb.register_key("cmd_vel", access=Access.READ)
     bb.mission, bb.global_costmap = MissionState(), glob
     bb.current_goal = Goal(Pose2D(1.7, 0.0, 0.0), "mission")
-    pose = np.array([0.0, 0.13, 0.15])
-    wall_check = FootprintChecker(footprint, 0.05)
-    wall_check.prepare(glob)
+    poses = [np.asarray(start, dtype=float)]
     for tick in range(600):
-        p = Pose2D(*pose)
+        p = Pose2D(*poses[-1])
         bb.now, bb.odometry = tick * 0.1, SimpleNamespace(pose=p)
         bb.pose = PoseEstimate(p, np.eye(3) * 1e-4, tick * 0.1)
         r.tick_once()
         if r.status != Status.RUNNING:
             break
         v, w = bb.cmd_vel
-        pose = arc_pose(v, w, [0.1], tuple(pose))[0]
-        assert not wall_check.collides(pose[None])[0], f"touched a wall at {pose}"
-    assert r.status == Status.SUCCESS
-    assert any("manoeuvre:" in e for _, e in bb.mission.events)
-    assert abs(pose[1]) < 0.12 and abs(pose[2]) < 0.4 and pose[0] > 0.7
+        poses.append(arc_pose(v, w, [0.1], tuple(poses[-1]))[0])
+    wall_check = FootprintChecker(footprint, 0.05)
+    wall_check.prepare(glob)
+    return r.status, np.array(poses), [e for _, e in bb.mission.events], wall_check
+
+
+def test_the_manoeuvre_drives_the_robot_out_of_a_pinch_beside_a_wall():
+    """5 cm from a wall with its nose turned toward it (forward touches the wall,
+    turning away swings the tail into it), the manoeuvre recovery drives its moves from
+    odometry and leaves the robot on the path, lined up, with the footprint clear of
+    the walls all the way."""
+    from py_trees.common import Status
+
+    start = (0.0, 0.13, 0.15)
+    status, poses, events, walls = drive_manoeuvre(start)
+    assert walls.collides(arc_pose_of(0.1, 0.0, 6.0, start))[0]  # the pinch is real
+    assert walls.collides(arc_pose_of(0.0, -0.3, 1.0, start))[0]
+    assert status == Status.SUCCESS
+    assert any(e.startswith("manoeuvre:") for e in events)
+    assert not walls.collides(poses).any()
+    end = poses[-1]
+    assert abs(end[1]) < 0.12 and abs(end[2]) < 0.4 and end[0] > 0.7
+
+
+def test_a_robot_touching_a_wall_manoeuvres_out_never_deeper():
+    """The padded body 5 mm into the wall cells (a robot stuck touching): the moves
+    may only leave the wall, and the robot ends clear of it, back on the path."""
+    from py_trees.common import Status
+
+    start = (0.0, 0.23, 0.05)
+    status, poses, events, walls = drive_manoeuvre(start)
+    assert walls.collides(np.array([start]))[0]
+    assert status == Status.SUCCESS, events
+    footprint = fpt.from_params(PROFILE.nav.local_costmap)
+    top = [Pose2D(*p).transform_points(footprint)[:, 1].max() for p in poses]
+    assert max(top) <= top[0] + 1e-6  # never nearer the wall at y = 0.55 than at the start
+    assert not walls.collides(poses[-1:])[0]
+    assert abs(poses[-1][1]) < 0.12 and poses[-1][0] > 0.7
+
+
+def arc_pose_of(v: float, w: float, t: float, start) -> np.ndarray:
+    from nav_stack.kinematics import arc_pose
+
+    return arc_pose(v, w, [t], tuple(start))
