@@ -159,8 +159,9 @@ class Recover(NavBehaviour):
 
     def _plan_manoeuvre(self, goal, odo, m, now: float) -> str | None:
         """Search a manoeuvre back onto a fresh global path, in ``odom``, with the
-        footprint checked on both costmaps (the local one sees people, the global one
-        the walls beside the wheels that the lidar cannot see); the reason when none."""
+        footprint checked on both costmaps (the local one sees people now; the global
+        one keeps what the rolling window has not seen or has forgotten); the reason
+        when none."""
         from nav_stack.dwa_escape import EscapeGuard, escape_costmap
         from nav_stack.footprint_check import FootprintChecker
         from nav_stack.geometry import compose_arrays
@@ -243,7 +244,8 @@ class Recover(NavBehaviour):
         p = man.moves[self._move]
         poses = arc_pose(p.v, p.w, np.linspace(0.0, left, 8)[1:], tuple(odo.pose.as_array()))
         if self._touches(poses, odo.pose.as_array()):
-            self._blocked_since = self._blocked_since or now
+            if self._blocked_since is None:
+                self._blocked_since = now
             self.set("cmd_vel", (0.0, 0.0))
             return now - self._blocked_since > 5.0
         self._blocked_since = None
