@@ -10,7 +10,7 @@ It is a hybrid A* over poses ``(x, y, θ)``: from each pose a fixed set of motio
 primitives (straight and two curvatures each way, forward and reverse, and turns in
 place), each checked with the footprint at poses along it; poses are merged on a grid
 of ``xy_resolution`` × ``yaw_resolution``. A goal is a pose back on the global path
-(``lateral`` of it, heading within ``heading`` of its direction) between ``ahead`` and
+(within ``lateral`` of it, heading within ``heading`` of its direction) between ``ahead`` and
 ``ahead + 0.7`` metres of arc length past the point nearest the start, or the path's
 end when that is nearer: the robot stands past the pinch, lined up with its way on.
 Cost is the length driven (reverse costs ``reverse_factor`` times as much), turns in
