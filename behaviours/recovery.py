@@ -162,7 +162,7 @@ class Recover(NavBehaviour):
         footprint checked on both costmaps (the local one sees people now; the global
         one keeps what the rolling window has not seen or has forgotten); the reason
         when none."""
-        from nav_stack.dwa_escape import EscapeGuard, escape_costmap
+        from nav_stack.dwa_escape import EscapeGuard
         from nav_stack.footprint_check import FootprintChecker
         from nav_stack.geometry import compose_arrays
         from nav_stack.manoeuvre import ManoeuvrePlanner
@@ -176,33 +176,20 @@ class Recover(NavBehaviour):
         if not plan.found:
             return f"no global plan: {plan.reason}"
         m2o = est.pose.compose(odo.pose.inverse())
-        path = compose_arrays(m2o.inverse().as_array(), np.asarray(plan.path)[:, :3])
-        path[-1, 2] = (m2o.inverse() @ goal.pose).theta
+        o2m = m2o.inverse()
+        path = compose_arrays(o2m.as_array(), np.asarray(plan.path)[:, :3])
+        path[-1, 2] = (o2m @ goal.pose).theta
         if self._global_checker is None or self._global_checker.resolution != cm.resolution:
             self._global_checker = FootprintChecker(self.checker.footprint, cm.resolution)
             self._guard = EscapeGuard(self.checker.footprint, ESCAPE_MARGIN + cm.resolution)
         to_map = m2o.as_array()
-        parts = []  # (checker, poses odom -> its frame, escape cells and limits or None)
-        for checker, costmap, frame in ((self.checker, self.local.costmap, None),
-                                        (self._global_checker, cm, to_map)):
-            here = odo.pose.as_array() if frame is None else compose_arrays(
-                frame, odo.pose.as_array())
-            checker.prepare(costmap)
-            escape = None
-            if checker.collides(here[None])[0]:  # touching already: out, never deeper
-                costmap, escape = escape_costmap(costmap, self._guard, here, ESCAPE_MARGIN)
-                checker.prepare(costmap)
-            parts.append((checker, frame, escape))
+        here = odo.pose.as_array()
+        in_odom = self._guarded_costs(self.checker, self.local.costmap, here)
+        in_map = self._guarded_costs(self._global_checker, cm, compose_arrays(to_map, here))
 
         def costs(poses):
-            out = np.zeros(len(poses))
-            for checker, frame, escape in parts:
-                p = poses if frame is None else compose_arrays(frame, poses)
-                c = checker.costs(p)
-                if escape is not None and len(escape[0]):
-                    c = np.where(self._guard.violates(p, *escape), -1.0, c)
-                out = np.where((out < 0) | (c < 0), -1.0, np.maximum(out, c))
-            return out
+            a, b = in_odom(poses), in_map(compose_arrays(to_map, poses))
+            return np.where((a < 0) | (b < 0), -1.0, np.maximum(a, b))
 
         search = ManoeuvrePlanner(odo.pose.as_array(), path, costs)
         found = search.solve()
@@ -255,16 +242,24 @@ class Recover(NavBehaviour):
     def _touches(self, poses, here) -> bool:
         """Whether the footprint at ``poses`` (odom) touches something on the newest
         local costmap; from a pose touching already, whether they go deeper."""
+        return bool((self._guarded_costs(self.checker, self.local.costmap, here)(poses)
+                     < 0.0).any())
+
+    def _guarded_costs(self, checker, costmap, here):
+        """``checker`` prepared on ``costmap``, as a cost function of poses (negative:
+        collision). From a pose ``here`` that touches already, the cells it touches
+        may be left, never approached (:func:`nav_stack.dwa_escape.escape_costmap`)."""
         from nav_stack.dwa_escape import escape_costmap
 
-        local = self.local.costmap
-        self.checker.prepare(local)
-        if not self.checker.collides(here[None])[0]:
-            return bool(self.checker.collides(poses).any())
-        local, (pts, limits) = escape_costmap(local, self._guard, here, ESCAPE_MARGIN)
-        self.checker.prepare(local)
-        deeper = self._guard.violates(poses, pts, limits).any() if len(pts) else False
-        return bool(deeper or self.checker.collides(poses).any())
+        checker.prepare(costmap)
+        if not checker.collides(here[None])[0]:
+            return checker.costs
+        costmap, (pts, limits) = escape_costmap(costmap, self._guard, here, ESCAPE_MARGIN)
+        checker.prepare(costmap)
+        if not len(pts):
+            return checker.costs
+        return lambda poses: np.where(self._guard.violates(poses, pts, limits), -1.0,
+                                      checker.costs(poses))
 
     def _plan_closest(self, goal, m, now: float) -> None:
         """Choose the reachable point closest to the goal on the global costmap and plan

@@ -126,16 +126,22 @@ class ManoeuvrePlanner:
         start = np.asarray(self.start, dtype=float).reshape(3)
         self._goals = self._goal_region(start, np.asarray(self.path, dtype=float))
         self._nodes = [_Node(start, 0.0, -1, -1, None)]
-        self._open: list[tuple[float, int]] = [(self._h(start[None])[0], 0)]
+        at_goal, h0 = self._to_goals(start[None])
+        self._open: list[tuple[float, int]] = [(h0[0], 0)]
         self._closed: set[tuple[int, int, int]] = set()
-        self._rel, self._ends = self._sample_moves()
+        self._rel = self._sample_moves()
+        # per move: its cost, and its direction (None: a turn in place keeps the last)
+        self._step_cost = np.array([
+            p.length * (self.reverse_factor if p.reverse else 1.0)
+            + self.turn_cost * p.angle * (p.v == 0.0) for p in self.moves])
+        self._direction = [p.reverse if p.v != 0.0 else None for p in self.moves]
         self.done = False
         c0 = float(self.costs(start[None])[0])
         if self._goals is None:
             self._finish(None, "the path is too short to rejoin")
         elif c0 < 0.0:
             self._finish(None, "the robot's footprint already touches an obstacle")
-        elif self._is_goal(start[None])[0]:
+        elif at_goal[0]:
             self._finish(None, "already on the path")
 
     # -- set-up ------------------------------------------------------------------------
@@ -166,7 +172,7 @@ class ManoeuvrePlanner:
         pick = (fine >= lo - 1e-9) & (fine <= hi + 1e-9)
         return np.column_stack([px[pick], py[pick], direction[pick]])
 
-    def _sample_moves(self) -> tuple[NDArray, NDArray]:
+    def _sample_moves(self) -> NDArray[np.float64]:
         """Each move's poses relative to its start, padded to one count ``(M, S, 3)``."""
         counts = [max(2, math.ceil(max(p.length / self.sample, p.angle / (2 * self.sample))))
                   for p in self.moves]
@@ -176,22 +182,19 @@ class ManoeuvrePlanner:
             t = np.linspace(p.duration / c, p.duration, c)
             t = np.concatenate([t, np.full(n - c, p.duration)])
             rel[i] = arc_pose(p.v, p.w, t)
-        return rel, rel[:, -1]
+        return rel
 
     # -- search ------------------------------------------------------------------------
-    def _h(self, poses: NDArray) -> NDArray[np.float64]:
+    def _to_goals(self, poses: NDArray) -> tuple[NDArray[np.bool_], NDArray[np.float64]]:
+        """Per pose: whether it is a goal, and the heuristic (distance plus turn cost
+        to the nearest goal point)."""
         g = self._goals
         if g is None or not len(g):
-            return np.zeros(len(poses))
+            return np.zeros(len(poses), dtype=bool), np.zeros(len(poses))
         d = np.hypot(poses[:, None, 0] - g[None, :, 0], poses[:, None, 1] - g[None, :, 1])
         turn = np.abs(angle_diff(poses[:, None, 2], g[None, :, 2]))
-        return np.min(d + self.turn_cost * turn, axis=1)
-
-    def _is_goal(self, poses: NDArray) -> NDArray[np.bool_]:
-        g = self._goals
-        d = np.hypot(poses[:, None, 0] - g[None, :, 0], poses[:, None, 1] - g[None, :, 1])
-        turn = np.abs(angle_diff(poses[:, None, 2], g[None, :, 2]))
-        return np.any((d <= self.lateral) & (turn <= self.heading), axis=1)
+        at = np.any((d <= self.lateral) & (turn <= self.heading), axis=1)
+        return at, np.min(d + self.turn_cost * turn, axis=1)
 
     def _key(self, poses: NDArray) -> NDArray[np.int64]:
         return np.column_stack([
@@ -255,23 +258,17 @@ class ManoeuvrePlanner:
         free = np.all(cost >= 0.0, axis=2)
         ends = along[:, :, -1]
         worst = np.where(free, cost.max(axis=2), 0.0) / 253.0
-        step_cost = np.array([
-            (p.length * (self.reverse_factor if p.reverse else 1.0)) + self.turn_cost * p.angle
-            * (p.v == 0.0) for p in self.moves])
-        rev = np.array([p.reverse if p.v != 0.0 else None for p in self.moves], dtype=object)
         goal = np.zeros((b, m), dtype=bool)
-        if free.any():
-            goal[free] = self._is_goal(ends[free])
         h = np.zeros((b, m))
         if free.any():
-            h[free] = self._h(ends[free])
+            goal[free], h[free] = self._to_goals(ends[free])
         best: tuple[float, int] | None = None
         for bi, i in enumerate(picked):
             parent = self._nodes[i]
             for mi in np.nonzero(free[bi])[0]:
-                r = rev[mi]
+                r = self._direction[mi]
                 switch = (r is not None and parent.reverse is not None and r != parent.reverse)
-                g = (parent.g + step_cost[mi] + self.switch_cost * switch
+                g = (parent.g + self._step_cost[mi] + self.switch_cost * switch
                      + self.clearance_cost * worst[bi, mi] * self.moves[mi].duration)
                 self._nodes.append(_Node(ends[bi, mi], g, i, int(mi),
                                          parent.reverse if r is None else bool(r)))
