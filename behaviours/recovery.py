@@ -34,6 +34,11 @@ log = logging.getLogger(__name__)
 #: of a manoeuvre may leave them, never go deeper (:mod:`nav_stack.dwa_escape`).
 ESCAPE_MARGIN = 0.05
 
+#: Recoveries that move the robot; after them it stands still for up to
+#: ``SETTLE_TIME`` seconds until the estimate is refined against the map.
+MOVES = ("spin_90", "spin_360", "back_up", "manoeuvre", "closest_reachable")
+SETTLE_TIME = 2.0
+
 
 class Recover(NavBehaviour):
     """Run the next recovery of ``policy`` (an :class:`executive.mission.RecoveryPolicy`)."""
@@ -66,6 +71,7 @@ class Recover(NavBehaviour):
         self._move = 0
         self._move_start = None
         self._blocked_since = None
+        self._settle_until: float | None = None  # holding still after a move, until then
 
     def _used(self, m, goal) -> list[str]:
         if not m.legs:
@@ -75,6 +81,7 @@ class Recover(NavBehaviour):
 
     def initialise(self) -> None:
         self._kind = None
+        self._settle_until = None
 
     def update(self) -> Status:
         m = mission_state(self)
@@ -114,12 +121,24 @@ class Recover(NavBehaviour):
                 self.set("cmd_vel", (0.0, 0.0))
                 self._kind = None
                 return Status.SUCCESS
-        done = self._run(self._kind, now, odo)
-        if done:
+        if self._settle_until is None:
+            if not self._run(self._kind, now, odo):
+                return Status.RUNNING
             self.set("cmd_vel", (0.0, 0.0))
-            self._kind = None
-            return Status.SUCCESS
-        return Status.RUNNING
+            if self._kind not in MOVES:
+                self._kind = None
+                return Status.SUCCESS
+            self._settle_until = now + SETTLE_TIME
+        # Hold still until the localiser has refined the estimate at rest: a spin or a
+        # back-up spreads AMCL's particles by centimetres, and the next move near a
+        # corner needs the pose, not the spread.
+        self.set("cmd_vel", (0.0, 0.0))
+        est = self.get("pose")
+        if now < self._settle_until and not getattr(est, "settled", True):
+            return Status.RUNNING
+        self._settle_until = None
+        self._kind = None
+        return Status.SUCCESS
 
     def _run(self, kind: str, now: float, odo) -> bool:
         p = self.policy

@@ -115,7 +115,7 @@ class ManoeuvrePlanner:
     turn_cost: float = 0.15
     switch_cost: float = 0.2
     clearance_cost: float = 0.1
-    max_nodes: int = 6000
+    max_nodes: int = 12000
     batch: int = 24
     sample: float = 0.03
     moves: tuple[Primitive, ...] = field(default_factory=primitives)
