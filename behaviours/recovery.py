@@ -6,9 +6,12 @@ remembered), spin 90° or 360° in place (to look around), back up, wait (a pers
 may walk away), manoeuvre out of a pinch (a searched sequence of short forward,
 reverse and turning moves that puts the long body back on the global path past
 the place it stuck, :mod:`nav_stack.manoeuvre`), or drive to the reachable point
-closest to the goal and look around there (``mission.md``, limitation 2). It
-returns SUCCESS when the recovery has run, so navigation is tried again, and FAILURE
-when the budget for this goal is spent — then the mission fails with the reason.
+closest to the goal and look around there (``mission.md``, limitation 2). After a
+recovery that moved the robot it stands still (up to ``SETTLE_TIME``) until the
+localiser has refined its estimate against the map at rest: a spin spreads AMCL's
+particles by centimetres, and the next move is often past the corner that stopped
+it. It returns SUCCESS when the recovery has run, so navigation is tried again, and
+FAILURE when the budget for this goal is spent — then the mission fails with the reason.
 
 Blackboard Variables: reads ``now``, ``odometry``, ``pose``, ``current_goal``,
 ``global_costmap``, ``local_costmap``; writes ``cmd_vel``, ``dwa``, ``mission`` and
@@ -38,6 +41,12 @@ ESCAPE_MARGIN = 0.05
 #: ``SETTLE_TIME`` seconds until the estimate is refined against the map.
 MOVES = ("spin_90", "spin_360", "back_up", "manoeuvre", "closest_reachable")
 SETTLE_TIME = 2.0
+
+#: Batches of the manoeuvre search run per tick (:meth:`ManoeuvrePlanner.step`; about
+#: 8 ms each here), the robot held still meanwhile: the worst case, its whole
+#: ``max_nodes`` (``manoeuvre.dead_end`` in ``navexec bench``), is spread over about
+#: 11 ticks instead of stalling one.
+SEARCH_BATCHES = 4
 
 
 class Recover(NavBehaviour):
@@ -72,6 +81,9 @@ class Recover(NavBehaviour):
         self._move_start = None
         self._blocked_since = None
         self._settle_until: float | None = None  # holding still after a move, until then
+        self._still = False  # the recovery ended without moving the robot
+        self._search = None  # manoeuvre: the search while it runs, over several ticks
+        self._to_map = None
 
     def _used(self, m, goal) -> list[str]:
         if not m.legs:
@@ -82,6 +94,7 @@ class Recover(NavBehaviour):
     def initialise(self) -> None:
         self._kind = None
         self._settle_until = None
+        self._search = None
 
     def update(self) -> Status:
         m = mission_state(self)
@@ -104,7 +117,7 @@ class Recover(NavBehaviour):
             m.recoveries.append((now, self._kind))
             m.events.append((now, f"recovery {len(used)}/{self.policy.budget}: {self._kind}"))
             log.warning("navigation failed (%s): recovery %s", m.reason, self._kind)
-            self._t0 = now
+            self._t0, self._still, self._search = now, False, None
             self._start = odo.pose if odo else None
             self._turned = 0.0
             self._last_th = odo.pose.theta if odo else 0.0
@@ -125,7 +138,7 @@ class Recover(NavBehaviour):
             if not self._run(self._kind, now, odo):
                 return Status.RUNNING
             self.set("cmd_vel", (0.0, 0.0))
-            if self._kind not in MOVES:
+            if self._kind not in MOVES or self._still:
                 self._kind = None
                 return Status.SUCCESS
             self._settle_until = now + SETTLE_TIME
@@ -173,6 +186,14 @@ class Recover(NavBehaviour):
         if kind == "closest_reachable":
             return self._closest_reachable(now, odo, elapsed)
         if kind == "manoeuvre":
+            if self._search is not None:
+                found = self._searched(now, odo)
+                if found is None:
+                    return False
+                if not found:
+                    self._still = True  # nothing moved: no need to settle
+                    return True
+                elapsed = 0.0
             return self._drive_manoeuvre(now, odo, elapsed)
         return True
 
@@ -211,15 +232,34 @@ class Recover(NavBehaviour):
             return np.where((a < 0) | (b < 0), -1.0, np.maximum(a, b))
 
         search = ManoeuvrePlanner(odo.pose.as_array(), path, costs)
-        found = search.solve()
-        if found is None:
+        if search.done:  # nothing to search: touching already, or on the path
             return search.reason
-        self._manoeuvre, self._move = found, 0
+        self._search, self._to_map = search, to_map
+        return None
+
+    def _searched(self, now: float, odo) -> bool | None:
+        """Run ``SEARCH_BATCHES`` more of the manoeuvre search, the robot held still:
+        None while it goes on, True when a manoeuvre was found (and is set up to
+        drive), False when there is none (the recovery is skipped)."""
+        from nav_stack.geometry import compose_arrays
+
+        self.set("cmd_vel", (0.0, 0.0))
+        search = self._search
+        if not search.step(SEARCH_BATCHES):
+            return None
+        self._search = None
+        m = mission_state(self)
+        found = search.result
+        if found is None:
+            m.events.append((now, f"recovery manoeuvre skipped: {search.reason}"))
+            log.warning("recovery manoeuvre skipped: %s", search.reason)
+            return False
+        self._manoeuvre, self._move, self._t0 = found, 0, now
         self._move_start, self._turned = odo.pose, 0.0
         self._last_th, self._blocked_since = odo.pose.theta, None
         m.events.append((now, f"manoeuvre: {found.describe()}"))
-        self.set("path", compose_arrays(to_map, found.poses))
-        return None
+        self.set("path", compose_arrays(self._to_map, found.poses))
+        return True
 
     def _drive_manoeuvre(self, now: float, odo, elapsed: float) -> bool:
         """One cycle of the manoeuvre: each move at its (v, ω) until odometry shows

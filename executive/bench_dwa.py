@@ -14,7 +14,8 @@ of a DWA cycle): the centre line from the walls, the line-following law's 1.5 s
 closed-loop rollout and the footprint check of it and of the straight-on fallback.
 ``manoeuvre.corridor`` is the whole search of the ``manoeuvre`` recovery
 (:mod:`nav_stack.manoeuvre`) out of a pinch beside a corridor wall, which the robot
-waits for standing still.
+waits for standing still; ``manoeuvre.dead_end`` is its worst case, the whole
+``max_nodes`` budget spent with no way out (the recovery spreads it over ticks).
 """
 
 from __future__ import annotations
@@ -158,6 +159,30 @@ def _footprint_16k():
     return lambda: checker.costs(poses)
 
 
+def _pinch(wall_across: float | None = None):
+    """The manoeuvre benches' scene: the reference robot 5 cm from the wall of a 1.1 m
+    corridor, turned toward it, the path on the centre line; with ``wall_across``, a
+    wall across the corridor there. Returns the start, the path and the checker."""
+    from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+    from nav_stack.dwa_scenes import corridor_world
+
+    checker = _planner().checker
+    world = corridor_world(width=1.1, length=4.0, margin=3.0)
+    start = (1.0, 0.12, 0.15)
+    costmap = world.local_costmap(start[:2], inscribed_radius=checker.inscribed_radius)
+    if wall_across is not None:
+        cols = costmap.world_to_cell(np.array([[wall_across, 0.0], [wall_across + 0.1, 0.0]]))
+        data = costmap.data.copy()
+        data[:, cols[0, 0]:cols[1, 0] + 1] = LETHAL_OBSTACLE
+        costmap = Costmap2D(data, costmap.resolution, costmap.origin, costmap.frame_id)
+    checker.prepare(costmap)
+    if checker.collides(np.array([start]))[0]:
+        raise RuntimeError("bench scene is broken: the robot touches the wall")
+    n = 121
+    path = np.column_stack([np.linspace(0.0, 3.0, n), np.zeros(n), np.zeros(n)])
+    return start, path, checker
+
+
 @entry(
     "manoeuvre.corridor",
     repeats=30,
@@ -166,21 +191,33 @@ def _footprint_16k():
     "5 cm from a wall and turned toward it, back onto the path 0.8 m on",
 )
 def _manoeuvre_corridor():
-    from nav_stack.dwa_scenes import corridor_world
     from nav_stack.manoeuvre import ManoeuvrePlanner
 
-    checker = _planner().checker
-    world = corridor_world(width=1.1, length=4.0, margin=3.0)
-    start = (1.0, 0.12, 0.15)
-    costmap = world.local_costmap(start[:2], inscribed_radius=checker.inscribed_radius)
-    checker.prepare(costmap)
-    if checker.collides(np.array([start]))[0]:
-        raise RuntimeError("bench scene is broken: the robot touches the wall")
-    n = 121
-    path = np.column_stack([np.linspace(0.0, 3.0, n), np.zeros(n), np.zeros(n)])
+    start, path, checker = _pinch()
 
     def search() -> None:
         if ManoeuvrePlanner(start, path, checker.costs).solve() is None:
             raise RuntimeError("manoeuvre.corridor: no manoeuvre found")
+
+    return search
+
+
+@entry(
+    "manoeuvre.dead_end",
+    repeats=10,
+    quick_repeats=3,
+    description="the manoeuvre search's worst case: the same pinch with the corridor "
+    "walled off 0.55 m ahead, so it expands its whole max_nodes budget and gives up",
+)
+def _manoeuvre_dead_end():
+    from nav_stack.manoeuvre import ManoeuvrePlanner
+
+    start, path, checker = _pinch(wall_across=1.55)
+
+    def search() -> None:
+        search = ManoeuvrePlanner(start, path, checker.costs)
+        if search.solve() is not None or "within" not in (search.reason or ""):
+            raise RuntimeError(f"manoeuvre.dead_end: the search should exhaust its budget, "
+                               f"got {search.reason!r}")
 
     return search

@@ -37,9 +37,12 @@ def test_the_passage_tick_entry_runs_on_its_corridor(capsys) -> None:
     assert float(line.split()[1]) > 0.0
 
 
-def test_the_manoeuvre_entry_finds_its_way_out(capsys) -> None:
-    """manoeuvre.corridor: its scene is a pinch it can leave, and it reports a time."""
-    assert cli.main(["bench", "--quick", "--only", "manoeuvre.corridor"]) == 0
-    line = next(x for x in capsys.readouterr().out.splitlines()
-                if x.startswith("manoeuvre.corridor"))
-    assert float(line.split()[1]) > 0.0
+def test_the_manoeuvre_entries_find_their_way_out_or_exhaust_the_budget(capsys) -> None:
+    """manoeuvre.corridor: a pinch it can leave; manoeuvre.dead_end: one it cannot,
+    searched to its max_nodes (each raises otherwise); both report a time."""
+    assert cli.main(["bench", "--quick", "--only", "manoeuvre.corridor",
+                     "manoeuvre.dead_end"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    for name in ("manoeuvre.corridor", "manoeuvre.dead_end"):
+        line = next(x for x in out if x.startswith(name))
+        assert float(line.split()[1]) > 0.0

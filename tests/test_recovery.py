@@ -177,3 +177,83 @@ def arc_pose_of(v: float, w: float, t: float, start) -> np.ndarray:
     from nav_stack.kinematics import arc_pose
 
     return arc_pose(v, w, [t], tuple(start))
+
+
+def spin_then_settle(settled_after: float | None) -> tuple:
+    """Run ``spin_90`` in open space at 10 Hz with integrated odometry; the estimate
+    reports itself refined at rest from ``settled_after`` s of standing still (None:
+    never). Returns the status, when the recovery ended, when the turn ended, and the
+    commands given after the turn."""
+    from py_trees.common import Access, Status
+
+    from behaviours.blackboard import MissionState, PoseEstimate
+
+    r = recover_with_wall(3.0)
+    r.policy = RecoveryPolicy(behaviours=("spin_90",), budget=1)
+    bb = py_trees.blackboard.Client(name="test")
+    for key in ("now", "odometry", "pose", "mission"):
+        bb.register_key(key, access=Access.WRITE)
+    bb.register_key("cmd_vel", access=Access.READ)
+    bb.mission = MissionState()
+    th, turned_at, still_since, after = 0.0, None, None, []
+    for tick in range(200):
+        now = tick * 0.1
+        p = Pose2D(0.0, 0.0, th)
+        settled = (settled_after is not None and still_since is not None
+                   and now - still_since >= settled_after)
+        bb.now, bb.odometry = now, SimpleNamespace(pose=p)
+        bb.pose = PoseEstimate(p, np.eye(3) * 1e-4, now, settled)
+        r.tick_once()
+        if r.status != Status.RUNNING:
+            return r.status, now, turned_at, after
+        v, w = bb.cmd_vel
+        if turned_at is not None:
+            after.append((v, w))
+        if w == 0.0 and v == 0.0 and turned_at is None and abs(th) > 1.0:
+            turned_at = now
+        still_since = now if (v or w) else (still_since if still_since is not None else now)
+        th += w * 0.1
+    raise AssertionError("spin_90 did not end")
+
+
+def test_after_a_spin_the_robot_stands_still_until_the_estimate_is_refined():
+    from py_trees.common import Status
+
+    from behaviours.recovery import SETTLE_TIME
+
+    status, ended, turned, after = spin_then_settle(settled_after=0.6)
+    assert status == Status.SUCCESS
+    assert turned is not None and ended >= turned + 0.5  # waited for the refinement...
+    assert ended < turned + SETTLE_TIME - 0.5  # ...and went on as soon as it came
+    assert all(c == (0.0, 0.0) for c in after)
+    status, ended, turned, after = spin_then_settle(settled_after=None)
+    assert status == Status.SUCCESS  # no refinement (no map features): on after the cap
+    assert ended == pytest.approx(turned + SETTLE_TIME, abs=0.15)
+    assert all(c == (0.0, 0.0) for c in after)
+
+
+def test_the_manoeuvre_search_is_spread_over_ticks_with_the_robot_held_still(monkeypatch):
+    """No tick runs more than SEARCH_BATCHES batches of the search (the control loop
+    keeps its period), the whole search is never run in one call, and the robot is
+    commanded to stand still until the manoeuvre is found."""
+    from py_trees.common import Status
+
+    import behaviours.recovery as recovery
+    from nav_stack.manoeuvre import ManoeuvrePlanner
+
+    monkeypatch.setattr(recovery, "SEARCH_BATCHES", 1)
+    calls = []
+    step = ManoeuvrePlanner.step
+
+    def counted(self, batches=1):
+        calls.append(batches)
+        return step(self, batches)
+
+    monkeypatch.setattr(ManoeuvrePlanner, "step", counted)
+    monkeypatch.setattr(ManoeuvrePlanner, "solve", lambda self: pytest.fail("solve() in a tick"))
+    start = (0.0, 0.13, 0.15)
+    status, poses, events, walls = drive_manoeuvre(start)
+    assert status == Status.SUCCESS and any(e.startswith("manoeuvre:") for e in events)
+    assert len(calls) >= 2 and set(calls) == {1}
+    assert np.allclose(poses[:len(calls)], poses[0])  # held still while it searched
+    assert not walls.collides(poses).any()
