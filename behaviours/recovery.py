@@ -129,8 +129,7 @@ class Recover(NavBehaviour):
             else:
                 room = None if self._phase == "drive" else self._room(self._kind, odo)
             if room is not None:  # the long robot cannot do this move here: skip it
-                m.events.append((now, f"recovery {self._kind} skipped: {room}"))
-                log.warning("recovery %s skipped: %s", self._kind, room)
+                self._skipped(m, now, room)
                 self.set("cmd_vel", (0.0, 0.0))
                 self._kind = None
                 return Status.SUCCESS
@@ -152,6 +151,11 @@ class Recover(NavBehaviour):
         self._settle_until = None
         self._kind = None
         return Status.SUCCESS
+
+    def _skipped(self, m, now: float, why: str) -> None:
+        """Record that this recovery could not run here, and why."""
+        m.events.append((now, f"recovery {self._kind} skipped: {why}"))
+        log.warning("recovery %s skipped: %s", self._kind, why)
 
     def _run(self, kind: str, now: float, odo) -> bool:
         p = self.policy
@@ -251,8 +255,7 @@ class Recover(NavBehaviour):
         m = mission_state(self)
         found = search.result
         if found is None:
-            m.events.append((now, f"recovery manoeuvre skipped: {search.reason}"))
-            log.warning("recovery manoeuvre skipped: %s", search.reason)
+            self._skipped(m, now, search.reason)
             return False
         self._manoeuvre, self._move, self._t0 = found, 0, now
         self._move_start, self._turned = odo.pose, 0.0
