@@ -8,8 +8,10 @@ by the predicted time to collision when the footprint, driven at the command for
 ``time_horizon`` seconds, would touch a point. As in Nav2, a rule acts only when at
 least ``min_points`` points are inside (one noisy return does not stop the robot in
 a tight passage). Unlike Nav2's, a stop lets through (slowed) a command that takes the
-body away from the points, so a person or a wall that came close cannot pin the robot.
-It only ever lowers a command.
+body away from the points, so a person or a wall that came close cannot pin the robot,
+and one that keeps its distance: along the arc for ``time_horizon`` no point comes
+nearer the body than the nearest is now (driving on beside a wall, never closing on
+it or on anything ahead). It only ever lowers a command.
 :class:`SendCommand` is the only behaviour that commands the robot.
 """
 
@@ -19,7 +21,7 @@ import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import NavBehaviour
-from nav_stack.footprint import pad, polygon_contains
+from nav_stack.footprint import pad, polygon_contains, signed_distance
 from nav_stack.geometry import inverse_arrays, transform_points_arrays
 from nav_stack.kinematics import arc_pose
 
@@ -34,12 +36,17 @@ class CollisionMonitor(NavBehaviour):
     READS = ("cmd_vel", "scan_base", "safety", "now")
     WRITES = ("cmd_out", "mission")
 
+    #: How much nearer (m) a point may come along the arc and the move still "keeps
+    #: its distance": float rounding only, so a converging wall stops the robot.
+    KEEP_TOL = 0.001
+
     def __init__(self, footprint, stop_margin: float = 0.03, slow_margin: float = 0.05,
                  slow_ratio: float = 0.5, time_horizon: float = 1.0, steps: int = 10,
                  min_points: int = 4, name: str = "CollisionMonitor") -> None:
         super().__init__(name)
         self.min_points = min_points
         fp = np.asarray(footprint, float)
+        self.footprint = fp
         self.stop_poly = pad(fp, stop_margin)
         self.slow_poly = pad(fp, slow_margin)
         self.slow_ratio = slow_ratio
@@ -65,9 +72,11 @@ class CollisionMonitor(NavBehaviour):
             # Stop, unless the command leaves: over the first step no point comes
             # inside and some go out (then slowly), so the robot is never pinned.
             leaving = not np.any(hit[0] & ~inside) and hit[0].sum() < inside.sum()
-            if not leaving:
-                return (0.0, 0.0), "stop"
-            return (v * self.slow_ratio, w * self.slow_ratio), "escape"
+            if leaving:
+                return (v * self.slow_ratio, w * self.slow_ratio), "escape"
+            if self._keeps_distance(pts, local):
+                return (v * self.slow_ratio, w * self.slow_ratio), "along"
+            return (0.0, 0.0), "stop"
         scale = 1.0
         action = "none"
         # Approach: when the arc brings the footprint onto points, slow in proportion.
@@ -80,6 +89,12 @@ class CollisionMonitor(NavBehaviour):
         if slow and scale > self.slow_ratio:
             scale, action = self.slow_ratio, "slow"
         return (v * scale, w * scale), action
+
+    def _keeps_distance(self, pts: np.ndarray, local: np.ndarray) -> bool:
+        """True when, along the whole arc, no point is nearer the body than any is now."""
+        now = signed_distance(self.footprint, pts).min()
+        ahead = signed_distance(self.footprint, local.reshape(-1, 2)).min()
+        return bool(ahead >= now - self.KEEP_TOL)
 
     def update(self) -> Status:
         cmd = self.get("cmd_vel") or (0.0, 0.0)
