@@ -69,8 +69,9 @@ class CollisionMonitor(NavBehaviour):
         local = transform_points_arrays(inverse_arrays(poses), pts)  # (T, M, 2)
         hit = polygon_contains(self.stop_poly, local.reshape(-1, 2)).reshape(local.shape[:2])
         if np.count_nonzero(inside) >= k:
-            # Stop, unless the command leaves: over the first step no point comes
-            # inside and some go out (then slowly), so the robot is never pinned.
+            # Stop, unless the command leaves (over the first step no point comes
+            # inside and some go out) or keeps its distance; either then slowly, so
+            # the robot is never pinned.
             leaving = not np.any(hit[0] & ~inside) and hit[0].sum() < inside.sum()
             if leaving:
                 return (v * self.slow_ratio, w * self.slow_ratio), "escape"
