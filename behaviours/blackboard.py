@@ -27,7 +27,7 @@ KEYS: dict[str, tuple[str, str, str, str]] = {
              "newest complete lidar scan (lidar_frame)"),
     "scan_base": ("(M, 2) array", "gather", "collision monitor",
                   "valid scan points in base_link after self/blind filters and a "
-                  "5-ray range median"),
+                  "5-ray range median, moved by the odometry since the scan"),
     "detections": ("list[Sighting]", "gather", "localise_qr, fetch_goal",
                    "QR codes read by the camera this tick"),
     "health": ("dict[str, DeviceHealth]", "gather", "watch, safe stop",

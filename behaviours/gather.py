@@ -8,11 +8,14 @@ judge freshness from the stamps.
 
 from __future__ import annotations
 
+import numpy as np
 import py_trees
 from py_trees.common import Status
 
 from behaviours.base import NavBehaviour
 from behaviours.blackboard import Sighting
+from nav_stack.errors import FrameError
+from nav_stack.frames import BASE_LINK, ODOM, FrameTree
 
 
 class ClockToBlackboard(NavBehaviour):
@@ -44,28 +47,64 @@ class OdometryToBlackboard(NavBehaviour):
 
 
 class ScanToBlackboard(NavBehaviour):
-    """Blackboard Variables: writes ``scan`` (lidar_frame) and ``scan_base`` (the
-    valid points in base_link, for the collision monitor, after a 5-ray range median:
-    with the LD06's ±45 mm a lone short return must not stop the robot in a passage,
-    and a surface's points must say where it really is)."""
+    """Blackboard Variables: reads ``odometry``; writes ``scan`` (lidar_frame) and
+    ``scan_base`` (the valid points in base_link, for the collision monitor).
 
+    ``scan_base`` is the scan after a 5-ray range median (with the LD06's ±45 mm a lone
+    short return must not stop the robot in a passage, and a surface's points must say
+    where it really is), moved every tick to where the robot is now, as Nav2's
+    collision monitor does with ``base_shift_correction``: the points were measured
+    around ``stamp + scan_time_offset`` and the robot has driven on since, by the
+    odometry. At 0.3 m/s a scan 0.15 s old is 4.5 cm behind, more than the stop
+    margin. Without odometry that far back (start, a PLC restart) the points stay
+    as measured.
+    """
+
+    READS = ("odometry",)
     WRITES = ("scan", "scan_base")
 
-    def __init__(self, robot, name: str = "Scan2BB") -> None:
+    #: Odometry kept to place a scan (s): several scan periods.
+    HISTORY = 2.0
+
+    def __init__(self, robot, scan_time_offset: float = -0.05, name: str = "Scan2BB") -> None:
         super().__init__(name)
         self.robot = robot
+        self.scan_time_offset = float(scan_time_offset)
         self._last = None
+        self._points = None  # base_link at the scan's time
+        self._scan_t = 0.0
+        self._odom = FrameTree(buffer_duration=self.HISTORY)
+        self._epoch: int | None = None
 
     def update(self) -> Status:
+        odo = self.get("odometry")
+        if odo is not None:
+            if odo.epoch != self._epoch:  # the PLC restarted its odometry: a new frame
+                self._odom = FrameTree(buffer_duration=self.HISTORY)
+                self._epoch = odo.epoch
+            self._odom.set(ODOM, BASE_LINK, odo.pose, odo.stamp)
         scan = self.robot.latest_scan()
         self.set("scan", scan)
-        if scan is not None and scan is not self._last:
-            self.set("scan_base",
-                     scan.median_filtered(5).to_base_link(self.robot.lidar_mount))
-            self._last = scan
-        elif scan is None:
+        if scan is None:
+            self._last = self._points = None
             self.set("scan_base", None)
+            return Status.SUCCESS
+        if scan is not self._last:
+            self._last = scan
+            self._points = scan.median_filtered(5).to_base_link(self.robot.lidar_mount)
+            self._scan_t = scan.stamp + self.scan_time_offset
+        self.set("scan_base", self._moved(odo))
         return Status.SUCCESS
+
+    def _moved(self, odo) -> np.ndarray:
+        """The scan's points in base_link now: ``base_now_T_base_then`` applied."""
+        if odo is None or len(self._points) == 0:
+            return self._points
+        try:
+            then = self._odom.lookup(ODOM, BASE_LINK, self._scan_t)
+        except FrameError:
+            return self._points
+        return odo.pose.between(then).transform_points(self._points)
 
 
 class CameraToBlackboard(NavBehaviour):
@@ -114,15 +153,16 @@ class HealthToBlackboard(NavBehaviour):
         return Status.SUCCESS
 
 
-def gather(robot) -> py_trees.composites.Sequence:
-    """The data-gathering sequence that heads every tick."""
+def gather(robot, scan_time_offset: float = -0.05) -> py_trees.composites.Sequence:
+    """The data-gathering sequence that heads every tick (``scan_time_offset``: from a
+    scan's stamp to the time its points stand for, as the localiser uses it)."""
     return py_trees.composites.Sequence(
         "Gather",
         memory=False,
         children=[
             ClockToBlackboard(robot),
             OdometryToBlackboard(robot),
-            ScanToBlackboard(robot),
+            ScanToBlackboard(robot, scan_time_offset),
             CameraToBlackboard(robot),
             HealthToBlackboard(robot),
         ],

@@ -34,6 +34,7 @@ from behaviours.navigate import NavigateToGoal
 from behaviours.recovery import Recover
 from behaviours.watch import SafeStop
 from executive.mission import Mission, Step
+from nav_stack.localisation import scan_time_offset
 
 
 @dataclass
@@ -182,7 +183,7 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
         children=[safety, output],
     )
     return py_trees.composites.Sequence("Root", memory=False, children=[
-        gather(robot),
+        gather(robot, scan_time_offset(stack.profile)),
         UpdateLocalisation(stack.localiser),
         UpdateCostmaps(stack.local_costmap, stack.global_costmap, stack.localiser,
                        robot.lidar_mount),

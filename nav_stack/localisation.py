@@ -58,6 +58,12 @@ from nav_stack.scan import LaserScan
 log = logging.getLogger(__name__)
 
 
+def scan_time_offset(profile: Any) -> float:
+    """From a scan's stamp (its turn ended) to the time its points stand for: half a turn
+    earlier (s)."""
+    return -0.5 / float(profile.lidar.scan_hz)
+
+
 @dataclass(frozen=True)
 class LocaliserParams:
     """Settings of the layer around the filter (navexec's own, not ROS parameters).
@@ -257,7 +263,7 @@ class Localiser:
     ) -> Localiser:
         """From a robot profile: its amcl section, its lidar mount and scan rate."""
         mount = profile_mount(profile)
-        kw: dict[str, Any] = {"scan_time_offset": -0.5 / float(profile.lidar.scan_hz)}
+        kw: dict[str, Any] = {"scan_time_offset": scan_time_offset(profile)}
         kw.update(settings)
         return cls(
             grid, AmclParams.from_section(profile.nav.amcl), mount, seed, LocaliserParams(**kw)
