@@ -1,7 +1,8 @@
 """The last stage of a tick: the collision monitor, then the command to the PLC.
 
 :class:`CollisionMonitor` works like Nav2's: on the raw scan points in
-``base_link`` (after the self-filter), it stops when a point is inside the stop
+``base_link`` (after the self-filter, moved to where the robot is now: see
+:class:`~behaviours.gather.ScanToBlackboard`), it stops when a point is inside the stop
 polygon (the footprint grown by ``stop_margin``), slows to ``slow_ratio`` when one
 is inside the slow-down polygon (grown by ``slow_margin``), and scales the command
 by the predicted time to collision when the footprint, driven at the command for
