@@ -93,7 +93,8 @@ class CollisionMonitor(NavBehaviour):
         return (v * scale, w * scale), action
 
     def _keeps_distance(self, pts: np.ndarray, local: np.ndarray) -> bool:
-        """True when, along the whole arc, no point is nearer the body than any is now."""
+        """True when, along the whole arc, no point comes nearer the body than the
+        nearest one is now."""
         now = signed_distance(self.footprint, pts).min()
         ahead = signed_distance(self.footprint, local.reshape(-1, 2)).min()
         return bool(ahead >= now - self.KEEP_TOL)
