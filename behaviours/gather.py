@@ -66,7 +66,7 @@ class ScanToBlackboard(NavBehaviour):
     #: Odometry kept to place a scan (s): several scan periods.
     HISTORY = 2.0
 
-    def __init__(self, robot, scan_time_offset: float = -0.05, name: str = "Scan2BB") -> None:
+    def __init__(self, robot, scan_time_offset: float, name: str = "Scan2BB") -> None:
         super().__init__(name)
         self.robot = robot
         self.scan_time_offset = float(scan_time_offset)
@@ -153,9 +153,9 @@ class HealthToBlackboard(NavBehaviour):
         return Status.SUCCESS
 
 
-def gather(robot, scan_time_offset: float = -0.05) -> py_trees.composites.Sequence:
+def gather(robot, scan_time_offset: float) -> py_trees.composites.Sequence:
     """The data-gathering sequence that heads every tick (``scan_time_offset``: from a
-    scan's stamp to the time its points stand for, as the localiser uses it)."""
+    scan's stamp to the time its points stand for: ``localisation.scan_time_offset``)."""
     return py_trees.composites.Sequence(
         "Gather",
         memory=False,
