@@ -43,7 +43,7 @@ class CollisionMonitor(NavBehaviour):
 
     def __init__(self, footprint, stop_margin: float = 0.03, slow_margin: float = 0.05,
                  slow_ratio: float = 0.5, time_horizon: float = 1.0, steps: int = 10,
-                 min_points: int = 4, name: str = "CollisionMonitor") -> None:
+                 min_points: int = 2, name: str = "CollisionMonitor") -> None:
         super().__init__(name)
         self.min_points = min_points
         fp = np.asarray(footprint, float)

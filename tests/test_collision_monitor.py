@@ -44,9 +44,12 @@ def test_noise_inside_the_body_edge_still_counts(monitor) -> None:
     assert monitor.clamp((0.1, 0.0), pts) == ((0.0, 0.0), "stop")
 
 
-def test_fewer_than_min_points_do_not_stop(monitor) -> None:
-    pts = wall_x(FRONT + 0.02, n=3)
-    assert monitor.clamp((0.1, 0.0), pts)[1] != "stop"
+def test_one_noisy_return_does_not_stop_but_two_do(monitor) -> None:
+    # a block's corner seen at the rear corner is only two or three LD06 returns
+    one = np.array([[FRONT + 0.02, 0.0]])
+    assert monitor.clamp((0.1, 0.0), one)[1] != "stop"
+    two = np.array([[FRONT + 0.02, 0.0], [FRONT + 0.02, 0.01]])
+    assert monitor.clamp((0.1, 0.0), two) == ((0.0, 0.0), "stop")
 
 
 def test_approach_and_slow_down(monitor) -> None:
