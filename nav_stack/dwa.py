@@ -352,7 +352,10 @@ class DWAPlanner:
     def _position_reached(self, pose: NDArray, goal: NDArray) -> bool:
         p = self.params
         dist = math.hypot(goal[0] - pose[0], goal[1] - pose[1])
-        if self._settled or (p.latch_xy_goal_tolerance and self._latched) or (
+        # settled counts only while still within the judged tolerance: an estimate
+        # refined at rest may move the robot out of it, and then it drives on
+        settled = self._settled and dist <= p.judged_xy_goal_tolerance
+        if settled or (p.latch_xy_goal_tolerance and self._latched) or (
             dist <= p.xy_goal_tolerance
         ):
             self._latched = True

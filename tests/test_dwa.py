@@ -792,6 +792,10 @@ def test_stuck_short_of_the_aimed_tolerance_it_settles_within_the_judged_one():
     cycles = int(DWAPlanner.SETTLE_TIME * p.params.controller_frequency)
     states = [p.compute(pose, (0.0, 0.0), plan, cm, goal).state for _ in range(cycles)]
     assert "rotating_to_goal" not in states[:-1] and states[-1] == "rotating_to_goal"
+    # the estimate refined at rest puts it 6 cm off: settled no longer holds, it drives
+    moved = (0.0, -0.02, 1.0)
+    assert p.compute(moved, (0.0, 0.0), plan, cm, goal).state not in (
+        "rotating_to_goal", "goal_reached")
     far = planner(judged_xy_goal_tolerance=0.05, xy_goal_tolerance=0.03, yaw_goal_tolerance=0.03)
     away = Pose2D(0.0, 0.06, 0.0)  # outside the judged 5 cm: no settling
     states = [far.compute(pose, (0.0, 0.0), line_plan((0, 0), (0, 0.06), 5), cm, away).state
