@@ -74,8 +74,8 @@ passage so, it wedges.
 ``judged_xy_goal_tolerance`` (navexec, 0 = off; :meth:`DWAPlanner.from_profile` aims
 inside the profile's tolerances by ``goal_aim`` and sets this to the profile's
 ``xy_goal_tolerance``): a robot that stays ``SETTLE_TIME`` within it but short of the
-aimed ``xy_goal_tolerance`` takes its position as reached, and turns to the goal
-heading.
+aimed ``xy_goal_tolerance`` takes its position as reached (for as long as it stays
+within the judged tolerance), and turns to the goal heading.
 
 Where navexec differs from ROS besides the above: the footprint check covers the
 whole footprint area exactly instead of its Bresenham outline (so unknown cells under
