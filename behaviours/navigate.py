@@ -46,6 +46,7 @@ from nav_stack.approach import (
 )
 from nav_stack.geometry import Pose2D, compose_arrays
 from nav_stack.kinematics import arc_pose
+from nav_stack.route import RouteKeeper
 
 
 def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: Any, goal_map: Pose2D,
@@ -81,7 +82,8 @@ class NavigateToGoal(NavBehaviour):
                  xy_tolerance: float = 0.05, yaw_tolerance: float = 0.05,
                  timeout: float = 300.0, settle_timeout: float = 4.0,
                  line_up_footprint: Any = None, line_up_tight: float | None = None,
-                 line_up_speed: float = 0.25, name: str = "NavigateToGoal") -> None:
+                 line_up_speed: float = 0.25, route_patience: float = 10.0,
+                 name: str = "NavigateToGoal") -> None:
         super().__init__(name)
         self.planner = planner
         self.dwa = dwa
@@ -103,6 +105,7 @@ class NavigateToGoal(NavBehaviour):
             line_up_tight = float(np.max(np.abs(self.line_up_footprint[:, 1]))) + 0.12
         self.line_up_tight = line_up_tight
         self.line_up_speed = line_up_speed
+        self.route = RouteKeeper(patience=route_patience)
         if self.line_up_footprint is not None:
             fp = self.line_up_footprint
             self._tail = float(-np.min(fp[:, 0]))  # base_link to the rear (m)
@@ -126,6 +129,7 @@ class NavigateToGoal(NavBehaviour):
         self._lined_up: list[Approach] = []  # passages driven on this leg
         self._traverse: Approach | None = None
         self._blocked_since: float | None = None
+        self.route.reset()
 
     def initialise(self) -> None:
         self._reset()
@@ -166,7 +170,10 @@ class NavigateToGoal(NavBehaviour):
         if now - self._planned_at >= self.planner_period or self._path is None:
             res = self.planner.make_plan(self.get("global_costmap"), est.pose, goal.pose)
             self._planned_at = now
-            if res.found:
+            if res.found and not self.route.take(self._path, res.length_m, est.pose.as_array(),
+                                                 now):
+                self._plan_failing_since = None  # a plan exists: the route is kept
+            elif res.found:
                 self._path = res.path
                 self.dwa.new_plan()
                 self._plan_failing_since = None
@@ -226,6 +233,10 @@ class NavigateToGoal(NavBehaviour):
             return self._fail(leg, f"no progress ({self.progress_distance:.2f} m in "
                                    f"{self.progress_time:.0f} s)")
         self.feedback_message = f"{res.state}: v {res.cmd[0]:+.2f} w {res.cmd[1]:+.2f}"
+        if self.route.waiting_since is not None:
+            self.feedback_message += (f" (keeping the route: a detour offered for "
+                                      f"{self.route.waited(now):.0f} of "
+                                      f"{self.route.patience:.0f} s)")
         return Status.RUNNING
 
     def _plan_approach(self, pose: Pose2D, now: float) -> None:
