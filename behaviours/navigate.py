@@ -8,7 +8,10 @@ DWA local planner (:class:`nav_stack.dwa.DWAPlanner`) on the local costmap, once
 per tick (the tick runs at ``controller_frequency``). Like move_base, a plan that
 cannot be made for ``planner_patience`` seconds, no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
-``progress_time``) fails the behaviour, and recovery takes over.
+``progress_time``) fails the behaviour, and recovery takes over. A replanned path
+that is a long detour from the current route replaces it only after detours have
+been offered for ``route_patience`` seconds (:mod:`nav_stack.route`): people who
+block the short way for a moment do not send the robot the long way round.
 
 With a ``line_up_footprint``, a tight passage ahead on the path
 (:mod:`nav_stack.approach`) is driven straight: unless the robot is already on its
