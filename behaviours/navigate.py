@@ -47,7 +47,7 @@ from nav_stack.approach import (
     follow_axis,
     lined_up,
 )
-from nav_stack.geometry import Pose2D, compose_arrays
+from nav_stack.geometry import Pose2D, angle_diff, compose_arrays
 from nav_stack.kinematics import arc_pose
 from nav_stack.route import RouteKeeper
 
@@ -247,7 +247,8 @@ class NavigateToGoal(NavBehaviour):
         plan to it (none when the robot is lined up already, then it drives it from
         where it is; none if it lined up for it before). One found is kept while the
         new path still passes its mouth or corner (near a corner its incoming leg is
-        too short to find it again)."""
+        too short to find it again); a passage's takes the axis of the new path when
+        that finds the same mouth along another axis."""
         self._approach_path = None
         if self.line_up_footprint is None:
             return
@@ -260,8 +261,16 @@ class NavigateToGoal(NavBehaviour):
             np.hypot(self._path[:, 0] - a.entry[0], self._path[:, 1] - a.entry[1]) < keep
         ):
             a = None
+        fp = self.line_up_footprint
+        if a is not None and a.kind == "passage":
+            # the same mouth seen on the new path along another axis: the axis came
+            # from a path bent round marks since cleared (a cart just gone), so take
+            # the new one
+            fresh = find_approach(self._path, costmap, fp, tight=self.line_up_tight)
+            if (fresh is not None and math.dist(fresh.entry, a.entry) < 0.3
+                    and abs(angle_diff(fresh.pose.theta, a.pose.theta)) > 0.15):
+                a = fresh
         if a is None:
-            fp = self.line_up_footprint
             a = find_approach(self._path, costmap, fp, tight=self.line_up_tight)
             if a is None:  # a tight corner: up to it, turn there, out straight
                 a = find_pivot(self._path, costmap, fp, near=self._corner_near)

@@ -72,3 +72,34 @@ def test_giving_up_lining_up_drops_the_approach_and_does_not_pick_it_again():
     assert _same_passage(a, nav._lined_up[0])  # what _plan_approach skips
     (t, text), = m.events
     assert t == 12.0 and text.startswith("no lining up for the corner at 0.00 0.00")
+
+
+def test_a_kept_passage_approach_takes_the_axis_the_new_path_shows():
+    """An approach found on a path bent round marks since cleared (a cart just gone)
+    faces into the passage at a slant; the next plan runs straight through the same
+    mouth, and the approach is replaced by one on the passage's axis. Kept as it was,
+    the robot lined up at the slant and wedged itself in the passage."""
+    from nav_stack.approach import find_approach
+    from nav_stack.dwa_scenes import corridor_world
+
+    costmap = corridor_world(width=0.95, length=6.0, resolution=0.05).local_costmap(
+        (3.0, 0.0), 12.0)
+    down = np.column_stack([np.full(30, -0.8), np.linspace(1.5, 0.05, 30)])
+    along = np.column_stack([np.linspace(-0.75, 6.5, 146), np.zeros(146)])
+    path = np.column_stack([np.vstack([down, along]), np.zeros(176)])
+    nav = navigator()
+    fresh = find_approach(path, costmap, BODY, tight=nav.line_up_tight)
+    assert fresh is not None and abs(fresh.pose.theta) < 0.05
+    slant = -0.5
+    u = np.array([math.cos(slant), math.sin(slant)])
+    p = np.asarray(fresh.entry) - u
+    nav._approach = Approach(Pose2D(p[0], p[1], slant), fresh.entry, fresh.index, 1.5)
+    nav._path = path
+    nav.planner = SimpleNamespace(make_plan=lambda cm, start, goal: SimpleNamespace(
+        found=True, path=np.array([start.as_array(), goal.as_array()])))
+    writer = py_trees.blackboard.Client(name="test")
+    writer.register_key("global_costmap", access=py_trees.common.Access.WRITE)
+    writer.global_costmap = costmap
+    nav._plan_approach(Pose2D(-0.8, 1.5, -math.pi / 2), 5.0)
+    assert nav._approach is not None and abs(nav._approach.pose.theta) < 0.05
+    assert nav._approach_path is not None
