@@ -173,16 +173,15 @@ class NavigateToGoal(NavBehaviour):
         if now - self._planned_at >= self.planner_period or self._path is None:
             res = self.planner.make_plan(self.get("global_costmap"), est.pose, goal.pose)
             self._planned_at = now
-            if res.found and not self.route.take(self._path, res.length_m, est.pose.as_array(),
-                                                 now):
-                self._plan_failing_since = None  # a plan exists: the route is kept
-            elif res.found:
-                self._path = res.path
-                self.dwa.new_plan()
+            if res.found:
                 self._plan_failing_since = None
-                self._plan_approach(est.pose, now)
-                self.set("path", res.path if self._approach_path is None
-                         else self._approach_path)
+                # a long detour replaces the route only after route_patience s of them
+                if self.route.take(self._path, res.length_m, est.pose.as_array(), now):
+                    self._path = res.path
+                    self.dwa.new_plan()
+                    self._plan_approach(est.pose, now)
+                    self.set("path", res.path if self._approach_path is None
+                             else self._approach_path)
             else:
                 self._plan_failing_since = self._plan_failing_since or now
                 if self._path is None or now - self._plan_failing_since > self.planner_patience:
