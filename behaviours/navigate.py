@@ -262,11 +262,11 @@ class NavigateToGoal(NavBehaviour):
             a = None
         fp = self.line_up_footprint
         if a is not None and a.kind == "passage":
-            # the same mouth seen on the new path along another axis: the axis came
-            # from a path bent round marks since cleared (a cart just gone), so take
-            # the new one
+            # the same mouth (within keep) on the new path along another axis: the axis
+            # came from a path bent round marks since cleared (a cart just gone), so
+            # take the new one
             fresh = find_approach(self._path, costmap, fp, tight=self.line_up_tight)
-            if (fresh is not None and math.dist(fresh.entry, a.entry) < 0.3
+            if (fresh is not None and math.dist(fresh.entry, a.entry) < keep
                     and abs(angle_diff(fresh.pose.theta, a.pose.theta)) > 0.15):
                 a = fresh
         if a is None:
