@@ -2,8 +2,10 @@
 
 Each entry is a function that sets up its inputs once and returns the callable to
 time (plus, optionally, extra fields for the report). The runner warms each entry
-up, then times repeated calls with :func:`time.perf_counter` and reports the
-median, p99 and max in milliseconds, together with the machine it ran on.
+up, then times repeated calls and reports the median, p99 and max in milliseconds of
+wall time (:func:`time.perf_counter`) and, beside them, the median and p99 of the
+calling thread's CPU time (:func:`time.thread_time`): on a shared machine wall time
+is inflated by other processes, CPU time much less so.
 Entries register with :func:`entry`; modules listed in :data:`ENTRY_MODULES` are
 imported so their entries exist.
 """
@@ -62,6 +64,8 @@ class Result:
     runs: int
     description: str = ""
     extra: dict[str, Any] = field(default_factory=dict)
+    cpu_median_ms: float = float("nan")
+    cpu_p99_ms: float = float("nan")
 
     def as_dict(self) -> dict[str, Any]:
         d = {
@@ -71,6 +75,8 @@ class Result:
             "max_ms": self.max_ms,
             "mean_ms": self.mean_ms,
             "runs": self.runs,
+            "cpu_median_ms": self.cpu_median_ms,
+            "cpu_p99_ms": self.cpu_p99_ms,
             "description": self.description,
         }
         d.update(self.extra)
@@ -144,20 +150,24 @@ def run_entry(e: Entry, quick: bool = False) -> Result:
             fn()
         n = e.quick_repeats if quick else e.repeats
         times = np.empty(n)
+        cpu = np.empty(n)
         extra: dict[str, Any] = {}
         for i in range(n):
-            t0 = time.perf_counter()
+            t0, c0 = time.perf_counter(), time.thread_time()
             out = fn()
             times[i] = time.perf_counter() - t0
+            cpu[i] = time.thread_time() - c0
             if isinstance(out, dict):
                 extra = dict(out)
                 # an entry that must do untimed work each call times itself
                 if "elapsed_s" in extra:
                     times[i] = float(extra.pop("elapsed_s"))
+                    cpu[i] = float(extra.pop("cpu_s", times[i]))
     finally:
         if teardown is not None:
             teardown()
     ms = times * 1e3
+    cpu_ms = cpu * 1e3
     return Result(
         name=e.name,
         median_ms=float(np.median(ms)),
@@ -167,6 +177,8 @@ def run_entry(e: Entry, quick: bool = False) -> Result:
         runs=n,
         description=e.description,
         extra=extra,
+        cpu_median_ms=float(np.median(cpu_ms)),
+        cpu_p99_ms=float(np.percentile(cpu_ms, 99)),
     )
 
 
@@ -186,13 +198,15 @@ def format_table(results: list[Result], machine: dict[str, Any]) -> str:
     lines = [
         f"machine: {machine['cpu']}, {machine['cores']} cores, Python {machine['python']}, "
         f"numpy {machine['numpy']} ({machine['blas']})",
-        f"{'entry':<{w}}  {'median ms':>10}  {'p99 ms':>10}  {'max ms':>10}  {'runs':>5}",
+        f"{'entry':<{w}}  {'median ms':>10}  {'p99 ms':>10}  {'max ms':>10}  "
+        f"{'cpu med ms':>10}  {'runs':>5}",
     ]
     for r in results:
         value = r.extra.get("value")
         lines.append(
             f"{r.name:<{w}}  {r.median_ms:>10.3f}  {r.p99_ms:>10.3f}  {r.max_ms:>10.3f}  "
-            f"{r.runs:>5}" + (f"  value {value:.2f}" if isinstance(value, int | float) else "")
+            f"{r.cpu_median_ms:>10.3f}  {r.runs:>5}"
+            + (f"  value {value:.2f}" if isinstance(value, int | float) else "")
         )
     return "\n".join(lines)
 

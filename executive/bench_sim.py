@@ -125,9 +125,9 @@ def _tick_full():
 
     def run() -> dict:
         ses.robot.advance(ses.period)
-        t = time.perf_counter()
+        t, c = time.perf_counter(), time.thread_time()
         ses.bt.tick()
-        return {"elapsed_s": time.perf_counter() - t}
+        return {"elapsed_s": time.perf_counter() - t, "cpu_s": time.thread_time() - c}
 
     return run, ses.robot.stop
 
