@@ -1,10 +1,13 @@
 """Run a mission: build the robot and the stack, tick the tree, write the summary.
 
-One code path for simulation and real time: each tick the robot first lets one
-control period pass (:meth:`hardware.robot.Robot.advance`: the simulator steps the
-world in lockstep, the real robot waits on the wall clock), then the tree ticks
-once. Per-tick compute time is recorded; in real time a tick that takes longer than
-its period is reported as an overrun.
+One code path for simulation and real time: a fixed-rate loop
+(:class:`nav_stack.rate.RateLoop`) ticks the tree at start + k·period of the robot's
+clock, letting time pass through :meth:`hardware.robot.Robot.advance` (the simulator
+steps the world in lockstep, the real robot sleeps on the wall clock only for what
+is left of the period). Per-tick compute time is recorded; a tick that ends past
+the next deadline is an overrun, and the summary counts the commands the PLC link
+had to replace by zero because the next one came after its deadline
+(``stale_commands``).
 """
 
 from __future__ import annotations
@@ -159,28 +162,19 @@ def run(opts: RunOptions) -> RunResult:
 
         recorder = RerunLogger(opts.rrd, viewer=opts.viewer, world=world, profile=profile)
         recorder.static(stack, root)
-    tick_ms: list[float] = []
-    overruns = 0
+    from nav_stack.rate import RateLoop
+
     wall0 = time.perf_counter()
     next_progress = 0.0
     robot.start()
+    loop = RateLoop(robot.clock, period, _advance(robot, opts, period))
+    tick_ms = loop.stats.tick_ms
     t_start = robot.clock.now()
     try:
         while True:
-            tick_wall = time.perf_counter()
-            robot.advance(period)
-            t0 = time.perf_counter()
+            loop.wait()
             bt.tick()
-            dt = time.perf_counter() - t0
-            tick_ms.append(dt * 1e3)
-            if opts.realtime and not opts.hardware:
-                wait = period - (time.perf_counter() - tick_wall)
-                if wait > 0:
-                    time.sleep(wait)
-                elif dt > period:
-                    overruns += 1
-            elif opts.hardware and dt > period:
-                overruns += 1
+            loop.ticked()
             if recorder is not None:
                 recorder.tick(stack, root, bt.count)
             if bag is not None:
@@ -194,8 +188,10 @@ def run(opts: RunOptions) -> RunResult:
             if now >= max_time:
                 _mission().reason = f"mission time limit of {max_time:.0f} s reached"
                 break
-        summary = summarise(root, robot, stack, tick_ms, overruns, robot.clock.now() - t_start,
-                            time.perf_counter() - wall0, mission)
+        summary = summarise(root, robot, stack, tick_ms, loop.stats.overruns,
+                            robot.clock.now() - t_start, time.perf_counter() - wall0, mission)
+        summary["missed_ticks"] = loop.stats.missed
+        summary["stale_commands"] = robot.link.status.stale_commands
         if recorder is not None:
             recorder.finish(summary)
         if bag is not None:
@@ -210,6 +206,25 @@ def run(opts: RunOptions) -> RunResult:
         if opts.progress:
             sys.stderr.write("\n")
     return RunResult(summary, robot, root, _snapshot(), tick_ms)
+
+
+def _advance(robot, opts: RunOptions, period: float):
+    """How the loop lets time pass: the robot's own ``advance`` (the simulator steps
+    its world in lockstep; the real robot sleeps on the wall clock), and with
+    ``--realtime`` in simulation a wall-clock wait for the rest of the period too."""
+    if not opts.realtime or opts.hardware:
+        return robot.advance
+    pace = {"next": None}
+
+    def advance(dt: float) -> None:
+        robot.advance(dt)
+        now = time.perf_counter()
+        due = now if pace["next"] is None else pace["next"]
+        if due > now:
+            time.sleep(due - now)
+        pace["next"] = max(due, now - period) + period
+
+    return advance
 
 
 def _mission():

@@ -14,7 +14,7 @@ from dataclasses import dataclass
 from typing import Protocol
 
 from hardware.camera.detector import Detection, QrDetector
-from hardware.camera.driver import Frame
+from hardware.camera.driver import Frame, describe_device
 from hardware.plc.link import PlcLink
 from nav_stack.clock import Clock
 from nav_stack.geometry import Pose2D
@@ -70,10 +70,22 @@ class Robot(Protocol):
         ...
 
 
-class HardwareRobot:
-    """The real robot from a profile: PLC link thread, serial lidar, camera thread."""
+class DeviceError(ConnectionError):
+    """A device did not answer when the robot started; the message names each one."""
 
-    def __init__(self, profile, clock: Clock) -> None:
+
+class HardwareRobot:
+    """The real robot from a profile: PLC link thread, serial lidar, camera thread.
+
+    :meth:`start` waits up to ``start_timeout`` seconds (default: the PLC's
+    ``handshake_timeout`` + 1 s) for every device to answer
+    (the PLC ready after its hand-shake, a first lidar scan, a first camera frame) and
+    otherwise stops them all and raises :class:`DeviceError` naming each device that
+    did not answer, its address and the last error, rather than running a mission
+    against nothing.
+    """
+
+    def __init__(self, profile, clock: Clock, start_timeout: float | None = None) -> None:
         from hardware.camera.driver import CameraDriver
         from hardware.lidar.assembler import mount_pose
         from hardware.lidar.serial_reader import SerialLidarReader
@@ -87,11 +99,39 @@ class HardwareRobot:
         self.lidar_mount = mount_pose(profile.lidar)
         self.camera_model = CameraModel.from_profile(profile)
         self._detector = QrDetector()
+        self.start_timeout = float(profile.plc.handshake_timeout + 1.0 if start_timeout is None
+                                   else start_timeout)
 
     def start(self) -> None:
         self.link.start()
         self.lidar.start()
         self.camera.start()
+        end = self.clock.now() + self.start_timeout
+        while self.clock.now() < end and self._silent():
+            self.clock.sleep(0.05)
+        silent = self._silent()
+        if silent:
+            self.stop()
+            raise DeviceError("the robot's devices did not answer within "
+                              f"{self.start_timeout:g} s:\n  " + "\n  ".join(silent))
+
+    def _silent(self) -> list[str]:
+        """One line for each device that has not answered yet."""
+        out = []
+        plc = self.profile.plc
+        st = self.link.status
+        if not st.ready:
+            out.append(f"PLC at {plc.ip} (AMS Net ID {plc.ams_net_id}, ADS port {plc.port}): "
+                       f"{st.health.value}" + (f", {st.last_error}" if st.last_error else ""))
+        ls = self.lidar.status
+        if ls.last_scan_stamp is None:
+            out.append(f"lidar on {ls.port}: {ls.health.value}"
+                       + (f", {ls.last_error}" if ls.last_error else ", no scan yet"))
+        if self.camera.latest() is None:
+            cs = self.camera.status
+            out.append(f"{describe_device(cs.device)}: {cs.health.value}"
+                       + (f", {cs.last_error}" if cs.last_error else ", no frame yet"))
+        return out
 
     def stop(self) -> None:
         self.link.stop()

@@ -70,7 +70,13 @@ def _run(args: argparse.Namespace) -> int:
         hardware=args.hardware,
         progress=not args.quiet and sys.stderr.isatty(),
     )
-    result = run(opts)
+    from hardware.robot import DeviceError
+
+    try:
+        result = run(opts)
+    except DeviceError as exc:
+        print(f"navexec: run --hardware: {exc}", file=sys.stderr)
+        return 1
     print(format_summary(result.summary))
     if result.summary.get("recording"):
         print("  " + result.summary["recording"])

@@ -199,7 +199,7 @@ def _run_camera(args: argparse.Namespace) -> int:
 SIM_SUBCOMMANDS: list[Callable[[Any], None]] = [_add_lidar, _add_camera]
 
 #: Modules whose ``register_sim(sim_subparsers)`` adds more sub-commands (e.g. sim plc).
-SIM_MODULES: tuple[str, ...] = ("executive.commands.plc_cmd",)
+SIM_MODULES: tuple[str, ...] = ("executive.commands.plc_cmd", "executive.commands.sim_all_cmd")
 
 
 def register_sim(sim_subparsers: Any) -> None:

@@ -29,11 +29,11 @@ from pyads.testserver import AdsTestServer, AdvancedHandler, PLCVariable
 from pyads.testserver.handler import AmsResponseData
 
 from hardware.plc.symbols import SYMBOLS
+from hardware.plc.transport import ADS_TCP_PORT
 from hardware.plc.twin import PlcTwin
 
 log = logging.getLogger(__name__)
 
-ADS_TCP_PORT = 48898
 _ADS_TYPES = {"LREAL": (constants.ADST_REAL64, "<d"), "BOOL": (constants.ADST_BIT, "<?")}
 ADSERR_SYMBOL_NOT_FOUND = 1808
 ADSERR_DEVICE_ERROR = 1793

@@ -95,6 +95,7 @@ class LinkStatus:
     cycles: int
     last_cycle: float | None  # clock time of the last successful I/O cycle
     heartbeat_edges: int
+    stale_commands: int = 0  # times a command outlived its deadline and zero was sent
 
     @property
     def healthy(self) -> bool:
@@ -147,6 +148,7 @@ class PlcLink:
         self._heartbeat = False
         self._cmd = (0.0, 0.0, -math.inf)  # v, w, stamp
         self._stale = False
+        self._stale_count = 0
         self._ready_since = math.inf
         self._handshake_start = 0.0
         self._saw_not_ready = True
@@ -197,6 +199,7 @@ class PlcLink:
                 cycles=self._cycles,
                 last_cycle=self._last_cycle,
                 heartbeat_edges=self._edges,
+                stale_commands=self._stale_count,
             )
 
     @property
@@ -272,6 +275,7 @@ class PlcLink:
         # then gets zero no later than ``command_deadline`` after the last command.
         stale = now + self.period - stamp > self.command_deadline + 1e-9
         if stale and not self._stale:
+            self._stale_count += 1
             self._event(
                 "stale_command",
                 f"no velocity command for {now - stamp:.3f} s (deadline "

@@ -67,6 +67,9 @@ def describe_ads_error(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
+ADS_TCP_PORT = 48898  # the ADS router's TCP port (fixed in pyads' client)
+
+
 class AdsTransport:
     """Real ADS over pyads. A new ``pyads.Connection`` on every :meth:`open`.
 
@@ -84,10 +87,30 @@ class AdsTransport:
         self.timeout = float(timeout)
         self._conn = None
 
+    def _reachable(self) -> None:
+        """Raise :class:`LinkError` unless something accepts TCP at ``ip``:48898.
+
+        pyads' C library retries a refused connection itself and prints every retry
+        to stderr; asking the socket first gives one clear message instead, naming
+        the address that did not answer.
+        """
+        import socket
+
+        try:
+            with socket.create_connection((self.ip, ADS_TCP_PORT), timeout=max(self.timeout, 0.5)):
+                pass
+        except OSError as exc:
+            raise LinkError(
+                f"nothing answers at {self.ip}:{ADS_TCP_PORT} (ADS over TCP): "
+                f"{exc.strerror or exc}; is the PLC (or its twin) on, and is the address "
+                "right?"
+            ) from None
+
     def open(self) -> None:
         import pyads
 
         self.close()
+        self._reachable()
         try:
             conn = pyads.Connection(self.ams_net_id, self.port, self.ip)
             conn.open()

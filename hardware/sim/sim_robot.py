@@ -90,7 +90,14 @@ class SimRobot:
         disturbances: Disturbances | None = None,
         clock: SimClock | None = None,
         start_pose: Pose2D | None = None,
+        plc=None,
+        lidar: bool = True,
     ) -> None:
+        """``plc``: a factory ``plc(twin, clock)`` of what cycles the PLC twin each
+        10 ms (``tick()``, ``transport``, ``link``); default a
+        :class:`~hardware.plc.lockstep.LockstepPlc` with the real link in lockstep.
+        ``lidar`` False: no lidar is cast here (the hardware-in-the-loop world, whose
+        lidar twin is a process of its own)."""
         self.world = world
         self.profile = profile
         self.seed = seed
@@ -98,9 +105,11 @@ class SimRobot:
         self.clock = clock or SimClock()
         start = start_pose or world.robot_start
         twin = twin_from_profile(profile, self.dist.wheel_errors, seed, start)
-        self.plc = LockstepPlc(twin, self.clock, **link_kwargs(profile))
+        self.plc = plc(twin, self.clock) if plc is not None else LockstepPlc(
+            twin, self.clock, **link_kwargs(profile))
         self.link = self.plc.link
         self.twin = twin
+        self._lidar_on = lidar
         noise = self.dist.lidar_noise
         if noise is None:
             noise = profile.lidar.range_noise
@@ -210,7 +219,7 @@ class SimRobot:
         t1 = self.clock.now()
         self._k += 1
         pose = self.twin.true_pose
-        if not _active(self.dist.lidar_silent, t0):
+        if self._lidar_on and not _active(self.dist.lidar_silent, t0):
             p0, p1 = self.lidar_twin.packet_range(self._lidar_t, t1)
             if p1 > p0:  # cast in _flush_lidar
                 self._pending.append((p0, p1, t1, pose))
