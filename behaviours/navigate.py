@@ -1,12 +1,15 @@
 """Navigation to the current goal: plan, replan while following, control with DWA.
 
-The global path is planned in ``map`` on the global costmap
-(:class:`nav_stack.planner.GlobalPlanner`), replanned at ``planner_frequency``
-(and whenever the plan is older than the map it was made on would allow), moved
+The global path is planned in ``map`` on the global costmap by the planner server
+(:class:`nav_stack.plan_server.PlannerServer` over
+:class:`nav_stack.planner.GlobalPlanner`) on its own thread, requested at
+``planner_frequency`` (0: only for a new goal or when DWA finds no valid command,
+as move_base) and handed back at a later tick; meanwhile the newest path is moved
 into ``odom`` with the localiser's ``map`` → ``odom`` transform and followed by the
 DWA local planner (:class:`nav_stack.dwa.DWAPlanner`) on the local costmap, once
 per tick (the tick runs at ``controller_frequency``). Like move_base, a plan that
-cannot be made for ``planner_patience`` seconds, no valid command for
+cannot be made for ``planner_patience`` seconds (or after ``max_planning_retries``
+failed attempts, when that is 0 or more), no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
 ``progress_time``) fails the behaviour, and recovery takes over. A replanned path
 that is a long detour from the current route replaces it only after detours have
@@ -49,7 +52,16 @@ from nav_stack.approach import (
 )
 from nav_stack.geometry import Pose2D, angle_diff, compose_arrays
 from nav_stack.kinematics import arc_pose
+from nav_stack.plan_server import as_server
 from nav_stack.route import RouteKeeper
+
+
+def _failed_plan(reason: str) -> Any:
+    """A plan result that found nothing, for a planner that raised."""
+    from nav_stack.planner import PlanResult
+
+    return PlanResult(found=False, path=np.zeros((0, 3)), cost=math.inf, length_m=0.0,
+                      expansions=0, time_ms=0.0, planner="?", reason=reason)
 
 
 def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: Any, goal_map: Pose2D,
@@ -86,6 +98,7 @@ class NavigateToGoal(NavBehaviour):
                  timeout: float = 300.0, settle_timeout: float = 4.0,
                  line_up_footprint: Any = None, line_up_tight: float | None = None,
                  line_up_speed: float = 0.25, route_patience: float = 10.0,
+                 max_planning_retries: int = -1,
                  name: str = "NavigateToGoal") -> None:
         super().__init__(name)
         self.planner = planner
@@ -93,6 +106,7 @@ class NavigateToGoal(NavBehaviour):
         self.localiser = localiser
         self.planner_period = 1.0 / planner_frequency if planner_frequency > 0 else math.inf
         self.planner_patience = planner_patience
+        self.max_planning_retries = int(max_planning_retries)
         self.controller_patience = controller_patience
         self.progress_distance = progress_distance
         self.progress_time = progress_time
@@ -120,6 +134,10 @@ class NavigateToGoal(NavBehaviour):
         self._path = None
         self._planned_at = -math.inf
         self._plan_failing_since = None
+        self._plan_failures = 0  # failed plans in a row (max_planning_retries)
+        self._plan_reason = ""
+        self._replan_asked = False  # the controller asks (planner_frequency 0)
+        as_server(self.planner).cancel()
         self._valid_at = None
         self._started = None
         self._progress_pose = None
@@ -169,12 +187,21 @@ class NavigateToGoal(NavBehaviour):
         if now - self._started > self.timeout:
             return self._fail(leg, f"leg timed out after {self.timeout:.0f} s")
 
-        # Global plan, replanned at planner_frequency.
-        if now - self._planned_at >= self.planner_period or self._path is None:
-            res = self.planner.make_plan(self.get("global_costmap"), est.pose, goal.pose)
-            self._planned_at = now
+        # Global plan, replanned at planner_frequency on the planner server's thread;
+        # DWA follows the newest plan meanwhile.
+        server = as_server(self.planner)
+        due = now - self._planned_at >= self.planner_period or self._path is None
+        if (due or self._replan_asked) and not server.busy:
+            server.request(now, self.get("global_costmap"), est.pose, goal.pose, tag=goal.pose)
+            self._planned_at, self._replan_asked = now, False
+        done = server.result(now)
+        if done is not None and done.tag == goal.pose:
+            res = done.value
+            if done.error is not None:
+                res = _failed_plan(f"the planner failed: {type(done.error).__name__}: "
+                                   f"{done.error}")
             if res.found:
-                self._plan_failing_since = None
+                self._plan_failing_since, self._plan_failures = None, 0
                 # a long detour replaces the route only after route_patience s of them
                 if self.route.take(self._path, res.length_m, est.pose.as_array(), now):
                     self._path = res.path
@@ -183,13 +210,23 @@ class NavigateToGoal(NavBehaviour):
                     self.set("path", res.path if self._approach_path is None
                              else self._approach_path)
             else:
-                self._plan_failing_since = self._plan_failing_since or now
-                if self._path is None or now - self._plan_failing_since > self.planner_patience:
-                    if now - self._plan_failing_since >= self.planner_patience:
-                        return self._fail(leg, f"no global plan for {self.planner_patience:.0f}"
-                                               f" s: {res.reason}")
-                    self.set("cmd_vel", (0.0, 0.0))
-                    return Status.RUNNING
+                self._plan_failing_since = self._plan_failing_since or done.submitted
+                self._plan_failures += 1
+                self._plan_reason = res.reason
+                if 0 <= self.max_planning_retries < self._plan_failures:
+                    return self._fail(leg, f"no global plan after {self._plan_failures} "
+                                           f"attempts: {res.reason}")
+        if self._plan_failing_since is not None and (
+                self._path is None or now - self._plan_failing_since > self.planner_patience):
+            if now - self._plan_failing_since >= self.planner_patience:
+                return self._fail(leg, f"no global plan for {self.planner_patience:.0f}"
+                                       f" s: {self._plan_reason}")
+            self.set("cmd_vel", (0.0, 0.0))
+            return Status.RUNNING
+        if self._path is None:  # the first plan is under way
+            self.set("cmd_vel", (0.0, 0.0))
+            self.feedback_message = "planning"
+            return Status.RUNNING
 
         target, path = goal.pose, self._path
         if self._approach is not None and lined_up(est.pose, self._approach):
@@ -221,6 +258,9 @@ class NavigateToGoal(NavBehaviour):
         if res.reason is not None:
             self.set("cmd_vel", (0.0, 0.0))
             self.feedback_message = f"no valid command: {res.reason}"
+            # planner_frequency 0: plans come only for a new goal or when the controller
+            # asks, as move_base's does when it finds no valid command
+            self._replan_asked = math.isinf(self.planner_period)
             if approaching and now - self._valid_at > 3.0:
                 self._give_up_lining_up(m, now, res.reason)
             elif now - self._valid_at > self.controller_patience:

@@ -88,9 +88,14 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     # navexec plans on the whole static map (a rolling 8 m global window, as on the
     # first robot, cannot hold a goal farther than 4 m away: limitation 2).
     global_ = GlobalCostmap.from_params(profile.nav.global_costmap, grid, rolling_window=False)
-    planner = GlobalPlanner.from_section(
+    from nav_stack.clock import SimClock
+    from nav_stack.plan_server import SIM_PLAN_LATENCY, PlannerServer
+
+    # plans are made on the planner server's thread; in lockstep simulation they come
+    # back after a modelled latency, on the robot when they are done
+    planner = PlannerServer(GlobalPlanner.from_section(
         profile.nav.global_planner, footprint=fpt.from_params(profile.nav.global_costmap)
-    )
+    ), latency=SIM_PLAN_LATENCY if isinstance(robot.clock, SimClock) else None)
     dwa = DWAPlanner.from_profile(profile)
     return Stack(robot, localiser, local, global_, planner, dwa, profile)
 
@@ -199,6 +204,7 @@ def run(opts: RunOptions) -> RunResult:
             summary["recording"] = bag.describe()
     finally:
         robot.stop()
+        stack.planner.close()
         if recorder is not None:
             recorder.close()  # after finish() a no-op; on an exception it seals the file
         if bag is not None:

@@ -75,6 +75,7 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         stack.planner, stack.dwa, stack.localiser,
         planner_frequency=mb.planner_frequency if mb.is_set("planner_frequency") else 1.0,
         planner_patience=mb.planner_patience,
+        max_planning_retries=mb.max_planning_retries,
         controller_patience=mb.controller_patience,
         xy_tolerance=dwa.xy_goal_tolerance,
         yaw_tolerance=dwa.yaw_goal_tolerance,

@@ -1,0 +1,111 @@
+"""Slow work off the control thread, handed back at a time the caller's clock names.
+
+The control tick must not wait for a global plan (hundreds of milliseconds on a large
+map) or a QR decode. A :class:`Worker` runs one job at a time on its own thread and
+hands the result back through :meth:`Worker.poll`, called from the control tick with
+the tick's clock time:
+
+* **real time** (``latency`` None): the result is handed back at the first poll after
+  the job has finished, whatever that took: the lag the robot really has.
+* **modelled latency** (``latency`` seconds, for lockstep simulation): the result is
+  handed back at the first poll at or after ``submitted + latency`` of the caller's
+  clock, and that poll waits for the thread if it has not finished yet. The job runs
+  on its thread meanwhile, so the control thread still does not pay for it, yet the
+  run is deterministic for a seed: the hand-over time depends on the clock only, never
+  on how fast this machine happens to be.
+
+A job must work on its own inputs (copies of anything the control thread goes on
+changing) and not touch state the control thread uses.
+"""
+
+from __future__ import annotations
+
+import math
+import time
+from collections.abc import Callable
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import Any
+
+
+@dataclass(frozen=True)
+class Done:
+    """A finished job: its value (or the exception it raised) and its times."""
+
+    value: Any
+    error: BaseException | None
+    submitted: float  # caller's clock time of submit()
+    delivered: float  # caller's clock time of the poll that handed it over
+    compute_s: float  # wall seconds the job ran
+    tag: Any = None
+
+
+class Worker:
+    """One job at a time on a thread of its own (see the module docstring)."""
+
+    def __init__(self, name: str, latency: float | None = None) -> None:
+        if latency is not None and not (math.isfinite(latency) and latency >= 0.0):
+            raise ValueError(f"Worker {name}: latency must be None or >= 0 s, got {latency}")
+        self.name = name
+        self.latency = latency
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        self._future: Future | None = None
+        self._submitted = 0.0
+        self._tag: Any = None
+        self.jobs = 0
+        self.max_compute_s = 0.0
+
+    @property
+    def busy(self) -> bool:
+        """A job was submitted and its result not yet handed over (or cancelled)."""
+        return self._future is not None
+
+    def submit(self, now: float, fn: Callable[..., Any], *args: Any, tag: Any = None) -> bool:
+        """Start ``fn(*args)`` at clock time ``now``; False (nothing started) when busy."""
+        if self._future is not None:
+            return False
+
+        def timed() -> tuple[Any, float]:
+            t0 = time.perf_counter()
+            value = fn(*args)
+            return value, time.perf_counter() - t0
+
+        self._future = self._pool.submit(timed)
+        self._submitted, self._tag = now, tag
+        self.jobs += 1
+        return True
+
+    def poll(self, now: float) -> Done | None:
+        """The finished job's result, if it is to be handed over at ``now``."""
+        fut = self._future
+        if fut is None:
+            return None
+        if self.latency is None:
+            if not fut.done():
+                return None
+        elif now + 1e-9 < self._submitted + self.latency:
+            return None
+        self._future = None
+        try:
+            value, compute = fut.result()  # with a modelled latency: waits if need be
+            error = None
+        except Exception as exc:  # a job's failure is the caller's to report
+            value, compute, error = None, 0.0, exc
+        self.max_compute_s = max(self.max_compute_s, compute)
+        return Done(value, error, self._submitted, now, compute, self._tag)
+
+    def cancel(self) -> None:
+        """Forget the job in flight: its result will not be handed over. The thread
+        finishes it in the background (a running plan cannot be interrupted)."""
+        self._future = None
+
+    def wait_idle(self, timeout: float | None = None) -> None:
+        """Block until the thread has finished whatever it is running (for callers
+        that share the job's objects, such as the planner's caches)."""
+        marker = self._pool.submit(lambda: None)
+        marker.result(timeout)
+
+    def close(self) -> None:
+        """Stop the thread (after the job in flight)."""
+        self._future = None
+        self._pool.shutdown(wait=False, cancel_futures=True)
