@@ -8,6 +8,8 @@ judge freshness from the stamps.
 
 from __future__ import annotations
 
+import logging
+
 import numpy as np
 import py_trees
 from py_trees.common import Status
@@ -16,6 +18,9 @@ from behaviours.base import NavBehaviour
 from behaviours.blackboard import Sighting
 from nav_stack.errors import FrameError
 from nav_stack.frames import BASE_LINK, ODOM, FrameTree
+from nav_stack.worker import Worker
+
+log = logging.getLogger(__name__)
 
 
 class ClockToBlackboard(NavBehaviour):
@@ -108,30 +113,50 @@ class ScanToBlackboard(NavBehaviour):
 
 
 class CameraToBlackboard(NavBehaviour):
-    """Blackboard Variables: writes ``detections`` (QR codes read this tick, each
-    parsed and, where the corners allow, with its pose in base_link)."""
+    """Codes read from the camera, decoded off the control thread.
+
+    A new frame goes to a :class:`~nav_stack.worker.Worker` that finds and reads its
+    codes (18 % of a tick's time when done inside it); its sightings are written at a
+    later tick (when the decode is done on the robot; after ``latency`` seconds in
+    lockstep simulation), stamped with the frame's time and the odometry of the tick
+    that took the frame, so where a code was seen does not depend on the lag.
+
+    Blackboard Variables: reads ``odometry``; writes ``detections`` (the codes handed
+    over this tick, each parsed and, where the corners allow, with its pose in
+    base_link).
+    """
 
     WRITES = ("detections",)
     READS = ("odometry",)
 
-    def __init__(self, robot, name: str = "Camera2BB") -> None:
+    def __init__(self, robot, latency: float | None = None, name: str = "Camera2BB") -> None:
         super().__init__(name)
         self.robot = robot
         self._last_frame = None
-        self.frame = None  # the newest frame, for display
+        self.frame = None  # the frame whose codes were handed over last, for display
+        self._worker = Worker("qr-detect", latency)
+
+    def _read(self, frame, odom_pose) -> list[Sighting]:
+        return [Sighting(det.read(self.robot.camera_model), frame.stamp, odom_pose)
+                for det in self.robot.detect_codes(frame)]
 
     def update(self) -> Status:
-        frame = self.robot.latest_frame()
-        if frame is None or frame is self._last_frame:
-            self.set("detections", [])
-            return Status.SUCCESS
-        self._last_frame = frame
-        self.frame = frame
-        odo = self.get("odometry")
+        now = self.robot.clock.now()
+        done = self._worker.poll(now)
         out = []
-        for det in self.robot.detect_codes(frame):
-            reading = det.read(self.robot.camera_model)
-            out.append(Sighting(reading, frame.stamp, odo.pose if odo is not None else None))
+        if done is not None:
+            if done.error is not None:
+                log.warning("QR detection failed on a frame: %s: %s",
+                            type(done.error).__name__, done.error)
+            else:
+                out = done.value
+            self.frame = done.tag
+        frame = self.robot.latest_frame()
+        if frame is not None and frame is not self._last_frame and not self._worker.busy:
+            self._last_frame = frame
+            odo = self.get("odometry")
+            self._worker.submit(now, self._read, frame, odo.pose if odo is not None else None,
+                                tag=frame)
         self.set("detections", out)
         return Status.SUCCESS
 
@@ -153,9 +178,12 @@ class HealthToBlackboard(NavBehaviour):
         return Status.SUCCESS
 
 
-def gather(robot, scan_time_offset: float) -> py_trees.composites.Sequence:
+def gather(robot, scan_time_offset: float,
+           detect_latency: float | None = None) -> py_trees.composites.Sequence:
     """The data-gathering sequence that heads every tick (``scan_time_offset``: from a
-    scan's stamp to the time its points stand for: ``localisation.scan_time_offset``)."""
+    scan's stamp to the time its points stand for: ``localisation.scan_time_offset``;
+    ``detect_latency``: the QR decode's modelled latency in lockstep simulation, None
+    on the robot)."""
     return py_trees.composites.Sequence(
         "Gather",
         memory=False,
@@ -163,7 +191,7 @@ def gather(robot, scan_time_offset: float) -> py_trees.composites.Sequence:
             ClockToBlackboard(robot),
             OdometryToBlackboard(robot),
             ScanToBlackboard(robot, scan_time_offset),
-            CameraToBlackboard(robot),
+            CameraToBlackboard(robot, detect_latency),
             HealthToBlackboard(robot),
         ],
     )

@@ -33,6 +33,11 @@ log = logging.getLogger(__name__)
 
 DEFAULT_MISSION = missions.path("reference.yaml")
 
+#: Seconds of simulated time a QR decode takes in lockstep simulation: about what one
+#: 640 x 480 frame costs on a Pi-class board (7 ms on a desktop core); its sightings
+#: reach the tree at the next tick.
+SIM_DETECT_LATENCY = 0.05
+
 
 @dataclass
 class RunOptions:
@@ -91,13 +96,15 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     from nav_stack.clock import SimClock
     from nav_stack.plan_server import SIM_PLAN_LATENCY, PlannerServer
 
-    # plans are made on the planner server's thread; in lockstep simulation they come
-    # back after a modelled latency, on the robot when they are done
+    # plans and QR decodes are made on threads of their own; in lockstep simulation
+    # they come back after a modelled latency, on the robot when they are done
+    lockstep = isinstance(robot.clock, SimClock)
     planner = PlannerServer(GlobalPlanner.from_section(
         profile.nav.global_planner, footprint=fpt.from_params(profile.nav.global_costmap)
-    ), latency=SIM_PLAN_LATENCY if isinstance(robot.clock, SimClock) else None)
+    ), latency=SIM_PLAN_LATENCY if lockstep else None)
     dwa = DWAPlanner.from_profile(profile)
-    return Stack(robot, localiser, local, global_, planner, dwa, profile)
+    return Stack(robot, localiser, local, global_, planner, dwa, profile,
+                 detect_latency=SIM_DETECT_LATENCY if lockstep else None)
 
 
 @dataclass

@@ -48,6 +48,7 @@ class Stack:
     planner: object
     dwa: object
     profile: object
+    detect_latency: float | None = None  # modelled QR decode latency (lockstep sim)
 
 
 class _Hold(py_trees.behaviour.Behaviour):
@@ -184,7 +185,7 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
         children=[safety, output],
     )
     return py_trees.composites.Sequence("Root", memory=False, children=[
-        gather(robot, scan_time_offset(stack.profile)),
+        gather(robot, scan_time_offset(stack.profile), stack.detect_latency),
         UpdateLocalisation(stack.localiser),
         UpdateCostmaps(stack.local_costmap, stack.global_costmap, stack.localiser,
                        robot.lidar_mount),

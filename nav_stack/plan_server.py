@@ -29,9 +29,9 @@ from nav_stack.worker import Done, Worker
 SIM_PLAN_LATENCY = 0.2
 
 
-def snapshot(costmap: Costmap2D) -> Costmap2D:
+def snapshot(costmap: Costmap2D | None) -> Costmap2D | None:
     """A copy of ``costmap`` that the control thread's updates do not change."""
-    return dataclasses.replace(costmap, data=costmap.data.copy())
+    return None if costmap is None else dataclasses.replace(costmap, data=costmap.data.copy())
 
 
 class PlannerServer:

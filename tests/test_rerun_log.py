@@ -418,8 +418,10 @@ def test_camera_frames_are_throttled_and_carry_their_corners(recorded):
     assert [r["tick"] for r in corners] == [r["tick"] for r in images]
     quad = np.array(corners[0]["LineStrips2D:strips"][0])
     assert quad == pytest.approx(np.vstack([CORNERS, CORNERS[:1]]))
-    # the label is the text read in that very frame: frame seq = tick number here
-    assert corners[0]["LineStrips2D:labels"] == [f"goal {images[0]['tick']} 0 0 map"]
+    # the label is the text read in that very frame: the codes are decoded off the
+    # control thread, so the frame shown is the one taken the tick before (seq = tick
+    # number here)
+    assert corners[0]["LineStrips2D:labels"] == [f"goal {images[0]['tick'] - 1} 0 0 map"]
 
 
 def test_log_has_each_event_once_and_navexec_warnings(recorded):

@@ -114,3 +114,49 @@ def test_the_navigator_keeps_a_blocked_route_then_takes_the_detour():
     bb.now = 12.0
     nav.update()
     assert len(nav._path) == len(WEST)
+
+
+def test_the_navigator_holds_still_until_the_servers_first_plan_then_follows_the_newest():
+    """Plans come from the planner server's thread a while after the request (0.5 s
+    here, simulated): no command before the first one; afterwards DWA follows the
+    newest path while the next plan is being made."""
+    from nav_stack.plan_server import PlannerServer
+
+    nav, planner, bb = _navigator()
+    server = PlannerServer(planner, latency=0.5)
+    nav.planner = server
+    try:
+        bb.now = 0.0
+        nav.update()
+        assert nav._path is None and nav.feedback_message == "planning"
+        assert nav.get("cmd_vel") == (0.0, 0.0)
+        bb.now = 0.4
+        nav.update()
+        assert nav._path is None
+        bb.now = 0.5
+        nav.update()
+        assert nav._path is not None and len(nav._path) == len(WEST)
+        planner.route = WEST[:40]  # the next plan (requested at 1.0 s) is shorter
+        bb.now = 1.0
+        nav.update()
+        assert len(nav._path) == len(WEST)  # still the old one: the new is being made
+        bb.now = 1.5
+        nav.update()
+        assert len(nav._path) == 40
+    finally:
+        server.close()
+
+
+def test_max_planning_retries_fails_the_leg_after_that_many_failed_plans():
+    nav, planner, bb = _navigator()
+    nav.max_planning_retries = 2
+    planner.make_plan = lambda cm, s, g: SimpleNamespace(found=False, reason="blocked")
+    from behaviours.base import mission_state
+
+    bb.now = 0.0
+    nav.update()
+    bb.now = 1.0
+    assert nav.update() == py_trees.common.Status.RUNNING
+    bb.now = 2.0
+    assert nav.update() == py_trees.common.Status.FAILURE
+    assert "no global plan after 3 attempts: blocked" in mission_state(nav).reason
