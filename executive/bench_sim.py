@@ -111,8 +111,9 @@ def _reference_session(seed: int = 0):
     repeats=200,
     quick_repeats=40,
     warmup=0,
-    description="one control tick of the whole tree (gather, AMCL, costmaps, plan, DWA, "
-    "guards, monitor) in the reference mission, from 12 s in; the simulator's step untimed",
+    description="one control tick of the whole tree (gather, AMCL, costmaps, DWA, guards, "
+    "monitor) in the reference mission, from 12 s in; the planner and the QR decode on "
+    "their threads, the simulator's step and camera render untimed",
 )
 def _tick_full():
     import time
@@ -125,6 +126,7 @@ def _tick_full():
 
     def run() -> dict:
         ses.robot.advance(ses.period)
+        ses.robot.latest_frame()  # the camera twin renders this period's frame (simulator)
         t, c = time.perf_counter(), time.thread_time()
         ses.bt.tick()
         return {"elapsed_s": time.perf_counter() - t, "cpu_s": time.thread_time() - c}

@@ -45,6 +45,24 @@ from nav_stack.geometry import Pose2D, angle_diff
 from nav_stack.kinematics import arc_pose
 from nav_stack.planner_footprint import FootprintRaster, check_path
 
+_RASTERS: dict[tuple[bytes, tuple[int, ...], float], FootprintRaster] = {}
+
+
+def raster_of(footprint: ArrayLike | FootprintRaster, resolution: float) -> FootprintRaster:
+    """The footprint's 72-heading raster at ``resolution``, made once per footprint and
+    resolution (218 ms each time here: rebuilt on every approach check it was a quarter
+    of a second inside a control tick)."""
+    if isinstance(footprint, FootprintRaster):
+        return footprint
+    fp = np.ascontiguousarray(footprint, dtype=float)
+    key = (fp.tobytes(), fp.shape, float(resolution))
+    raster = _RASTERS.get(key)
+    if raster is None:
+        if len(_RASTERS) >= 16:  # a few robots and paddings; never grows without bound
+            _RASTERS.pop(next(iter(_RASTERS)))
+        raster = _RASTERS[key] = FootprintRaster(fp, resolution)
+    return raster
+
 
 @dataclass(frozen=True)
 class Approach:
@@ -123,7 +141,8 @@ def find_approach(
             s = np.arange(0.0, dist + 1e-9, costmap.resolution)
             way = xy[i] - (dist - s)[:, None] * u
             poses = np.column_stack([way, np.full(len(way), h)])
-            if not check_path(poses, costmap, footprint, sweep=False):
+            if not check_path(poses, costmap, raster_of(footprint, costmap.resolution),
+                              sweep=False):
                 p = xy[i] - dist * u
                 return Approach(Pose2D(float(p[0]), float(p[1]), h),
                                 (float(xy[i, 0]), float(xy[i, 1])), int(i), dist + straight)
@@ -202,7 +221,8 @@ def find_pivot(
             np.column_stack([w_out, np.full(len(w_out), head[j])]),
         ])
         body = footprint if isinstance(footprint, FootprintRaster) else pad(footprint, margin)
-        if check_path(poses, costmap, body):  # the turn in place at the corner too
+        # the turn in place at the corner too
+        if check_path(poses, costmap, raster_of(body, costmap.resolution)):
             return None
         return Approach(Pose2D(float(corner[0]), float(corner[1]), float(head[j])),
                         (float(corner[0]), float(corner[1])), ik, out_len, "corner")
