@@ -59,6 +59,7 @@ class RunOptions:
     robot_map: Path | None = None  # the robot's map when it is not the world's (a built one)
     record: Path | None = None  # a ROS bag of the run (executive.bag_record)
     record_format: str = "ros2"  # or "ros1"
+    nice: int | None = None  # --hardware: the scheduling priority (None: HARDWARE_NICE)
 
 
 @dataclass
@@ -137,6 +138,10 @@ def prepare(opts: RunOptions) -> Session:
 
         world = load_world(opts.world or mission.world)
         robot = HardwareRobot(profile, WallClock())
+        from hardware.robot import HARDWARE_NICE, raise_priority
+
+        robot.priority_warning = raise_priority(HARDWARE_NICE if opts.nice is None
+                                                else opts.nice)
         grid = world.grid if world else load_map(opts.world)
     else:
         from hardware.sim.sim_robot import SimRobot
@@ -203,6 +208,8 @@ def run(opts: RunOptions) -> RunResult:
         summary = summarise(root, robot, stack, tick_ms, loop.stats.overruns,
                             robot.clock.now() - t_start, time.perf_counter() - wall0, mission)
         summary["missed_ticks"] = loop.stats.missed
+        if getattr(robot, "priority_warning", None):
+            summary["warnings"].append(robot.priority_warning)
         summary["stale_commands"] = robot.link.status.stale_commands
         if recorder is not None:
             recorder.finish(summary)
@@ -346,6 +353,9 @@ def format_summary(s: dict) -> str:
                  f"watchdog events {len(s['watchdog_events'])}")
     lines.append(f"  sim time {s['sim_time_s']:.1f} s in {s['wall_time_s']:.1f} s wall; tick "
                  f"median {s['tick_ms']['median']:.1f} ms, p99 {s['tick_ms']['p99']:.1f} ms")
+    if "stale_commands" in s:
+        lines.append(f"  real time: {s['overruns']} overruns, {s.get('missed_ticks', 0)} ticks "
+                     f"skipped, {s['stale_commands']} stale commands zeroed by the PLC link")
     for w in s["warnings"]:
         lines.append(f"  warning: {w}")
     return "\n".join(lines)

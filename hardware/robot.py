@@ -10,6 +10,7 @@ simulated clock. The executive cannot tell them apart.
 
 from __future__ import annotations
 
+import os
 from dataclasses import dataclass
 from typing import Protocol
 
@@ -70,6 +71,27 @@ class Robot(Protocol):
         ...
 
 
+#: The scheduling priority (nice value) ``run --hardware`` asks for: the executive's
+#: ticks and the PLC link's heartbeat must not wait behind other work on the board
+#: (a log upload, a compile, a browser): at nice -10 the kernel gives the executive
+#: about nine times the share of a nice-0 process on the same core.
+HARDWARE_NICE = -10
+
+
+def raise_priority(nice: int = HARDWARE_NICE) -> str | None:
+    """Lower this process's nice value to ``nice`` (root or CAP_SYS_NICE); returns a
+    warning when that is not permitted (the run goes on at the priority it has)."""
+    try:
+        current = os.getpriority(os.PRIO_PROCESS, 0)
+        if current > nice:
+            os.setpriority(os.PRIO_PROCESS, 0, nice)
+    except (PermissionError, OSError) as exc:
+        return (f"could not raise the scheduling priority to nice {nice} ({exc.strerror or exc}):"
+                " other work on this computer may delay commands; run as root or grant "
+                "CAP_SYS_NICE")
+    return None
+
+
 class DeviceError(ConnectionError):
     """A device did not answer when the robot started; the message names each one."""
 
@@ -99,6 +121,7 @@ class HardwareRobot:
         self.lidar_mount = mount_pose(profile.lidar)
         self.camera_model = CameraModel.from_profile(profile)
         self._detector = QrDetector()
+        self.priority_warning: str | None = None  # set by the runner (raise_priority)
         self.start_timeout = float(profile.plc.handshake_timeout + 1.0 if start_timeout is None
                                    else start_timeout)
 

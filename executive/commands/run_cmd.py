@@ -7,6 +7,17 @@ import sys
 from pathlib import Path
 
 
+def _nice(text: str) -> int:
+    """A nice value, -20 (first) to 19 (last)."""
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"not a whole number: {text!r}") from None
+    if not -20 <= n <= 19:
+        raise argparse.ArgumentTypeError(f"a nice value is -20 to 19, got {n}")
+    return n
+
+
 def register(sub: argparse._SubParsersAction) -> None:
     r = sub.add_parser(
         "run",
@@ -37,6 +48,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--hardware", action="store_true",
                    help="use the real PLC, lidar and camera from the profile")
     r.add_argument("--quiet", action="store_true", help="no live progress line")
+    r.add_argument("--nice", type=_nice, metavar="N",
+                   help="with --hardware: the scheduling priority to run at (default -10, "
+                   "ahead of ordinary work on the computer; needs root or CAP_SYS_NICE)")
     r.set_defaults(func=_run)
 
     v = sub.add_parser("validate", help="check a mission file",
@@ -68,6 +82,7 @@ def _run(args: argparse.Namespace) -> int:
         realtime=args.realtime,
         max_sim_time=args.max_sim_time,
         hardware=args.hardware,
+        nice=args.nice,
         progress=not args.quiet and sys.stderr.isatty(),
     )
     from hardware.robot import DeviceError

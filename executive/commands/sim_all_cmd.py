@@ -126,6 +126,13 @@ def _run(args: argparse.Namespace) -> int:
         stop["now"] = True
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    from hardware.robot import raise_priority
+
+    # the twins stand for devices with computers of their own: like the executive they
+    # run ahead of ordinary work here (the processes inherit it)
+    warning = raise_priority()
+    if warning:
+        print(f"navexec: sim all: {warning}", file=sys.stderr)
     try:
         procs.append(subprocess.Popen([*py, "world", *common, "--ip", args.ip,
                                        "--ready-file", str(ready)]))
