@@ -2,14 +2,20 @@
 
 All on the warehouse map (missions/maps/warehouse.yaml, 1006 × 1674 cells at
 0.03 m) as a full-map global costmap with the reference robot's parameters, with the
-footprint test on (it passes on these routes, so no footprint-aware second search):
+footprint test on (it passes on these routes, so no footprint-aware second search).
+The search is compiled (numba, :mod:`nav_stack.planner_search`) and stops at the goal;
+the compile happens when the planner is constructed (``_setup``, before timing).
 
-* ``plan.warehouse``: corner-to-corner (63 m), Dijkstra, on an unchanged costmap (the
-  planner keeps its edge weights; this is the replanning case). Target ≤ 150 ms p99.
-* ``plan.warehouse_astar``: the same route with A*.
-* ``plan.warehouse_cold``: the same route with a new planner each time (topology and
-  weights rebuilt: the first plan on a new map).
-* ``plan.warehouse_short``: a 5 m route (the search stays in a small window).
+* ``plan.warehouse``: corner-to-corner (63 m), Dijkstra, on an unchanged costmap: the
+  replanning case (the planner keeps its work arrays; the costmap is copied and searched
+  anew every plan). The goal is at the far corner, so Dijkstra settles 1.15 M of the
+  1.3 M reachable cells before it stops. Target ≤ 150 ms p99; ROS navfn on the same
+  costmap and route takes 45 ms, global_planner 84 ms (C++, this machine).
+* ``plan.warehouse_astar``: the same route with A* (about half the cells settled).
+* ``plan.warehouse_cold``: the same route with a new planner each time: the costmap
+  copy, the search's work arrays and the footprint raster made anew (only the compiled
+  kernels, once per process, are shared): the first plan on a new map.
+* ``plan.warehouse_short``: a 5 m route (the search stops after a few thousand cells).
 """
 
 from __future__ import annotations

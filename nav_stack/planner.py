@@ -25,10 +25,17 @@ start cell is not counted. On a 4-connected path this is exactly the sum of the 
 traversal costs. ``PlanResult.cost`` is this sum, recomputed from the path.
 
 **Search.** ``dijkstra`` and ``astar`` both return a minimum-cost path of that graph
-(the same cost; ties may pick different cells). Both run scipy's compiled Dijkstra;
-A* runs it on reduced weights with the octile distance × ``neutral_cost`` as a
-consistent heuristic (navexec's A* keeps ``cost_factor``, unlike ROS's). See
-:func:`nav_stack.planner_graph.search` for the limits that stand in for an early exit.
+(the same cost; ties may pick different cells), with a compiled search that stops when
+it settles the goal (:mod:`nav_stack.planner_search`, numba). Dijkstra keeps its queue
+in buckets as wide as the smallest step cost, so every cell of the current bucket is
+final and none needs a heap. A* is the same search keyed on ``g + h``, with
+``h = (1 − 1/64) · min_cost ·`` the octile distance to the goal (``min_cost`` the free
+cell's cost, normally ``neutral_cost``): consistent, so exact, and 1/64 short of
+``min_cost`` × octile so that every step raises the key by at least ``min_cost / 64``,
+which keeps that bucket order exact for A* too (with the full ``min_cost`` × octile,
+steps toward the goal on free cells leave the key unchanged and the queue would need a
+heap: about twice as slow, measured). navexec's A* keeps ``cost_factor``, unlike ROS's. A
+search that does not reach the goal has settled every cell the start can reach.
 
 **Parameters' effects.** A path's cost is ``neutral_cost · L + cost_factor · F``
 below the cap, with ``L`` its length in cells and ``F`` the costmap values along it.
@@ -44,7 +51,10 @@ measures both on real maps).
 **Goal.** A goal that cannot be reached (impassable cell or another connected
 component) moves, with ``default_tolerance`` > 0, to the reachable cell nearest to
 it within that distance (ties: the cheaper cell); otherwise there is no plan, with a
-reason. Off-map start or goal: no plan, with a reason.
+reason. A passable goal's search tells which cells are reachable when it fails; for a
+blocked goal the nearest passable cell within the tolerance is searched for first, and
+only if the start cannot reach it do the cells that search settled decide. Off-map
+start or goal: no plan, with a reason.
 
 **Path.** ``(N, 3)`` poses ``[x, y, θ]`` in the costmap's frame: the start position,
 the centres of the cells in between and the goal position (the chosen cell's centre
@@ -58,9 +68,10 @@ including the turns in place at the start and the goal). Where it does not fit a
 one more rule: a step in direction d is allowed only where the footprint at the
 step's heading fits at both of its cells (a heading-dependent configuration space,
 :func:`nav_stack.planner_footprint.fit_maps`). That second search only runs when the
-first path does not fit, so ordinary plans stay fast. Remaining conflicts (for example
-turns in place at a tight corner, which a 2-D search does not model) are reported in
-``PlanResult.footprint_conflicts``.
+first path does not fit, so ordinary plans stay fast; it works on windows of the map
+that grow until the path found is provably optimal (:meth:`GlobalPlanner._fit_search`).
+Remaining conflicts (for example turns in place at a tight corner, which a 2-D search
+does not model) are reported in ``PlanResult.footprint_conflicts``.
 """
 
 from __future__ import annotations
@@ -74,7 +85,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from nav_stack import planner_footprint
+from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D, angle_diff, wrap_angle
 from nav_stack.planner_footprint import (
@@ -86,16 +98,15 @@ from nav_stack.planner_footprint import (
 )
 from nav_stack.planner_graph import (
     MOVE_HEADING,
-    MOVES,
     SQRT2,
-    GridTopology,
-    WeightCache,
-    WindowWeights,
-    edge_weights,
-    pad,
-    search,
-    topology,
+    cells_of,
+    cost_table,
+    ellipse_window,
+    node,
+    octile,
+    padded_grid,
 )
+from nav_stack.planner_search import ASTAR_SCALE, SearchSpace, search, walk, warm_up
 
 PLANNERS: tuple[str, ...] = ("dijkstra", "astar")
 
@@ -163,16 +174,16 @@ class PlannerParams:
 
 def traversal_cost(data: NDArray[np.uint8], params: PlannerParams) -> NDArray[np.float64]:
     """ROS traversal cost of every cell of a costmap array; ``inf`` where impassable."""
-    c = data.astype(np.float64)
-    tc = np.minimum(params.neutral_cost + params.cost_factor * c, params.lethal_cost - 1.0)
-    passable = data < params.lethal_cost - 1
-    if params.allow_unknown:
-        passable |= data == NO_INFORMATION
-    tc[~passable] = np.inf
+    tc = _table(params)[data]
     if params.outline_map:
         tc[0, :] = tc[-1, :] = np.inf
         tc[:, 0] = tc[:, -1] = np.inf
     return tc
+
+
+def _table(params: PlannerParams) -> NDArray[np.float64]:
+    p = params
+    return cost_table(p.lethal_cost, p.neutral_cost, p.cost_factor, p.allow_unknown)
 
 
 def path_cost(cells: ArrayLike, tc: NDArray[np.float64]) -> float:
@@ -329,9 +340,11 @@ class GlobalPlanner:
     ``footprint`` ((N, 2) polygon in base_link) enables the footprint test;
     ``footprint_mode``: ``"off"``, ``"check"`` (report only) or ``"replan"`` (search
     again where it does not fit; the default). ``unknown_is_obstacle``: whether the
-    body may cover unknown cells (the local planner says no). The planner keeps the
-    graph topology and the last edge weights, so replanning on a costmap that changed
-    in a few cells is cheap.
+    body may cover unknown cells (the local planner says no). Constructing a planner
+    compiles the search kernels (or loads them from numba's cache,
+    :func:`nav_stack.planner_search.warm_up`), once per process, so that no plan pays
+    for it. The planner keeps its work arrays between plans (one copy of the costmap
+    and the search's per-cell arrays); a planner is not for two threads at once.
     """
 
     def __init__(
@@ -353,8 +366,12 @@ class GlobalPlanner:
         self.footprint_mode = footprint_mode if footprint is not None else "off"
         self.n_headings = n_headings
         self.unknown_is_obstacle = unknown_is_obstacle
-        self._weights = WeightCache()
+        self._lut = _table(self.params)
+        self._grid: NDArray[np.uint8] | None = None
+        self._space: SearchSpace | None = None
         self._raster: FootprintRaster | None = None
+        warm_up()
+        planner_footprint.warm_up()
 
     @classmethod
     def from_section(cls, section: Mapping[str, Any], **kwargs: Any) -> GlobalPlanner:
@@ -381,7 +398,6 @@ class GlobalPlanner:
             raise InputError(f"planner must be one of {', '.join(PLANNERS)}, got {planner!r}")
         start = _as_pose(start, "start")
         goal = _as_pose(goal, "goal")
-        p = self.params
 
         s_cell = costmap.world_to_cell([start.x, start.y])
         g_cell = costmap.world_to_cell([goal.x, goal.y])
@@ -396,36 +412,28 @@ class GlobalPlanner:
         if costmap.data[sr, sc] == LETHAL_OBSTACLE:
             return _no_plan(f"start in lethal cell {_xy(start)}", planner, t0)
 
-        topo = topology(costmap.height, costmap.width)
-        key = (p.lethal_cost, p.neutral_cost, p.cost_factor, p.allow_unknown, p.outline_map)
-        tc, data = self._weights.update(
-            topo, costmap.data, key, lambda raw: traversal_cost(raw, p)
-        )
+        grid = self._grid = padded_grid(costmap.data, self.params.outline_map, self._grid)
+        if self._space is None or self._space.shape != grid.shape:
+            self._space = SearchSpace(*grid.shape)
         if (gr, gc) == (sr, sc):
-            target, moved = (gr, gc), False
+            cells, expansions, target, moved = np.array([[sr, sc], [sr, sc]]), 0, (gr, gc), False
         else:
-            labels = self._weights.components()
-            start_labels = _start_components(labels, sr, sc)
-            if not start_labels:
+            if not self._can_leave(grid, sr, sc):
                 return _no_plan(
                     f"start {_xy(start)} is boxed in: no passable cell next to it", planner, t0
                 )
-            found, moved, why = self._target(costmap, tc, labels, start_labels, goal, (gr, gc))
-            if found is None:
-                return _no_plan(why, planner, t0)
-            target = found
+            found = self._reach(costmap, grid, (sr, sc), goal, (gr, gc), planner)
+            if isinstance(found, str):
+                return _no_plan(found, planner, t0)
+            cells, expansions, target, moved = found
         goal_used = goal if not moved else Pose2D(
             *costmap.cell_to_world([target[1], target[0]]), goal.theta
         )
-        cells, expansions = self._search(tc, data, (sr, sc), target, planner)
-        if cells is None:  # cannot happen: the components said reachable
-            return _no_plan("goal unreachable (search failed)", planner, t0, expansions)
-
         path = self._poses(costmap, cells, start, goal_used)
         result = PlanResult(
             found=True,
             path=path,
-            cost=path_cost(cells, tc),
+            cost=self._cost(cells),
             length_m=_length(path),
             expansions=expansions,
             time_ms=0.0,
@@ -433,65 +441,105 @@ class GlobalPlanner:
             goal=goal_used if moved else None,
         )
         if self.footprint_mode != "off":
-            self._footprint(result, costmap, tc, cells, start, goal_used, planner)
+            self._footprint(result, costmap, cells, start, goal_used, planner)
         result.time_ms = (time.perf_counter() - t0) * 1e3
         return result
 
     # ---------------------------------------------------------------- pieces
 
-    def _target(
+    def _passable(self, grid: NDArray[np.uint8], r: int, c: int) -> bool:
+        return bool(np.isfinite(self._lut[grid[r + 1, c + 1]]))
+
+    def _can_leave(self, grid: NDArray[np.uint8], r: int, c: int) -> bool:
+        """The start cell or one of its side neighbours is passable (a diagonal step
+        out needs both of its sides passable, so no other way out exists)."""
+        around = grid[[r + 1, r + 1, r + 1, r, r + 2], [c + 1, c, c + 2, c + 1, c + 1]]
+        return bool(np.any(np.isfinite(self._lut[around])))
+
+    def _cost(self, cells: NDArray[np.int64]) -> float:
+        """The path's cost (module docstring) from the padded grid and the cost table."""
+        assert self._grid is not None
+        tc = self._lut[self._grid[cells[:, 0] + 1, cells[:, 1] + 1]]
+        if len(cells) < 2:
+            return 0.0
+        step = np.abs(np.diff(cells, axis=0)) > 0
+        moved = step[:, 0] | step[:, 1]  # a repeated cell (start == goal) costs nothing
+        length = np.where(step[:, 0] & step[:, 1], SQRT2, 1.0)[moved]
+        return float(np.sum(length * tc[1:][moved]))
+
+    def _hmin(self, planner: str) -> float:
+        """A*'s heuristic scale (planner_search.ASTAR_SCALE × min_cost); 0 for Dijkstra."""
+        return ASTAR_SCALE * self.params.min_cost if planner == "astar" else 0.0
+
+    def _reach(
         self,
         costmap: Costmap2D,
-        tc: NDArray[np.float64],
-        labels: NDArray[np.int32],
-        start_labels: set[int],
+        grid: NDArray[np.uint8],
+        s: tuple[int, int],
         goal: Pose2D,
         g: tuple[int, int],
-    ) -> tuple[tuple[int, int] | None, bool, str]:
-        """The cell to plan to: the goal's, or the nearest reachable one within tolerance."""
-        if int(labels[g]) in start_labels:
-            return g, False, ""
-        blocked = not np.isfinite(tc[g])
-        tol = self.params.default_tolerance
-        if tol > 0:
-            res = costmap.resolution
-            r = math.ceil(tol / res) + 1
-            r0, r1 = max(g[0] - r, 0), min(g[0] + r + 1, costmap.height)
-            c0, c1 = max(g[1] - r, 0), min(g[1] + r + 1, costmap.width)
-            rows, cols = np.mgrid[r0:r1, c0:c1]
-            centres = costmap.cell_to_world(np.stack([cols, rows], axis=-1))
-            dist = np.hypot(centres[..., 0] - goal.x, centres[..., 1] - goal.y)
-            ok = (dist <= tol) & np.isin(labels[r0:r1, c0:c1], list(start_labels))
-            if np.any(ok):
-                key = np.where(ok, dist, np.inf)
-                best = np.flatnonzero(key == key.min())
-                costs = tc[r0:r1, c0:c1].reshape(-1)[best]
-                k = best[int(np.argmin(costs))]
-                return (int(rows.reshape(-1)[k]), int(cols.reshape(-1)[k])), True, ""
-        where = f" and no reachable cell within default_tolerance {tol:g} m" if tol > 0 else ""
-        if blocked:
-            value = int(costmap.data[g])
-            return None, False, f"goal {_xy(goal)} is in a blocked cell (cost {value}){where}"
-        return None, False, f"goal {_xy(goal)} unreachable from the start{where}"
-
-    def _search(
-        self,
-        tc: NDArray[np.float64],
-        data: NDArray[np.float64] | None,
-        s: tuple[int, int],
-        g: tuple[int, int],
         planner: str,
-        weights_for: WindowWeights | None = None,
-    ) -> tuple[NDArray[np.int64] | None, int]:
-        """Cells ``[row, col]`` of a minimum-cost path ``s`` → ``g``, and the expansions."""
-        if s == g:
-            return np.array([s, g], dtype=np.int64), 0
-        p = self.params
-        res = search(
-            tc, s, g, p.min_cost, SQRT2 * p.max_cost, astar=planner == "astar",
-            full_weights=data, weights_for=weights_for,
-        )
-        return (res.cells if res.found else None), res.expansions
+    ) -> tuple[NDArray[np.int64], int, tuple[int, int], bool] | str:
+        """A minimum-cost path to the goal cell, or to the cell ``default_tolerance``
+        moves it to: (cells, expansions, target cell, moved), or why there is none.
+
+        A passable goal is searched for; a search that does not reach it has settled
+        every reachable cell, and the moved goal is the best of those. A blocked goal
+        moves to the best passable cell within the tolerance when that one is
+        reachable (one search to it), else to the best reachable one.
+        """
+        assert self._space is not None
+        w = costmap.width
+        hmin = self._hmin(planner)
+        s_node = node(w, *s)
+        tol = self.params.default_tolerance
+        expansions = 0
+        if self._passable(grid, *g):
+            res = search(grid, self._lut, self._space, s_node, node(w, *g), hmin)
+            if res.found:
+                return cells_of(w, res.nodes), res.settled, g, False
+            expansions = res.settled
+            exhausted = True
+        else:
+            exhausted = False
+        candidates = self._near_goal(costmap, grid, goal, g) if tol > 0 else None
+        if candidates is not None and not exhausted:
+            best = _best(*candidates, None)
+            if best is not None:
+                res = search(grid, self._lut, self._space, s_node, node(w, *best), hmin)
+                expansions += res.settled
+                if res.found:
+                    return cells_of(w, res.nodes), expansions, best, True
+                exhausted = True  # it settled every cell the start reaches
+        if candidates is not None and exhausted:
+            reached = self._space.settled().reshape(grid.shape)
+            best = _best(*candidates, reached)
+            if best is not None:
+                nodes = walk(self._space, s_node, node(w, *best))
+                if len(nodes) == 1:  # the start cell itself
+                    nodes = np.repeat(nodes, 2)
+                return cells_of(w, nodes), expansions, best, True
+        where = f" and no reachable cell within default_tolerance {tol:g} m" if tol > 0 else ""
+        if not self._passable(grid, *g):
+            value = int(costmap.data[g])
+            return f"goal {_xy(goal)} is in a blocked cell (cost {value}){where}"
+        return f"goal {_xy(goal)} unreachable from the start{where}"
+
+    def _near_goal(
+        self, costmap: Costmap2D, grid: NDArray[np.uint8], goal: Pose2D, g: tuple[int, int]
+    ) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64], NDArray[np.float64]]:
+        """Passable cells whose centres lie within ``default_tolerance`` of the goal:
+        rows, columns, distances to the goal and traversal costs."""
+        tol = self.params.default_tolerance
+        r = math.ceil(tol / costmap.resolution) + 1
+        r0, r1 = max(g[0] - r, 0), min(g[0] + r + 1, costmap.height)
+        c0, c1 = max(g[1] - r, 0), min(g[1] + r + 1, costmap.width)
+        rows, cols = np.mgrid[r0:r1, c0:c1]
+        centres = costmap.cell_to_world(np.stack([cols, rows], axis=-1))
+        dist = np.hypot(centres[..., 0] - goal.x, centres[..., 1] - goal.y)
+        tc = self._lut[grid[r0 + 1 : r1 + 1, c0 + 1 : c1 + 1]]
+        ok = (dist <= tol) & np.isfinite(tc)
+        return rows[ok], cols[ok], dist[ok], tc[ok]
 
     def _poses(
         self, costmap: Costmap2D, cells: NDArray[np.int64], start: Pose2D, goal: Pose2D
@@ -555,7 +603,6 @@ class GlobalPlanner:
         self,
         result: PlanResult,
         costmap: Costmap2D,
-        tc: NDArray[np.float64],
         cells: NDArray[np.int64],
         start: Pose2D,
         goal: Pose2D,
@@ -568,9 +615,7 @@ class GlobalPlanner:
             return
         s = (int(cells[0, 0]), int(cells[0, 1]))
         g = (int(cells[-1, 0]), int(cells[-1, 1]))
-        fitted, expansions = self._search(
-            tc, None, s, g, planner, weights_for=self.fit_weights(costmap, s)
-        )
+        fitted, expansions = self._fit_search(costmap, s, g, result.cost, planner)
         result.expansions += expansions
         result.footprint_replanned = True
         if fitted is None:
@@ -583,49 +628,87 @@ class GlobalPlanner:
         new_conflicts = self._check(costmap, path, start)
         if len(new_conflicts) <= len(conflicts):
             result.path = path
-            result.cost = path_cost(fitted, tc)
+            result.cost = self._cost(fitted)
             result.length_m = _length(path)
             result.footprint_conflicts = new_conflicts
 
-    def fit_weights(self, costmap: Costmap2D, start: tuple[int, int]) -> WindowWeights:
-        """Window edge weights with the footprint rule: a step in direction d is kept
-        only where the footprint at that step's heading fits at both of its cells (at
-        its target only for steps out of the start, where the robot already is)."""
+    def _fit_search(
+        self, costmap: Costmap2D, s: tuple[int, int], g: tuple[int, int], plain: float,
+        planner: str,
+    ) -> tuple[NDArray[np.int64] | None, int]:
+        """A minimum-cost path ``s`` → ``g`` where the footprint fits (module
+        docstring), and the expansions.
+
+        The fit maps cost a dilation per heading, so each round makes them only on
+        the window holding every cell ``v`` with ``LB(s, v) + LB(v, g) <= U``
+        (``LB``: ``min_cost`` × octile distance), starting from ``U`` = 1.25 × the
+        plain path's cost ``plain`` (a lower bound: the footprint only takes steps
+        away). A path found of cost ``C <= U`` is optimal, since every cheaper path
+        lies in the window; for ``C > U`` one more round with ``U = C`` is. No path:
+        ``U`` grows (its excess over ``plain`` doubles) until the window is the map.
+        """
+        assert self._grid is not None and self._space is not None
+        w = costmap.width
+        shape = (costmap.height, costmap.width)
+        whole = (0, shape[0], 0, shape[1])
+        min_cost = self.params.min_cost
+        lower = max(plain, min_cost * octile(s, g))
+        upper = 1.25 * lower + 20.0 * SQRT2 * self.params.max_cost
+        expansions = 0
+        while True:
+            window = ellipse_window(shape, s, g, upper / min_cost) if min_cost > 0 else whole
+            res = search(self._grid, self._lut, self._space, node(w, *s), node(w, *g),
+                         self._hmin(planner), self.fit_bits(costmap, window, s))
+            expansions += res.settled
+            if res.found:
+                fitted = cells_of(w, res.nodes)
+                cost = self._cost(fitted)
+                if cost <= upper or window == whole:
+                    return fitted, expansions
+                upper = cost  # the optimum lies in the window of its cost
+                continue
+            if window == whole:
+                return None, expansions
+            upper = lower + 2.0 * (upper - lower)
+
+    def fit_bits(
+        self, costmap: Costmap2D, window: tuple[int, int, int, int], start: tuple[int, int]
+    ) -> NDArray[np.uint8]:
+        """The footprint rule as per-cell bits on the padded grid: bit ``d`` is set
+        where the footprint at move ``d``'s heading fits (a step in direction ``d``
+        needs it at both of its cells; the search waives it at the start cell, where
+        the robot already is). Cells outside ``window`` (rows ``r0:r1``, columns
+        ``c0:c1``) get no bits, which keeps the search inside it."""
         raster = self._footprint_raster(costmap.resolution)
         blocked = blocked_cells(costmap, self.unknown_is_obstacle)
-
-        def weights(
-            topo: GridTopology, tc_window: NDArray[np.float64], origin: tuple[int, int]
-        ) -> NDArray[np.float64]:
-            r0, c0 = origin
-            window = (r0, r0 + topo.height, c0, c0 + topo.width)
-            fit = fit_maps(blocked, raster, MOVE_HEADING, window)
-            out = edge_weights(topo, tc_window).reshape(topo.hp, topo.wp, 8)
-            sn = topo.node(start[0] - r0, start[1] - c0)
-            s_row = out.reshape(-1, 8)[sn].copy()
-            hp, wp = topo.hp, topo.wp
-            for d, (dr, dc, _) in enumerate(MOVES):
-                f = pad(fit[d], False)
-                ok = f[1:-1, 1:-1] & f[1 + dr : hp - 1 + dr, 1 + dc : wp - 1 + dc]
-                out[1:-1, 1:-1, d][~ok] = np.inf
-                if not f.reshape(-1)[sn + topo.offsets[d]]:
-                    s_row[d] = np.inf
-            out.reshape(-1, 8)[sn] = s_row
-            return out.reshape(-1)
-
-        return weights
+        r0, r1, c0, c1 = window
+        fit = fit_maps(blocked, raster, MOVE_HEADING, window)
+        bits = np.zeros((costmap.height + 2, costmap.width + 2), np.uint8)
+        inner = bits[r0 + 1 : r1 + 1, c0 + 1 : c1 + 1]
+        for d in range(len(MOVE_HEADING)):
+            inner |= fit[d].astype(np.uint8) << d
+        if not (r0 <= start[0] < r1 and c0 <= start[1] < c1):
+            raise ValueError(f"start {start} outside the window {window}")
+        return bits
 
 
-def _start_components(labels: NDArray[np.int32], r: int, c: int) -> set[int]:
-    """Components the start can step into: its own, or its passable side neighbours'."""
-    h, w = labels.shape
-    found = {int(labels[r, c])}
-    for dr, dc in ((0, 1), (0, -1), (1, 0), (-1, 0)):
-        rr, cc = r + dr, c + dc
-        if 0 <= rr < h and 0 <= cc < w:
-            found.add(int(labels[rr, cc]))
-    found.discard(0)
-    return found
+def _best(
+    rows: NDArray[np.int64],
+    cols: NDArray[np.int64],
+    dist: NDArray[np.float64],
+    tc: NDArray[np.float64],
+    reached: NDArray[np.bool_] | None,
+) -> tuple[int, int] | None:
+    """The candidate nearest to the goal (ties: the cheaper cell, then the first in
+    row-major order), among those ``reached`` (padded grid) when given."""
+    if reached is not None:
+        ok = reached[rows + 1, cols + 1]
+        rows, cols, dist, tc = rows[ok], cols[ok], dist[ok], tc[ok]
+    if rows.size == 0:
+        return None
+    nearest = np.flatnonzero(dist == dist.min())
+    k = nearest[int(np.argmin(tc[nearest]))]
+    return int(rows[k]), int(cols[k])
 
 
 def _length(path: NDArray[np.float64]) -> float:

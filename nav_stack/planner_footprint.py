@@ -16,6 +16,10 @@ The footprint is rasterised once per heading bin (:class:`FootprintRaster`), wit
 ``base_link`` at a cell's centre: a cell belongs to it when its centre lies inside the
 polygon or the polygon's outline passes through it, so obstacles thinner than a cell
 between two outline samples are still caught.
+
+The per-cell loops (the polygon test of the raster, the worst cell under each pose)
+are compiled with numba, as the search is (:mod:`nav_stack.planner_search`, which
+also says where the compiled code is cached); :func:`warm_up` compiles them ahead.
 """
 
 from __future__ import annotations
@@ -29,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.geometry import Pose2D, wrap_angle
+from nav_stack.planner_search import jit
 
 
 class FootprintConflict(NamedTuple):
@@ -40,15 +45,33 @@ class FootprintConflict(NamedTuple):
 
 
 def _points_in_polygon(px: NDArray, py: NDArray, poly: NDArray) -> NDArray[np.bool_]:
-    """Even-odd rule for points against a closed polygon ``(N, 2)``; vectorised."""
-    inside = np.zeros(px.shape, dtype=bool)
-    x0, y0 = poly[:, 0], poly[:, 1]
-    x1, y1 = np.roll(x0, -1), np.roll(y0, -1)
-    for a, b, c, d in zip(x0, y0, x1, y1, strict=True):
-        crosses = (b > py) != (d > py)
-        with np.errstate(divide="ignore", invalid="ignore"):
-            xint = a + (py - b) * (c - a) / (d - b)
-        inside ^= crosses & (px < xint)
+    """Even-odd rule for points against a closed polygon ``(N, 2)``, or against each of
+    K polygons ``(K, N, 2)`` (the result then has a leading axis of K)."""
+    polys = np.ascontiguousarray(np.asarray(poly, dtype=np.float64).reshape(-1, *poly.shape[-2:]))
+    x = np.ascontiguousarray(np.broadcast_to(px, np.broadcast_shapes(px.shape, py.shape)),
+                             dtype=np.float64)
+    y = np.ascontiguousarray(np.broadcast_to(py, x.shape), dtype=np.float64)
+    inside = _inside_kernel(x.reshape(-1), y.reshape(-1), polys)
+    shape = x.shape if np.asarray(poly).ndim == 2 else (len(polys), *x.shape)
+    return inside.reshape(shape)
+
+
+@jit
+def _inside_kernel(px, py, polys):  # type: ignore[no-untyped-def]
+    """``inside[k, i]``: point i inside polygon k (even-odd; an edge ``(a, b) → (c, d)``
+    is crossed where ``(b > y) != (d > y)`` and ``x < a + (y − b)(c − a)/(d − b)``)."""
+    k_n, n = polys.shape[0], polys.shape[1]
+    inside = np.zeros((k_n, px.size), np.bool_)
+    for k in range(k_n):
+        for e in range(n):
+            a = polys[k, e, 0]
+            b = polys[k, e, 1]
+            c = polys[k, (e + 1) % n, 0]
+            d = polys[k, (e + 1) % n, 1]
+            for i in range(px.size):
+                y = py[i]
+                if (b > y) != (d > y) and px[i] < a + (y - b) * (c - a) / (d - b):
+                    inside[k, i] = not inside[k, i]
     return inside
 
 
@@ -73,32 +96,48 @@ class FootprintRaster:
         self.step = 2.0 * math.pi / self.n_headings
         radius = float(np.max(np.hypot(poly[:, 0], poly[:, 1])))
         self.radius_cells = math.ceil(radius / resolution) + 1
-        self.offsets: list[NDArray[np.int64]] = [
-            self._rasterise(k * self.step) for k in range(self.n_headings)
-        ]
+        self.offsets: list[NDArray[np.int64]] = self._rasterise(
+            np.arange(self.n_headings) * self.step
+        )
         self.max_len = max(len(o) for o in self.offsets)
+        self.counts = np.array([len(o) for o in self.offsets], np.int64)
+        self.table = np.zeros((self.n_headings, self.max_len, 2), np.int64)
+        for k, off in enumerate(self.offsets):
+            self.table[k, : len(off)] = off
 
-    def _rasterise(self, theta: float) -> NDArray[np.int64]:
+    def _rasterise(self, thetas: NDArray[np.float64]) -> list[NDArray[np.int64]]:
+        """The covered cells at each heading (all headings at once, array operations)."""
         res, r = self.resolution, self.radius_cells
-        c, s = math.cos(theta), math.sin(theta)
-        poly = self.footprint @ np.array([[c, s], [-s, c]])
+        k = len(thetas)
+        polys = np.stack([  # (K, N, 2); math.cos/sin: the very rotations of each heading
+            self.footprint @ np.array([[math.cos(t), math.sin(t)], [-math.sin(t), math.cos(t)]])
+            for t in thetas.tolist()
+        ])
         grid = np.arange(-r, r + 1)
         dc, dr = np.meshgrid(grid, grid)
-        inside = _points_in_polygon(dc * res, dr * res, poly)
-        # outline samples, a quarter cell apart
-        a = poly
-        b = np.roll(poly, -1, axis=0)
-        pts = [a]
-        for p, q in zip(a, b, strict=True):
-            n = max(2, math.ceil(float(np.hypot(*(q - p))) / (0.25 * res)) + 1)
-            t = np.linspace(0.0, 1.0, n)[:, None]
-            pts.append(p + t * (q - p))
+        mark = _points_in_polygon(dc * res, dr * res, polys)  # (K, 2r+1, 2r+1)
+        # outline samples, a quarter cell apart: (heading, point) for every sample; the
+        # count per edge is worked out per heading (its rotated length rounds apart)
+        a = polys
+        b = np.roll(polys, -1, axis=1)
+        which = [np.repeat(np.arange(k), a.shape[1])]
+        pts = [a.reshape(-1, 2)]
+        for i in range(polys.shape[1]):
+            length = np.hypot(b[:, i, 0] - a[:, i, 0], b[:, i, 1] - a[:, i, 1])
+            counts = [max(2, math.ceil(float(v) / (0.25 * res)) + 1) for v in length]
+            for n in sorted(set(counts)):
+                sel = np.flatnonzero(np.array(counts) == n)
+                t = np.linspace(0.0, 1.0, n)[None, :, None]
+                p, q = a[sel, i][:, None], b[sel, i][:, None]
+                pts.append((p + t * (q - p)).reshape(-1, 2))
+                which.append(np.repeat(sel, n))
         outline = np.concatenate(pts)
         cells = np.floor(outline / res + 0.5).astype(np.int64)  # base_link at a cell centre
-        mark = inside.copy()
-        mark[cells[:, 1] + r, cells[:, 0] + r] = True
-        rows, cols = np.nonzero(mark)
-        return np.stack([rows - r, cols - r], axis=1)
+        mark[np.concatenate(which), cells[:, 1] + r, cells[:, 0] + r] = True
+        which, rows, cols = np.nonzero(mark)
+        split = np.searchsorted(which, np.arange(1, k))
+        return [np.stack([rr - r, cc - r], axis=1)
+                for rr, cc in zip(np.split(rows, split), np.split(cols, split), strict=True)]
 
     def bin(self, theta: ArrayLike) -> NDArray[np.int64]:
         """Heading bin of angles (nearest)."""
@@ -119,38 +158,62 @@ OFF_MAP = 256
 
 
 def footprint_costs(
-    costmap: Costmap2D, poses: ArrayLike, raster: FootprintRaster, chunk: int = 4096
+    costmap: Costmap2D, poses: ArrayLike, raster: FootprintRaster
 ) -> NDArray[np.int16]:
     """Worst costmap value under the footprint at each pose ``(N, 3)``.
 
-    Off-map cells count as :data:`OFF_MAP` (256), above every costmap value. The costmap
-    is padded by the footprint's radius so that one flat gather per pose does it.
+    Off-map cells count as :data:`OFF_MAP` (256), above every costmap value (a pose
+    off the map is OFF_MAP). Compiled: one pass over each pose's cells, stopping at
+    the first off-map one.
     """
     poses = np.asarray(poses, dtype=float).reshape(-1, 3)
-    out = np.full(len(poses), OFF_MAP, dtype=np.int16)
     if len(poses) == 0:
-        return out
-    r = raster.radius_cells
-    h, w = costmap.height, costmap.width
-    wp = w + 2 * r
-    padded = np.full((h + 2 * r, wp), OFF_MAP, dtype=np.int16)
-    padded[r:-r, r:-r] = costmap.data
-    flat = padded.reshape(-1)
-    table = np.zeros((raster.n_headings, raster.max_len), np.int64)
-    for k, off in enumerate(raster.offsets):
-        f = off[:, 0] * wp + off[:, 1]
-        table[k, : len(f)] = f
-        table[k, len(f) :] = f[0]
+        return np.full(0, OFF_MAP, dtype=np.int16)
     cell = costmap.world_to_cell(poses[:, :2])
-    on_map = (cell[:, 0] >= 0) & (cell[:, 0] < w) & (cell[:, 1] >= 0) & (cell[:, 1] < h)
-    idx = np.flatnonzero(on_map)
-    base = (cell[idx, 1] + r) * wp + (cell[idx, 0] + r)
-    bins = raster.bin(poses[idx, 2])
-    for lo in range(0, len(idx), chunk):
-        sl = slice(lo, lo + chunk)
-        vals = flat[base[sl, None] + table[bins[sl]]]
-        out[idx[sl]] = vals.max(axis=1)
+    bins = raster.bin(poses[:, 2])
+    return _worst_kernel(
+        np.ascontiguousarray(costmap.data), np.ascontiguousarray(cell[:, 1], np.int64),
+        np.ascontiguousarray(cell[:, 0], np.int64), np.ascontiguousarray(bins, np.int64),
+        raster.table, raster.counts,
+    )
+
+
+@jit
+def _worst_kernel(data, rows, cols, bins, table, counts):  # type: ignore[no-untyped-def]
+    h, w = data.shape
+    out = np.empty(rows.size, np.int16)
+    for i in range(rows.size):
+        r0 = rows[i]
+        c0 = cols[i]
+        worst = 0
+        if r0 < 0 or r0 >= h or c0 < 0 or c0 >= w:
+            worst = OFF_MAP
+        else:
+            k = bins[i]
+            for j in range(counts[k]):
+                r = r0 + table[k, j, 0]
+                c = c0 + table[k, j, 1]
+                if r < 0 or r >= h or c < 0 or c >= w:
+                    worst = OFF_MAP
+                    break
+                v = data[r, c]
+                if v > worst:
+                    worst = v
+        out[i] = worst
     return out
+
+
+_warm: list[bool] = []
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) this module's kernels, on a tiny footprint,
+    once per process (:class:`~nav_stack.planner.GlobalPlanner` calls it)."""
+    if _warm:
+        return
+    raster = FootprintRaster(np.array([[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1]]), 0.1, 4)
+    footprint_costs(Costmap2D(np.zeros((4, 4), np.uint8), 0.1), [[0.2, 0.2, 0.0]], raster)
+    _warm.append(True)
 
 
 def sweep_poses(path: ArrayLike, step: float) -> tuple[NDArray[np.float64], NDArray[np.int64]]:

@@ -17,7 +17,7 @@ import pytest
 
 ROOT = Path(__file__).resolve().parent.parent
 LAYERS = ["nav_stack", "hardware", "behaviours", "executive"]
-NAV_STACK_THIRD_PARTY = {"numpy", "scipy", "cv2", "yaml"}
+NAV_STACK_THIRD_PARTY = {"numpy", "scipy", "cv2", "yaml", "numba"}
 
 
 def _imports(path: Path) -> set[str]:

@@ -1,6 +1,7 @@
 """Tests of the global planner (nav_stack.planner): exact costs against an independent
 csgraph reference, the ROS parameters' effects on real maps, goal tolerance, unknown
-space, orientation modes and the footprint test for the long robot."""
+space, orientation modes, the footprint test for the long robot, and the compiled
+early-exit search against scipy's full search (nav_stack.planner_search)."""
 
 from __future__ import annotations
 
@@ -16,6 +17,7 @@ from scipy import ndimage
 from scipy.sparse import csgraph
 
 import missions
+from nav_stack import planner_footprint, planner_search
 from nav_stack.config import load_profile
 from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.errors import InputError
@@ -33,7 +35,8 @@ from nav_stack.planner import (
     PlannerParams,
     orient_path,
 )
-from nav_stack.planner_footprint import FootprintRaster, check_path
+from nav_stack.planner_footprint import FootprintRaster, blocked_cells, check_path, fit_maps
+from nav_stack.planner_graph import MOVE_HEADING, MOVES
 
 MAPS = Path(__file__).parent / "data" / "maps"
 FOOTPRINT = np.array(
@@ -108,37 +111,9 @@ def reference_cost(costmap: Costmap2D, p: PlannerParams, s: tuple[int, int],
 
 def reference_cost_fast(costmap: Costmap2D, p: PlannerParams, s: tuple[int, int],
                         g: tuple[int, int]) -> float:
-    """The same graph as :func:`reference_cost`, built with array slices for big maps."""
-    data = costmap.data
-    passable = data < p.lethal_cost - 1
-    if p.allow_unknown:
-        passable |= data == NO_INFORMATION
-    if p.outline_map:
-        passable[[0, -1], :] = False
-        passable[:, [0, -1]] = False
-    tc = np.minimum(p.neutral_cost + p.cost_factor * data.astype(float), p.lethal_cost - 1)
-    h, w = data.shape
-    idx = np.arange(h * w).reshape(h, w)
-    src, dst, wt = [], [], []
-    for dr in (-1, 0, 1):
-        for dc in (-1, 0, 1):
-            if dr == dc == 0:
-                continue
-            rs = slice(max(0, -dr), h - max(0, dr))
-            cs = slice(max(0, -dc), w - max(0, dc))
-            rt = slice(max(0, dr), h - max(0, -dr))
-            ct = slice(max(0, dc), w - max(0, -dc))
-            ok = passable[rt, ct].copy()
-            if dr and dc:
-                ok &= passable[rt, cs] & passable[rs, ct]
-            src.append(idx[rs, cs][ok])
-            dst.append(idx[rt, ct][ok])
-            wt.append(math.hypot(dr, dc) * tc[rt, ct][ok])
-    graph = sp.csr_matrix(
-        (np.concatenate(wt), (np.concatenate(src), np.concatenate(dst))), shape=(h * w, h * w)
-    )
-    dist = csgraph.dijkstra(graph, indices=idx[s], min_only=True)
-    return float(dist[idx[g]])
+    """The same graph as :func:`reference_cost`, built with array slices for big maps
+    (:func:`reference_graph`)."""
+    return float(full_search(costmap, p, s)[g])
 
 
 def cell_of(costmap: Costmap2D, xy) -> tuple[int, int]:
@@ -552,3 +527,264 @@ def test_no_way_for_the_body_keeps_the_path_and_says_so() -> None:
     assert r.found and r.footprint_replanned
     assert r.footprint_conflicts
     assert "footprint does not fit" in r.reason
+
+
+# --------------------------------------------------------------------------- early exit
+
+
+def reference_graph(costmap: Costmap2D, p: PlannerParams, fit: np.ndarray | None = None,
+                    start: tuple[int, int] | None = None) -> sp.csr_matrix:
+    """The graph of :func:`reference_cost_fast` as a matrix; with ``fit`` (``(8, h, w)``
+    fit maps in planner_graph.MOVES order) a step in direction d also needs ``fit[d]``
+    at both of its cells, except at ``start``, the cell it leaves from."""
+    data = costmap.data
+    passable = data < p.lethal_cost - 1
+    if p.allow_unknown:
+        passable |= data == NO_INFORMATION
+    if p.outline_map:
+        passable[[0, -1], :] = False
+        passable[:, [0, -1]] = False
+    tc = np.minimum(p.neutral_cost + p.cost_factor * data.astype(float), p.lethal_cost - 1)
+    h, w = data.shape
+    idx = np.arange(h * w).reshape(h, w)
+    src, dst, wt = [], [], []
+    for d, (dr, dc, length) in enumerate(MOVES):
+        rs = slice(max(0, -dr), h - max(0, dr))
+        cs = slice(max(0, -dc), w - max(0, dc))
+        rt = slice(max(0, dr), h - max(0, -dr))
+        ct = slice(max(0, dc), w - max(0, -dc))
+        ok = passable[rt, ct].copy()
+        if dr and dc:
+            ok &= passable[rt, cs] & passable[rs, ct]
+        if fit is not None:
+            leave = fit[d][rs, cs].copy()
+            if start is not None:
+                leave[idx[rs, cs] == idx[start]] = True
+            ok &= leave & fit[d][rt, ct]
+        src.append(idx[rs, cs][ok])
+        dst.append(idx[rt, ct][ok])
+        wt.append(length * tc[rt, ct][ok])
+    return sp.csr_matrix(
+        (np.concatenate(wt), (np.concatenate(src), np.concatenate(dst))), shape=(h * w, h * w)
+    )
+
+
+def full_search(costmap: Costmap2D, p: PlannerParams, s: tuple[int, int], **kw) -> np.ndarray:
+    """scipy's Dijkstra over the whole reference graph from ``s``: every cell's cost."""
+    graph = reference_graph(costmap, p, start=s, **kw)
+    dist = csgraph.dijkstra(graph, indices=s[0] * costmap.width + s[1], min_only=True)
+    return dist.reshape(costmap.data.shape)
+
+
+def warehouse() -> tuple[Costmap2D, np.ndarray]:
+    return real_map("warehouse")
+
+
+EARLY_PARAMS = [
+    PlannerParams(neutral_cost=55, cost_factor=0.8),
+    PlannerParams(neutral_cost=10, cost_factor=3.0, allow_unknown=False, lethal_cost=200),
+]
+
+
+@pytest.mark.parametrize("name", ["depot", "smoothers_world", "tb3_sandbox", "warehouse"])
+@pytest.mark.parametrize("pi", range(len(EARLY_PARAMS)))
+def test_early_exit_matches_the_full_search(name: str, pi: int) -> None:
+    """Dijkstra and A* stop at the goal; their costs are the full scipy search's, for
+    near and far goals, reachable or not, on real maps."""
+    costmap, d = real_map(name)
+    p = EARLY_PARAMS[pi]
+    planner = GlobalPlanner(p)
+    rng = np.random.default_rng(11 + pi)
+    free = np.argwhere((d > 0.25) & (costmap.data < p.lethal_cost - 1))
+    starts = [tuple(int(v) for v in free[i]) for i in rng.integers(len(free), size=2)]
+    for s in starts:
+        ref = full_search(costmap, p, s)
+        far = np.unravel_index(np.argmax(np.where(np.isfinite(ref), ref, -1)), ref.shape)
+        goals = [tuple(int(v) for v in free[i]) for i in rng.integers(len(free), size=3)]
+        goals.append((int(far[0]), int(far[1])))
+        for g in goals:
+            for name_ in ("dijkstra", "astar"):
+                r = planner.make_plan(costmap, centre(costmap, s), centre(costmap, g), name_)
+                if not math.isfinite(ref[g]):
+                    assert not r.found
+                    why = ("unreachable", "boxed in", "blocked cell")
+                    assert any(w in r.reason for w in why), r.reason
+                    continue
+                assert r.found, r.reason
+                assert r.cost == pytest.approx(ref[g], rel=1e-9)
+                assert_valid_path(r, costmap, p)
+                assert r.expansions <= np.count_nonzero(np.isfinite(ref))
+
+
+def test_early_exit_settles_less() -> None:
+    """A short route on the big map settles a small share of it, and A* settles fewer
+    cells than Dijkstra on the long one."""
+    costmap, _ = warehouse()
+    p = PlannerParams(neutral_cost=55, cost_factor=0.8)
+    planner = GlobalPlanner(p)
+    short = planner.make_plan(costmap, (0.0, 0.0, 0.0), (3.0, 4.0, 0.0), "dijkstra")
+    assert short.found and short.expansions < 0.05 * costmap.data.size
+    dij = planner.make_plan(costmap, (-13.4, -23.4, 0.0), (13.5, 23.6, 0.0), "dijkstra")
+    ast = planner.make_plan(costmap, (-13.4, -23.4, 0.0), (13.5, 23.6, 0.0), "astar")
+    assert dij.cost == pytest.approx(ast.cost, rel=1e-12)
+    assert ast.expansions < 0.7 * dij.expansions
+
+
+def nearest_reachable(costmap: Costmap2D, ref: np.ndarray, goal, tol: float):
+    """Brute force: the reachable cell nearest to ``goal`` within ``tol`` (ties: the
+    cheaper cell), by the full search's costs ``ref``."""
+    rows, cols = np.nonzero(np.isfinite(ref))
+    xy = costmap.cell_to_world(np.stack([cols, rows], axis=1))
+    dist = np.hypot(xy[:, 0] - goal[0], xy[:, 1] - goal[1])
+    ok = dist <= tol
+    if not np.any(ok):
+        return None
+    rows, cols, dist = rows[ok], cols[ok], dist[ok]
+    near = np.flatnonzero(dist == dist.min())
+    cost = costmap.data[rows[near], cols[near]]
+    k = near[int(np.argmin(cost))]
+    return int(rows[k]), int(cols[k])
+
+
+@pytest.mark.parametrize("name", ["depot", "tb3_sandbox"])
+def test_moved_goals_match_the_full_search(name: str) -> None:
+    """Goals in walls and goals the start cannot reach move by default_tolerance to the
+    nearest reachable cell, and the path there costs what the full search says."""
+    costmap, d = real_map(name)
+    tol = 0.4
+    p = PlannerParams(neutral_cost=55, cost_factor=0.8, default_tolerance=tol)
+    planner = GlobalPlanner(p)
+    rng = np.random.default_rng(2)
+    free = np.argwhere(d > 0.3)
+    s = tuple(int(v) for v in free[rng.integers(len(free))])
+    ref = full_search(costmap, p, s)
+    walls = np.argwhere(costmap.data == 254)
+    lost = np.argwhere((~np.isfinite(ref)) & (costmap.data < 252))  # passable, unreachable
+    goals = [tuple(int(v) for v in walls[i]) for i in rng.integers(len(walls), size=4)]
+    goals += [tuple(int(v) for v in lost[i]) for i in rng.integers(len(lost), size=3)]
+    moved = 0
+    for g in goals:
+        goal = centre(costmap, g, 0.5)
+        want = nearest_reachable(costmap, ref, goal[:2], tol)
+        for name_ in ("dijkstra", "astar"):
+            r = planner.make_plan(costmap, centre(costmap, s), goal, name_)
+            if want is None:
+                assert not r.found and "default_tolerance 0.4" in r.reason
+                continue
+            assert r.found, r.reason
+            assert r.goal is not None and cell_of(costmap, r.path[-1]) == want
+            assert r.cost == pytest.approx(ref[want], rel=1e-9)
+            moved += 1
+    assert moved >= 4
+
+
+def test_fitted_path_matches_the_full_search_of_the_fit_graph() -> None:
+    """Where the body does not fit, the second search's cost is the full scipy search's
+    over the graph with the footprint rule, also when the way round is long (the search
+    windows have to grow)."""
+    for wide_at, narrow in ((5.5, 0.5), (6.2, 0.45)):
+        res = 0.05
+        w, h = round(9.0 / res), round(7.0 / res)
+        occ = room(w, h)
+        col = round(4.5 / res)
+        occ[:, col : col + 2] = True
+        for yc, width in ((1.5, narrow), (wide_at, 1.5)):
+            r0, r1 = round((yc - width / 2) / res), round((yc + width / 2) / res)
+            occ[r0:r1, col : col + 2] = False
+        cm, _ = inflated(occ, res, radius=0.6, csf=6.0, inscribed=0.18)
+        p = PlannerParams(neutral_cost=55, cost_factor=0.8, orientation_mode=FORWARD)
+        start, goal = (1.5, 1.5, 0.0), (7.5, 1.5, 0.0)
+        raster = FootprintRaster(FOOTPRINT, res)
+        fit = fit_maps(blocked_cells(cm), raster, MOVE_HEADING)
+        s, g = cell_of(cm, start), cell_of(cm, goal)
+        ref = full_search(cm, p, s, fit=fit)
+        for name_ in ("dijkstra", "astar"):
+            r = GlobalPlanner(p, footprint=FOOTPRINT).make_plan(cm, start, goal, name_)
+            assert r.found and r.footprint_replanned
+            assert r.cost == pytest.approx(ref[g], rel=1e-9)
+            assert_valid_path(r, cm, p)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**31 - 1), factor=st.sampled_from([0.0, 0.5, 3.0]))
+def test_zero_cost_steps_match_reference(seed: int, factor: float) -> None:
+    """neutral_cost 0 gives steps that weigh nothing: the search then settles cells
+    again where a step improves them, and still matches the reference."""
+    rng = np.random.default_rng(seed)
+    h, w = rng.integers(4, 16, size=2)
+    data = rng.choice(np.array([0, 0, 0, 0, 10, 120, 254], np.uint8), size=(h, w))
+    cm = Costmap2D(data, 0.05)
+    p = PlannerParams(neutral_cost=0, cost_factor=factor, outline_map=False)
+    s = (int(rng.integers(h)), int(rng.integers(w)))
+    g = (int(rng.integers(h)), int(rng.integers(w)))
+    data[s] = 0
+    ref = reference_cost(cm, p, s, g)
+    for name_ in ("dijkstra", "astar"):
+        r = GlobalPlanner(p).make_plan(cm, centre(cm, s), centre(cm, g), name_)
+        if s == g:
+            assert r.found and r.cost == 0.0
+        elif math.isfinite(ref):
+            assert r.found, r.reason
+            assert r.cost == pytest.approx(ref, rel=1e-9, abs=1e-9)
+        else:
+            assert not r.found
+
+
+def test_small_bucket_ring_grows_and_plans_alike(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Buckets that fill up are grown mid-search without changing the result."""
+    costmap, _ = real_map("depot")
+    p = PlannerParams(neutral_cost=55, cost_factor=0.8)
+    start, goal = (14.525, 1.325, 0.0), (24.725, 7.225, 0.0)
+    want = GlobalPlanner(p).make_plan(costmap, start, goal)
+    monkeypatch.setattr(planner_search, "RING_ROOM", 8)
+    for name_ in ("dijkstra", "astar"):
+        got = GlobalPlanner(p).make_plan(costmap, start, goal, name_)
+        assert got.cost == pytest.approx(want.cost, rel=1e-12)
+
+
+def test_kept_work_arrays_plan_like_fresh_ones() -> None:
+    """One planner for many plans (its work arrays reset between them) plans exactly as
+    a new planner each time, down to the cells settled."""
+    costmap, d = real_map("smoothers_world")
+    p = PlannerParams(neutral_cost=55, cost_factor=0.8, default_tolerance=0.3)
+    kept = GlobalPlanner(p)
+    rng = np.random.default_rng(4)
+    cells = np.argwhere(d > 0.2)
+    for i in range(8):
+        a, b = (tuple(int(v) for v in cells[j]) for j in rng.integers(len(cells), size=2))
+        name_ = ("dijkstra", "astar")[i % 2]
+        one = kept.make_plan(costmap, centre(costmap, a), centre(costmap, b), name_)
+        new = GlobalPlanner(p).make_plan(costmap, centre(costmap, a), centre(costmap, b), name_)
+        assert one.found == new.found and one.expansions == new.expansions
+        np.testing.assert_array_equal(one.path, new.path)
+
+
+def test_kernels_compile_without_a_disk_cache(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Where numba finds no writable cache directory (a read-only install), the kernels
+    are compiled in memory instead of failing at import."""
+    import numba
+
+    real = numba.njit
+    calls = []
+
+    def njit(*args, **kw):
+        calls.append(kw.get("cache", False))
+        if kw.get("cache"):
+            raise RuntimeError("cannot cache function 'f': no locator available for file 'x'")
+        return real(*args, **kw)
+
+    monkeypatch.setattr(numba, "njit", njit)
+
+    def twice(x):
+        return 2 * x
+
+    f = planner_search.jit(twice)
+    assert f(21) == 42 and calls == [True, False]
+
+
+def test_constructing_a_planner_compiles_the_kernels() -> None:
+    GlobalPlanner()
+    assert planner_search._warm and planner_footprint._warm
+    for kernel in (planner_search._search_kernel, planner_search._walk_kernel,
+                   planner_footprint._inside_kernel, planner_footprint._worst_kernel):
+        assert kernel.dispatcher.signatures  # compiled (or loaded) for the plans' types
