@@ -1,4 +1,4 @@
-"""``navexec sim``: serve one simulated device on its own, for testing its driver.
+"""``navexec sim``: serve simulated devices, one on its own or all for ``run --hardware``.
 
 Sub-commands (``navexec sim <twin>``):
 
@@ -9,6 +9,8 @@ Sub-commands (``navexec sim <twin>``):
   Runs until Ctrl-C, or for ``--duration`` seconds.
 * ``camera --world W [--pose X Y TH] --out DIR [--count N] [--seed N]
   [--velocity V W]``: N frames of the floor camera twin saved as PNG files.
+* ``plc`` (:mod:`executive.commands.plc_cmd`) and ``all``
+  (:mod:`executive.commands.sim_all_cmd`) come from :data:`SIM_MODULES`.
 
 Adding a sub-command: ``navexec sim`` is built from :data:`SIM_SUBCOMMANDS` (functions
 that take the ``sim`` sub-parsers and add one parser each) and then from every module
@@ -214,9 +216,10 @@ def register(subparsers: Any) -> None:
     """Add ``sim`` and its sub-commands to the ``navexec`` command line."""
     parser = subparsers.add_parser(
         "sim",
-        help="serve a simulated device (lidar, camera) on its own",
-        description="Run one twin of the robot's hardware on its own, against a world file, "
-        "for testing a driver.",
+        help="serve simulated devices: plc, lidar, camera, or all of them",
+        description="Run a twin of the robot's hardware on its own against a world file, for "
+        "testing a driver (plc, lidar, camera), or the whole simulated robot as device "
+        "processes for run --hardware (all).",
     )
     sub = parser.add_subparsers(dest="sim_command", metavar="TWIN", parser_class=type(parser))
     register_sim(sub)
