@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import os
 from dataclasses import dataclass
+from pathlib import Path
 from typing import Protocol
 
 from hardware.camera.detector import Detection, QrDetector
@@ -80,7 +81,14 @@ HARDWARE_NICE = -10
 
 def raise_priority(nice: int = HARDWARE_NICE) -> str | None:
     """Lower this process's nice value to ``nice`` (root or CAP_SYS_NICE); returns a
-    warning when that is not permitted (the run goes on at the priority it has)."""
+    warning when that is not permitted (the run goes on at the priority it has).
+
+    Where the kernel groups processes by session (``sched_autogroup``, on by default
+    in desktop and Debian kernels) a nice value only orders the threads of one
+    session, and CPU time is shared between sessions as equals: a process started
+    from another terminal takes half the computer whatever its nice value. So the
+    session's group is given the same nice value (``/proc/self/autogroup``).
+    """
     try:
         current = os.getpriority(os.PRIO_PROCESS, 0)
         if current > nice:
@@ -89,6 +97,13 @@ def raise_priority(nice: int = HARDWARE_NICE) -> str | None:
         return (f"could not raise the scheduling priority to nice {nice} ({exc.strerror or exc}):"
                 " other work on this computer may delay commands; run as root or grant "
                 "CAP_SYS_NICE")
+    autogroup = Path("/proc/self/autogroup")
+    try:
+        if autogroup.exists():
+            autogroup.write_text(f"{nice}\n")
+    except OSError as exc:
+        return (f"could not give this session's scheduling group nice {nice} "
+                f"({exc.strerror or exc}): processes of other sessions may delay commands")
     return None
 
 

@@ -15,12 +15,15 @@ the tick's clock time:
   on how fast this machine happens to be.
 
 A job must work on its own inputs (copies of anything the control thread goes on
-changing) and not touch state the control thread uses.
+changing) and not touch state the control thread uses. The worker's thread runs
+``background_nice`` (10) nice levels below the process, so on a busy computer the
+control thread is scheduled ahead of it (Linux sets a thread's nice value on its own).
 """
 
 from __future__ import annotations
 
 import math
+import os
 import time
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
@@ -40,15 +43,29 @@ class Done:
     tag: Any = None
 
 
+def _lower_priority(levels: int) -> None:
+    """Run the calling thread ``levels`` nice levels below where it is (never fails)."""
+    if levels <= 0 or not hasattr(os, "setpriority"):
+        return
+    try:
+        now = os.getpriority(os.PRIO_PROCESS, 0)
+        os.setpriority(os.PRIO_PROCESS, 0, min(19, now + levels))
+    except OSError:
+        pass
+
+
 class Worker:
     """One job at a time on a thread of its own (see the module docstring)."""
 
-    def __init__(self, name: str, latency: float | None = None) -> None:
+    def __init__(self, name: str, latency: float | None = None,
+                 background_nice: int = 10) -> None:
         if latency is not None and not (math.isfinite(latency) and latency >= 0.0):
             raise ValueError(f"Worker {name}: latency must be None or >= 0 s, got {latency}")
         self.name = name
         self.latency = latency
-        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name)
+        self._pool = ThreadPoolExecutor(max_workers=1, thread_name_prefix=name,
+                                        initializer=_lower_priority,
+                                        initargs=(int(background_nice),))
         self._future: Future | None = None
         self._submitted = 0.0
         self._tag: Any = None

@@ -126,13 +126,8 @@ def _run(args: argparse.Namespace) -> int:
         stop["now"] = True
 
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    from hardware.robot import raise_priority
-
-    # the twins stand for devices with computers of their own: like the executive they
-    # run ahead of ordinary work here (the processes inherit it)
-    warning = raise_priority()
-    if warning:
-        print(f"navexec: sim all: {warning}", file=sys.stderr)
+    # the twins run at an ordinary priority: on the robot they are devices with
+    # computers of their own, here they are other work on the executive's computer
     try:
         procs.append(subprocess.Popen([*py, "world", *common, "--ip", args.ip,
                                        "--ready-file", str(ready)]))
