@@ -47,7 +47,7 @@ def test_a_file_that_is_not_a_board_is_refused(tmp_path):
 
 def test_run_hardware_with_nothing_connected_names_each_device_and_exits_1(tmp_path):
     doc = yaml.safe_load(missions.path("robots", "reference.yaml").read_text())
-    doc["plc"].update(ip="127.0.0.9", ams_net_id="127.0.0.9.1.1")
+    doc["plc"].update(ip="127.0.0.29", ams_net_id="127.0.0.29.1.1")
     doc["lidar"]["port"] = str(tmp_path / "no-tty")
     doc["camera"]["device"] = str(tmp_path / "no-camera")
     profile = tmp_path / "nothing.yaml"
@@ -60,8 +60,8 @@ def test_run_hardware_with_nothing_connected_names_each_device_and_exits_1(tmp_p
     assert took < 10.0 + 5.0  # the wait is handshake_timeout + 1 s; the rest is start-up
     err = res.stderr
     assert "did not answer" in err and "Traceback" not in err
-    assert "PLC at 127.0.0.9 (AMS Net ID 127.0.0.9.1.1" in err
-    assert "nothing answers at 127.0.0.9:48898" in err
+    assert "PLC at 127.0.0.29 (AMS Net ID 127.0.0.29.1.1" in err
+    assert "nothing answers at 127.0.0.29:48898" in err
     assert f"lidar on {tmp_path / 'no-tty'}" in err
     assert f"camera '{tmp_path / 'no-camera'}'" in err
     assert "Socket(): connect failed" not in err  # pyads' C library is not asked
@@ -118,7 +118,7 @@ def test_the_first_leg_through_the_real_drivers_in_real_time(tmp_path):
     """The reference mission's first leg (localise from the floor code, the goal a
     person shows, 3.3 m to it) through the real PLC link over ADS, the serial lidar
     reader on a pty and the camera driver on an MJPEG stream, on the wall clock."""
-    sim = SimAll(tmp_path, "127.0.0.5")
+    sim = SimAll(tmp_path, "127.0.0.21")
     try:
         s = run_hardware(sim, tmp_path, 60.0)
     finally:
@@ -141,7 +141,7 @@ def test_the_first_leg_through_the_real_drivers_in_real_time(tmp_path):
 def test_the_whole_reference_mission_in_real_time_with_a_cpu_hog(tmp_path):
     """The whole tour through the real drivers while another process keeps one core
     busy: every leg reached, no collision, and not one command outlived its deadline."""
-    sim = SimAll(tmp_path, "127.0.0.6")
+    sim = SimAll(tmp_path, "127.0.0.22")
     busy = hog(400.0)
     try:
         s = run_hardware(sim, tmp_path, 300.0)
