@@ -9,8 +9,13 @@ the compile happens when the planner is constructed (``_setup``, before timing).
 * ``plan.warehouse``: corner-to-corner (63 m), Dijkstra, on an unchanged costmap: the
   replanning case (the planner keeps its work arrays; the costmap is copied and searched
   anew every plan). The goal is at the far corner, so Dijkstra settles 1.15 M of the
-  1.3 M reachable cells before it stops. Target ≤ 150 ms p99; ROS navfn on the same
-  costmap and route takes 45 ms, global_planner 84 ms (C++, this machine).
+  1.3 M reachable cells before it stops. Target ≤ 150 ms p99. ROS 1 (noetic) on the
+  same costmap bytes and route, C++ -O2, timed back to back on a 2 GHz EPYC core:
+  navfn 83-86 ms (its neutral cost and cost factor are fixed at 50 and 0.8),
+  global_planner Dijkstra 108-116 ms; navexec 89 ms, A* 71 ms, cold 115 ms.
+  global_planner's A* finds no path with the profile's gradient path, and with the grid
+  path a 66 m one in 7-9 ms: its heuristic overestimates, so it is not a minimum-cost
+  search.
 * ``plan.warehouse_astar``: the same route with A* (about half the cells settled).
 * ``plan.warehouse_cold``: the same route with a new planner each time: the costmap
   copy, the search's work arrays and the footprint raster made anew (only the compiled

@@ -78,11 +78,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.amcl_motion import MOTION_MODELS, sample_motion
-from nav_stack.amcl_resample import ClusterStats, cluster_stats, kld_resample
+from nav_stack.amcl_motion import MOTION_MODELS, sample_motion, wrap_heading
+from nav_stack.amcl_resample import ClusterStats, HeadingTrig, cluster_stats, kld_resample_indexed
 from nav_stack.amcl_sensor import FIELD_SOURCES, BeamSet, LikelihoodField, select_beams
 from nav_stack.errors import ConfigError, FrameError, InputError
-from nav_stack.geometry import Pose2D, angle_diff, wrap_angle
+from nav_stack.geometry import Pose2D, wrap_angle
 from nav_stack.maps import FREE, OccupancyGrid
 from nav_stack.scan import LIDAR_FRAME, LaserScan
 
@@ -343,6 +343,9 @@ class AmclFilter:
         self.last_beams: BeamSet | None = None
         self.last_injected = 0.0
         self._stats: ClusterStats | None = None
+        # cos θ, sin θ of the headings of the array in _trig_of (see _heading_trig)
+        self._trig: HeadingTrig | None = None
+        self._trig_of: NDArray[np.float64] | None = None
         self.initialise(p.initial_pose, p.initial_cov)
 
     # -- state ------------------------------------------------------------------------
@@ -378,12 +381,24 @@ class AmclFilter:
     def stats(self) -> ClusterStats:
         """Cluster statistics of the current set."""
         if self._stats is None:
-            self._stats = cluster_stats(self._poses, self._weights)
+            self._stats = cluster_stats(self._poses, self._weights, self._heading_trig())
         return self._stats
+
+    def _heading_trig(self) -> HeadingTrig:
+        """``(2, N)``: cos θ and sin θ of the particles' headings, computed once per set
+        of poses: the sensor model and the cluster statistics both need them."""
+        if self._trig_of is not self._poses or self._trig is None:
+            th = self._poses[:, 2]
+            trig = np.empty((2, len(th)))
+            np.cos(th, out=trig[0])
+            np.sin(th, out=trig[1])
+            self._trig, self._trig_of = trig, self._poses
+        return self._trig
 
     def effective_sample_size(self) -> float:
         """``1 / Σ wᵢ²`` of the current weights."""
-        return float(1.0 / np.sum(self._weights**2))
+        w = self._weights
+        return float(1.0 / (w * w).sum())
 
     # -- (re)initialisation -----------------------------------------------------------
     def _set(self, poses: NDArray[np.float64], odom_pose: Pose2D | None) -> None:
@@ -473,7 +488,7 @@ class AmclFilter:
             self._resample_count = 0
         else:
             dx, dy = odom_pose.x - ref.x, odom_pose.y - ref.y
-            dth = float(angle_diff(odom_pose.theta, ref.theta))
+            dth = wrap_heading(odom_pose.theta - ref.theta)
             moved = abs(dx) > p.update_min_d or abs(dy) > p.update_min_d
             if not (moved or abs(dth) > p.update_min_a or self._force):
                 return False
@@ -483,7 +498,7 @@ class AmclFilter:
                 self._poses, ref, odom_pose, p.alphas, self.rng, p.odom_model_type
             )
         self._force = False
-        self._sensor_update(self.field.weights(self._poses, beams))
+        self._sensor_update(self.field.weights(self._poses, beams, self._heading_trig()))
         self.last_beams = beams
         self._odom_ref = odom_pose
         self.updates += 1
@@ -547,7 +562,8 @@ class AmclFilter:
             return False
         p = self.params
         w_diff = self.random_fraction()
-        self._poses = kld_resample(
+        trig = self._trig if self._trig_of is self._poses else None
+        self._poses, pick, is_random = kld_resample_indexed(
             self._poses,
             self._weights,
             self.rng,
@@ -558,6 +574,9 @@ class AmclFilter:
             random_fraction=w_diff,
             random_poses=self.uniform_free_poses if len(self._free_cells) else None,
         )
+        if trig is not None and is_random is None:  # every new particle copies an old one
+            self._trig = np.take(trig, pick, axis=1)
+            self._trig_of = self._poses
         self._weights = np.full(self.particle_count, 1.0 / self.particle_count)
         self.last_injected = w_diff
         if w_diff > 0.0 and p.recovery_reset:
@@ -571,7 +590,8 @@ class AmclFilter:
         """The heaviest cluster's mean and covariance (see :class:`Estimate`)."""
         st = self.stats
         best = st.best
-        pose = Pose2D(float(best.mean[0]), float(best.mean[1]), float(wrap_angle(best.mean[2])))
+        x, y, th = best.mean.tolist()
+        pose = Pose2D(x, y, wrap_heading(th))
         return Estimate(
             pose, best.cov, st.cov, best.weight, len(st), self.particle_count, self._odom_ref
         )

@@ -46,9 +46,37 @@ MOTION_MODELS: tuple[str, ...] = ("diff", "diff-corrected")
 MIN_BEARING_STEP = 0.01
 
 
+_TWO_PI = 2.0 * math.pi
+
+
+def wrap_heading(a: float) -> float:
+    """:func:`~nav_stack.geometry.wrap_angle` of one float, the same float, without numpy."""
+    if not math.isfinite(a):
+        return float(wrap_angle(a))
+    w = math.fmod(a + math.pi, _TWO_PI)  # np.mod is fmod, plus 2π where negative
+    if w < 0.0:
+        w += _TWO_PI
+    return w - math.pi
+
+
 def _angle_diff(a: float, b: float) -> float:
-    """Shortest signed ``a - b`` (scalar)."""
-    return float(wrap_angle(a - b))
+    """Shortest signed ``a - b`` (scalar); the same float as ``wrap_angle(a - b)``."""
+    return wrap_heading(a - b)
+
+
+def wrap_headings(a: NDArray[np.float64]) -> NDArray[np.float64]:
+    """:func:`~nav_stack.geometry.wrap_angle` of a float64 array, bit for bit, faster.
+
+    ``np.mod(a + π, 2π)`` is ``a + π`` itself when that is already in [0, 2π) (one
+    min and one max tell), otherwise ``fmod`` plus 2π where negative, which is how
+    numpy computes it. Returns a new array.
+    """
+    w = a + math.pi
+    if w.size and not (w.min() >= 0.0 and w.max() < _TWO_PI):
+        np.fmod(w, _TWO_PI, out=w)
+        w += (w < 0.0) * _TWO_PI
+    w -= math.pi
+    return w
 
 
 class OdometryStep(NamedTuple):
@@ -116,12 +144,20 @@ def sample_motion(
     sig = motion_sigmas(step, alphas, model)
     n = particles.shape[0]
     eps = rng.standard_normal((3, n))
-    rot1 = wrap_angle(step.rot1 - sig.rot1 * eps[0])
-    trans = step.trans - sig.trans * eps[1]
-    rot2 = wrap_angle(step.rot2 - sig.rot2 * eps[2])
-    heading = particles[:, 2] + rot1
+    # δ̂ = δ − σ ε, computed in place in the rows of eps.
+    d = eps
+    d *= np.array([[sig.rot1], [sig.trans], [sig.rot2]])
+    np.subtract(np.array([[step.rot1], [step.trans], [step.rot2]]), d, out=d)
+    turns = wrap_headings(d[::2])  # δ̂rot1, δ̂rot2
+    heading, rot2, trans = turns[0], turns[1], d[1]
+    heading += particles[:, 2]
     out = np.empty_like(particles)
-    out[:, 0] = particles[:, 0] + trans * np.cos(heading)
-    out[:, 1] = particles[:, 1] + trans * np.sin(heading)
-    out[:, 2] = wrap_angle(heading + rot2)
+    np.cos(heading, out=out[:, 0])
+    out[:, 0] *= trans
+    out[:, 0] += particles[:, 0]
+    np.sin(heading, out=out[:, 1])
+    out[:, 1] *= trans
+    out[:, 1] += particles[:, 1]
+    heading += rot2
+    out[:, 2] = wrap_headings(heading)
     return out

@@ -97,25 +97,37 @@ def select_beams(
     range_min = scan.range_min
     if laser_min_range > 0.0:
         range_min = max(range_min, laser_min_range)
-    n = len(scan)
-    idx = np.arange(0, n, beam_step(n, max_beams))
-    r = scan.ranges[idx]
-    a = scan.angles[idx]
+    step = beam_step(len(scan), max_beams)
+    r = scan.ranges[::step]
     with np.errstate(invalid="ignore"):
-        r = np.where(r <= range_min, range_max, r)  # amcl: short readings become max range
-        keep = ~np.isnan(r) & (r < range_max)
-    r, a, idx = r[keep], a[keep], idx[keep]
-    local = np.empty((len(r), 2))
-    local[:, 0] = scan.origin[0] + r * np.cos(a)
-    local[:, 1] = scan.origin[1] + r * np.sin(a)
-    return BeamSet(mount.transform_points(local), float(range_max), idx)
+        # amcl turns a range <= range_min into range_max, and skips range_max and NaN.
+        keep = (r > range_min) & (r < range_max)
+    idx = np.flatnonzero(keep)
+    r = r[idx]
+    a = scan.angles[::step][idx]
+    idx *= step
+    # local = origin + r (cos a, sin a), then mount ∘ local, with Pose2D's arithmetic
+    local = np.empty((2, len(r)))
+    np.cos(a, out=local[0])
+    np.sin(a, out=local[1])
+    local *= r
+    local += np.array(scan.origin)[:, None]
+    c, s = math.cos(mount.theta), math.sin(mount.theta)
+    cl, sl = c * local, s * local
+    points = np.empty((len(r), 2))
+    cl[0] += mount.x
+    np.subtract(cl[0], sl[1], out=points[:, 0])
+    sl[0] += mount.y
+    np.add(sl[0], cl[1], out=points[:, 1])
+    return BeamSet(points, float(range_max), idx)
 
 
 class LikelihoodField:
     """The distance field of a map and the per-cell ``pz³`` table for the laser model.
 
     Built once per map: ``distance`` (H, W) float32 metres, capped at ``max_dist``.
-    :meth:`weights` evaluates ``1 + Σ pz³`` for all particles and beams at once.
+    :meth:`weights` evaluates ``1 + Σ pz³`` for all particles and beams at once, in work
+    arrays kept from one call to the next (not to be called from two threads at once).
     """
 
     def __init__(
@@ -173,6 +185,7 @@ class LikelihoodField:
         self._origin_inv = Pose2D(ox, oy, oyaw).inverse()
         self._inv_res = 1.0 / self.cell
         self._tables: dict[float, NDArray[np.float32]] = {}
+        self._buffers: tuple[NDArray[np.float32], NDArray[np.int32]] | None = None
 
     def pz(self, z: NDArray[np.floating] | float, range_max: float) -> NDArray[np.float64]:
         """``z_hit·exp(−z²/2σ²) + z_rand/range_max`` for distances ``z`` (metres)."""
@@ -204,12 +217,19 @@ class LikelihoodField:
         d = self.distance[np.clip(v, 0, h - 1), np.clip(u, 0, w - 1)]
         return np.where(inside, d, self.max_dist).astype(float)
 
-    def weights(self, particles: NDArray[np.float64], beams: BeamSet) -> NDArray[np.float64]:
+    def weights(
+        self,
+        particles: NDArray[np.float64],
+        beams: BeamSet,
+        heading_cos_sin: NDArray[np.float64] | None = None,
+    ) -> NDArray[np.float64]:
         """``1 + Σ pz³`` per particle ``(N, 3)`` for the beams' end points (``(N,)``).
 
         The end points of all particles are computed at once in the grid's cell units
         (float32; one matrix product per axis), turned into flat indices of the padded
-        ``pz³`` table and gathered.
+        ``pz³`` table and gathered. ``heading_cos_sin``: ``(2, N)``, ``cos θ`` and ``sin θ``
+        of the particles' headings if the caller has them (used when the map's origin
+        has no yaw, as they are then the same numbers).
         """
         n = particles.shape[0]
         if len(beams) == 0 or n == 0:
@@ -219,25 +239,52 @@ class LikelihoodField:
         # Particle poses in the grid frame, then in cells (+1 for the padding).
         o = self._origin_inv
         co, so = math.cos(o.theta), math.sin(o.theta)
-        px, py, th = particles[:, 0], particles[:, 1], particles[:, 2] + o.theta
+        px, py = particles[:, 0], particles[:, 1]
         k = self._inv_res
-        gx = (o.x + co * px - so * py) * k + 1.0
-        gy = (o.y + so * px + co * py) * k + 1.0
-        c = np.cos(th)
-        s = np.sin(th)
+        if o.theta != 0.0:
+            th = particles[:, 2] + o.theta
+            c, s = np.cos(th), np.sin(th)
+        elif heading_cos_sin is not None:
+            c, s = heading_cos_sin
+        else:
+            c, s = np.cos(particles[:, 2]), np.sin(particles[:, 2])
         b = np.empty((3, len(beams)), dtype=np.float32)
-        b[0] = beams.points[:, 0] * k
-        b[1] = beams.points[:, 1] * k
+        b[:2] = beams.points.T * k
         b[2] = 1.0
+        size = n * len(beams)
+        cells, flat = (w[:size].reshape(n, len(beams)) for w in self._work(size))
+        # End points' rows (v) then columns (u) in cells, each clipped onto the padding
+        # ring (every off-map end point reads the 'off' value), into flat = v·w_pad + u.
+        # The float -> int32 casts (floor, as >= 0) are done inside the ufuncs: the same
+        # numbers as .astype(np.int32), in fewer passes over fewer arrays.
         a = np.empty((n, 3), dtype=np.float32)
-        a[:, 0], a[:, 1], a[:, 2] = c, -s, gx
-        u = a @ b
-        a[:, 0], a[:, 1], a[:, 2] = s, c, gy
-        v = a @ b
-        # Clip onto the padding ring: every off-map end point reads the 'off' value.
-        np.clip(u, 0.0, w_pad - 1, out=u)
-        np.clip(v, 0.0, h_pad - 1, out=v)
-        flat = v.astype(np.int32)
+        a[:, 0] = s
+        a[:, 1] = c
+        a[:, 2] = (o.y + so * px + co * py) * k + 1.0
+        np.matmul(a, b, out=cells)  # v
+        np.clip(cells, 0.0, h_pad - 1, out=flat, casting="unsafe")
         flat *= w_pad
-        flat += u.astype(np.int32)
-        return 1.0 + table[flat].sum(axis=1, dtype=np.float64)
+        a[:, 0] = c
+        np.negative(s, out=a[:, 1])
+        a[:, 2] = (o.x + co * px - so * py) * k + 1.0
+        np.matmul(a, b, out=cells)  # u
+        np.clip(cells, 0.0, w_pad - 1, out=cells)
+        np.add(flat, cells, out=flat, dtype=np.int32, casting="unsafe")
+        # Every index of a finite pose is in the table, so mode="clip" changes nothing; it
+        # lets np.take (the gather of table[flat], several times faster) write in place.
+        pz3 = np.take(table, flat, out=cells, mode="clip")
+        return 1.0 + pz3.sum(axis=1, dtype=np.float64)
+
+    def _work(self, size: int) -> tuple[NDArray[np.float32], NDArray[np.int32]]:
+        """Flat work arrays (float32, int32) of at least ``size`` elements.
+
+        Kept between calls of :meth:`weights` (so one field must not be used from two
+        threads at once): arrays this big allocated afresh on every call come from
+        ``mmap`` and cost more in page faults than the arithmetic done in them.
+        """
+        work = self._buffers
+        if work is None or work[0].size < size:
+            cap = max(size, 2 * work[0].size if work is not None else 0)
+            work = (np.empty(cap, np.float32), np.empty(cap, np.int32))
+            self._buffers = work
+        return work

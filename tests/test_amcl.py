@@ -15,8 +15,9 @@ import pytest
 import missions
 from hardware.sim.raycast import RayCaster
 from nav_stack.amcl import AmclFilter, AmclParams, check_covariance
-from nav_stack.amcl_motion import odometry_step, sample_motion
+from nav_stack.amcl_motion import odometry_step, sample_motion, wrap_heading, wrap_headings
 from nav_stack.amcl_resample import (
+    bin_indices,
     bin_keys,
     cluster_stats,
     distinct_prefix_counts,
@@ -30,7 +31,7 @@ from nav_stack.amcl_sensor import LikelihoodField, beam_step, select_beams
 from nav_stack.config import load_profile
 from nav_stack.config.ros import AMCL
 from nav_stack.errors import ConfigError, FrameError, InputError
-from nav_stack.geometry import Pose2D
+from nav_stack.geometry import Pose2D, wrap_angle
 from nav_stack.maps import FREE, OCCUPIED, OccupancyGrid
 from nav_stack.scan import LaserScan
 
@@ -168,6 +169,20 @@ def test_motion_is_seeded():
     assert not np.array_equal(a, c)
 
 
+def test_wrap_helpers_are_wrap_angle_bit_for_bit():
+    edges = [0.0, -0.0, PI, -PI, 2 * PI, -2 * PI, 3 * PI, 1e-300, -1e-300, 1e300, math.inf]
+    edges += [float(np.nextafter(v, d)) for v in (PI, -PI, 2 * PI) for d in (-9.0, 9.0)]
+    rng = np.random.default_rng(11)
+    for a in (np.array(edges), rng.uniform(-20, 20, 5000), rng.normal(0.3, 0.01, 500)):
+        with np.errstate(invalid="ignore"):
+            want = wrap_angle(a)
+            got = wrap_headings(a)
+            one = np.array([wrap_heading(float(v)) for v in a])
+        for x in (got, one):
+            assert np.array_equal(x, want, equal_nan=True)
+            assert np.array_equal(np.signbit(x), np.signbit(want))
+
+
 # --------------------------------------------------------------------------- sensor model
 
 
@@ -254,6 +269,42 @@ def test_likelihood_with_a_rotated_map_origin():
     z = brute_force_z(grid, pose.transform_points(beams.points), 1.0)
     got = field.weights(pose.as_array()[None, :], beams)[0]
     assert got == pytest.approx(expected_weight(z, 0.95, 0.05, 0.1, 12.0), rel=1e-5)
+
+
+def plain_weights(field: LikelihoodField, particles: np.ndarray, beams) -> np.ndarray:
+    """The likelihood field's weights written plainly (as navexec had them first)."""
+    table = field._table(beams.range_max)
+    h_pad, w_pad = field.distance.shape[0] + 2, field.distance.shape[1] + 2
+    o, k = field._origin_inv, field._inv_res
+    co, so = math.cos(o.theta), math.sin(o.theta)
+    px, py, th = particles[:, 0], particles[:, 1], particles[:, 2] + o.theta
+    gx = (o.x + co * px - so * py) * k + 1.0
+    gy = (o.y + so * px + co * py) * k + 1.0
+    b = np.empty((3, len(beams)), dtype=np.float32)
+    b[0], b[1], b[2] = beams.points[:, 0] * k, beams.points[:, 1] * k, 1.0
+    a = np.empty((len(particles), 3), dtype=np.float32)
+    a[:, 0], a[:, 1], a[:, 2] = np.cos(th), -np.sin(th), gx
+    u = np.clip(a @ b, 0.0, w_pad - 1)
+    a[:, 0], a[:, 1], a[:, 2] = np.sin(th), np.cos(th), gy
+    v = np.clip(a @ b, 0.0, h_pad - 1)
+    flat = v.astype(np.int32) * w_pad + u.astype(np.int32)
+    return 1.0 + table[flat].sum(axis=1, dtype=np.float64)
+
+
+@pytest.mark.parametrize("origin", [(-1.0, -2.0, 0.0), (2.0, 1.0, PI / 2)])
+def test_likelihood_weights_are_the_plain_computation(origin):
+    grid = box_grid(origin=origin)
+    field = LikelihoodField(grid, max_dist=0.5, sigma_hit=0.08)
+    rng = np.random.default_rng(5)
+    beams = select_beams(scan_of(rng.uniform(-2.0, 2.0, size=(30, 2))), 30, Pose2D())
+    for n in (1, 7, 500, 1500, 300):  # the work arrays grow, then are reused
+        particles = np.column_stack(
+            [rng.uniform(-3, 3, n), rng.uniform(-3, 3, n), rng.uniform(-PI, PI, n)]
+        )
+        want = plain_weights(field, particles, beams)
+        assert np.array_equal(field.weights(particles, beams), want)
+        trig = np.stack([np.cos(particles[:, 2]), np.sin(particles[:, 2])])
+        assert np.array_equal(field.weights(particles, beams, trig), want)
 
 
 def test_surface_field_grows_inside_solid_blocks():
@@ -365,6 +416,167 @@ def test_kld_resample_counts_and_injection():
     )
     share = np.mean(out[:, 0] == 99.0)
     assert abs(share - 0.3) < 5 * math.sqrt(0.3 * 0.7 / len(out))
+
+
+def plain_kld_resample(
+    poses,
+    weights,
+    rng,
+    *,
+    kld_err,
+    kld_z,
+    min_particles,
+    max_particles,
+    random_fraction=0.0,
+    random_poses=None,
+):
+    """kld_resample written plainly: every first-pass draw looked up and binned."""
+    m = max_particles
+    cdf = np.cumsum(weights) / float(weights.sum())
+    inject = random_fraction > 0.0 and random_poses is not None
+    idx = np.minimum(np.searchsorted(cdf, rng.random(m), side="right"), len(weights) - 1)
+    draws = poses[idx]
+    if inject:
+        is_random = rng.random(m) < random_fraction
+        if is_random.any():
+            draws[is_random] = random_poses(int(is_random.sum()))
+    n = kld_sample_count(bin_keys(draws), kld_err, kld_z, min_particles, max_particles)
+    out = poses[systematic_indices(weights, n, float(rng.random()))]
+    if inject:
+        is_random = rng.random(n) < random_fraction
+        if is_random.any():
+            out[is_random] = random_poses(int(is_random.sum()))
+    return out
+
+
+def test_kld_resample_bins_only_the_draws_it_needs():
+    rng = np.random.default_rng(6)
+    tight = np.tile([0.25, 0.25, 0.05], (300, 1)) + rng.normal(0, 0.01, (300, 3))
+    two = tight.copy()
+    two[::2, 0] += 0.5
+    ring = np.column_stack([rng.normal(0, 3, 800), rng.normal(0, 3, 800), rng.uniform(-4, 4, 800)])
+    for k, poses in enumerate((tight, two, ring, ring[:50])):
+        w = rng.random(len(poses)) ** 4
+        w /= w.sum()
+        for lo, hi, frac in ((100, 4000, 0.0), (10, 3000, 0.2), (500, 500, 0.0), (300, 200, 0.1)):
+            kw = {"kld_err": 0.05, "kld_z": 0.99, "min_particles": lo, "max_particles": hi}
+            extra = {
+                "random_fraction": frac,
+                "random_poses": lambda n: ring[np.arange(n) % 800] + 9,
+            }
+            want = plain_kld_resample(poses, w, np.random.default_rng(k), **kw, **extra)
+            gen = np.random.default_rng(k)
+            got = kld_resample(poses, w, gen, **kw, **extra)
+            assert np.array_equal(got, want), (k, lo, hi, frac)
+            # ... and leaves the generator where the plain version does
+            ref = np.random.default_rng(k)
+            plain_kld_resample(poses, w, ref, **kw, **extra)
+            assert gen.random() == ref.random()
+
+
+def plain_cluster_stats(poses, weights):
+    """cluster_stats written plainly: np.unique of the bins, scipy's components, one
+    np.bincount per weighted sum (as navexec had it first)."""
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    w = weights / weights.sum()
+    bins = np.empty(poses.shape, dtype=np.int64)
+    bins[:, :2] = np.floor(poses[:, :2] / 0.5)
+    bins[:, 2] = np.floor(wrap_angle(poses[:, 2]) / math.radians(10.0)).astype(np.int64) % 36
+    ubins, inverse = np.unique(bins, axis=0, return_inverse=True)  # rows in key order
+    n_bins = len(ubins)
+    assert np.array_equal(bin_indices(poses), bins)
+    d = ubins[:, None, :] - ubins[None, :, :]
+    touch = (np.abs(d[..., :2]) <= 1).all(axis=2) & np.isin(d[..., 2] % 36, (0, 1, 35))
+    r, c = np.nonzero(touch)
+    graph = coo_matrix((np.ones(len(r), dtype=np.int8), (r, c)), shape=(n_bins, n_bins))
+    n, bin_label = connected_components(graph, directed=False)
+    labels = bin_label[inverse.reshape(-1)]
+    x, y, th = poses[:, 0], poses[:, 1], poses[:, 2]
+    wx, wy = w * x, w * y
+    cols = (w, wx, wy, w * np.cos(th), w * np.sin(th), wx * x, wx * y, wy * y)
+    sums = np.stack([np.bincount(labels, weights=v, minlength=n) for v in cols], axis=1)
+
+    def stats(s):
+        wt = s[:, 0]
+        m = s[:, 1:] / np.where(wt > 0.0, wt, 1.0)[:, None]
+        mx, my, mc, ms = m[:, 0], m[:, 1], m[:, 2], m[:, 3]
+        mean = np.stack([mx, my, np.arctan2(ms, mc)], axis=1)
+        cov = np.zeros((len(wt), 3, 3))
+        cov[:, 0, 0] = np.maximum(m[:, 4] - mx * mx, 0.0)
+        cov[:, 0, 1] = cov[:, 1, 0] = m[:, 5] - mx * my
+        cov[:, 1, 1] = np.maximum(m[:, 6] - my * my, 0.0)
+        cov[:, 2, 2] = -2.0 * np.log(np.clip(np.hypot(mc, ms), 1e-300, 1.0))
+        return wt, mean, cov
+
+    wt, mean, cov = stats(sums)
+    _, gmean, gcov = stats(sums.sum(axis=0, keepdims=True))
+    order = np.argsort(-wt, kind="stable")
+    counts = np.bincount(labels, minlength=n)
+    return wt[order], counts[order], mean[order], cov[order], gmean[0], gcov[0], n_bins
+
+
+def test_cluster_stats_are_the_plain_computation():
+    rng = np.random.default_rng(8)
+    clouds = []
+    for spread, heading in ((0.01, 0.0), (0.1, PI), (0.3, 1.0), (0.05, -0.02), (2.0, 0.0)):
+        n = int(rng.integers(1, 1500))
+        clouds.append(
+            np.column_stack(
+                [
+                    rng.normal(1.3, spread, n),
+                    rng.normal(-0.7, spread, n),
+                    rng.normal(heading, 0.1, n),
+                ]
+            )
+        )
+    blobs = [
+        np.column_stack(
+            [rng.normal(cx, 0.1, 300), rng.normal(cy, 0.1, 300), rng.normal(0.5, 0.05, 300)]
+        )
+        for cx, cy in ((0, 0), (3, 0), (0, 3))
+    ]
+    clouds.append(np.vstack(blobs))  # three clusters
+    clouds.append(rng.uniform([-40, -40, -PI], [40, 40, PI], (3000, 3)))  # global: sorted bins
+    clouds.append(np.zeros((5, 3)))
+    edges = [-PI, PI, np.nextafter(PI, 0.0), np.nextafter(-PI, -9.0), 0.0, -1e-18, 3 * PI]
+    clouds.append(np.column_stack([rng.normal(0, 0.3, 70), -rng.random(70), rng.choice(edges, 70)]))
+    for poses in clouds:
+        w = rng.random(len(poses)) ** 3 + 1e-9
+        st = cluster_stats(poses, w)
+        want = plain_cluster_stats(poses, w)
+        got = (st.weights, st.counts, st.means, st.covs, st.mean, st.cov, st.bins)
+        for a, b in zip(got, want, strict=True):
+            assert np.array_equal(a, b) and np.array_equal(np.signbit(a), np.signbit(b))
+        trig = np.stack([np.cos(poses[:, 2]), np.sin(poses[:, 2])])
+        st2 = cluster_stats(poses, w, trig)
+        assert np.array_equal(st2.means, st.means) and np.array_equal(st2.cov, st.cov)
+
+
+def test_label_bins_numbers_clusters_as_scipy_does():
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    rng = np.random.default_rng(9)
+    for trial in range(120):
+        k = int(rng.integers(1, 40 if trial % 2 else 600))
+        span = int(rng.integers(1, 12))
+        bins = np.column_stack(
+            [
+                rng.integers(-span, span + 1, k),
+                rng.integers(-span, span + 1, k),
+                rng.integers(0, 36, k),
+            ]
+        )
+        bins = np.unique(bins, axis=0)
+        rng.shuffle(bins)
+        d = bins[:, None, :] - bins[None, :, :]
+        touch = (np.abs(d[..., :2]) <= 1).all(axis=2) & np.isin(d[..., 2] % 36, (0, 1, 35))
+        r, c = np.nonzero(touch)
+        n, want = connected_components(coo_matrix((np.ones(len(r)), (r, c))), directed=False)
+        labels, got_n = label_bins(bins)
+        assert got_n == n and np.array_equal(labels, want), trial
 
 
 def test_clusters_by_touching_bins():
@@ -576,6 +788,22 @@ def test_same_seed_same_run():
         runs.append(f.poses.copy())
     assert np.array_equal(runs[0], runs[1])
     assert runs[0].shape != runs[2].shape or not np.array_equal(runs[0], runs[2])
+
+
+def test_shared_heading_trig_changes_nothing():
+    f, caster = room_filter(min_particles=50, max_particles=400)
+    f.global_localisation()
+    for k in range(8):
+        pose = Pose2D(0.8 + 0.25 * k, 0.7, 0.2)
+        before = f.poses.copy()
+        beams = f.beams_of(cast_scan(caster, pose))
+        want_w = f.field.weights(before, beams)
+        assert np.array_equal(f.field.weights(before, beams, f._heading_trig()), want_w)
+        f.update(Pose2D(0.25 * k, 0.0, 0.0), cast_scan(caster, pose))
+        st = cluster_stats(f.poses, f.weights)
+        est = f.estimate()
+        assert np.array_equal(est.cov, st.best.cov) and np.array_equal(est.set_cov, st.cov)
+        assert est.pose == Pose2D(*st.best.mean[:2], float(wrap_angle(st.best.mean[2])))
 
 
 # --------------------------------------------------------------------------- parameters
