@@ -4,6 +4,9 @@ Every tick runs, in order::
 
     Root (sequence)
     ├── Gather                 hardware → blackboard
+    ├── Refresh (sequence)     last tick's command, checked on this tick's scan, to the PLC
+    │   ├── RefreshMonitor
+    │   └── RefreshCommand
     ├── UpdateLocalisation     AMCL
     ├── UpdateCostmaps         local (odom) and global (map)
     └── Run (parallel)
@@ -16,6 +19,14 @@ Every tick runs, in order::
 
 The mission's steps keep their progress on the blackboard, so after a safe stop
 interrupts them they resume where they were.
+
+``Refresh`` sends the command the last tick decided, passed through the collision
+monitor on the scan just gathered, before this tick's slow work: the PLC link then gets
+a command a few milliseconds after every deadline of the fixed-rate loop, however long
+the rest of the tick takes, and its 250 ms deadline still stops the wheels when the
+control thread hangs. It changes nothing the wheels do (the PLC keeps the last command
+until a new one comes); without it a tick of 30 ms more than the one before left a gap
+of more than 230 ms between commands, and the link zeroed one.
 """
 
 from __future__ import annotations
@@ -184,8 +195,13 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
         "Run", policy=ParallelPolicy.SuccessOnSelected([safety], synchronise=False),
         children=[safety, output],
     )
+    refresh = py_trees.composites.Sequence("Refresh", memory=False, children=[
+        CollisionMonitor(stack.profile.footprint, name="RefreshMonitor"),
+        SendCommand(robot, name="RefreshCommand"),
+    ])
     return py_trees.composites.Sequence("Root", memory=False, children=[
         gather(robot, scan_time_offset(stack.profile), stack.detect_latency),
+        refresh,
         UpdateLocalisation(stack.localiser),
         UpdateCostmaps(stack.local_costmap, stack.global_costmap, stack.localiser,
                        robot.lidar_mount),

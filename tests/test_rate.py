@@ -80,37 +80,63 @@ def test_a_period_must_be_a_positive_number(period):
         RateLoop(SimClock(), period)
 
 
-def test_40_ms_ticks_keep_every_command_within_the_links_deadline_on_the_wall_clock():
-    """The PLC link's own 50 Hz thread on the wall clock, commands from a 5 Hz loop whose
-    ticks take 40 ms: a loop that slept a whole period before each tick sent them 240 ms
-    apart, and with the link's 20 ms cycle every one outlived the 250 ms deadline."""
-    twin = PlcTwin()
-    transport = TwinTransport(twin)
-    stop = [False]
+class LinkOnTwin:
+    """The real PLC link's 50 Hz thread on the wall clock against an in-process twin."""
 
-    def plc() -> None:
-        while not stop[0]:
-            with transport.lock:
-                twin.cycle()
-            time.sleep(twin.cycle_time)
+    def __enter__(self) -> PlcLink:
+        import threading
 
-    import threading
+        twin = PlcTwin()
+        transport = TwinTransport(twin)
+        self._stop = threading.Event()
 
-    plc_thread = threading.Thread(target=plc, daemon=True)
-    plc_thread.start()
-    clock = WallClock()
-    link = PlcLink(lambda: transport, clock, command_deadline=0.25)
-    link.start()
-    try:
-        assert link.wait_ready(5.0)
-        loop = RateLoop(clock, 0.2)
-        for _ in range(12):
-            loop.wait()
-            time.sleep(0.04)  # the tick's work
+        def plc() -> None:
+            while not self._stop.is_set():
+                with transport.lock:
+                    twin.cycle()
+                time.sleep(twin.cycle_time)
+
+        self._thread = threading.Thread(target=plc, daemon=True)
+        self._thread.start()
+        self.link = PlcLink(lambda: transport, WallClock(), command_deadline=0.25)
+        self.link.start()
+        assert self.link.wait_ready(5.0)
+        return self.link
+
+    def __exit__(self, *exc: object) -> None:
+        self.link.stop()
+        self._stop.set()
+        self._thread.join(1.0)
+
+
+def ticks(link: PlcLink, durations: list[float], refresh: bool) -> int:
+    """A 5 Hz loop whose ticks take ``durations``, commanding at the end of each (and,
+    with ``refresh``, resending the last command at its start, as the tree's Refresh
+    does); the stale commands the link counted."""
+    loop = RateLoop(WallClock(), 0.2)
+    for d in durations:
+        loop.wait()
+        if refresh:
             link.command(0.1, 0.0)
-            loop.ticked()
-        assert link.status.stale_commands == 0
-    finally:
-        link.stop()
-        stop[0] = True
-        plc_thread.join(1.0)
+        time.sleep(d)  # the tick's work
+        link.command(0.1, 0.0)
+        loop.ticked()
+    return link.status.stale_commands
+
+
+def test_40_ms_ticks_keep_every_command_within_the_links_deadline_on_the_wall_clock():
+    """Commands from a 5 Hz loop whose ticks take 40 ms: a loop that slept a whole
+    period before each tick sent them 240 ms apart, and with the link's 20 ms cycle
+    every one outlived the 250 ms deadline (11 of 12 measured)."""
+    with LinkOnTwin() as link:
+        assert ticks(link, [0.04] * 12, refresh=False) == 0
+
+
+def test_resending_the_last_command_at_each_deadline_absorbs_uneven_ticks():
+    """Ticks alternating 10 and 120 ms leave 310 ms between the commands sent at their
+    ends; the command resent at the start of each tick keeps the gap at the period."""
+    uneven = [0.01, 0.12] * 5
+    with LinkOnTwin() as link:
+        assert ticks(link, uneven, refresh=False) >= 3
+    with LinkOnTwin() as link:
+        assert ticks(link, uneven, refresh=True) == 0
