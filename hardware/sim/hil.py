@@ -180,15 +180,14 @@ class _NoLink:
 
 
 def _truth(robot, t: float) -> TruthState:
-    held = getattr(robot, "_held", None)
-    showing = robot._shown_since is not None and held is not None
+    held = robot.held_code
     people = robot.world.people_at(t) if robot.world.people else np.zeros((0, 3))
     return TruthState(
-        t=t, pose=robot.true_pose, twist=robot._true_twist(),
+        t=t, pose=robot.true_pose, twist=robot.true_twist,
         collisions=robot.truth.collisions,
         min_clearance=robot.truth.min_clearance if math.isfinite(robot.truth.min_clearance)
         else -1.0,
-        held=(held.text, held.pose, held.size) if showing else None,
+        held=(held.text, held.pose, held.size) if held is not None else None,
         people=people,
     )
 
@@ -236,7 +235,7 @@ def run_world(world_path: str, profile_path: str, board_path: str, ip: str = "12
         while not stop.is_set() and (duration is None or clock.now() < duration):
             loop.wait()
             if started:
-                robot._cycle()
+                robot.step_world()
                 board.write(_truth(robot, clock.now()))
             else:  # the world's time (people, shown codes) starts with the hand-shake
                 server.cycle()

@@ -144,6 +144,7 @@ class SimRobot:
         self._shown_index = 0
         self._shown_since: float | None = None
         self._shown_anchor: Pose2D | None = None
+        self._held: FloorCode | None = None
         self._last_pose = start
         self._check(0.0)
 
@@ -360,6 +361,21 @@ class SimRobot:
     def _true_twist(self) -> tuple[float, float]:
         vr, vl = self.twin.true_wheel_speeds
         return body_twist(vr, vl, self.twin.wheel_base)
+
+    # -- for a world stepped on the wall clock (hardware.sim.hil) ---------------------
+    def step_world(self) -> None:
+        """One 10 ms cycle of the world: the PLC, people, shown codes, the truth."""
+        self._cycle()
+
+    @property
+    def true_twist(self) -> tuple[float, float]:
+        """The body's true (v m/s, w rad/s), from the true wheel speeds."""
+        return self._true_twist()
+
+    @property
+    def held_code(self) -> FloorCode | None:
+        """The code a person holds under the camera now, if any."""
+        return self._held if self._shown_since is not None else None
 
     def _show_codes(self, t: float, pose: Pose2D) -> None:
         """A person holds the next shown code under the camera, centred, until the
