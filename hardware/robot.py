@@ -93,7 +93,7 @@ def raise_priority(nice: int = HARDWARE_NICE) -> str | None:
         current = os.getpriority(os.PRIO_PROCESS, 0)
         if current > nice:
             os.setpriority(os.PRIO_PROCESS, 0, nice)
-    except (PermissionError, OSError) as exc:
+    except OSError as exc:  # PermissionError without CAP_SYS_NICE
         return (f"could not raise the scheduling priority to nice {nice} ({exc.strerror or exc}):"
                 " other work on this computer may delay commands; run as root or grant "
                 "CAP_SYS_NICE")

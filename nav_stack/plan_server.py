@@ -45,15 +45,11 @@ class PlannerServer:
         self._worker = Worker("planner", latency)
         self._lock = threading.Lock()
 
-    def _plan(self, costmap: Costmap2D, start: Any, goal: Any) -> Any:
+    def make_plan(self, costmap: Costmap2D, start: Any, goal: Any, *args: Any) -> Any:
+        """A plan now, on the caller's thread (waits while the server's thread plans);
+        also what the server's thread runs."""
         with self._lock:
-            return self.planner.make_plan(costmap, start, goal)
-
-    def make_plan(self, costmap: Costmap2D, start: Any, goal: Any,
-                  planner: str | None = None) -> Any:
-        """A plan now, on the caller's thread (waits while the server's thread plans)."""
-        with self._lock:
-            return self.planner.make_plan(costmap, start, goal, planner)
+            return self.planner.make_plan(costmap, start, goal, *args)
 
     @property
     def busy(self) -> bool:
@@ -66,7 +62,7 @@ class PlannerServer:
         ``now``; False when one is already under way."""
         if self._worker.busy:
             return False
-        return self._worker.submit(now, self._plan, snapshot(costmap), start, goal, tag=tag)
+        return self._worker.submit(now, self.make_plan, snapshot(costmap), start, goal, tag=tag)
 
     def result(self, now: float) -> Done | None:
         """The plan to hand over at ``now`` (``Done.value`` a PlanResult), or None."""

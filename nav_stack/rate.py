@@ -35,22 +35,12 @@ class LoopStats:
     overruns: int = 0  # ticks that ended past the next deadline
     missed: int = 0  # deadlines skipped because the loop was a whole period behind
     tick_ms: list[float] = field(default_factory=list)
-    late_ms: list[float] = field(default_factory=list)  # how late each tick started
-
-    def as_dict(self) -> dict[str, float | int]:
-        """Counts and the worst lateness, for the run summary."""
-        return {
-            "ticks": self.ticks,
-            "overruns": self.overruns,
-            "missed_ticks": self.missed,
-            "max_late_ms": max(self.late_ms, default=0.0),
-        }
 
 
 class RateLoop:
     """Deadlines at ``start + k·period`` on ``clock``; waits through ``advance``.
 
-    Use :meth:`wait` before each tick and :meth:`ticked` after it (or :meth:`run`).
+    Call :meth:`wait` before each tick and :meth:`ticked` after it.
     ``advance(dt)`` must let ``dt`` seconds of ``clock`` pass (``clock.sleep`` on
     the wall clock; the simulator's step in lockstep).
     """
@@ -90,7 +80,6 @@ class RateLoop:
         dt = due - now
         # lockstep: the simulator must step even a zero wait to stay on the grid
         self._advance(max(dt, 0.0))
-        self.stats.late_ms.append(max(0.0, self.clock.now() - due) * 1e3)
         self._k += 1
         self._t0 = time.perf_counter()
 
@@ -102,12 +91,3 @@ class RateLoop:
         if self._start is not None and self.clock.now() > self.next_deadline:
             self.stats.overruns += 1
         return dt
-
-    def run(self, tick: Callable[[], bool]) -> LoopStats:
-        """Call ``tick`` at the rate until it returns False."""
-        while True:
-            self.wait()
-            go_on = tick()
-            self.ticked()
-            if not go_on:
-                return self.stats

@@ -116,12 +116,6 @@ class Worker:
         finishes it in the background (a running plan cannot be interrupted)."""
         self._future = None
 
-    def wait_idle(self, timeout: float | None = None) -> None:
-        """Block until the thread has finished whatever it is running (for callers
-        that share the job's objects, such as the planner's caches)."""
-        marker = self._pool.submit(lambda: None)
-        marker.result(timeout)
-
     def close(self) -> None:
         """Stop the thread (after the job in flight)."""
         self._future = None
