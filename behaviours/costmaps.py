@@ -1,5 +1,5 @@
 """Costmap upkeep: every new scan goes into the local (odom) and global (map)
-costmaps, through :mod:`nav_stack.costmap`.
+costmaps, through :mod:`nav_stack.costmap.layered`.
 
 Blackboard Variables: reads ``scan``, ``odometry``, ``pose``, ``now``; writes
 ``local_costmap``, ``global_costmap``.

@@ -1,12 +1,12 @@
 """Navigation to the current goal: plan, replan while following, control with DWA.
 
 The global path is planned in ``map`` on the global costmap by the planner server
-(:class:`nav_stack.plan_server.PlannerServer` over
-:class:`nav_stack.planner.GlobalPlanner`) on its own thread, requested at
+(:class:`nav_stack.planner.server.PlannerServer` over
+:class:`nav_stack.planner.global_planner.GlobalPlanner`) on its own thread, requested at
 ``planner_frequency`` (0: only for a new goal or when DWA finds no valid command,
 as move_base) and handed back at a later tick; meanwhile the newest path is moved
 into ``odom`` with the localiser's ``map`` → ``odom`` transform and followed by the
-DWA local planner (:class:`nav_stack.dwa.DWAPlanner`) on the local costmap, once
+DWA local planner (:class:`nav_stack.dwa.planner.DWAPlanner`) on the local costmap, once
 per tick (the tick runs at ``controller_frequency``). Like move_base, a plan that
 cannot be made for ``planner_patience`` seconds (or after ``max_planning_retries``
 failed attempts, when that is 0 or more), no valid command for
@@ -52,13 +52,13 @@ from nav_stack.approach import (
 )
 from nav_stack.geometry import Pose2D, angle_diff, compose_arrays
 from nav_stack.kinematics import arc_pose
-from nav_stack.plan_server import as_server
+from nav_stack.planner.server import as_server
 from nav_stack.route import RouteKeeper
 
 
 def _failed_plan(reason: str) -> Any:
     """A plan result that found nothing, for a planner that raised."""
-    from nav_stack.planner import PlanResult
+    from nav_stack.planner.global_planner import PlanResult
 
     return PlanResult(found=False, path=np.zeros((0, 3)), cost=math.inf, length_m=0.0,
                       expansions=0, time_ms=0.0, planner="?", reason=reason)

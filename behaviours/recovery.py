@@ -34,7 +34,7 @@ from nav_stack.kinematics import arc_pose
 log = logging.getLogger(__name__)
 
 #: How far out the cells a robot stuck touching stands on may be left (m): the moves
-#: of a manoeuvre may leave them, never go deeper (:mod:`nav_stack.dwa_escape`).
+#: of a manoeuvre may leave them, never go deeper (:mod:`nav_stack.dwa.escape`).
 ESCAPE_MARGIN = 0.05
 
 #: Recoveries that move the robot; after them it stands still for up to
@@ -64,7 +64,7 @@ class Recover(NavBehaviour):
         self.local = local_costmap
         self.global_ = global_costmap
         self.planner = planner
-        self.dwa = dwa  # a nav_stack.dwa.DWAPlanner, to drive to the closest reachable point
+        self.dwa = dwa  # a DWAPlanner, to drive to the closest reachable point
         self._target = None  # closest_reachable: where to, the path, and the phase
         self._path = None
         self._best = None  # (distance left, when) of the last progress
@@ -206,7 +206,7 @@ class Recover(NavBehaviour):
         footprint checked on both costmaps (the local one sees people now; the global
         one keeps what the rolling window has not seen or has forgotten); the reason
         when none."""
-        from nav_stack.dwa_escape import EscapeGuard
+        from nav_stack.dwa.escape import EscapeGuard
         from nav_stack.footprint_check import FootprintChecker
         from nav_stack.geometry import compose_arrays
         from nav_stack.manoeuvre import ManoeuvrePlanner
@@ -310,8 +310,8 @@ class Recover(NavBehaviour):
     def _guarded_costs(self, checker, costmap, here):
         """``checker`` prepared on ``costmap``, as a cost function of poses (negative:
         collision). From a pose ``here`` that touches already, the cells it touches
-        may be left, never approached (:func:`nav_stack.dwa_escape.escape_costmap`)."""
-        from nav_stack.dwa_escape import escape_costmap
+        may be left, never approached (:func:`nav_stack.dwa.escape.escape_costmap`)."""
+        from nav_stack.dwa.escape import escape_costmap
 
         checker.prepare(costmap)
         if not checker.collides(here[None])[0]:
@@ -328,7 +328,7 @@ class Recover(NavBehaviour):
         there; without one (or already there) only look around."""
         from scipy import ndimage
 
-        from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE
+        from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE
         from nav_stack.geometry import Pose2D
 
         self._phase, self._target, self._path = "look", None, None

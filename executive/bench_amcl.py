@@ -1,10 +1,10 @@
 """Bench entries for AMCL: one filter update with 5000 and with 500 particles × 30 beams.
 
-What is timed, per call: :meth:`nav_stack.amcl.AmclFilter.update` with an odometry pose
+What is timed, per call: :meth:`nav_stack.amcl.filter.AmclFilter.update` with an odometry pose
 0.25 m (or, at the corners, 90°) on from the last one, so every call is a full update
 (motion model + likelihood-field weights of 30 beams + normalisation), every second
 call also resamples (``resample_interval: 2``; KLD draw of the full count, since
-``min_particles = max_particles``), and then :meth:`~nav_stack.amcl.AmclFilter.estimate`
+``min_particles = max_particles``), and then :meth:`~nav_stack.amcl.filter.AmclFilter.estimate`
 (the cluster statistics). The scans are made beforehand by the lidar twin in the lab
 world (450 points a turn, 0.045 m noise) along a closed 4 m × 1.75 m loop that the
 odometry follows, so the particle cloud stays on the robot as in real use. Parameters
@@ -40,7 +40,7 @@ def _setup(n: int):
     import missions
     from hardware.sim.lidar_twin import LidarTwin
     from hardware.sim.world import load_world
-    from nav_stack.amcl import AmclFilter, AmclParams
+    from nav_stack.amcl.filter import AmclFilter, AmclParams
     from nav_stack.config import load_profile
     from nav_stack.localisation import profile_mount
 

@@ -72,7 +72,7 @@ def _room_map():
 def _local_update():
     import missions
     from nav_stack.config import load_profile
-    from nav_stack.costmap import LocalCostmap
+    from nav_stack.costmap.layered import LocalCostmap
     from nav_stack.geometry import Pose2D
     from nav_stack.scan import LaserScan
 
@@ -118,7 +118,7 @@ def _warehouse():
 )
 def _inflate_warehouse():
     from nav_stack import footprint as fpt
-    from nav_stack.costmap_layers import StaticParams, inflate, interpret_map
+    from nav_stack.costmap.layers import StaticParams, inflate, interpret_map
 
     grid = _warehouse()
     static = interpret_map(grid.data, StaticParams(track_unknown_space=True))
@@ -142,7 +142,7 @@ def _inflate_warehouse():
 def _global_scan_update():
     import missions
     from nav_stack.config import load_profile
-    from nav_stack.costmap import GlobalCostmap
+    from nav_stack.costmap.layered import GlobalCostmap
     from nav_stack.geometry import Pose2D
     from nav_stack.scan import LaserScan
 

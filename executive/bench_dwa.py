@@ -7,7 +7,7 @@ vth_samples 40, sim_time 4.0 s, sim_granularity 0.075 m, a 4 m × 4 m local cost
 ``dwa.heavy_corridor`` is the hard case: the same in a 0.95 m corridor the robot only
 just fits, where most footprint poses are too close for the circle cover to decide and
 go to the exact scanline. ``dwa.escape`` is the same corridor with the robot's side
-pressed onto a wall, so ``escape_margin`` and its guard (:mod:`nav_stack.dwa_escape`)
+pressed onto a wall, so ``escape_margin`` and its guard (:mod:`nav_stack.dwa.escape`)
 run. ``footprint.16k`` times the checker alone on 16 000 poses. ``approach.passage``
 is what one tick of the passage drive asks of ``nav_stack`` in that corridor (instead
 of a DWA cycle): the centre line from the walls, the line-following law's 1.5 s
@@ -28,7 +28,7 @@ from executive.bench import entry
 def _planner(**overrides):
     import missions
     from nav_stack.config import load_profile
-    from nav_stack.dwa import DWAPlanner
+    from nav_stack.dwa.planner import DWAPlanner
 
     return DWAPlanner.from_profile(
         load_profile(missions.path("robots", "reference.yaml")), **overrides
@@ -53,7 +53,7 @@ def _cycle(planner, pose, velocity, plan, costmap, goal):
     description="one DWA cycle, heavy set (861 samples, 4 s), cluttered room, 4 m local map",
 )
 def _dwa_heavy():
-    from nav_stack.dwa_scenes import cluttered_world
+    from nav_stack.dwa.scenes import cluttered_world
     from nav_stack.geometry import Pose2D
 
     planner = _planner()
@@ -71,7 +71,7 @@ def _dwa_heavy():
     description="one DWA cycle, heavy set, inside a 0.95 m corridor (12 cm clearance a side)",
 )
 def _dwa_corridor():
-    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.dwa.scenes import corridor_world
     from nav_stack.geometry import Pose2D
 
     planner = _planner(plan_relative_obstacle_cost=True)
@@ -92,7 +92,7 @@ def _dwa_corridor():
 )
 def _approach_passage():
     from nav_stack.approach import Approach, axis_rollout, centre_line, follow_axis
-    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.dwa.scenes import corridor_world
     from nav_stack.geometry import Pose2D
     from nav_stack.kinematics import arc_pose
 
@@ -123,7 +123,7 @@ def _approach_passage():
     "wall (escape_margin and its guard)",
 )
 def _dwa_escape():
-    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.dwa.scenes import corridor_world
     from nav_stack.geometry import Pose2D
 
     planner = _planner(plan_relative_obstacle_cost=True)
@@ -145,7 +145,7 @@ def _dwa_escape():
     description="footprint cost/collision of 16 000 poses in a cluttered 4 m local map",
 )
 def _footprint_16k():
-    from nav_stack.dwa_scenes import cluttered_world
+    from nav_stack.dwa.scenes import cluttered_world
 
     planner = _planner()
     checker = planner.checker
@@ -163,8 +163,8 @@ def _pinch(wall_across: float | None = None):
     """The manoeuvre benches' scene: the reference robot 5 cm from the wall of a 1.1 m
     corridor, turned toward it, the path on the centre line; with ``wall_across``, a
     wall across the corridor there. Returns the start, the path and the checker."""
-    from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
-    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from nav_stack.dwa.scenes import corridor_world
 
     checker = _planner().checker
     world = corridor_world(width=1.1, length=4.0, margin=3.0)

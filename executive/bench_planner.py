@@ -3,7 +3,7 @@
 All on the warehouse map (missions/maps/warehouse.yaml, 1006 × 1674 cells at
 0.03 m) as a full-map global costmap with the reference robot's parameters, with the
 footprint test on (it passes on these routes, so no footprint-aware second search).
-The search is compiled (numba, :mod:`nav_stack.planner_search`) and stops at the goal;
+The search is compiled (numba, :mod:`nav_stack.planner.search`) and stops at the goal;
 the compile happens when the planner is constructed (``_setup``, before timing).
 
 * ``plan.warehouse``: corner-to-corner (63 m), Dijkstra, on an unchanged costmap: the
@@ -40,9 +40,9 @@ def _setup() -> tuple[Any, Any, Any]:
     import missions
     from nav_stack import footprint as fpt
     from nav_stack.config import load_profile
-    from nav_stack.costmap import GlobalCostmap
+    from nav_stack.costmap.layered import GlobalCostmap
     from nav_stack.maps import load_map
-    from nav_stack.planner import PlannerParams
+    from nav_stack.planner.global_planner import PlannerParams
 
     profile = load_profile(missions.path("robots", "reference.yaml"))
     grid = load_map(missions.path("maps", "warehouse.yaml"))
@@ -54,7 +54,7 @@ def _setup() -> tuple[Any, Any, Any]:
 
 
 def _timed(planner_name: str, start: tuple, goal: tuple, cold: bool = False):
-    from nav_stack.planner import GlobalPlanner
+    from nav_stack.planner.global_planner import GlobalPlanner
 
     costmap, params, footprint = _setup()
 

@@ -84,10 +84,10 @@ def load_setup(opts: RunOptions) -> tuple[Mission, RobotProfile]:
 def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     """The navigation modules for a robot on a map."""
     from nav_stack import footprint as fpt
-    from nav_stack.costmap import GlobalCostmap, LocalCostmap
-    from nav_stack.dwa import DWAPlanner
+    from nav_stack.costmap.layered import GlobalCostmap, LocalCostmap
+    from nav_stack.dwa.planner import DWAPlanner
     from nav_stack.localisation import Localiser
-    from nav_stack.planner import GlobalPlanner
+    from nav_stack.planner.global_planner import GlobalPlanner
 
     localiser = Localiser.from_profile(grid, profile, seed=seed)
     local = LocalCostmap.from_params(profile.nav.local_costmap, grid)
@@ -95,7 +95,7 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     # first robot, cannot hold a goal farther than 4 m away: limitation 2).
     global_ = GlobalCostmap.from_params(profile.nav.global_costmap, grid, rolling_window=False)
     from nav_stack.clock import SimClock
-    from nav_stack.plan_server import SIM_PLAN_LATENCY, PlannerServer
+    from nav_stack.planner.server import SIM_PLAN_LATENCY, PlannerServer
 
     # plans and QR decodes are made on threads of their own; in lockstep simulation
     # they come back after a modelled latency, on the robot when they are done

@@ -402,7 +402,7 @@ def _init_worker() -> None:
 
 
 _PRELOAD = ["executive.runner", "executive.tree", "hardware.sim.sim_robot",
-            "hardware.sim.world", "nav_stack.planner", "nav_stack.dwa"]
+            "hardware.sim.world", "nav_stack.planner.global_planner", "nav_stack.dwa.planner"]
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:

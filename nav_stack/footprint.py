@@ -277,7 +277,7 @@ def rasterise(
 ) -> NDArray[np.int64]:
     """Cells ``[col, row]`` (K, 2) under ``polygon`` (world coordinates, (N, 2)).
 
-    The grid is a :class:`~nav_stack.costmap2d.Costmap2D` (``grid``) or ``resolution``,
+    The grid is a :class:`~nav_stack.costmap.grid.Costmap2D` (``grid``) or ``resolution``,
     ``origin`` (world position of cell (0, 0)'s lower-left corner) and optionally
     ``shape`` (height, width). A cell is taken when its centre is inside the polygon
     (even-odd rule) or, with ``include_outline``, when it is on the Bresenham outline

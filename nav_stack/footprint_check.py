@@ -3,7 +3,7 @@
 The DWA local planner checks the robot's footprint at every point of every sampled
 trajectory: about 16 000 poses per cycle with the heavy parameter set. This module
 answers, for each pose ``(x, y, θ)`` of the polygon ``P`` on a local
-:class:`~nav_stack.costmap2d.Costmap2D`:
+:class:`~nav_stack.costmap.grid.Costmap2D`:
 
 * **collision** (exact): does ``P`` (closed) overlap a LETHAL (254) or
   NO_INFORMATION (255) cell, or leave the map? A cell is a closed square, so a
@@ -56,7 +56,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack import footprint as fpt
-from nav_stack.costmap2d import (
+from nav_stack.costmap.grid import (
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,

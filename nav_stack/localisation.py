@@ -1,6 +1,6 @@
 """The layer around the AMCL filter that the executive talks to.
 
-:class:`Localiser` owns an :class:`~nav_stack.amcl.AmclFilter` and adds what the robot
+:class:`Localiser` owns an :class:`~nav_stack.amcl.filter.AmclFilter` and adds what the robot
 needs around it:
 
 * **Odometry, with resets.** :meth:`Localiser.on_odometry` takes every odometry sample
@@ -49,7 +49,7 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.amcl import AmclFilter, AmclParams, check_covariance
+from nav_stack.amcl.filter import AmclFilter, AmclParams, check_covariance
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D, angle_diff, interpolate, wrap_angle
 from nav_stack.maps import OccupancyGrid

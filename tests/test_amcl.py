@@ -14,9 +14,9 @@ import pytest
 
 import missions
 from hardware.sim.raycast import RayCaster
-from nav_stack.amcl import AmclFilter, AmclParams, check_covariance
-from nav_stack.amcl_motion import odometry_step, sample_motion, wrap_heading, wrap_headings
-from nav_stack.amcl_resample import (
+from nav_stack.amcl.filter import AmclFilter, AmclParams, check_covariance
+from nav_stack.amcl.motion import odometry_step, sample_motion, wrap_heading, wrap_headings
+from nav_stack.amcl.resample import (
     bin_indices,
     bin_keys,
     cluster_stats,
@@ -27,7 +27,7 @@ from nav_stack.amcl_resample import (
     label_bins,
     systematic_indices,
 )
-from nav_stack.amcl_sensor import LikelihoodField, beam_step, select_beams
+from nav_stack.amcl.sensor import LikelihoodField, beam_step, select_beams
 from nav_stack.config import load_profile
 from nav_stack.config.ros import AMCL
 from nav_stack.errors import ConfigError, FrameError, InputError

@@ -17,7 +17,7 @@ from nav_stack.approach import (
     follow_axis,
     lined_up,
 )
-from nav_stack.dwa_scenes import World, corridor_world
+from nav_stack.dwa.scenes import World, corridor_world
 from nav_stack.geometry import Pose2D
 
 BODY = np.array(

@@ -11,14 +11,14 @@ import pytest
 import missions
 from nav_stack import footprint as fpt
 from nav_stack.config import load_profile
-from nav_stack.costmap import GlobalCostmap, LayeredCostmap, LocalCostmap
-from nav_stack.costmap2d import (
+from nav_stack.costmap.grid import (
     FREE_SPACE,
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,
 )
-from nav_stack.costmap_layers import (
+from nav_stack.costmap.layered import GlobalCostmap, LayeredCostmap, LocalCostmap
+from nav_stack.costmap.layers import (
     InflationParams,
     ObservationSource,
     ObstacleLayer,

@@ -22,18 +22,18 @@ from test_footprint_check import ROBOT, reference
 
 import missions
 from nav_stack.config import load_profile
-from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.dwa import (
+from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from nav_stack.dwa.escape import EscapeGuard
+from nav_stack.dwa.mapgrid import BLOCKED, OK, UNREACHABLE, MapGrid, densify, wavefront
+from nav_stack.dwa.planner import (
     COLLISION,
     OSCILLATION,
     SCORED,
     DWAParams,
     DWAPlanner,
 )
-from nav_stack.dwa_escape import EscapeGuard
-from nav_stack.dwa_mapgrid import BLOCKED, OK, UNREACHABLE, MapGrid, densify, wavefront
-from nav_stack.dwa_scenes import World, corridor_world
-from nav_stack.dwa_trajectories import (
+from nav_stack.dwa.scenes import World, corridor_world
+from nav_stack.dwa.trajectories import (
     dynamic_window,
     generated_mask,
     rollout,
@@ -711,7 +711,7 @@ def test_with_ros_absolute_obstacle_cost_it_creeps_before_the_corridor():
 def test_escaping_a_touch_never_pushes_deeper(monkeypatch):
     """``escape_margin``: the right wheel's housing touches a shelf corner ahead of it
     (the lidar's blind spot). The way out may back off or turn away, never press on:
-    without the guard of :mod:`nav_stack.dwa_escape` the chosen rollout drives into it."""
+    without the guard of :mod:`nav_stack.dwa.escape` the chosen rollout drives into it."""
     xs = -5.0 + (np.arange(400) + 0.5) * RES
     X, Y = np.meshgrid(xs, xs)
     occ = (X > 0.0) & (X < 1.5) & (Y < -0.35) & (Y > -1.5)  # corner at (0, -0.35)

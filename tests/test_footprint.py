@@ -214,7 +214,7 @@ def test_rasterise_u_shape_is_not_filled_convexly() -> None:
 
 
 def test_rasterise_on_a_grid_clips_and_orders() -> None:
-    from nav_stack.costmap2d import Costmap2D
+    from nav_stack.costmap.grid import Costmap2D
 
     grid = Costmap2D(np.zeros((8, 8), np.uint8), 0.5, origin=(0.0, 0.0))
     cells = fpt.rasterise(U_SHAPE + np.array([2.5, 2.5]), grid)  # partly off the 4 m x 4 m grid

@@ -15,8 +15,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.dwa_scenes import inflate
+from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from nav_stack.dwa.scenes import inflate
 from nav_stack.errors import InputError
 from nav_stack.footprint_check import (
     COLLISION,

@@ -25,7 +25,7 @@ from hardware.sim.lab_world import ROUTES
 from hardware.sim.lidar_twin import LidarTwin
 from hardware.sim.raycast import WorldCaster
 from hardware.sim.world import load_world
-from nav_stack.amcl import AmclParams
+from nav_stack.amcl.filter import AmclParams
 from nav_stack.config import load_profile
 from nav_stack.errors import ConfigError, InputError
 from nav_stack.geometry import Pose2D, angle_diff

@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
 from nav_stack.footprint_check import FootprintChecker
 from nav_stack.geometry import angle_diff
 from nav_stack.kinematics import arc_pose

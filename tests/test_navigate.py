@@ -80,7 +80,7 @@ def test_a_kept_passage_approach_takes_the_axis_the_new_path_shows():
     mouth, and the approach is replaced by one on the passage's axis. Kept as it was,
     the robot lined up at the slant and wedged itself in the passage."""
     from nav_stack.approach import find_approach
-    from nav_stack.dwa_scenes import corridor_world
+    from nav_stack.dwa.scenes import corridor_world
 
     costmap = corridor_world(width=0.95, length=6.0, resolution=0.05).local_costmap(
         (3.0, 0.0), 12.0)

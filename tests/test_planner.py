@@ -1,7 +1,7 @@
-"""Tests of the global planner (nav_stack.planner): exact costs against an independent
-csgraph reference, the ROS parameters' effects on real maps, goal tolerance, unknown
+"""Tests of the global planner (nav_stack.planner.global_planner): exact costs against an
+independent csgraph reference, the ROS parameters' effects on real maps, goal tolerance, unknown
 space, orientation modes, the footprint test for the long robot, and the compiled
-early-exit search against scipy's full search (nav_stack.planner_search)."""
+early-exit search against scipy's full search (nav_stack.planner.search)."""
 
 from __future__ import annotations
 
@@ -17,13 +17,15 @@ from scipy import ndimage
 from scipy.sparse import csgraph
 
 import missions
-from nav_stack import planner_footprint, planner_search
 from nav_stack.config import load_profile
-from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
 from nav_stack.maps import load_map
-from nav_stack.planner import (
+from nav_stack.planner import footprint as planner_footprint
+from nav_stack.planner import search as planner_search
+from nav_stack.planner.footprint import FootprintRaster, blocked_cells, check_path, fit_maps
+from nav_stack.planner.global_planner import (
     BACKWARD,
     FORWARD,
     FORWARDTHENINTERPOLATE,
@@ -35,8 +37,7 @@ from nav_stack.planner import (
     PlannerParams,
     orient_path,
 )
-from nav_stack.planner_footprint import FootprintRaster, blocked_cells, check_path, fit_maps
-from nav_stack.planner_graph import MOVE_HEADING, MOVES
+from nav_stack.planner.graph import MOVE_HEADING, MOVES
 
 MAPS = Path(__file__).parent / "data" / "maps"
 FOOTPRINT = np.array(
@@ -265,7 +266,7 @@ def test_neutral_cost_trades_length_against_clearance(name: str) -> None:
     minimum-cost paths a higher neutral_cost can only shorten the path and a lower one
     only lengthen it: (n_a − n_b)(L_a − L_b) <= 0. (navigation.md says lowering
     neutral_cost gives straighter paths; for length the exchange argument says the
-    opposite, see the module docstring of nav_stack.planner.)"""
+    opposite, see the module docstring of nav_stack.planner.global_planner.)"""
     costmap, _ = real_map(name)
     for s, g in ROUTES[name]:
         lengths = []
@@ -535,7 +536,7 @@ def test_no_way_for_the_body_keeps_the_path_and_says_so() -> None:
 def reference_graph(costmap: Costmap2D, p: PlannerParams, fit: np.ndarray | None = None,
                     start: tuple[int, int] | None = None) -> sp.csr_matrix:
     """The graph of :func:`reference_cost_fast` as a matrix; with ``fit`` (``(8, h, w)``
-    fit maps in planner_graph.MOVES order) a step in direction d also needs ``fit[d]``
+    fit maps in nav_stack.planner.graph.MOVES order) a step in direction d also needs ``fit[d]``
     at both of its cells, except at ``start``, the cell it leaves from."""
     data = costmap.data
     passable = data < p.lethal_cost - 1

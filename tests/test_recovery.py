@@ -14,7 +14,7 @@ from behaviours.recovery import Recover
 from executive.mission import RecoveryPolicy
 from nav_stack import footprint as fpt
 from nav_stack.config import load_profile
-from nav_stack.costmap import LocalCostmap, ObstacleParams
+from nav_stack.costmap.layered import LocalCostmap, ObstacleParams
 from nav_stack.footprint_check import FootprintChecker
 from nav_stack.geometry import Pose2D
 
@@ -96,7 +96,7 @@ def drive_manoeuvre(start) -> tuple:
     from py_trees.common import Access, Status
 
     from behaviours.blackboard import Goal, MissionState, PoseEstimate
-    from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
     from nav_stack.kinematics import arc_pose
 
     py_trees.blackboard.Blackboard.clear()

@@ -34,8 +34,8 @@ from executive.rerun_log import (
 from hardware.camera.driver import Frame
 from hardware.sim.world import Person, World
 from nav_stack.clock import SimClock
-from nav_stack.costmap2d import Costmap2D
-from nav_stack.dwa import DWAResult
+from nav_stack.costmap.grid import Costmap2D
+from nav_stack.dwa.planner import DWAResult
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
 from nav_stack.maps import OccupancyGrid

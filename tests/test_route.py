@@ -120,7 +120,7 @@ def test_the_navigator_holds_still_until_the_servers_first_plan_then_follows_the
     """Plans come from the planner server's thread a while after the request (0.5 s
     here, simulated): no command before the first one; afterwards DWA follows the
     newest path while the next plan is being made."""
-    from nav_stack.plan_server import PlannerServer
+    from nav_stack.planner.server import PlannerServer
 
     nav, planner, bb = _navigator()
     server = PlannerServer(planner, latency=0.5)

@@ -8,10 +8,10 @@ import time
 import numpy as np
 import pytest
 
-from nav_stack.costmap2d import Costmap2D
+from nav_stack.costmap.grid import Costmap2D
 from nav_stack.geometry import Pose2D
-from nav_stack.plan_server import PlannerServer, SyncPlanner, as_server
-from nav_stack.planner import GlobalPlanner, PlannerParams
+from nav_stack.planner.global_planner import GlobalPlanner, PlannerParams
+from nav_stack.planner.server import PlannerServer, SyncPlanner, as_server
 from nav_stack.worker import Worker
 
 

@@ -4,7 +4,7 @@
 [--seed N] [--noisy-odometry SEED] [--initial X Y TH] [--trajectory PATH] [--json]``
 
 Every scan of the recording (any log :func:`hardware.logs.read_log` reads) goes to
-:class:`nav_stack.amcl.AmclFilter` with the odometry pose at its stamp, as on the robot
+:class:`nav_stack.amcl.filter.AmclFilter` with the odometry pose at its stamp, as on the robot
 (the filter updates when the odometry moved ``update_min_d`` / ``update_min_a``). The
 parameters are the robot profile's amcl section (``--robot``, ``--params``); the laser
 is the log's: its mount, and each scan's own angles and range limits (a Radish SICK
@@ -48,7 +48,7 @@ def replay(
 ) -> dict[str, np.ndarray]:
     """Run the filter over the log: per scan the pose, the set's position std and
     whether the filter updated."""
-    from nav_stack.amcl import AmclFilter
+    from nav_stack.amcl.filter import AmclFilter
     from nav_stack.geometry import Pose2D
 
     frame = log.scans[0].frame_id if len(log) else "lidar_frame"
@@ -88,7 +88,7 @@ def _errors(poses: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> dict[str,
 
 
 def _run(args: argparse.Namespace) -> int:
-    from nav_stack.amcl import AmclParams
+    from nav_stack.amcl.filter import AmclParams
     from nav_stack.maps import load_map
     from nav_stack.slam.trajectory import write_trajectory
 

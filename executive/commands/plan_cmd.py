@@ -28,12 +28,18 @@ from typing import Any
 
 from executive.profile_args import add_robot_argument, load_robot
 from nav_stack import footprint as fpt
-from nav_stack.costmap import GlobalCostmap
-from nav_stack.costmap2d import Costmap2D
+from nav_stack.costmap.grid import Costmap2D
+from nav_stack.costmap.layered import GlobalCostmap
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
 from nav_stack.maps import load_map
-from nav_stack.planner import FOOTPRINT_MODES, PLANNERS, GlobalPlanner, PlannerParams, PlanResult
+from nav_stack.planner.global_planner import (
+    FOOTPRINT_MODES,
+    PLANNERS,
+    GlobalPlanner,
+    PlannerParams,
+    PlanResult,
+)
 
 EXIT_OK = 0
 EXIT_FAILED = 1

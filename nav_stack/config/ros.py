@@ -514,7 +514,7 @@ AMCL: Table = {
     "beam_skip_threshold": real(0.3, "beam skipping: share of agreeing particles", **_FRACTION),
     "beam_skip_error_threshold": real(0.9, "beam skipping: share of skipped beams", **_FRACTION),
     "restore_defaults": boolean(False, "dynamic_reconfigure: restore the defaults"),
-    # navexec extensions (see nav_stack/amcl.py).
+    # navexec extensions (see nav_stack/amcl/filter.py).
     "likelihood_field_from": string(
         "surface", "navexec: distances from wall surfaces (surface) or every occupied cell "
         "(occupied, ROS)", choices=("surface", "occupied"),

@@ -17,7 +17,7 @@ of ``DWAPlannerROS::computeVelocityCommands`` (with move_base's goal check first
    acceleration window and ``sqrt(2·acc_lim_th·|Δθ|)`` (so it can stop on the goal
    heading); each of those commands is rolled out and scored like a sample and sent
    only if valid.
-3. **Sampling and rollout** (:mod:`nav_stack.dwa_trajectories`): the dynamic window,
+3. **Sampling and rollout** (:mod:`nav_stack.dwa.trajectories`): the dynamic window,
    ``vx_samples × vy_samples × vth_samples`` samples, one trajectory per sample,
    ``(S, T, 3)`` poses at once.
 4. **Critics**, ROS's set and scales (``DWAPlanner::reconfigure``):
@@ -34,7 +34,7 @@ of ``DWAPlannerROS::computeVelocityCommands`` (with move_base's goal check first
      point, switched off within ``forward_point_distance·sqrt(cheat_factor)`` of the
      plan's end;
    - path / goal: ``path_distance_bias·res`` / ``goal_distance_bias·res ×`` the path /
-     local-goal grid distance (:mod:`nav_stack.dwa_mapgrid`) at the last pose; a
+     local-goal grid distance (:mod:`nav_stack.dwa.mapgrid`) at the last pose; a
      trajectory with any pose off the map, on a blocked cell or cut off from the
      targets is rejected (the forward-point critics reject only for off-map points);
    - twirling: ``twirling_scale × |vθ|``.
@@ -63,7 +63,7 @@ collision, every trajectory collides and ROS's DWA stops for good; with a margin
 lethal cells within it of the footprint count as inscribed for that cycle, so moving
 away or along becomes possible (a person who stopped a few centimetres from the body);
 no rollout may bring one of those cells nearer the body than it is, or than half a
-cell's diagonal (:mod:`nav_stack.dwa_escape`): out, never deeper.
+cell's diagonal (:mod:`nav_stack.dwa.escape`): out, never deeper.
 
 ``tail_point_distance`` (navexec, 0 by default): a point that far behind base_link at
 each rollout's end is scored against the plan, as ``alignment`` scores the forward
@@ -112,11 +112,11 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
-from nav_stack.dwa_escape import EscapeGuard, escape_costmap
-from nav_stack.dwa_mapgrid import DistanceField, MapGrid
-from nav_stack.dwa_params import DWAParams
-from nav_stack.dwa_trajectories import dynamic_window, rollout, sample_grid
+from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
+from nav_stack.dwa.escape import EscapeGuard, escape_costmap
+from nav_stack.dwa.mapgrid import DistanceField, MapGrid
+from nav_stack.dwa.params import DWAParams
+from nav_stack.dwa.trajectories import dynamic_window, rollout, sample_grid
 from nav_stack.errors import InputError
 from nav_stack.footprint_check import FootprintChecker, InflationCostModel, footprint_radii
 from nav_stack.geometry import Pose2D, angle_diff

@@ -62,7 +62,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from nav_stack import footprint as fpt
-from nav_stack.costmap2d import (
+from nav_stack.costmap.grid import (
     FREE_SPACE,
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,

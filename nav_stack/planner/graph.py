@@ -1,9 +1,10 @@
 """The planner's search graph: the costmap's cells, 8-connected, held as a padded grid.
 
-Graph (the exact definition :mod:`nav_stack.planner` documents and the tests rebuild):
+Graph (the exact definition :mod:`nav_stack.planner.global_planner` documents and the
+tests rebuild):
 
 * one node per cell; a cell is *passable* when its traversal cost ``tc`` is finite
-  (see :func:`nav_stack.planner.traversal_cost`);
+  (see :func:`nav_stack.planner.global_planner.traversal_cost`);
 * from every cell an edge to each of its 8 neighbours that is passable, weighted
   ``len · tc(target)`` with ``len`` 1 for the 4 axial steps and √2 for the 4 diagonal
   ones; a diagonal step also needs both cells beside it (sharing the corner it crosses)
@@ -16,7 +17,7 @@ there too), plus a table of the traversal cost of each of the 256 values
 (:func:`cost_table`, ``inf`` where impassable). Node ``i`` is padded cell
 ``divmod(i, width + 2)``; its neighbour in direction ``d`` is ``i + offset[d]``. Nothing
 else is built per map: a plan on a new or changed costmap costs one copy of it.
-:mod:`nav_stack.planner_search` searches this graph.
+:mod:`nav_stack.planner.search` searches this graph.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from numpy.typing import NDArray
 SQRT2 = math.sqrt(2.0)
 
 #: The 8 moves as (d_row, d_col, length in cells); row = +y, col = +x. The search
-#: kernels (nav_stack.planner_search) use this order.
+#: kernels (nav_stack.planner.search) use this order.
 MOVES: tuple[tuple[int, int, float], ...] = (
     (0, 1, 1.0),
     (0, -1, 1.0),

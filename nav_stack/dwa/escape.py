@@ -27,7 +27,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack import footprint as fpt
-from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
+from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
 from nav_stack.geometry import Pose2D
 
 #: Spacing of the distance field in base_link (metres).

@@ -11,10 +11,10 @@ scans, with the parameters and meanings of ROS amcl (``amcl_node.cpp``, ``pf.c``
   the filter only when the odometry moved more than ``update_min_d`` in x *or* in y
   (each axis of ``odom`` separately, as ROS compares them) or turned more than
   ``update_min_a``; otherwise it is ignored. An update moves every particle with the
-  motion model (:mod:`nav_stack.amcl_motion`, ``odom_model_type`` ``diff`` or
+  motion model (:mod:`nav_stack.amcl.motion`, ``odom_model_type`` ``diff`` or
   ``diff-corrected``, ``odom_alpha1..4``), multiplies its weight by the
-  likelihood-field model (:mod:`nav_stack.amcl_sensor`), normalises, and every
-  ``resample_interval``-th update resamples (:mod:`nav_stack.amcl_resample`: KLD count
+  likelihood-field model (:mod:`nav_stack.amcl.sensor`), normalises, and every
+  ``resample_interval``-th update resamples (:mod:`nav_stack.amcl.resample`: KLD count
   between ``min_particles`` and ``max_particles`` with ``kld_err``, ``kld_z``;
   low-variance draw). With ``selective_resampling`` the resampling is skipped while
   the effective sample size is above half the particle count.
@@ -55,7 +55,7 @@ difference changes results on a ROS map):
   honoured; headings are wrapped and the heading bins wrap round; a cluster's heading
   moments are normalised by its own weight; ``w_avg`` does not depend on the particle
   count; a random pose is anywhere in its free cell (ROS: the cell's centre); the
-  resampled set is drawn with a low-variance comb (see :mod:`nav_stack.amcl_resample`).
+  resampled set is drawn with a low-variance comb (see :mod:`nav_stack.amcl.resample`).
 * Kept from ROS although odd: ``kld_z`` is the normal quantile itself; one occupied
   histogram bin asks for ``max_particles``, so a tight cloud that fits in one
   0.5 m × 0.5 m × 10° bin is resampled to ``max_particles`` (and back to
@@ -78,9 +78,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.amcl_motion import MOTION_MODELS, sample_motion, wrap_heading
-from nav_stack.amcl_resample import ClusterStats, HeadingTrig, cluster_stats, kld_resample_indexed
-from nav_stack.amcl_sensor import FIELD_SOURCES, BeamSet, LikelihoodField, select_beams
+from nav_stack.amcl.motion import MOTION_MODELS, sample_motion, wrap_heading
+from nav_stack.amcl.resample import ClusterStats, HeadingTrig, cluster_stats, kld_resample_indexed
+from nav_stack.amcl.sensor import FIELD_SOURCES, BeamSet, LikelihoodField, select_beams
 from nav_stack.errors import ConfigError, FrameError, InputError
 from nav_stack.geometry import Pose2D, wrap_angle
 from nav_stack.maps import FREE, OccupancyGrid

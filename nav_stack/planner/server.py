@@ -2,7 +2,8 @@
 
 move_base plans on a thread of its own while the controller keeps following the
 newest plan; :class:`PlannerServer` does the same over a
-:class:`~nav_stack.planner.GlobalPlanner`. :meth:`~PlannerServer.request` takes a copy
+:class:`~nav_stack.planner.global_planner.GlobalPlanner`.
+:meth:`~PlannerServer.request` takes a copy
 of the costmap and starts a plan on a :class:`~nav_stack.worker.Worker`;
 :meth:`~PlannerServer.result` hands the plan back at a later control tick (when it is
 done in real time, or after the modelled ``latency`` in a lockstep simulation).
@@ -19,7 +20,7 @@ import dataclasses
 import threading
 from typing import Any
 
-from nav_stack.costmap2d import Costmap2D
+from nav_stack.costmap.grid import Costmap2D
 from nav_stack.worker import Done, Worker
 
 #: Seconds of simulated time from a plan request to its result in lockstep simulation:

@@ -1,8 +1,8 @@
 """Layered costmaps: costmap_2d's master grid with its layers, global and local.
 
-A :class:`LayeredCostmap` holds one master :class:`~nav_stack.costmap2d.Costmap2D`
+A :class:`LayeredCostmap` holds one master :class:`~nav_stack.costmap.grid.Costmap2D`
 and its layers in plugin order (static, obstacle, inflation by default; see
-:mod:`nav_stack.costmap_layers` for each layer's rules). Each update, as
+:mod:`nav_stack.costmap.layers` for each layer's rules). Each update, as
 costmap_2d's ``LayeredCostmap::updateMap``: the master cells to redo are reset to
 the default (NO_INFORMATION with ``track_unknown_space``, else FREE), then every
 layer writes into them in turn: the static layer overwrites, the obstacle layer
@@ -37,8 +37,8 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack import footprint as fpt
 from nav_stack.config.ros import LAYER_TYPES
-from nav_stack.costmap2d import FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.costmap_layers import (
+from nav_stack.costmap.grid import FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from nav_stack.costmap.layers import (
     Box,
     InflationLayer,
     InflationParams,

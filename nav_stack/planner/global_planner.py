@@ -11,7 +11,7 @@ impassable (ROS marks them LETHAL). The start cell is where the robot is: as ROS
 ``clearRobotCell`` does, it may be left whatever its cost, unless it holds
 LETHAL_OBSTACLE (the robot cannot be inside an obstacle: that is reported).
 
-**Graph** (:mod:`nav_stack.planner_graph`). One node per cell, 8-connected: a step to
+**Graph** (:mod:`nav_stack.planner.graph`). One node per cell, 8-connected: a step to
 one of the 4 side neighbours weighs ``tc(target)``, a diagonal step ``√2 · tc(target)``
 and needs both cells beside the diagonal passable (no cutting between two blocked
 cells that touch at a corner). ROS's DijkstraExpansion propagates on 4 neighbours with
@@ -26,7 +26,7 @@ traversal costs. ``PlanResult.cost`` is this sum, recomputed from the path.
 
 **Search.** ``dijkstra`` and ``astar`` both return a minimum-cost path of that graph
 (the same cost; ties may pick different cells), with a compiled search that stops when
-it settles the goal (:mod:`nav_stack.planner_search`, numba). Dijkstra keeps its queue
+it settles the goal (:mod:`nav_stack.planner.search`, numba). Dijkstra keeps its queue
 in buckets as wide as the smallest step cost, so every cell of the current bucket is
 final and none needs a heap. A* is the same search keyed on ``g + h``, with
 ``h = (1 − 1/64) · min_cost ·`` the octile distance to the goal (``min_cost`` the free
@@ -62,12 +62,12 @@ when the goal was moved), ``N >= 2``. Headings follow ``orientation_mode``
 (:func:`orient_path`, global_planner's ``OrientationFilter``).
 
 **Footprint.** With a footprint, the path is checked with the real polygon at the
-headings the robot drives it (:func:`nav_stack.planner_footprint.check_path`,
+headings the robot drives it (:func:`nav_stack.planner.footprint.check_path`,
 including the turns in place at the start and the goal). Where it does not fit and
 ``footprint_mode`` is ``"replan"``, the planner searches again on the same graph with
 one more rule: a step in direction d is allowed only where the footprint at the
 step's heading fits at both of its cells (a heading-dependent configuration space,
-:func:`nav_stack.planner_footprint.fit_maps`). That second search only runs when the
+:func:`nav_stack.planner.footprint.fit_maps`). That second search only runs when the
 first path does not fit, so ordinary plans stay fast; it works on windows of the map
 that grow until the path found is provably optimal (:meth:`GlobalPlanner._fit_search`).
 Remaining conflicts (for example turns in place at a tight corner, which a 2-D search
@@ -85,18 +85,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack import planner_footprint
-from nav_stack.costmap2d import LETHAL_OBSTACLE, Costmap2D
+from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D, angle_diff, wrap_angle
-from nav_stack.planner_footprint import (
+from nav_stack.planner import footprint as planner_footprint
+from nav_stack.planner.footprint import (
     FootprintConflict,
     FootprintRaster,
     blocked_cells,
     check_path,
     fit_maps,
 )
-from nav_stack.planner_graph import (
+from nav_stack.planner.graph import (
     MOVE_HEADING,
     SQRT2,
     cells_of,
@@ -106,7 +106,7 @@ from nav_stack.planner_graph import (
     octile,
     padded_grid,
 )
-from nav_stack.planner_search import ASTAR_SCALE, SearchSpace, search, walk, warm_up
+from nav_stack.planner.search import ASTAR_SCALE, SearchSpace, search, walk, warm_up
 
 PLANNERS: tuple[str, ...] = ("dijkstra", "astar")
 
@@ -335,14 +335,14 @@ def _as_pose(p: Pose2D | ArrayLike, what: str) -> Pose2D:
 
 
 class GlobalPlanner:
-    """Plans on a :class:`~nav_stack.costmap2d.Costmap2D` (module docstring).
+    """Plans on a :class:`~nav_stack.costmap.grid.Costmap2D` (module docstring).
 
     ``footprint`` ((N, 2) polygon in base_link) enables the footprint test;
     ``footprint_mode``: ``"off"``, ``"check"`` (report only) or ``"replan"`` (search
     again where it does not fit; the default). ``unknown_is_obstacle``: whether the
     body may cover unknown cells (the local planner says no). Constructing a planner
     compiles the search kernels (or loads them from numba's cache,
-    :func:`nav_stack.planner_search.warm_up`), once per process, so that no plan pays
+    :func:`nav_stack.planner.search.warm_up`), once per process, so that no plan pays
     for it. The planner keeps its work arrays between plans (one copy of the costmap
     and the search's per-cell arrays); a planner is not for two threads at once.
     """
@@ -468,7 +468,7 @@ class GlobalPlanner:
         return float(np.sum(length * tc[1:][moved]))
 
     def _hmin(self, planner: str) -> float:
-        """A*'s heuristic scale (planner_search.ASTAR_SCALE × min_cost); 0 for Dijkstra."""
+        """A*'s heuristic scale (``search.ASTAR_SCALE`` × min_cost); 0 for Dijkstra."""
         return ASTAR_SCALE * self.params.min_cost if planner == "astar" else 0.0
 
     def _reach(

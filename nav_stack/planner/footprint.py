@@ -10,7 +10,7 @@ inflated costmap can still be impossible for the body. Two tools:
 * :func:`fit_maps`: for each of the 8 move headings, which cells the footprint fits at
   with that heading, a dilation of the obstacle cells by the rotated footprint; the
   planner uses them to search again so that the body fits (see
-  :mod:`nav_stack.planner`).
+  :mod:`nav_stack.planner.global_planner`).
 
 The footprint is rasterised once per heading bin (:class:`FootprintRaster`), with
 ``base_link`` at a cell's centre: a cell belongs to it when its centre lies inside the
@@ -18,7 +18,7 @@ polygon or the polygon's outline passes through it, so obstacles thinner than a 
 between two outline samples are still caught.
 
 The per-cell loops (the polygon test of the raster, the worst cell under each pose)
-are compiled with numba, as the search is (:mod:`nav_stack.planner_search`, which
+are compiled with numba, as the search is (:mod:`nav_stack.planner.search`, which
 also says where the compiled code is cached); :func:`warm_up` compiles them ahead.
 """
 
@@ -31,9 +31,9 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap2d import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.planner_search import jit
+from nav_stack.planner.search import jit
 
 
 class FootprintConflict(NamedTuple):
@@ -208,7 +208,7 @@ _warm: list[bool] = []
 
 def warm_up() -> None:
     """Compile (or load from numba's cache) this module's kernels, on a tiny footprint,
-    once per process (:class:`~nav_stack.planner.GlobalPlanner` calls it)."""
+    once per process (:class:`~nav_stack.planner.global_planner.GlobalPlanner` calls it)."""
     if _warm:
         return
     raster = FootprintRaster(np.array([[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1]]), 0.1, 4)

@@ -1,6 +1,6 @@
 """The planner's compiled search: Dijkstra and A* that stop at the goal (numba).
 
-The graph is :mod:`nav_stack.planner_graph`'s: the padded costmap ``P`` (uint8, one
+The graph is :mod:`nav_stack.planner.graph`'s: the padded costmap ``P`` (uint8, one
 ring of blocked cells around it) and the traversal-cost table ``lut`` (cost of entering
 a cell of each costmap value, ``inf`` where impassable). Neighbours are found by index
 arithmetic, so nothing is built per map but ``P`` itself.
@@ -31,7 +31,7 @@ and cached on disk (``cache=True``: in ``NUMBA_CACHE_DIR`` when set, else in
 ``~/.cache/numba``; with no writable place, as a read-only install run by a user
 without a home, they are compiled in memory in every process). A first compile takes
 several seconds, a load from the cache about half a second. :func:`warm_up` does it
-ahead, on a tiny grid; :class:`~nav_stack.planner.GlobalPlanner` calls it when it is
+ahead, on a tiny grid; :class:`~nav_stack.planner.global_planner.GlobalPlanner` calls it when it is
 constructed, so the compile never lands inside a control tick. The kernels release
 the GIL, so the control thread runs while the planner server's thread searches.
 """
@@ -49,7 +49,7 @@ from numpy.typing import NDArray
 
 SQRT2 = math.sqrt(2.0)
 
-#: Flag bits: low 3 bits the direction index (planner_graph.MOVES) of the step that
+#: Flag bits: low 3 bits the direction index (nav_stack.planner.graph.MOVES) of the step that
 #: reached the cell, then the settled bit.
 SETTLED = 8
 

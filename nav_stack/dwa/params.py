@@ -7,7 +7,7 @@ Build it from a resolved profile section with :meth:`DWAParams.from_section`
 navexec's own and keep ROS's behaviour by default: ``integration``,
 ``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries``,
 ``escape_margin``, ``tail_point_distance`` and ``judged_xy_goal_tolerance`` (0: off;
-:meth:`~nav_stack.dwa.DWAPlanner.from_profile` sets it to the profile's
+:meth:`~nav_stack.dwa.planner.DWAPlanner.from_profile` sets it to the profile's
 ``xy_goal_tolerance`` when ``goal_aim`` shrinks the one the planner aims at).
 
 Parameters ROS reads but does not use in its DWA are accepted and ignored:
@@ -41,7 +41,7 @@ class DWAParams:
     constant-velocity arc exactly (only with ``use_dwa``);
     ``plan_relative_obstacle_cost`` — score only the footprint cost a trajectory
     pays *beyond* what the plan itself pays over the same stretch (see
-    :mod:`nav_stack.dwa`; False: ROS's absolute cost); ``footprint_bulge`` — how far the
+    :mod:`nav_stack.dwa.planner`; False: ROS's absolute cost); ``footprint_bulge`` — how far the
     footprint checker's circle cover may exceed the footprint (m).
     """
 

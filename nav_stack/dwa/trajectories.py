@@ -20,7 +20,7 @@ This is base_local_planner's ``SimpleTrajectoryGenerator`` and ``VelocityIterato
   ``n_s`` poses *before* each step: the robot's pose first, the pose at ``T`` never.
   navexec keeps the pose at ``T`` apart (``Rollout.end``): a slow sample has one step,
   so ROS checks only the pose the robot already stands in, and the planner checks
-  the end as well (see :mod:`nav_stack.dwa`).
+  the end as well (see :mod:`nav_stack.dwa.planner`).
 * **Motion**: with ``use_dwa`` the velocity is the sample throughout; without, it
   moves toward the sample by at most ``a·dt_s`` per step (ROS applies the ramp twice
   before the first move, and reports the velocity after one ramp). Positions follow
@@ -37,7 +37,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.dwa_params import DWAParams
+from nav_stack.dwa.params import DWAParams
 
 _EPS = 1e-4  # SimpleTrajectoryGenerator's tolerance on the velocity limits
 

@@ -36,7 +36,7 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.costmap2d import INSCRIBED_INFLATED_OBSTACLE, NO_INFORMATION, Costmap2D
+from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, NO_INFORMATION, Costmap2D
 
 #: failure codes of :meth:`DistanceField.failures` (ROS's critic return values)
 OK = 0
