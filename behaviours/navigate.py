@@ -50,7 +50,8 @@ from nav_stack.approach import (
     follow_axis,
     lined_up,
 )
-from nav_stack.geometry import Pose2D, angle_diff, compose_arrays
+from nav_stack.controller.follow import dwa_step
+from nav_stack.geometry import Pose2D, angle_diff
 from nav_stack.kinematics import arc_pose
 from nav_stack.planner.server import as_server
 from nav_stack.route import RouteKeeper
@@ -62,17 +63,6 @@ def _failed_plan(reason: str) -> Any:
 
     return PlanResult(found=False, path=np.zeros((0, 3)), cost=math.inf, length_m=0.0,
                       expansions=0, time_ms=0.0, planner="?", reason=reason)
-
-
-def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: Any, goal_map: Pose2D,
-             local_costmap: Any) -> Any:
-    """One DWA cycle in ``odom`` (the local costmap's frame) for a path and a goal
-    given in ``map``; ``odo`` is the newest odometry sample (its velocity in odom)."""
-    o2m = map_to_odom.inverse()
-    path_odom = compose_arrays(o2m.as_array(), np.asarray(path_map))
-    th = odo.pose.theta
-    v = odo.vx * math.cos(th) + odo.vy * math.sin(th)
-    return dwa.compute(odo.pose, (v, odo.vth), path_odom, local_costmap, o2m @ goal_map)
 
 
 class NavigateToGoal(NavBehaviour):

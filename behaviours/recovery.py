@@ -27,7 +27,7 @@ import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import NavBehaviour, mission_state
-from behaviours.navigate import dwa_step
+from nav_stack.controller.follow import dwa_step
 from nav_stack.geometry import angle_diff
 from nav_stack.kinematics import arc_pose
 
