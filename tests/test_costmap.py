@@ -27,6 +27,7 @@ from nav_stack.costmap.layers import (
     inflate,
     interpret_map,
     lethal_distance_sq,
+    shift_grid,
 )
 from nav_stack.errors import ConfigError, InputError, MapError
 from nav_stack.geometry import Pose2D
@@ -181,7 +182,7 @@ def small_local(**kw) -> LocalCostmap:
 # ----------------------------------------------------------------------------- inflation
 
 
-@pytest.mark.parametrize("engine", ["opencv", "scipy"])
+@pytest.mark.parametrize("engine", ["numba", "opencv", "scipy"])
 @pytest.mark.parametrize(
     "res, radius, inscribed, k, inflate_unknown",
     [
@@ -254,6 +255,77 @@ def test_lethal_distance_engines_agree() -> None:
     np.testing.assert_array_equal(a, b)
     assert (lethal_distance_sq(mask, cap=25) <= 26).all()
     assert (lethal_distance_sq(np.zeros((4, 4), bool), cap=9) == 10).all()
+
+
+def test_numba_distance_transform_is_exact() -> None:
+    """The compiled integer transform against SciPy's, with and without caps (a cap that
+    is not a square too: distances up to it must stay exact), on sparse and dense masks."""
+    rng = np.random.default_rng(31)
+    for shape, p in [((120, 90), 0.004), ((37, 61), 0.3), ((1, 50), 0.05), ((64, 1), 0.05),
+                     ((80, 80), 0.0005)]:
+        mask = rng.random(shape) < p
+        mask.flat[rng.integers(mask.size)] = True
+        exact = lethal_distance_sq(mask, engine="scipy")
+        np.testing.assert_array_equal(lethal_distance_sq(mask, engine="numba"), exact)
+        for cap in (0, 1, 25, 30, 200, 5000):
+            np.testing.assert_array_equal(
+                lethal_distance_sq(mask, cap=cap, engine="numba"), np.minimum(exact, cap + 1)
+            )
+    assert (lethal_distance_sq(np.zeros((4, 4), bool), cap=9, engine="numba") == 10).all()
+
+
+@pytest.mark.parametrize("inflate_unknown", [False, True])
+def test_numba_inflation_equals_the_transform_engines(inflate_unknown) -> None:
+    """Boxes anywhere (at the edges, empty, whole), in place, into another array and into
+    a non-contiguous one: the compiled inflation writes what OpenCV's transform gives."""
+    rng = np.random.default_rng(32 + inflate_unknown)
+    for shape, p_lethal in [((70, 90), 0.01), ((41, 33), 0.2), ((50, 60), 0.0)]:
+        costs = random_costs(rng, shape, p_lethal=p_lethal)
+        h, w = shape
+        boxes = [None, (0, 0, w, h), (5, 3, 20, 30), (w - 7, h - 9, w, h), (10, 10, 10, 20)]
+        for _ in range(6):
+            c0, c1 = sorted(rng.integers(0, w + 1, 2))
+            r0, r1 = sorted(rng.integers(0, h + 1, 2))
+            boxes.append((int(c0), int(r0), int(c1), int(r1)))
+        for box in boxes:
+            args = (0.05, 0.6, 0.18, 4.0)
+            kw = dict(inflate_unknown=inflate_unknown, box=box)
+            expect = inflate(costs, *args, engine="opencv", **kw)
+            np.testing.assert_array_equal(inflate(costs, *args, engine="numba", **kw), expect)
+            same = costs.copy()
+            assert inflate(same, *args, engine="numba", out=same, **kw) is same
+            np.testing.assert_array_equal(same, expect)
+            strided = np.zeros((h, 2 * w), np.uint8)[:, ::2]
+            inflate(costs, *args, engine="numba", out=strided, **kw)
+            np.testing.assert_array_equal(strided, expect)
+
+
+def test_fixed_costmap_inflates_the_map_once_and_stays_exact() -> None:
+    """A fixed global costmap keeps the inflation of the map's walls and each update
+    transforms only the obstacles off them: the same grids as a costmap inflating
+    everything every time (OpenCV), also when an overwriting obstacle layer clears a wall
+    (then the box is inflated in full)."""
+    grid = load_map("tests/data/maps/tb3_sandbox.yaml")
+    rng = np.random.default_rng(12)
+    angles = np.linspace(-math.pi, math.pi, 180, endpoint=False)
+    for method in (1, 0):
+        obstacle = ObstacleParams(combination_method=method, sources=(
+            ObservationSource(obstacle_range=4.0, raytrace_range=4.5),))
+        fast, slow = (
+            GlobalCostmap(grid, footprint=fpt.pad(ROBOT, 0.01), obstacle=obstacle,
+                          inflation=InflationParams(1.0, 6.0), track_unknown_space=True,
+                          engine=engine)
+            for engine in ("numba", "opencv")
+        )
+        np.testing.assert_array_equal(fast.costmap.data, slow.costmap.data)
+        robot = Pose2D(-2.0, -0.5, 0.3)
+        for i in range(8):
+            scan = scan_of(angles, rng.uniform(0.3, 5.0, 180), stamp=float(i))
+            for gc in (fast, slow):
+                gc.update(scan, robot.compose(LD06_MOUNT), robot, stamp=float(i))
+            np.testing.assert_array_equal(fast.costmap.data, slow.costmap.data)
+            robot = robot.compose(Pose2D(0.3, 0.0, 0.4))
+        assert fast.layer("inflation_layer")._base is not None
 
 
 # ----------------------------------------------------------------------------- static layer
@@ -621,6 +693,106 @@ def test_rolling_origin_follows_costmap_2d() -> None:
         dcol, drow = int((new_x - ox) / 0.05), int((new_y - oy) / 0.05)
         assert lc.update_origin((x, y)) == (dcol, drow)
         assert lc.origin == pytest.approx((ox + dcol * 0.05, oy + drow * 0.05))
+
+
+def test_shift_grid_compiled_equals_numpy() -> None:
+    """The compiled shift (C-ordered uint8 / float64 grids) and numpy's slices (any other
+    grid) move the same cells."""
+    rng = np.random.default_rng(14)
+    for dtype, fill in ((np.uint8, 255), (np.float64, -np.inf)):
+        grid = rng.integers(0, 250, (23, 31)).astype(dtype)
+        for dcol, drow in [(0, 0), (3, 0), (-2, 0), (0, 4), (0, -5), (2, -3), (-7, 6),
+                           (30, 1), (-31, 0), (0, 23), (1, -40)]:
+            fast = grid.copy()
+            slow = np.asfortranarray(grid)  # not C-ordered: numpy's path
+            shift_grid(fast, dcol, drow, fill)
+            shift_grid(slow, dcol, drow, fill)
+            np.testing.assert_array_equal(fast, slow)
+            expect = np.full(grid.shape, fill, dtype)
+            for r in range(23):
+                for c in range(31):
+                    if 0 <= r + drow < 23 and 0 <= c + dcol < 31:
+                        expect[r, c] = grid[r + drow, c + dcol]
+            np.testing.assert_array_equal(fast, expect)
+
+
+def test_footprint_clearing_frees_the_rasterised_cells() -> None:
+    """Footprint clearing frees exactly footprint.rasterise's cells (outline included),
+    also for a robot partly off the grid, and marks their box dirty."""
+    rng = np.random.default_rng(15)
+    lc = small_local(footprint_clearing_enabled=True)
+    lc.update_origin((0.0, 0.0))
+    layer: ObstacleLayer = lc.layer("obstacle_layer")
+    fp = lc.footprint
+    for _ in range(25):
+        pose = Pose2D(*rng.uniform(-2.3, 2.3, 2), rng.uniform(-math.pi, math.pi))
+        layer.data[...] = LETHAL_OBSTACLE
+        layer.dirty = None
+        layer.clear_footprint(pose, fp)
+        cells = fpt.rasterise(fpt.transform(fp, pose), lc.costmap)
+        expect = np.full(layer.data.shape, LETHAL_OBSTACLE, np.uint8)
+        expect[cells[:, 1], cells[:, 0]] = FREE_SPACE
+        np.testing.assert_array_equal(layer.data, expect)
+        if len(cells):
+            assert layer.dirty == (cells[:, 0].min(), cells[:, 1].min(),
+                                   cells[:, 0].max() + 1, cells[:, 1].max() + 1)
+        else:
+            assert layer.dirty is None
+
+
+def test_marking_confirmations_evidence_equals_a_numpy_reference() -> None:
+    """The compiled evidence count against the rule written out with numpy: returns add
+    two units to their cell, each ray through a cell (not ending in one of its returns)
+    takes one away, at most two a scan, LETHAL from 2k units; old evidence is forgotten."""
+    rng = np.random.default_rng(16)
+    k, window = 2, 0.35
+    src = ObservationSource(obstacle_range=1.8, raytrace_range=2.4)
+    lc = small_local(source=src, footprint_clearing_enabled=False, marking_confirmations=k,
+                     confirmation_window=window)
+    robot = Pose2D(0.1, -0.05, 0.0)
+    lc.update_origin(robot)
+    layer: ObstacleLayer = lc.layer("obstacle_layer")
+    h, w = layer.data.shape
+    (gx, gy), res = lc.origin, lc.resolution
+    angles = np.linspace(-math.pi, math.pi, 120, endpoint=False)
+    true = 1.0 + 0.8 * np.abs(np.sin(2 * angles))
+    for i in range(12):
+        stamp = 0.1 * i + (0.5 if i > 8 else 0.0)
+        ranges = true + rng.normal(0.0, 0.06, true.shape) + (rng.random(120) < 0.1) * 1.5
+        scan = scan_of(angles, ranges)
+        pts = robot.transform_points(scan.points())
+        data, hits, last = layer.data.copy(), layer.hits.copy(), layer.last_hit.copy()
+        # returns' cells (floor) and the ray cells (costmap_2d's lines)
+        rc = np.floor((pts - (gx, gy)) / res).astype(int)
+        on = (rc >= 0).all(axis=1) & (rc[:, 0] < w) & (rc[:, 1] < h)
+        own = np.bincount(rc[on, 1] * w + rc[on, 0], minlength=h * w)
+        passes = np.zeros(h * w, int)
+        for x, y in pts:  # how many rays pass each cell: one ray at a time
+            one = np.ones((h, w), int)
+            ros_raytrace(one, (gx, gy), res, robot.x, robot.y, [(x, y)], src.raytrace_range)
+            passes += (one == FREE_SPACE).reshape(-1)
+        passed = passes > 0
+        data.reshape(-1)[passed] = FREE_SPACE
+        n = np.minimum(np.maximum(passes - own, 0), 2)
+        left = np.maximum(hits.reshape(-1).astype(int) - n, 0)
+        hits.reshape(-1)[passed] = left[passed]
+        data.reshape(-1)[passed & (left >= 2 * k)] = LETHAL_OBSTACLE
+        # marking: returns within obstacle_range, their cells by trunc
+        d = np.hypot(*(pts - (robot.x, robot.y)).T)
+        near = pts[(d < src.obstacle_range) & (pts[:, 0] >= gx) & (pts[:, 1] >= gy)]
+        mc = ((near - (gx, gy)) / res).astype(int)
+        mc = mc[(mc[:, 0] < w) & (mc[:, 1] < h)]
+        cells, counts = np.unique(mc[:, 1] * w + mc[:, 0], return_counts=True)
+        hf, lf = hits.reshape(-1), last.reshape(-1)
+        hf[cells[stamp - lf[cells] > window]] = 0
+        hf[cells] = np.minimum(hf[cells] + 2 * counts, 2 * (k + 2))
+        lf[cells] = stamp
+        data.reshape(-1)[cells[hf[cells] >= 2 * k]] = LETHAL_OBSTACLE
+        lc.update(scan, robot, robot, stamp=stamp)
+        np.testing.assert_array_equal(layer.hits, hits)
+        np.testing.assert_array_equal(layer.last_hit, last)
+        np.testing.assert_array_equal(layer.data, data)
+    assert (layer.data == LETHAL_OBSTACLE).sum() > 20
 
 
 def test_clear_outside_forgets_far_obstacles() -> None:

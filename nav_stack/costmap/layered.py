@@ -393,7 +393,7 @@ class LocalCostmap(LayeredCostmap):
         origin: tuple[float, float] = (0.0, 0.0),
         frame_id: str = "odom",
         layers: Iterable[Layer] | None = None,
-        engine: str = "opencv",
+        engine: str = "numba",
     ) -> None:
         if layers is None:
             layers = []
@@ -415,7 +415,7 @@ class LocalCostmap(LayeredCostmap):
 
     @classmethod
     def from_params(
-        cls, params: Any, static_map: OccupancyGrid | None = None, *, engine: str = "opencv"
+        cls, params: Any, static_map: OccupancyGrid | None = None, *, engine: str = "numba"
     ) -> LocalCostmap:
         """From a resolved costmap section, e.g. ``profile.nav.local_costmap``.
 
@@ -469,7 +469,7 @@ class GlobalCostmap(LayeredCostmap):
         origin: tuple[float, float] = (0.0, 0.0),
         frame_id: str = "map",
         layers: Iterable[Layer] | None = None,
-        engine: str = "opencv",
+        engine: str = "numba",
     ) -> None:
         if not isinstance(static_map, OccupancyGrid):
             raise InputError(
@@ -520,7 +520,7 @@ class GlobalCostmap(LayeredCostmap):
         static_map: OccupancyGrid,
         *,
         rolling_window: bool | None = None,
-        engine: str = "opencv",
+        engine: str = "numba",
     ) -> GlobalCostmap:
         """From a resolved costmap section, e.g. ``profile.nav.global_costmap``.
 

@@ -32,9 +32,10 @@ Each layer follows its costmap_2d plugin (ros-planning/navigation, noetic):
 
 Where navexec differs, on purpose:
 
-* Inflation uses an exact Euclidean distance transform (OpenCV's Felzenszwalb
-  transform, or SciPy's), which gives each cell its truly nearest LETHAL cell.
-  costmap_2d's wavefront inherits the obstacle from the neighbour it was reached
+* Inflation uses an exact Euclidean distance transform (by default the compiled
+  integer one of :mod:`nav_stack.costmap.kernels`; OpenCV's Felzenszwalb transform
+  and SciPy's give the same costs), which gives each cell its truly nearest LETHAL
+  cell. costmap_2d's wavefront inherits the obstacle from the neighbour it was reached
   from, which can now and then settle on a slightly farther one; the exact distance
   is what its cost function means.
 * A ray without a return clears a free ray up to the scan's ``range_max`` (less
@@ -51,6 +52,7 @@ Where navexec differs, on purpose:
 
 from __future__ import annotations
 
+import functools
 import math
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
@@ -62,6 +64,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
 from nav_stack import footprint as fpt
+from nav_stack.costmap import kernels
 from nav_stack.costmap.grid import (
     FREE_SPACE,
     INSCRIBED_INFLATED_OBSTACLE,
@@ -76,8 +79,19 @@ from nav_stack.scan import LaserScan
 #: A half-open cell box ``(col0, row0, col1, row1)``.
 Box = tuple[int, int, int, int]
 
-#: Distance-transform engines for the inflation (see :func:`lethal_distance_sq`).
-ENGINES = ("opencv", "scipy")
+#: Distance-transform engines for the inflation (see :func:`lethal_distance_sq`):
+#: ``"numba"`` is the compiled exact transform of :mod:`nav_stack.costmap.kernels`
+#: (the default of the layers; the same costs as the other two, several times faster).
+ENGINES = ("numba", "opencv", "scipy")
+#: Empty arrays for the kernels' unused inputs: no distance output (the costs are
+#: written), no hits grid, no return cells, no marking times.
+_NO_DIST = np.zeros((0, 0), dtype=np.int32)
+_NO_GRID = np.zeros((0, 0), dtype=np.uint8)
+_NO_CELLS = np.zeros(0, dtype=np.int64)
+_NO_TABLE = np.zeros(1, dtype=np.uint8)
+_NO_TIMES = np.zeros((0, 0), dtype=np.float64)
+#: Largest radius in cells of the compiled transform (its column distances are int16).
+_NUMBA_MAX_REACH = 32765
 #: Largest grid side the float32 OpenCV transform is trusted with; larger grids use SciPy.
 _OPENCV_MAX_SIDE = 2048
 #: ROS moves an end point clipped at the far edges this far back inside the grid (m).
@@ -296,6 +310,9 @@ def shift_grid(grid: NDArray[Any], dcol: int, drow: int, fill: Any) -> None:
     ``new[r, c] = old[r + drow, c + dcol]`` where that exists, ``fill`` elsewhere;
     the array object (and its buffer) stays the same.
     """
+    if grid.ndim == 2 and grid.flags.c_contiguous and grid.dtype in (np.uint8, np.float64):
+        kernels.shift(grid, int(dcol), int(drow), grid.dtype.type(fill))
+        return
     h, w = grid.shape[:2]
     if abs(dcol) >= w or abs(drow) >= h:
         grid[...] = fill
@@ -435,18 +452,41 @@ class StaticLayer:
         if self.needs_frame and self.frame_in_map is None:
             return  # the map is not placed in this frame yet
         c0, r0, c1, r1 = box
-        dst = master.data[r0:r1, c0:c1]
-        if self._rolling:
-            src, inside = self.sample(master, box)
-            if self.params.use_maximum:  # ROS: a plain std::max here
-                np.maximum(src, dst, out=src)
-            np.copyto(dst, src, where=inside)  # off-map cells are not written
+        if c1 <= c0 or r1 <= r0:
             return
-        src = self.costs[r0:r1, c0:c1]
+        if self._rolling:
+            self._write_sampled(master, box)
+            return
         if self.params.use_maximum:
-            combine_max(dst, src)
+            kernels.combine(master.data, self.costs, c0, r0, c1, r1, True)
         else:
-            dst[...] = src
+            master.data[r0:r1, c0:c1] = self.costs[r0:r1, c0:c1]
+
+    def _write_sampled(self, master: Any, box: Box) -> None:
+        """:meth:`sample` and its write into the master in one compiled pass: the
+        same grid coordinates (the per-row and per-column terms are made here, in
+        the same float operations), off-map cells not written (ROS: a plain
+        ``std::max`` with ``use_maximum``)."""
+        c0, r0, c1, r1 = box
+        res = master.resolution
+        ox, oy = master.origin
+        m = self.map
+        xs = ox + (np.arange(c0, c1) + 0.5) * res
+        ys = oy + (np.arange(r0, r1) + 0.5) * res
+        use_max = bool(self.params.use_maximum)
+        if self.frame_in_map is None and m.origin[2] == 0.0:  # axis-aligned: separable
+            cols = np.floor((xs - m.origin[0]) / m.resolution).astype(np.int64)
+            rows = np.floor((ys - m.origin[1]) / m.resolution).astype(np.int64)
+            kernels.write_sampled_aligned(master.data, self.costs, cols, rows, c0, r0, use_max)
+            return
+        t = Pose2D(*m.origin).inverse()
+        if self.frame_in_map is not None:
+            t = t @ self.frame_in_map
+        c, s = math.cos(t.theta) / m.resolution, math.sin(t.theta) / m.resolution
+        kernels.write_sampled(
+            master.data, self.costs, t.x / m.resolution + c * xs, s * ys,
+            t.y / m.resolution + s * xs, c * ys, c0, r0, use_max,
+        )
 
 
 # --------------------------------------------------------------------------- obstacle layer
@@ -498,17 +538,6 @@ def observation_from(
     return Observation((pose.x, pose.y), pts, np.empty((0, 2)))
 
 
-def _counts(flat: NDArray[np.int64], size: int) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-    """``np.unique(flat, return_counts=True)`` for cell indices ``0 .. size - 1``: a
-    histogram when the grid is small next to the data (a rolling local costmap), which
-    is many times faster than numpy's sort-based unique."""
-    if size <= 8 * len(flat) + 65536:
-        c = np.bincount(flat, minlength=size)
-        cells = np.flatnonzero(c)
-        return cells, c[cells]
-    return np.unique(flat, return_counts=True)
-
-
 def _pose(p: Sequence[float]) -> Pose2D:
     arr = np.asarray(p, dtype=float).reshape(-1)
     if arr.size not in (2, 3) or not np.all(np.isfinite(arr)):
@@ -536,7 +565,11 @@ class ObstacleLayer:
         # and when the last one was (navexec; see ObstacleLayer.mark).
         self.hits: NDArray[np.uint8] | None = None
         self.last_hit: NDArray[np.float64] | None = None
+        # flat cells of the last scan's returns, one entry per return (hits only)
         self._returns: NDArray[np.int64] | None = None
+        # the ray tracer's pass counts per cell (hits only), zero between calls
+        self._passes: NDArray[np.int32] = np.zeros(0, dtype=np.int32)
+        self._box = np.zeros(4, dtype=np.int64)  # a box the kernels hand back
         self.master: Any = None
         self.dirty: Box | None = None
 
@@ -553,7 +586,9 @@ class ObstacleLayer:
         if self.params.marking_confirmations > 1:
             self.hits = np.zeros(master.shape, dtype=np.uint8)
             self.last_hit = np.full(master.shape, -np.inf)
+            self._passes = np.zeros(self.data.size, dtype=np.int32)
         self.dirty = full_box(self.data.shape)
+        kernels.warm_up()
 
     def shift(self, dcol: int, drow: int) -> None:
         shift_grid(self.data, dcol, drow, self.default_value)
@@ -631,57 +666,40 @@ class ObstacleLayer:
         x0, y0 = int((ox - gx) / res), int((oy - gy) / res)
         if x0 >= w or y0 >= h:
             return  # ROS: the sensor is off the map, it cannot ray trace
-        p = np.asarray(ends, dtype=float).reshape(-1, 2)
+        p = np.ascontiguousarray(ends, dtype=np.float64).reshape(-1, 2)
         if len(p) == 0:
             return
-        wx, wy = p[:, 0].copy(), p[:, 1].copy()
-        a, b = wx - ox, wy - oy
-        end_x, end_y = gx + w * res, gy + h * res
-        with np.errstate(divide="ignore", invalid="ignore"):
-            # end points off the grid move onto its edge along the ray, in ROS's order
-            cut = wx < gx
-            t = (gx - ox) / a
-            wx, wy = np.where(cut, gx, wx), np.where(cut, oy + b * t, wy)
-            cut = wy < gy
-            t = (gy - oy) / b
-            wx, wy = np.where(cut, ox + a * t, wx), np.where(cut, gy, wy)
-            cut = wx > end_x
-            t = (end_x - ox) / a
-            wx, wy = np.where(cut, end_x - _EDGE_BACKOFF, wx), np.where(cut, oy + b * t, wy)
-            cut = wy > end_y
-            t = (end_y - oy) / b
-            wx, wy = np.where(cut, ox + a * t, wx), np.where(cut, end_y - _EDGE_BACKOFF, wy)
-        ok = (wx >= gx) & (wy >= gy)
-        cx = ((wx[ok] - gx) / res).astype(np.int64)  # trunc, as the C++ int cast
-        cy = ((wy[ok] - gy) / res).astype(np.int64)
-        ok2 = (cx < w) & (cy < h)
-        if not ok2.any():
-            return
-        ends_c = np.stack([cx[ok2], cy[ok2]], axis=1)
-        flat = fpt.bresenham_flat((x0, y0), ends_c, w, max_cells=math.ceil(raytrace_range / res))
-        self.data.reshape(-1)[flat] = FREE_SPACE
-        if self.hits is not None:
-            # Evidence, not a verdict: a scan whose rays pass through a cell takes one
-            # unit of evidence away (rays ending in it do not count: ROS frees the end
-            # cell, then marks it); a cell with enough evidence left stays marked.
-            passed, n_pass = _counts(flat, self.data.size)
-            if self._returns is not None and len(self._returns[0]):
-                rc, rn = self._returns
-                at = np.minimum(np.searchsorted(rc, passed), len(rc) - 1)
-                own = np.where(rc[at] == passed, rn[at], 0)
-                n_pass = np.maximum(n_pass - own, 0)
-            # at most two units a scan: a pillar or a corner that grazing rays run past
-            # keeps the evidence its returns gave it
-            n_pass = np.minimum(n_pass, 2)
-            hits = self.hits.reshape(-1)
-            left = np.maximum(hits[passed].astype(np.int32) - n_pass, 0)
-            hits[passed] = left.astype(np.uint8)
-            still = passed[left >= RETURN_WEIGHT * self.params.marking_confirmations]
-            self.data.reshape(-1)[still] = LETHAL_OBSTACLE
-        # a (capped) Bresenham line stays inside the box of its two end cells
-        self._touch(
-            _cells_box(np.append(ends_c[:, 0], x0), np.append(ends_c[:, 1], y0))
+        # One compiled pass (kernels.raytrace): the ends are moved onto the grid's
+        # edges along their rays in ROS's order, then traced; with hits, evidence,
+        # not a verdict: a scan whose rays pass through a cell takes one unit of
+        # evidence away (rays ending in it do not count: ROS frees the end cell, then
+        # marks it), at most two units a scan (a pillar or a corner that grazing rays
+        # run past keeps the evidence its returns gave it); a cell with enough
+        # evidence left stays marked.
+        use_hits = self.hits is not None
+        returns = self._returns if use_hits and self._returns is not None else _NO_CELLS
+        box = self._box
+        n = kernels.raytrace(
+            self.data,
+            self.hits if use_hits else _NO_GRID,
+            self._passes,
+            p,
+            ox,
+            oy,
+            gx,
+            gy,
+            res,
+            x0,
+            y0,
+            math.ceil(raytrace_range / res),
+            _EDGE_BACKOFF,
+            returns,
+            RETURN_WEIGHT * self.params.marking_confirmations,
+            box,
         )
+        if n:
+            # a (capped) Bresenham line stays inside the box of its two end cells
+            self._touch((int(box[0]), int(box[1]), int(box[2]), int(box[3])))
 
     def mark(
         self, origin: Sequence[float], points: ArrayLike, obstacle_range: float, stamp: float
@@ -689,34 +707,30 @@ class ObstacleLayer:
         """LETHAL at each return closer than ``obstacle_range`` to the sensor, on the grid."""
         m = self.master
         h, w = self.data.shape
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
-        d2 = (p[:, 0] - origin[0]) ** 2 + (p[:, 1] - origin[1]) ** 2
-        p = p[d2 < obstacle_range * obstacle_range]
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         gx, gy = m.origin
-        p = p[(p[:, 0] >= gx) & (p[:, 1] >= gy)]
-        cx = ((p[:, 0] - gx) / m.resolution).astype(np.int64)
-        cy = ((p[:, 1] - gy) / m.resolution).astype(np.int64)
-        ok = (cx < w) & (cy < h)
-        cx, cy = cx[ok], cy[ok]
+        flat = kernels.grid_cells(p, float(origin[0]), float(origin[1]),
+                                  float(obstacle_range * obstacle_range), float(gx), float(gy),
+                                  float(m.resolution), h, w, False)
         if self.hits is not None:
-            cx, cy = self._confirmed(cx, cy, float(stamp))
+            self._confirmed(flat, float(stamp))
+            return
+        cy, cx = np.divmod(flat, w)
         self.data[cy, cx] = LETHAL_OBSTACLE
         if self.last_marked is not None:
             self.last_marked[cy, cx] = float(stamp)
         self._touch(_cells_box(cx, cy))
 
-    def _return_cells(self, points: ArrayLike) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
-        """Flat indices of the cells holding ``points`` (on the grid), and how many each."""
+    def _return_cells(self, points: ArrayLike) -> NDArray[np.int64]:
+        """Flat indices of the cells holding ``points`` (on the grid), one per point."""
         m = self.master
         h, w = self.data.shape
-        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        p = np.ascontiguousarray(points, dtype=np.float64).reshape(-1, 2)
         gx, gy = m.origin
-        cx = np.floor((p[:, 0] - gx) / m.resolution).astype(np.int64)
-        cy = np.floor((p[:, 1] - gy) / m.resolution).astype(np.int64)
-        ok = (cx >= 0) & (cy >= 0) & (cx < w) & (cy < h)
-        return _counts(cy[ok] * w + cx[ok], self.data.size)
+        return kernels.grid_cells(p, 0.0, 0.0, 0.0, float(gx), float(gy), float(m.resolution),
+                                  h, w, True)
 
-    def _confirmed(self, cx: NDArray, cy: NDArray, stamp: float) -> tuple[NDArray, NDArray]:
+    def _confirmed(self, flat: NDArray[np.int64], stamp: float) -> None:
         """navexec's ``marking_confirmations`` (k > 1): marking weighs evidence instead
         of trusting every return, like an occupancy grid in integer log-odds. A return
         in a cell adds two units, a ray through it takes one away, and the cell is
@@ -728,20 +742,25 @@ class ObstacleLayer:
         return, is crossed by most of the rays aimed at the wall behind it, and no
         longer closes the passage. (Counted per cell and scan instead, the cells just
         in front of a wall near the robot, which several rays reach each scan, catch a
-        return in most scans and stay marked.)"""
-        w = self.data.shape[1]
+        return in most scans and stay marked.) The confirmed cells are set LETHAL
+        (and stamped in ``last_marked``), in one compiled pass."""
         k = self.params.marking_confirmations
-        flat, n = _counts(cy * w + cx, self.data.size)
-        hits = self.hits.reshape(-1)
-        last = self.last_hit.reshape(-1)
-        stale = stamp - last[flat] > self.params.confirmation_window
-        hits[flat[stale]] = 0
-        cap = RETURN_WEIGHT * (k + 2)
-        more = hits[flat].astype(np.int32) + RETURN_WEIGHT * n
-        hits[flat] = np.minimum(more, cap).astype(np.uint8)
-        last[flat] = stamp
-        ok = flat[hits[flat] >= RETURN_WEIGHT * k]
-        return ok % w, ok // w
+        box = self._box
+        n = kernels.confirm_marks(
+            self.data,
+            self.hits,
+            self.last_hit,
+            _NO_TIMES if self.last_marked is None else self.last_marked,
+            flat,
+            stamp,
+            float(self.params.confirmation_window),
+            RETURN_WEIGHT,
+            RETURN_WEIGHT * (k + 2),
+            RETURN_WEIGHT * k,
+            box,
+        )
+        if n:
+            self._touch((int(box[0]), int(box[1]), int(box[2]), int(box[3])))
 
     def clear_footprint(self, robot_pose: Pose2D | Sequence[float], footprint: ArrayLike) -> None:
         """FREE under the footprint at ``robot_pose`` (when footprint_clearing_enabled)."""
@@ -749,14 +768,14 @@ class ObstacleLayer:
             return
         pose = robot_pose if isinstance(robot_pose, Pose2D) else _pose(robot_pose)
         m = self.master
-        cells = fpt.rasterise(
-            fpt.transform(footprint, pose),
-            resolution=m.resolution,
-            origin=m.origin,
-            shape=self.data.shape,
-        )
-        self.data[cells[:, 1], cells[:, 0]] = FREE_SPACE
-        self._touch(_cells_box(cells[:, 0], cells[:, 1]))
+        # the cells of fpt.rasterise (inside by even-odd, plus the outline), set in
+        # one compiled pass
+        poly = np.ascontiguousarray(fpt.transform(footprint, pose), dtype=np.float64)
+        box = self._box
+        gx, gy = m.origin
+        if kernels.fill_polygon(self.data, poly, float(gx), float(gy), float(m.resolution),
+                                FREE_SPACE, box):
+            self._touch((int(box[0]), int(box[1]), int(box[2]), int(box[3])))
 
     def clear_outside(self, reset_distance: float, robot_xy: Sequence[float]) -> None:
         """move_base's clear_costmap_recovery on this layer: NO_INFORMATION outside the
@@ -784,12 +803,8 @@ class ObstacleLayer:
         if not self.enabled:
             return
         c0, r0, c1, r1 = box
-        dst = master.data[r0:r1, c0:c1]
-        src = self.data[r0:r1, c0:c1]
-        if self.params.combination_method == 1:
-            combine_max(dst, src)
-        else:
-            combine_overwrite(dst, src)
+        kernels.combine(master.data, self.data, c0, r0, c1, r1,
+                        self.params.combination_method == 1)
 
 
 # --------------------------------------------------------------------------- inflation
@@ -821,6 +836,17 @@ def inflation_cost_table(
     return cost
 
 
+@functools.lru_cache(maxsize=64)
+def _cost_table(
+    resolution: float, inflation_radius: float, inscribed_radius: float, cost_scaling_factor: float
+) -> NDArray[np.uint8]:
+    """:func:`inflation_cost_table`, made once per parameter set (read-only)."""
+    table = inflation_cost_table(resolution, inflation_radius, inscribed_radius,
+                                 cost_scaling_factor)
+    table.flags.writeable = False
+    return table
+
+
 def lethal_distance_sq(
     lethal: NDArray[np.bool_], cap: int | None = None, engine: str = "opencv"
 ) -> NDArray[np.int32]:
@@ -828,8 +854,9 @@ def lethal_distance_sq(
 
     Exact integers (``dx² + dy²``). With ``cap``, values above it are set to ``cap + 1``.
     ``engine``: ``"opencv"`` (Felzenszwalb's transform in float32, rounded; exact for
-    grids up to 2048 cells a side, larger ones go to SciPy) or ``"scipy"``
-    (``distance_transform_edt``). A grid without True cells gives ``cap + 1``
+    grids up to 2048 cells a side, larger ones go to SciPy), ``"scipy"``
+    (``distance_transform_edt``) or ``"numba"`` (the same transform in integers,
+    :func:`kernels.edt_inflate`). A grid without True cells gives ``cap + 1``
     (or int32 max) everywhere.
     """
     if engine not in ENGINES:
@@ -837,6 +864,15 @@ def lethal_distance_sq(
     big = np.iinfo(np.int32).max if cap is None else cap + 1
     if lethal.size == 0 or not lethal.any():
         return np.full(lethal.shape, big, dtype=np.int32)
+    h, w = lethal.shape
+    # numba: every distance up to cap is below (isqrt(cap) + 1)², exact in the kernel;
+    # without a cap, a reach of h + w takes every column in
+    reach = h + w if cap is None else math.isqrt(max(cap, 0))
+    if engine == "numba" and reach <= _NUMBA_MAX_REACH:
+        grid = np.where(lethal, np.uint8(LETHAL_OBSTACLE), np.uint8(FREE_SPACE))
+        d = np.empty((h, w), dtype=np.int32)
+        kernels.edt_inflate(grid, _NO_GRID, 0, 0, w, h, 0, 0, w, h, reach, big, _NO_TABLE, 0, d)
+        return d
     if engine == "opencv" and max(lethal.shape) <= _OPENCV_MAX_SIDE:
         src = np.where(lethal, np.uint8(0), np.uint8(1))
         d = cv2.distanceTransform(src, cv2.DIST_L2, cv2.DIST_MASK_PRECISE)
@@ -860,7 +896,7 @@ def inflate(
     *,
     inflate_unknown: bool = False,
     box: Box | None = None,
-    engine: str = "opencv",
+    engine: str = "numba",
     out: NDArray[np.uint8] | None = None,
 ) -> NDArray[np.uint8]:
     """The ROS inflation of a cost grid (see the module docstring), vectorised.
@@ -868,7 +904,9 @@ def inflate(
     Lethal cells are ``costs == 254``. With ``box``, only the cells of that box are
     written (lethal cells up to R cells outside it still count), which is how a
     bounded update stays exact. ``out`` may be ``costs`` itself (in place); by default
-    a new array is returned.
+    a new array is returned. ``engine`` ``"numba"`` does the distance transform, the
+    cost lookup and the combination in one compiled pass (:func:`kernels.edt_inflate`);
+    the others give the same costs through :func:`lethal_distance_sq`.
     """
     if out is None:
         out = costs.copy()
@@ -882,13 +920,22 @@ def inflate(
     if c1 <= c0 or r1 <= r0:
         return out
     wc0, wr0, wc1, wr1 = grow_box(box, r, costs.shape)
+    table = _cost_table(
+        float(resolution), float(inflation_radius), float(inscribed_radius),
+        float(cost_scaling_factor),
+    )
+    if engine == "numba" and r <= _NUMBA_MAX_REACH and out.dtype == np.uint8 and out.ndim == 2:
+        # out holds the costs now: inflate it in place (a copy when not C-ordered)
+        grid = out if out.flags.c_contiguous else np.ascontiguousarray(out)
+        threshold = 1 if inflate_unknown else INSCRIBED_INFLATED_OBSTACLE
+        if kernels.edt_inflate(grid, _NO_GRID, wc0, wr0, wc1, wr1, c0, r0, c1, r1, r, r * r + 1,
+                               table, threshold, _NO_DIST) and grid is not out:
+            out[...] = grid
+        return out
     window = costs[wr0:wr1, wc0:wc1]
     lethal = window == LETHAL_OBSTACLE
     if not lethal.any():
         return out
-    table = inflation_cost_table(
-        resolution, inflation_radius, inscribed_radius, cost_scaling_factor
-    )
     n = lethal_distance_sq(lethal, cap=r * r, engine=engine)
     n = n[r0 - wr0 : r1 - wr0, c0 - wc0 : c1 - wc0]
     new = table[n]
@@ -911,7 +958,7 @@ class InflationLayer:
         self,
         params: InflationParams = InflationParams(),
         name: str = "inflation_layer",
-        engine: str = "opencv",
+        engine: str = "numba",
     ) -> None:
         if engine not in ENGINES:
             raise ValueError(f"engine must be one of {ENGINES}, got {engine!r}")
@@ -922,6 +969,11 @@ class InflationLayer:
         self.inscribed_radius = 0.0
         self.cell_radius = 0
         self.table: NDArray[np.uint8] = np.zeros(1, dtype=np.uint8)
+        self._layered: Any = None
+        # the costs of a fixed costmap's static LETHAL cells, made once (see update_costs)
+        self._base: NDArray[np.uint8] | None = None
+        self._base_of: NDArray[np.uint8] | None = None
+        self._falls = False
 
     @property
     def enabled(self) -> bool:
@@ -936,6 +988,12 @@ class InflationLayer:
         self.table = inflation_cost_table(
             self.resolution, p.inflation_radius, self.inscribed_radius, p.cost_scaling_factor
         )
+        self._layered = master
+        self._base = self._base_of = None
+        # max(table[a], table[b]) == table[min(a, b)] needs a table falling with distance
+        self._falls = bool(np.all(np.diff(self.table.astype(np.int16)) <= 0))
+        if self.engine == "numba":
+            kernels.warm_up()
 
     def shift(self, dcol: int, drow: int) -> None:
         """Nothing is kept between updates."""
@@ -943,11 +1001,52 @@ class InflationLayer:
     def reset(self) -> None:
         """Nothing is kept between updates."""
 
+    def _static_base(self, master: Any) -> NDArray[np.uint8] | None:
+        """The inflated costs of the static map's LETHAL cells alone, for a fixed
+        costmap (made on first use, kept while the map is the same), or None."""
+        layered = self._layered
+        if layered is None or getattr(layered, "rolling_window", True):
+            return None
+        static = next((x for x in getattr(layered, "layers", ()) if isinstance(x, StaticLayer)
+                       and x.enabled and not x._rolling), None)
+        if static is None or static.costs.shape != master.data.shape:
+            return None
+        if self._base_of is not static.costs:
+            p = self.params
+            base = np.where(static.costs == LETHAL_OBSTACLE, np.uint8(LETHAL_OBSTACLE),
+                            np.uint8(FREE_SPACE))
+            inflate(base, self.resolution, p.inflation_radius, self.inscribed_radius,
+                    p.cost_scaling_factor, out=base)
+            self._base, self._base_of = base, static.costs
+        return self._base
+
     def update_costs(self, master: Any, box: Box) -> None:
-        """Inflate the master grid inside ``box`` (in place)."""
+        """Inflate the master grid inside ``box`` (in place).
+
+        In a fixed costmap most LETHAL cells are the static map's walls, the same in
+        every update: their costs are made once (:meth:`_static_base`), and each
+        update transforms only the LETHAL cells off them (see
+        :func:`kernels.edt_inflate`; the same costs as inflating them all). Where a
+        wall cell of the map is not LETHAL in the master (an overwriting layer cleared
+        it) the box is inflated in full.
+        """
         if not self.enabled or self.cell_radius == 0:
             return
         p = self.params
+        base = None
+        if (self.engine == "numba" and self._falls and self.cell_radius <= _NUMBA_MAX_REACH
+                and master.data.flags.c_contiguous):
+            base = self._static_base(master)
+        c0, r0, c1, r1 = box
+        if base is not None and c1 > c0 and r1 > r0:
+            r = self.cell_radius
+            wc0, wr0, wc1, wr1 = grow_box(box, r, master.data.shape)
+            threshold = 1 if p.inflate_unknown else INSCRIBED_INFLATED_OBSTACLE
+            table = _cost_table(self.resolution, float(p.inflation_radius),
+                                self.inscribed_radius, float(p.cost_scaling_factor))
+            if kernels.edt_inflate(master.data, base, wc0, wr0, wc1, wr1, c0, r0, c1, r1, r,
+                                   r * r + 1, table, threshold, _NO_DIST) >= 0:
+                return
         inflate(
             master.data,
             self.resolution,
