@@ -1,19 +1,11 @@
 """The last stage of a tick: the collision monitor, then the command to the PLC.
 
-:class:`CollisionMonitor` works like Nav2's: on the raw scan points in
-``base_link`` (after the self-filter, moved to where the robot is now: see
-:class:`~behaviours.gather.ScanToBlackboard`), it stops when a point is inside the stop
-polygon (the footprint grown by ``stop_margin``), slows to ``slow_ratio`` when one
-is inside the slow-down polygon (grown by ``slow_margin``), and scales the command
-by the predicted time to collision when the footprint, driven at the command for
-``time_horizon`` seconds, would touch a point. As in Nav2, a rule acts only when at
-least ``min_points`` points are inside (one noisy return does not stop the robot in
-a tight passage). Unlike Nav2's, a stop lets through (slowed) a command that takes the
-body away from the points, so a person or a wall that came close cannot pin the robot,
-and one that keeps its distance: along the arc for ``time_horizon`` no point comes
-nearer the body than the nearest is now (driving on beside a wall, never closing on
-it or on anything ahead). It only ever lowers a command.
-:class:`SendCommand` is the only behaviour that commands the robot.
+:class:`CollisionMonitor` passes the wanted velocity through the collision monitor's
+rules (:mod:`nav_stack.collision_monitor`, like Nav2's: stop, slow down, time to
+collision, on the raw scan points in ``base_link`` after the self-filter, moved to
+where the robot is now: see :class:`~behaviours.gather.ScanToBlackboard`); it only
+ever lowers a command. :class:`SendCommand` is the only behaviour that commands the
+robot.
 """
 
 from __future__ import annotations
@@ -22,13 +14,12 @@ import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import NavBehaviour
-from nav_stack.footprint import pad, polygon_contains, signed_distance
-from nav_stack.geometry import inverse_arrays, transform_points_arrays
-from nav_stack.kinematics import arc_pose
+from nav_stack.collision_monitor import CollisionRules
 
 
 class CollisionMonitor(NavBehaviour):
-    """Clamp ``cmd_vel`` to ``cmd_out`` by the stop, slow-down and approach checks.
+    """Clamp ``cmd_vel`` to ``cmd_out`` by the stop, slow-down and approach rules of
+    :class:`nav_stack.collision_monitor.CollisionRules` on the newest scan points.
 
     Blackboard Variables: reads ``cmd_vel``, ``scan_base``, ``safety``; writes
     ``cmd_out``, ``mission``.
@@ -37,67 +28,19 @@ class CollisionMonitor(NavBehaviour):
     READS = ("cmd_vel", "scan_base", "safety", "now")
     WRITES = ("cmd_out", "mission")
 
-    #: How much nearer (m) a point may come along the arc and the move still "keeps
-    #: its distance": float rounding only, so a converging wall stops the robot.
-    KEEP_TOL = 0.001
-
     def __init__(self, footprint, stop_margin: float = 0.03, slow_margin: float = 0.05,
                  slow_ratio: float = 0.5, time_horizon: float = 1.0, steps: int = 10,
                  min_points: int = 2, name: str = "CollisionMonitor") -> None:
         super().__init__(name)
-        self.min_points = min_points
-        fp = np.asarray(footprint, float)
-        self.footprint = fp
-        self.stop_poly = pad(fp, stop_margin)
-        self.slow_poly = pad(fp, slow_margin)
-        self.slow_ratio = slow_ratio
-        self.times = np.linspace(time_horizon / steps, time_horizon, steps)
-        self.time_horizon = time_horizon
+        self.rules = CollisionRules(footprint, stop_margin, slow_margin, slow_ratio,
+                                    time_horizon, steps, min_points)
         self.last_action = "none"
 
     def clamp(
         self, cmd: tuple[float, float], pts: np.ndarray | None
     ) -> tuple[tuple[float, float], str]:
         """The command allowed by the points, and which rule acted."""
-        v, w = cmd
-        if pts is None or len(pts) == 0 or (v == 0.0 and w == 0.0):
-            return (v, w), "none"
-        pts = np.asarray(pts, float)
-        k = self.min_points
-        inside = polygon_contains(self.stop_poly, pts)
-        # The footprint along the commanded arc, points in its frame.
-        poses = arc_pose(v, w, self.times)
-        local = transform_points_arrays(inverse_arrays(poses), pts)  # (T, M, 2)
-        hit = polygon_contains(self.stop_poly, local.reshape(-1, 2)).reshape(local.shape[:2])
-        if np.count_nonzero(inside) >= k:
-            # Stop, unless the command leaves (over the first step no point comes
-            # inside and some go out) or keeps its distance; either then slowly, so
-            # the robot is never pinned.
-            leaving = not np.any(hit[0] & ~inside) and hit[0].sum() < inside.sum()
-            if leaving:
-                return (v * self.slow_ratio, w * self.slow_ratio), "escape"
-            if self._keeps_distance(pts, local):
-                return (v * self.slow_ratio, w * self.slow_ratio), "along"
-            return (0.0, 0.0), "stop"
-        scale = 1.0
-        action = "none"
-        # Approach: when the arc brings the footprint onto points, slow in proportion.
-        hit_t = np.flatnonzero(hit.sum(axis=1) >= k)
-        if hit_t.size:
-            t_c = self.times[hit_t[0]]
-            scale = min(scale, max(0.0, (t_c - self.times[0]) / self.time_horizon))
-            action = "approach"
-        slow = np.count_nonzero(polygon_contains(self.slow_poly, pts)) >= k
-        if slow and scale > self.slow_ratio:
-            scale, action = self.slow_ratio, "slow"
-        return (v * scale, w * scale), action
-
-    def _keeps_distance(self, pts: np.ndarray, local: np.ndarray) -> bool:
-        """True when, along the whole arc, no point comes nearer the body than the
-        nearest one is now."""
-        now = signed_distance(self.footprint, pts).min()
-        ahead = signed_distance(self.footprint, local.reshape(-1, 2)).min()
-        return bool(ahead >= now - self.KEEP_TOL)
+        return self.rules.clamp(cmd, pts)
 
     def update(self) -> Status:
         cmd = self.get("cmd_vel") or (0.0, 0.0)

@@ -148,19 +148,30 @@ def polygon_contains(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.bool_]:
     ``(y_i > y) != (y_j > y)`` and ``x < x_i + (y - y_i)(x_j - x_i)/(y_j - y_i)``; an odd
     number of crossings means inside (costmap_2d's ``intersects``). Points exactly on
     the boundary fall on one side or the other by that half-open rule.
+
+    Only points in the polygon's bounding box are tested edge by edge: outside it no
+    edge straddles the point's row, or the ray crosses the whole polygon (an even
+    number of edges) or none of it, so those points are outside by the same rule. A
+    scan's points are mostly far from the body.
     """
     poly = as_polygon(polygon, "polygon")
     p = np.asarray(pts, dtype=float)
-    px, py = p[..., 0], p[..., 1]
-    inside = np.zeros(px.shape, dtype=bool)
+    shape = p.shape[:-1]
+    p = p.reshape(-1, 2)
+    (x0, y0), (x1, y1) = poly.min(axis=0), poly.max(axis=0)
+    idx = np.flatnonzero((p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1))
+    px, py = p[idx, 0], p[idx, 1]
+    hits = np.zeros(len(idx), dtype=bool)
     xj, yj = poly[-1]
-    for xi, yi in poly:  # one pass per edge, each vectorised over all points
+    for xi, yi in poly:  # one pass per edge, each vectorised over the candidates
         if yi != yj:
             straddles = (yi > py) != (yj > py)
             x_cross = xi + (py - yi) * ((xj - xi) / (yj - yi))
-            inside ^= straddles & (px < x_cross)
+            hits ^= straddles & (px < x_cross)
         xj, yj = xi, yi
-    return inside
+    inside = np.zeros(len(p), dtype=bool)
+    inside[idx] = hits
+    return inside.reshape(shape)
 
 
 # --------------------------------------------------------------------------- grid lines
