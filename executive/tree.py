@@ -42,7 +42,8 @@ from behaviours.gather import gather
 from behaviours.goals import CompleteLeg, FetchGoal, RepeatUntilTourDone, SetGoal
 from behaviours.localise import LocaliseFromQR, UpdateLocalisation
 from behaviours.navigate import NavigateToGoal
-from behaviours.recovery import Recover
+from behaviours.recovery_round_robin import RecoveryRoundRobin
+from behaviours.recovery_settle import SettleAfterMove
 from behaviours.watch import SafeStop
 from executive.mission import Mission, Step
 from nav_stack.localisation import scan_time_offset
@@ -101,10 +102,10 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
 
         checker = FootprintChecker(fpt.from_params(p.nav.local_costmap),
                                    stack.local_costmap.costmap.resolution)
+    recoveries = RecoveryRoundRobin(mission.recovery, stack.local_costmap, stack.global_costmap,
+                                    stack.planner, checker, dwa=stack.dwa)
     recover = py_trees.composites.Sequence("RecoverThenRetry", memory=True, children=[
-        Recover(mission.recovery, stack.local_costmap, stack.global_costmap, stack.planner,
-                checker, dwa=stack.dwa),
-        py_trees.behaviours.Failure("Retry"),
+        recoveries, SettleAfterMove(recoveries), py_trees.behaviours.Failure("Retry"),
     ])
     tries = py_trees.composites.Selector("NavigateOrRecover", memory=True,
                                          children=[nav, recover])

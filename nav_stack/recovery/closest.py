@@ -1,0 +1,142 @@
+"""Closest reachable point: when the goal cannot be reached, get as near as the
+map allows and look around there (``mission.md``, limitation 2).
+
+The point is the free cell of the robot's own connected region of the global
+costmap nearest the goal (preferring cells with room for the body, away from the
+walls); the robot plans there, drives with DWA, then turns 360° in place.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import numpy as np
+from scipy import ndimage
+
+from nav_stack.controller.follow import dwa_step
+from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE
+from nav_stack.geometry import Pose2D
+from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from nav_stack.recovery.room import turn_room
+from nav_stack.recovery.spin import TurnCounter
+
+#: Cost at or below which a cell has room for the body (not against a wall).
+COMFORTABLE_COST = 128
+#: Nearer than this (m) the robot is as close as it gets: it only looks around.
+NEAR_ENOUGH = 0.3
+#: Progress (m nearer) that resets the stuck timer, and how long without it is stuck (s).
+PROGRESS_STEP = 0.2
+STUCK_AFTER = 20.0
+DRIVE_TIMEOUT = 90.0
+LOOK_TIMEOUT = 40.0
+
+
+def closest_reachable(costmap: Any, here: Pose2D, goal: Pose2D) -> tuple[Pose2D, float] | None:
+    """The reachable point nearest ``goal`` from ``here`` on ``costmap`` (``map``),
+    facing the goal, and its distance from the goal; None when ``here`` is off the
+    map or in an obstacle, or the point is within ``NEAR_ENOUGH`` of ``here``."""
+    data = costmap.data
+    col, row = (int(v) for v in costmap.world_to_cell([here.x, here.y]).reshape(-1)[:2])
+    if not (0 <= row < data.shape[0] and 0 <= col < data.shape[1]):
+        return None
+    labels, _ = ndimage.label(data < INSCRIBED_INFLATED_OBSTACLE)
+    mine = labels == labels[row, col]
+    if labels[row, col] == 0:
+        return None
+    comfy = mine & (data <= COMFORTABLE_COST)
+    rows, cols = np.nonzero(comfy if comfy.any() else mine)
+    xy = costmap.cell_to_world(np.stack([cols, rows], axis=1))
+    g = np.array([goal.x, goal.y])
+    k = int(np.argmin(np.hypot(*(xy - g).T)))
+    if np.hypot(*(xy[k] - [here.x, here.y])) < NEAR_ENOUGH:
+        return None
+    target = Pose2D(float(xy[k, 0]), float(xy[k, 1]),
+                    math.atan2(g[1] - xy[k, 1], g[0] - xy[k, 0]))
+    return target, float(np.hypot(*(xy[k] - g)))
+
+
+class ClosestReachable(RecoveryAction):
+    """Drive to the :func:`closest_reachable` point with DWA (given up when stuck for
+    ``STUCK_AFTER`` or after ``DRIVE_TIMEOUT``), then turn 360° at ``spin_speed``
+    where there is room; without a point (or a plan there) only the turn."""
+
+    kind = "closest_reachable"
+    moves = True
+
+    def __init__(self, spin_speed: float) -> None:
+        super().__init__()
+        self.spin_speed = spin_speed
+        self._phase = "look"
+        self._target: Pose2D | None = None
+        self._path: Any = None
+        self._best: tuple[float, float] | None = None  # (distance left, when) of the last progress
+        self._sign = 1.0
+        self._t0 = 0.0
+        self._turn = TurnCounter()
+
+    def start(self, ctx: RecoveryContext) -> str | None:
+        super().start(ctx)
+        odo = ctx.odometry
+        self._t0, self._sign = ctx.now, 1.0
+        self._turn.reset(odo.pose.theta if odo is not None else 0.0)
+        self._plan(ctx)
+        if self._phase == "drive" or odo is None:
+            return None
+        why, self._sign = turn_room(ctx.checker, ctx.local_costmap, odo.pose, 2 * math.pi)
+        return why
+
+    def _plan(self, ctx: RecoveryContext) -> None:
+        """Choose the point and plan there (phase ``drive``), or only look around."""
+        self._phase, self._target, self._path = "look", None, None
+        est, cm, goal = ctx.pose, ctx.global_costmap, ctx.goal
+        if goal is None or est is None or cm is None or ctx.planner is None or ctx.dwa is None:
+            return
+        found = closest_reachable(cm, est, goal)
+        if found is None:
+            return
+        target, off = found
+        plan = ctx.planner.make_plan(cm, est, target)
+        if not plan.found:
+            return
+        self._target, self._path, self._phase = target, np.asarray(plan.path), "drive"
+        self._best = None
+        ctx.dwa.reset()
+        self.notes.append(f"closest reachable point {target.x:.2f} {target.y:.2f}, "
+                          f"{off:.2f} m from the goal")
+
+    def step(self, ctx: RecoveryContext) -> tuple[bool, Cmd | None]:
+        elapsed = ctx.now - self._t0
+        odo = ctx.odometry
+        if odo is None:
+            return elapsed > 5.0, None
+        if self._phase == "drive":
+            done, cmd = self._drive(ctx, elapsed)
+            if not done:
+                return False, cmd
+            self._phase = "look"
+            why, self._sign = turn_room(ctx.checker, ctx.local_costmap, odo.pose, 2 * math.pi)
+            if why is not None:
+                return True, STOP  # no room to turn there
+            self._turn.reset(odo.pose.theta)
+            self._t0, elapsed = ctx.now, 0.0
+        turned = self._turn.update(odo.pose.theta)
+        if turned >= 2 * math.pi - 0.05 or elapsed > LOOK_TIMEOUT:
+            return True, STOP
+        return False, (0.0, self._sign * self.spin_speed)
+
+    def _drive(self, ctx: RecoveryContext, elapsed: float) -> tuple[bool, Cmd]:
+        """One DWA cycle toward the point: done when there, stuck or out of time."""
+        est, local, odo = ctx.pose, ctx.local_costmap, ctx.odometry
+        if est is None or local is None:
+            return elapsed > 10.0, STOP
+        m2o = est.compose(odo.pose.inverse())  # the estimate is map_T_odom ∘ odometry
+        res = dwa_step(ctx.dwa, m2o, odo, self._path, self._target, local)
+        self.dwa_result = res
+        left = est.distance_to(self._target)
+        if self._best is None or left < self._best[0] - PROGRESS_STEP:
+            self._best = (left, ctx.now)
+        stuck = ctx.now - self._best[1] > STUCK_AFTER  # no progress (a person, a ghost)
+        if res.goal_reached or stuck or elapsed > DRIVE_TIMEOUT:
+            return True, STOP
+        return False, STOP if res.reason else tuple(float(c) for c in res.cmd)

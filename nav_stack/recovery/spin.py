@@ -1,0 +1,64 @@
+"""Turn in place to look around: the lidar sees what the costmaps missed."""
+
+from __future__ import annotations
+
+import math
+
+from nav_stack.geometry import angle_diff
+from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from nav_stack.recovery.room import turn_room
+
+#: The spins a mission's policy may name, and their angles (rad).
+ANGLES = {"spin_90": math.pi / 2, "spin_360": 2 * math.pi}
+
+
+class TurnCounter:
+    """The angle turned since :meth:`reset`, from odometry headings (either way)."""
+
+    def __init__(self) -> None:
+        self.turned = 0.0
+        self._last = 0.0
+
+    def reset(self, heading: float) -> None:
+        self.turned, self._last = 0.0, heading
+
+    def update(self, heading: float) -> float:
+        self.turned += abs(float(angle_diff(heading, self._last)))
+        self._last = heading
+        return self.turned
+
+
+class Spin(RecoveryAction):
+    """Turn ``angle`` (rad) in place at ``speed`` (rad/s), the way the body has room
+    for (:func:`~nav_stack.recovery.room.turn_room`); given up after twice the time
+    it takes, plus 5 s. ``kind`` names it (``spin_90``, ``spin_360``: :data:`ANGLES`)."""
+
+    moves = True
+
+    def __init__(self, angle: float, speed: float, kind: str = "spin") -> None:
+        super().__init__()
+        self.angle = angle
+        self.speed = speed
+        self.kind = kind
+        self._t0 = 0.0
+        self._sign = 1.0
+        self._turn = TurnCounter()
+
+    def start(self, ctx: RecoveryContext) -> str | None:
+        super().start(ctx)
+        odo = ctx.odometry
+        self._t0, self._sign = ctx.now, 1.0
+        self._turn.reset(odo.pose.theta if odo is not None else 0.0)
+        if odo is None:
+            return None
+        why, self._sign = turn_room(ctx.checker, ctx.local_costmap, odo.pose, self.angle)
+        return why
+
+    def step(self, ctx: RecoveryContext) -> tuple[bool, Cmd | None]:
+        elapsed = ctx.now - self._t0
+        if ctx.odometry is None:
+            return elapsed > 5.0, None
+        turned = self._turn.update(ctx.odometry.pose.theta)
+        if turned >= self.angle - 0.05 or elapsed > self.angle / self.speed * 2 + 5:
+            return True, STOP
+        return False, (0.0, self._sign * self.speed)
