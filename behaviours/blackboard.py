@@ -18,46 +18,57 @@ from hardware.robot import DeviceHealth  # noqa: F401 - part of the schema
 from nav_stack.geometry import Pose2D
 from nav_stack.qr import QrReading
 
-#: key -> (type, writer, readers, meaning)
+#: key -> (type, writers, readers, meaning). Writers and readers are the modules of
+#: :mod:`behaviours` whose behaviours declare the key (``tests/test_blackboard_schema.py``
+#: checks them against every behaviour's READS and WRITES), and the executive's
+#: readers outside the tree: ``rerun`` (the Rerun log) and ``summary`` (the run's).
 KEYS: dict[str, tuple[str, str, str, str]] = {
-    "now": ("float", "gather", "all", "executive clock time of this tick (s)"),
-    "odometry": ("OdometrySample | None", "gather", "localise, navigate, watch, recovery leaves",
-                 "newest PLC odometry (odom frame)"),
-    "scan": ("LaserScan | None", "gather", "localise, costmaps, watch",
+    "now": ("float", "gather", "compute_path, costmaps, follow_path, goals, "
+            "localise, recovery, recovery_round_robin, recovery_settle, watch, rerun",
+            "executive clock time of this tick (s)"),
+    "odometry": ("OdometrySample | None", "gather", "compute_path, costmaps, follow_path, "
+                 "gather, goals, localise, recovery, watch", "newest PLC odometry (odom frame)"),
+    "scan": ("LaserScan | None", "gather", "costmaps, localise, watch, rerun",
              "newest complete lidar scan (lidar_frame)"),
-    "scan_base": ("(M, 2) array", "gather", "collision monitor",
+    "scan_base": ("(M, 2) array", "gather", "command",
                   "valid scan points in base_link after self/blind filters and a "
                   "5-ray range median, moved by the odometry since the scan"),
-    "detections": ("list[Sighting]", "gather", "localise_qr, fetch_goal",
+    "detections": ("list[Sighting]", "gather", "goals, localise, rerun",
                    "QR codes read by the camera this tick"),
-    "health": ("dict[str, DeviceHealth]", "gather", "watch, safe stop",
+    "health": ("dict[str, DeviceHealth]", "gather", "watch, rerun",
                "health of every device and of the PLC link"),
-    "link_events": ("list[LinkEvent]", "gather", "watch", "PLC link events since the last tick"),
-    "pose": ("PoseEstimate | None", "localise",
-             "navigate, fetch_goal, watch, recovery leaves, settle_after_move",
-             "pose estimate in map with covariance"),
-    "localised": ("bool", "localise_qr", "mission, watch",
+    "link_events": ("list[LinkEvent]", "gather", "", "PLC link events since the last tick"),
+    "pose": ("PoseEstimate | None", "localise", "compute_path, costmaps, follow_path, goals, "
+             "recovery, recovery_settle, rerun", "pose estimate in map with covariance"),
+    "localised": ("bool", "localise", "costmaps, watch",
                   "whether the robot has localised from a code"),
-    "loc_quality": ("LocalisationQuality | None", "localise", "watch",
+    "map_to_odom": ("Pose2D | None", "localise", "compute_path, follow_path",
+                    "the localiser's map -> odom transform (REP-105), None until localised"),
+    "loc_quality": ("LocalisationQuality | None", "localise", "watch, rerun",
                     "localisation quality signal"),
-    "local_costmap": ("Costmap2D", "costmaps", "navigate, recovery leaves",
+    "local_costmap": ("Costmap2D", "costmaps", "follow_path, recovery, rerun",
                       "rolling local costmap (odom)"),
-    "global_costmap": ("Costmap2D", "costmaps", "navigate, manoeuvre, closest_reachable",
-                       "global costmap (map)"),
-    "goal_queue": ("list[Goal]", "fetch_goal", "navigate", "goals waiting"),
-    "current_goal": ("Goal | None", "fetch_goal, mission",
-                     "navigate, recovery_round_robin, manoeuvre, closest_reachable",
-                     "the goal being driven to (map)"),
-    "path": ("(N, 3) array | None", "navigate, manoeuvre", "rerun",
-             "global path (map); a recovery's manoeuvre while it drives one"),
-    "dwa": ("DWAResult | None", "navigate, closest_reachable", "rerun",
+    "global_costmap": ("Costmap2D", "costmaps", "compute_path, follow_path, recovery, rerun",
+                       "global costmap (map), as last handed over by its server"),
+    "current_goal": ("Goal | None", "goals", "compute_path, follow_path, recovery, "
+                     "recovery_round_robin, rerun", "the goal being driven to (map)"),
+    "global_plan": ("PlanRecord | None", "compute_path", "follow_path",
+                    "the plan being followed: path (map), goal, when it was asked for"),
+    "replan_requested": ("str | None", "compute_path, follow_path", "compute_path",
+                         "why the controller asks for a fresh plan now (\"drive ended\", "
+                         "\"no valid command\"); None once asked"),
+    "path": ("(N, 3) array | None", "follow_path, recovery", "rerun",
+             "path followed (map): the plan, or the plan to an approach pose; a "
+             "recovery's manoeuvre while it drives one"),
+    "dwa": ("DWAResult | None", "follow_path, recovery", "rerun",
             "the last DWA result (for display)"),
-    "cmd_vel": ("(v, w)", "navigate, recovery nodes, settle_after_move", "collision monitor",
-                 "velocity the mission wants"),
-    "cmd_out": ("(v, w)", "collision monitor", "rerun, summary",
+    "cmd_vel": ("(v, w)", "follow_path, goals, localise, recovery, recovery_round_robin, "
+                "recovery_settle, watch", "command, rerun", "velocity the mission wants"),
+    "cmd_out": ("(v, w)", "command", "command, rerun, summary",
                 "velocity sent after the collision monitor"),
-    "safety": ("SafetyState", "watch", "safe stop, summary", "guards and safe-stop state"),
-    "mission": ("MissionState", "mission behaviours", "summary, rerun", "mission progress"),
+    "safety": ("SafetyState", "watch", "command, rerun, summary", "guards and safe-stop state"),
+    "mission": ("MissionState", "command, compute_path, follow_path, goals, localise, "
+                "recovery, recovery_round_robin", "watch, rerun, summary", "mission progress"),
 }
 
 
@@ -99,6 +110,18 @@ class Goal:
     text: str = ""
     stamp: float = 0.0
     leg: int = 0
+
+
+@dataclass(frozen=True)
+class PlanRecord:
+    """A global plan handed to the controller: ``path`` ``(N, 3)`` in ``map`` to
+    ``goal``, planned from the estimate of ``stamp`` (when it was asked for), ``length``
+    in metres."""
+
+    path: np.ndarray
+    goal: Pose2D
+    stamp: float
+    length: float
 
 
 @dataclass

@@ -25,7 +25,7 @@ class CollisionMonitor(NavBehaviour):
     ``cmd_out``, ``mission``.
     """
 
-    READS = ("cmd_vel", "scan_base", "safety", "now")
+    READS = ("cmd_vel", "scan_base", "safety")
     WRITES = ("cmd_out", "mission")
 
     def __init__(self, footprint, stop_margin: float = 0.03, slow_margin: float = 0.05,

@@ -1,8 +1,5 @@
 """Costmap upkeep: every new scan goes into the local (odom) and global (map)
 costmaps, through :mod:`nav_stack.costmap.layered`.
-
-Blackboard Variables: reads ``scan``, ``odometry``, ``pose``, ``now``; writes
-``local_costmap``, ``global_costmap``.
 """
 
 from __future__ import annotations
@@ -13,7 +10,11 @@ from behaviours.base import NavBehaviour
 
 
 class UpdateCostmaps(NavBehaviour):
-    """Mark and clear both costmaps from each new scan at the pose it was taken."""
+    """Mark and clear both costmaps from each new scan at the pose it was taken.
+
+    Blackboard Variables: reads ``scan``, ``odometry``, ``pose``, ``now``,
+    ``localised``; writes ``local_costmap``, ``global_costmap``.
+    """
 
     READS = ("scan", "odometry", "pose", "now", "localised")
     WRITES = ("local_costmap", "global_costmap")

@@ -18,11 +18,11 @@ class UpdateLocalisation(NavBehaviour):
     """Feed odometry and new scans to the localiser; publish the estimate.
 
     Blackboard Variables: reads ``now``, ``odometry``, ``scan``; writes ``pose``,
-    ``loc_quality``.
+    ``map_to_odom``, ``loc_quality``.
     """
 
     READS = ("now", "odometry", "scan")
-    WRITES = ("pose", "loc_quality")
+    WRITES = ("pose", "map_to_odom", "loc_quality")
 
     def __init__(self, localiser, name: str = "UpdateLocalisation") -> None:
         super().__init__(name)
@@ -43,9 +43,11 @@ class UpdateLocalisation(NavBehaviour):
             est = self.localiser.estimate()
             self.set("pose", PoseEstimate(est.pose, est.cov, self.get("now", 0.0),
                                           bool(getattr(self.localiser, "settled", False))))
+            self.set("map_to_odom", self.localiser.map_to_odom())
             self.set("loc_quality", self.localiser.quality())
         else:
             self.set("pose", None)
+            self.set("map_to_odom", None)
             self.set("loc_quality", None)
         return Status.SUCCESS
 
@@ -59,11 +61,12 @@ class LocaliseFromQR(NavBehaviour):
     ``timeout`` seconds.
 
     Blackboard Variables: reads ``now``, ``detections``, ``odometry``; writes
-    ``localised``, ``cmd_vel``, ``mission``.
+    ``localised``, ``map_to_odom`` (the new transform, at once), ``cmd_vel``,
+    ``mission``.
     """
 
     READS = ("now", "detections", "odometry")
-    WRITES = ("localised", "cmd_vel", "mission")
+    WRITES = ("localised", "map_to_odom", "cmd_vel", "mission")
 
     def __init__(self, localiser, timeout: float = 60.0, search: str = "turn",
                  name: str = "LocaliseFromQR", turn_speed: float = 0.15,
@@ -99,6 +102,7 @@ class LocaliseFromQR(NavBehaviour):
                 s.reading.robot_in_map, s.reading.robot_in_map_cov, s.stamp
             )
             self.set("localised", True)
+            self.set("map_to_odom", self.localiser.map_to_odom())
             self.set("cmd_vel", (0.0, 0.0))
             m.start_pose = s.reading.robot_in_map
             m.events.append((now, f"localised from '{s.reading.text}': pose jump "

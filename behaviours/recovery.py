@@ -37,6 +37,9 @@ class RecoveryNode(NavBehaviour):
     The context it hands the action holds the keys the subclass reads (the others
     are None) and the modules given here. ``moved`` says, once it has succeeded,
     whether the robot moved (a recovery that moves and was not skipped).
+
+    Blackboard Variables: reads ``now``; writes ``cmd_vel`` (each kind's node adds
+    the keys its action needs).
     """
 
     READS = ("now",)

@@ -11,9 +11,6 @@ on the blackboard, not in the tree).
 Localisation confidence only holds the robot while it is poor for longer than
 ``loc_grace`` seconds and only once localised; a filter that never recovers ends in
 the mission's timeout rather than a silent drift.
-
-Blackboard Variables: reads ``now``, ``health``, ``odometry``, ``scan``,
-``loc_quality``, ``localised``, ``mission``; writes ``cmd_vel``, ``safety``.
 """
 
 from __future__ import annotations
@@ -41,7 +38,11 @@ class GuardLimits:
 
 
 class SafeStop(NavBehaviour):
-    """RUNNING (holding at zero) while any guard trips; FAILURE when all are well."""
+    """RUNNING (holding at zero) while any guard trips; FAILURE when all are well.
+
+    Blackboard Variables: reads ``now``, ``health``, ``odometry``, ``scan``,
+    ``loc_quality``, ``localised``, ``mission``; writes ``cmd_vel``, ``safety``.
+    """
 
     READS = ("now", "health", "odometry", "scan", "loc_quality", "localised", "mission")
     WRITES = ("cmd_vel", "safety")

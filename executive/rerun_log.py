@@ -908,9 +908,6 @@ def blackboard_markdown(now: float) -> str:
                      + (f" `{goal.text}`" if goal.text else "") + f", leg {goal.leg}")
     else:
         lines.append("- **goal** none")
-    queue = _bb("goal_queue")
-    if queue:
-        lines.append(f"- **queued goals** {len(queue)}")
     cmd, out = _bb("cmd_vel"), _bb("cmd_out")
     if cmd is not None or out is not None:
         def fmt(c):

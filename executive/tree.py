@@ -18,7 +18,20 @@ Every tick runs, in order::
             └── SendCommand
 
 The mission's steps keep their progress on the blackboard, so after a safe stop
-interrupts them they resume where they were.
+interrupts them they resume where they were. Each navigation leg is::
+
+    NavigateLeg (retry: the recovery budget + 1 tries)
+    └── NavigateOrRecover (selector)
+        ├── Navigate (parallel)        as Nav2's navigate-with-replanning
+        │   ├── ComputePath            the planner server, at planner_frequency
+        │   └── FollowPath             the controller, every tick
+        └── RecoverThenRetry (sequence)
+            ├── RecoveryRoundRobin     the mission's recoveries, the next one each time
+            ├── SettleAfterMove
+            └── Retry
+
+A leg's plan, passage drive and timers survive a safe stop (:mod:`behaviours.leg`);
+a recovery or a new leg starts them afresh.
 
 ``Refresh`` sends the command the last tick decided, passed through the collision
 monitor on the scan just gathered, before this tick's slow work: the PLC link then gets
@@ -41,7 +54,7 @@ from behaviours.costmaps import UpdateCostmaps
 from behaviours.gather import gather
 from behaviours.goals import CompleteLeg, FetchGoal, RepeatUntilTourDone, SetGoal
 from behaviours.localise import LocaliseFromQR, UpdateLocalisation
-from behaviours.navigate import NavigateToGoal
+from behaviours.navigate import navigate
 from behaviours.recovery_round_robin import RecoveryRoundRobin
 from behaviours.recovery_settle import SettleAfterMove
 from behaviours.watch import SafeStop
@@ -83,15 +96,13 @@ class _Hold(py_trees.behaviour.Behaviour):
 def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.behaviour.Behaviour:
     """Navigate to the current goal, with the mission's recoveries in between tries."""
     p = stack.profile
-    mb, dwa = p.nav.move_base, p.nav.dwa
-    nav = NavigateToGoal(
+    mb = p.nav.move_base
+    nav = navigate(
         stack.planner, stack.dwa, stack.localiser,
         planner_frequency=mb.planner_frequency if mb.is_set("planner_frequency") else 1.0,
         planner_patience=mb.planner_patience,
         max_planning_retries=mb.max_planning_retries,
         controller_patience=mb.controller_patience,
-        xy_tolerance=dwa.xy_goal_tolerance,
-        yaw_tolerance=dwa.yaw_goal_tolerance,
         timeout=timeout,
         line_up_footprint=getattr(stack.planner, "footprint", None),
     )

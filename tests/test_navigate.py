@@ -1,4 +1,4 @@
-"""NavigateToGoal's passage and corner drive: when it ends, and giving up lining up."""
+"""The controller's passage and corner drive: when it ends, and giving up lining up."""
 
 from __future__ import annotations
 
@@ -6,11 +6,9 @@ import math
 from types import SimpleNamespace
 
 import numpy as np
-import py_trees
 
-from behaviours.blackboard import MissionState
-from behaviours.navigate import NavigateToGoal, _same_passage
 from nav_stack.approach import Approach
+from nav_stack.controller.lineup import LINE_UP_PATIENCE, LineUpController, same_passage
 from nav_stack.geometry import Pose2D
 
 BODY = np.array(
@@ -21,17 +19,16 @@ BODY = np.array(
 FAR_GOAL = Pose2D(20.0, 20.0, 0.0)  # off every axis: it does not end a drive
 
 
-def navigator() -> NavigateToGoal:
-    py_trees.blackboard.Blackboard.clear()
+def navigator() -> LineUpController:
     dwa = SimpleNamespace(reset=lambda: None)
-    return NavigateToGoal(None, dwa, None, line_up_footprint=BODY)
+    return LineUpController(dwa, None, BODY)
 
 
-def driving(kind: str, path: np.ndarray) -> NavigateToGoal:
-    """A navigator in the middle of the drive along +x from the origin, 1.5 m long."""
+def driving(kind: str, path: np.ndarray) -> LineUpController:
+    """A controller in the middle of the drive along +x from the origin, 1.5 m long."""
     nav = navigator()
-    nav._traverse = Approach(Pose2D(0.0, 0.0, 0.0), (0.0, 0.0), 0, 1.5, kind)
-    nav._path = path
+    nav.state.traverse = Approach(Pose2D(0.0, 0.0, 0.0), (0.0, 0.0), 0, 1.5, kind)
+    nav.path = path
     return nav
 
 
@@ -63,14 +60,16 @@ def test_the_drive_ends_when_the_replanned_path_leaves_its_axis():
 
 def test_giving_up_lining_up_drops_the_approach_and_does_not_pick_it_again():
     nav = navigator()
-    m = MissionState()
     a = Approach(Pose2D(0.0, 0.0, math.pi / 2), (0.0, 0.0), 0, 1.2, "corner")
-    nav._approach, nav._approach_path = a, STRAIGHT
-    nav._give_up_lining_up(m, 12.0, "rotating in place toward the goal heading would collide")
-    assert nav._approach is None and nav._approach_path is None
-    assert nav._lined_up == [a] and nav._valid_at == 12.0
-    assert _same_passage(a, nav._lined_up[0])  # what _plan_approach skips
-    (t, text), = m.events
+    nav.state.approach, nav.state.approach_path = a, STRAIGHT
+    why = "rotating in place toward the goal heading would collide"
+    assert not nav.no_command_for(LINE_UP_PATIENCE, 12.0, why)  # not for long enough yet
+    assert nav.state.approach is a
+    assert nav.no_command_for(LINE_UP_PATIENCE + 0.1, 12.0, why)
+    assert nav.state.approach is None and nav.state.approach_path is None
+    assert nav.state.lined_up == [a]
+    assert same_passage(a, nav.state.lined_up[0])  # what _plan_approach skips
+    (t, text), = nav.events
     assert t == 12.0 and text.startswith("no lining up for the corner at 0.00 0.00")
 
 
@@ -88,18 +87,15 @@ def test_a_kept_passage_approach_takes_the_axis_the_new_path_shows():
     along = np.column_stack([np.linspace(-0.75, 6.5, 146), np.zeros(146)])
     path = np.column_stack([np.vstack([down, along]), np.zeros(176)])
     nav = navigator()
-    fresh = find_approach(path, costmap, BODY, tight=nav.line_up_tight)
+    fresh = find_approach(path, costmap, BODY, tight=nav.tight)
     assert fresh is not None and abs(fresh.pose.theta) < 0.05
     slant = -0.5
     u = np.array([math.cos(slant), math.sin(slant)])
     p = np.asarray(fresh.entry) - u
-    nav._approach = Approach(Pose2D(p[0], p[1], slant), fresh.entry, fresh.index, 1.5)
-    nav._path = path
+    nav.state.approach = Approach(Pose2D(p[0], p[1], slant), fresh.entry, fresh.index, 1.5)
+    nav.path = path
     nav.planner = SimpleNamespace(make_plan=lambda cm, start, goal: SimpleNamespace(
         found=True, path=np.array([start.as_array(), goal.as_array()])))
-    writer = py_trees.blackboard.Client(name="test")
-    writer.register_key("global_costmap", access=py_trees.common.Access.WRITE)
-    writer.global_costmap = costmap
-    nav._plan_approach(Pose2D(-0.8, 1.5, -math.pi / 2), 5.0)
-    assert nav._approach is not None and abs(nav._approach.pose.theta) < 0.05
-    assert nav._approach_path is not None
+    nav._plan_approach(Pose2D(-0.8, 1.5, -math.pi / 2), costmap, 5.0)
+    assert nav.state.approach is not None and abs(nav.state.approach.pose.theta) < 0.05
+    assert nav.state.approach_path is not None

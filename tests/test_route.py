@@ -10,7 +10,7 @@ import py_trees
 import pytest
 
 from behaviours.blackboard import Goal
-from behaviours.navigate import NavigateToGoal
+from behaviours.compute_path import ComputePath
 from nav_stack.geometry import Pose2D
 from nav_stack.route import RouteKeeper, is_detour, rest_of_path
 
@@ -56,7 +56,7 @@ def test_bad_parameters_are_refused_with_their_values():
         RouteKeeper(ratio=0.5)
 
 
-# ------------------------------------------------------------- in NavigateToGoal
+# ------------------------------------------------------------- in ComputePath
 
 
 class _Planner:
@@ -71,22 +71,20 @@ class _Planner:
                                length_m=rest_of_path(self.route, self.route[0]))
 
 
-def _navigator() -> tuple[NavigateToGoal, _Planner, py_trees.blackboard.Client]:
+def _navigator() -> tuple[ComputePath, _Planner, py_trees.blackboard.Client]:
     py_trees.blackboard.Blackboard.clear()
     planner = _Planner()
-    dwa = SimpleNamespace(reset=lambda: None, new_plan=lambda: None,
-                          compute=lambda *a: SimpleNamespace(
-                              cmd=(0.0, 0.0), state="driving", goal_reached=False, reason=None))
-    localiser = SimpleNamespace(map_to_odom=lambda: Pose2D(0.0, 0.0, 0.0))
-    nav = NavigateToGoal(planner, dwa, localiser, planner_frequency=1.0, route_patience=10.0)
+    nav = ComputePath(planner, planner_frequency=1.0, route_patience=10.0)
     bb = py_trees.blackboard.Client(name="test")
-    for key in ("now", "pose", "odometry", "current_goal", "local_costmap", "global_costmap"):
+    for key in ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_costmap",
+                "global_plan"):
         bb.register_key(key, access=py_trees.common.Access.WRITE)
     here = Pose2D(9.0, 5.0, math.pi)
     bb.pose = SimpleNamespace(pose=here)
     bb.odometry = SimpleNamespace(pose=here, vx=0.0, vy=0.0, vth=0.0)
+    bb.map_to_odom = Pose2D(0.0, 0.0, 0.0)
     bb.current_goal = Goal(Pose2D(0.0, 5.0, math.pi), "test")
-    bb.local_costmap = bb.global_costmap = None
+    bb.global_costmap = None
     nav.initialise()
     return nav, planner, bb
 
@@ -118,8 +116,8 @@ def test_the_navigator_keeps_a_blocked_route_then_takes_the_detour():
 
 def test_the_navigator_holds_still_until_the_servers_first_plan_then_follows_the_newest():
     """Plans come from the planner server's thread a while after the request (0.5 s
-    here, simulated): no command before the first one; afterwards DWA follows the
-    newest path while the next plan is being made."""
+    here, simulated): no plan on the blackboard before the first one (the controller
+    holds still); afterwards the newest path stays there while the next is made."""
     from nav_stack.planner.server import PlannerServer
 
     nav, planner, bb = _navigator()
@@ -129,13 +127,14 @@ def test_the_navigator_holds_still_until_the_servers_first_plan_then_follows_the
         bb.now = 0.0
         nav.update()
         assert nav._path is None and nav.feedback_message == "planning"
-        assert nav.get("cmd_vel") == (0.0, 0.0)
+        assert bb.global_plan is None
         bb.now = 0.4
         nav.update()
         assert nav._path is None
         bb.now = 0.5
         nav.update()
         assert nav._path is not None and len(nav._path) == len(WEST)
+        assert bb.global_plan.path is nav._path and bb.global_plan.stamp == 0.0
         planner.route = WEST[:40]  # the next plan (requested at 1.0 s) is shorter
         bb.now = 1.0
         nav.update()

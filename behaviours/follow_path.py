@@ -1,0 +1,172 @@
+"""Follow the global plan to the current goal, as Nav2's FollowPath over its controller.
+
+The controller (:class:`nav_stack.controller.lineup.LineUpController`: DWA on the
+path, tight passages and corners lined up for and driven straight) runs once per
+tick, the tick running at ``controller_frequency``. This node only moves blackboard
+values to it and back and keeps move_base's checks: no valid command for
+``controller_patience`` seconds, or no progress (``progress_distance`` in
+``progress_time``), fails it and recovery takes over.
+
+When the localiser refines its estimate at rest (``refine_at_rest``), a goal the
+controller calls reached is confirmed only on a settled estimate: the robot holds
+still (up to ``settle_timeout`` s) until the scans taken there have been fitted to
+the map; if the refined pose is outside the tolerances the controller drives on.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+from py_trees.common import Status
+
+from behaviours.base import NavBehaviour
+from behaviours.leg import LegResume, fail_leg, leg_tick
+
+
+class FollowPath(NavBehaviour):
+    """Drive along ``global_plan`` to ``current_goal``; SUCCESS within the goal
+    tolerances, RUNNING (holding still) until the first plan of the leg comes.
+
+    Blackboard Variables: reads ``now``, ``pose``, ``odometry``, ``map_to_odom``,
+    ``current_goal``, ``global_plan``, ``local_costmap``, ``global_costmap``; writes
+    ``path`` (what is followed: the plan, or the plan to an approach pose), ``dwa``,
+    ``cmd_vel``, ``replan_requested``, ``mission``.
+    """
+
+    READS = ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_plan",
+             "local_costmap", "global_costmap")
+    WRITES = ("path", "dwa", "cmd_vel", "replan_requested", "mission")
+
+    def __init__(self, controller: Any, *, controller_patience: float = 15.0,
+                 progress_distance: float = 0.2, progress_time: float = 20.0,
+                 refine_at_rest: bool = False, settle_timeout: float = 4.0,
+                 name: str = "FollowPath") -> None:
+        super().__init__(name)
+        self.controller = controller
+        self.controller_patience = controller_patience
+        self.progress_distance = progress_distance
+        self.progress_time = progress_time
+        self.refine_at_rest = refine_at_rest
+        self.settle_timeout = settle_timeout
+        self.resume = LegResume()
+        self._reset()
+
+    def _reset(self) -> None:
+        self._plan = None
+        self._valid_at: float | None = None
+        self._started: float | None = None
+        self._progress_pose = None
+        self._progress_at: float | None = None
+        self._settling_since: float | None = None
+
+    def initialise(self) -> None:
+        now = self.get("now", 0.0)
+        pause = self.resume.entered(self.get("mission"), self.get("current_goal"), now)
+        if pause is None:
+            self._reset()
+            self.controller.reset()
+            return
+        # a safe stop interrupted the leg: the passage drive, the passages done and the
+        # timers go on where they were (the DWA's own state starts again)
+        for name in ("_valid_at", "_started", "_progress_at", "_settling_since"):
+            if getattr(self, name) is not None:
+                setattr(self, name, getattr(self, name) + pause)
+        self.controller.shift_time(pause)
+        self.controller.dwa.reset()
+
+    def update(self) -> Status:
+        tick = leg_tick(self, self.resume)
+        if tick is None:
+            return Status.SUCCESS
+        goal, now, m, leg = tick
+        est, odo, m2o = self.get("pose"), self.get("odometry"), self.get("map_to_odom")
+        if est is None or odo is None or m2o is None:
+            self.set("cmd_vel", (0.0, 0.0))
+            return Status.RUNNING
+        if self._started is None:
+            self._started, self._valid_at = now, now
+            self._progress_pose, self._progress_at = est.pose, now
+        plan = self.get("global_plan")
+        if plan is None or plan.goal != goal.pose:  # the first plan is under way
+            self.set("cmd_vel", (0.0, 0.0))
+            self.feedback_message = "planning"
+            return Status.RUNNING
+        ctl = self.controller
+        if plan is not self._plan:
+            self._plan = plan
+            ctl.set_path(plan.path, est.pose, self.get("global_costmap"), now)
+            self.set("path", ctl.display_path)
+
+        step = ctl.step(now, est.pose, odo, m2o, goal.pose, self.get("local_costmap"))
+        m.events.extend(ctl.events)
+        ctl.events.clear()
+        if step.replan:
+            self.set("replan_requested", "drive ended")
+        if step.mode == "axis":
+            self.set("cmd_vel", step.cmd)
+            self._note_progress(est.pose, now)
+            self.feedback_message = step.message
+            return Status.RUNNING
+        self.set("dwa", step.dwa)
+        if step.lined_up:
+            self.set("cmd_vel", (0.0, 0.0))
+            self.feedback_message = step.message
+            return Status.RUNNING
+        if step.reached and self._must_settle(est, now):
+            self.set("cmd_vel", (0.0, 0.0))
+            self.feedback_message = "at the goal: settling the estimate"
+            return Status.RUNNING
+        if step.reached:
+            self.set("cmd_vel", (0.0, 0.0))
+            err = est.pose.between(goal.pose)
+            leg.reached, leg.end_time = True, now
+            leg.error_xy = math.hypot(err.x, err.y)
+            leg.error_yaw = abs(err.theta)
+            self.feedback_message = "goal reached"
+            return Status.SUCCESS
+        if step.reason is not None:
+            self.set("cmd_vel", (0.0, 0.0))
+            self.feedback_message = step.message
+            if not step.replan:  # move_base's replan when its controller fails
+                self.set("replan_requested", "no valid command")
+            if ctl.no_command_for(now - self._valid_at, now, step.reason):
+                self._valid_at = now
+            elif now - self._valid_at > self.controller_patience:
+                return self._fail(leg, f"no valid command for {self.controller_patience:.0f}"
+                                       f" s: {step.reason}")
+            return Status.RUNNING
+        self._valid_at = now
+        self.set("cmd_vel", step.cmd)
+        if not self._note_progress(est.pose, now) and step.moving and (
+                now - self._progress_at > self.progress_time):
+            return self._fail(leg, f"no progress ({self.progress_distance:.2f} m in "
+                                   f"{self.progress_time:.0f} s)")
+        self.feedback_message = step.message
+        return Status.RUNNING
+
+    def _note_progress(self, pose: Any, now: float) -> bool:
+        """Whether the robot has moved ``progress_distance`` since the last progress
+        (then that is now)."""
+        if pose.distance_to(self._progress_pose) >= self.progress_distance:
+            self._progress_pose, self._progress_at = pose, now
+            return True
+        return False
+
+    def _must_settle(self, est: Any, now: float) -> bool:
+        """True while a reached goal waits for the estimate refined at rest."""
+        if not self.refine_at_rest or getattr(est, "settled", True):
+            self._settling_since = None
+            return False
+        if self._settling_since is None:
+            self._settling_since = now
+        return now - self._settling_since < self.settle_timeout
+
+    def _fail(self, leg: Any, reason: str) -> Status:
+        self.set("cmd_vel", (0.0, 0.0))
+        fail_leg(self, leg, reason)
+        return Status.FAILURE
+
+    def terminate(self, new_status: Status) -> None:
+        if new_status != Status.RUNNING:
+            self.set("cmd_vel", (0.0, 0.0))

@@ -1,0 +1,330 @@
+"""The controller's two modes: DWA on the path, and the straight drive of a tight place.
+
+The long reference robot turns about an axle near its front and trails its body
+like a trailer, so a sampling controller swings its rear into the side of a passage
+barely wider than the body, or parks its front against a corner the grid path cuts.
+:class:`LineUpController` follows the global path with DWA, and where a tight
+passage or corner lies ahead (:mod:`nav_stack.approach`) it first drives to the
+approach pose before the mouth and turns to face along the axis; then it follows the
+axis at ``line_up_speed`` until the tail is out of the passage (on the centre line
+between the walls the local costmap shows, each command checked with the footprint
+over the next 1.5 s of the law in closed loop; it waits while that would touch
+something), and DWA takes over again. A corner is driven the same way: up to it, a
+turn in place there to face the way out, and out along the part of it that was
+checked. A robot that gets no command toward its approach pose for
+``LINE_UP_PATIENCE`` s drives on without lining up, and a drive ends early where the
+replanned path leaves its axis.
+
+Nav2's split: this is the controller server's work (the path to follow in, a
+command out); the tree node that runs it only moves blackboard values
+(:mod:`behaviours.follow_path`).
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+from nav_stack.approach import (
+    Approach,
+    axis_offsets,
+    axis_rollout,
+    centre_line,
+    find_approach,
+    find_pivot,
+    follow_axis,
+    lined_up,
+)
+from nav_stack.controller.follow import dwa_step
+from nav_stack.geometry import Pose2D, angle_diff
+from nav_stack.kinematics import arc_pose
+
+#: Seconds without a valid command toward an approach pose before the robot drives
+#: on without lining up (the turn in place there is blocked from where it stopped).
+LINE_UP_PATIENCE = 3.0
+#: Seconds blocked on the axis before a passage drive hands back to DWA.
+AXIS_BLOCKED_PATIENCE = 10.0
+#: Seconds of the line-following law checked with the footprint before each command.
+AXIS_HORIZON = 1.5
+
+
+@dataclass
+class ControlStep:
+    """One cycle's outcome: the command, and what the caller should know of it.
+
+    ``mode``: ``"dwa"``, ``"approach"`` (DWA toward an approach pose) or ``"axis"``
+    (the straight drive). ``dwa``: the DWA result (None on the axis). ``reached``:
+    DWA calls the goal reached. ``reason``: why there was no valid command (None if
+    there was one). ``replan``: the controller wants a fresh global plan now (a drive
+    has ended). ``moving``: the command counts toward the progress check.
+    ``lined_up``: the robot has just reached an approach pose and stands still
+    (the drive starts next cycle). ``message``: for the tree's feedback.
+    """
+
+    cmd: tuple[float, float]
+    mode: str
+    message: str
+    dwa: Any = None
+    reached: bool = False
+    reason: str | None = None
+    replan: bool = False
+    moving: bool = False
+    lined_up: bool = False
+
+
+@dataclass
+class LineUpState:
+    """What the controller remembers along one leg (it survives a safe stop)."""
+
+    approach: Approach | None = None
+    approach_path: NDArray[np.float64] | None = None
+    approach_since: float = -math.inf
+    lined_up: list[Approach] = field(default_factory=list)  # driven (or given up) on this leg
+    traverse: Approach | None = None
+    blocked_since: float | None = None
+
+
+class LineUpController:
+    """DWA on the global path, with tight passages and corners driven straight.
+
+    ``dwa``: a :class:`~nav_stack.dwa.planner.DWAPlanner`; ``planner``: makes the
+    plan to an approach pose (``make_plan(costmap, start, goal)``); ``footprint``
+    ``(N, 2)``: the body in base_link, or None for DWA alone; ``tight`` (m): the path
+    clearance below which a place is a passage (default: less than 12 cm to spare
+    beside the body on either side, the lab's 0.95 m passage, not its 1.25 m
+    corridors); ``speed`` (m/s): the drive along an axis.
+    """
+
+    def __init__(self, dwa: Any, planner: Any, footprint: Any = None, *,
+                 tight: float | None = None, speed: float = 0.25) -> None:
+        self.dwa = dwa
+        self.planner = planner
+        self.footprint = None if footprint is None else np.asarray(footprint, dtype=float)
+        if tight is None and self.footprint is not None:
+            tight = float(np.max(np.abs(self.footprint[:, 1]))) + 0.12
+        self.tight = tight
+        self.speed = speed
+        if self.footprint is not None:
+            fp = self.footprint
+            self._tail = float(-np.min(fp[:, 0]))  # base_link to the rear (m)
+            # a tight corner: rounded within the body's reach + 15 cm of an obstacle
+            self._corner_near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
+        self.state = LineUpState()
+        self.path: NDArray[np.float64] | None = None
+        self.events: list[tuple[float, str]] = []  # drained by the caller
+
+    # -- the leg ------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """A new leg (or a retry after recovery): forget the path and the passages."""
+        self.state = LineUpState()
+        self.path = None
+        self.dwa.reset()
+
+    def shift_time(self, dt: float) -> None:
+        """Move the remembered times ``dt`` s later (resuming after a pause)."""
+        s = self.state
+        s.approach_since += dt
+        if s.blocked_since is not None:
+            s.blocked_since += dt
+
+    @property
+    def display_path(self) -> NDArray[np.float64] | None:
+        """The path being followed now: the plan to the approach pose, or the plan."""
+        return self.state.approach_path if self.state.approach_path is not None else self.path
+
+    def set_path(self, path: NDArray[np.float64], pose: Pose2D, costmap: Any,
+                 now: float) -> None:
+        """A new global plan (``map``): follow it, and look for a tight place ahead."""
+        self.path = np.asarray(path)
+        self.dwa.new_plan()
+        self._plan_approach(pose, costmap, now)
+
+    # -- one cycle ----------------------------------------------------------------
+
+    def step(self, now: float, pose: Pose2D, odo: Any, map_to_odom: Pose2D, goal: Pose2D,
+             local_costmap: Any) -> ControlStep:
+        """One control cycle for the estimate ``pose`` (``map``), the odometry sample
+        ``odo`` (``odom``) and the goal (``map``); a path must have been set."""
+        s = self.state
+        assert self.path is not None, "step() before set_path()"
+        if s.approach is not None and lined_up(pose, s.approach):
+            self._done_lining_up(now)
+        if s.traverse is not None:
+            replan = not self._traversing(pose, goal, now)
+            if not replan:
+                return self._drive_axis(odo, map_to_odom, local_costmap, now)
+        else:
+            replan = False
+        approaching = s.approach is not None and s.approach_path is not None
+        target, path = (s.approach.pose, s.approach_path) if approaching else (goal, self.path)
+        res = dwa_step(self.dwa, map_to_odom, odo, path, target, local_costmap)
+        mode = "approach" if approaching else "dwa"
+        if res.goal_reached and approaching:
+            self._done_lining_up(now)
+            return ControlStep((0.0, 0.0), mode, "lined up with the passage", res,
+                               replan=replan, lined_up=True)
+        if res.goal_reached:
+            return ControlStep((0.0, 0.0), mode, "goal reached", res, reached=True,
+                               replan=replan)
+        if res.reason is not None:
+            return ControlStep((0.0, 0.0), mode, f"no valid command: {res.reason}", res,
+                               reason=res.reason, replan=replan)
+        cmd = (float(res.cmd[0]), float(res.cmd[1]))
+        return ControlStep(cmd, mode, f"{res.state}: v {cmd[0]:+.2f} w {cmd[1]:+.2f}", res,
+                           replan=replan, moving=res.state == "driving")
+
+    def no_command_for(self, seconds: float, now: float, why: str) -> bool:
+        """Told that no valid command has come for ``seconds``: toward an approach
+        pose, after ``LINE_UP_PATIENCE`` s give up lining up (True: handled)."""
+        s = self.state
+        if s.approach is None or s.approach_path is None or seconds <= LINE_UP_PATIENCE:
+            return False
+        e = s.approach.entry
+        self.events.append((now, f"no lining up for the {s.approach.kind} at "
+                                 f"{e[0]:.2f} {e[1]:.2f}: {why}"))
+        s.lined_up.append(s.approach)
+        s.approach, s.approach_path = None, None
+        self.dwa.reset()
+        return True
+
+    # -- lining up ----------------------------------------------------------------
+
+    def _plan_approach(self, pose: Pose2D, costmap: Any, now: float) -> None:
+        """On a new plan: the approach pose of a tight passage or corner ahead, and a
+        plan to it (none when the robot is lined up already, then it drives it from
+        where it is; none if it lined up for it before). One found is kept while the
+        new path still passes its mouth or corner (near a corner its incoming leg is
+        too short to find it again); a passage's takes the axis of the new path when
+        that finds the same mouth along another axis."""
+        s = self.state
+        s.approach_path = None
+        if self.footprint is None:
+            return
+        path = self.path
+        a = s.approach
+        # a corner's path from a pose the controller has swung wide of it may round it
+        # half a metre off: still the same corner
+        keep = 1.0 if a is not None and a.kind == "corner" else 0.3
+        if a is not None and not np.any(
+            np.hypot(path[:, 0] - a.entry[0], path[:, 1] - a.entry[1]) < keep
+        ):
+            a = None
+        fp = self.footprint
+        if a is not None and a.kind == "passage":
+            # the same mouth (within keep) on the new path along another axis: the axis
+            # came from a path bent round marks since cleared (a cart just gone), so
+            # take the new one
+            fresh = find_approach(path, costmap, fp, tight=self.tight)
+            if (fresh is not None and math.dist(fresh.entry, a.entry) < keep
+                    and abs(angle_diff(fresh.pose.theta, a.pose.theta)) > 0.15):
+                a = fresh
+        if a is None:
+            a = find_approach(path, costmap, fp, tight=self.tight)
+            if a is None:  # a tight corner: up to it, turn there, out straight
+                a = find_pivot(path, costmap, fp, near=self._corner_near)
+        if a is None or any(same_passage(a, done) for done in s.lined_up):
+            s.approach = None
+            return
+        if a is not s.approach:
+            s.approach, s.approach_since = a, now
+            self.dwa.reset()
+        if lined_up(pose, a):  # drive it from here (step() starts the drive)
+            return
+        res = self.planner.make_plan(costmap, pose, a.pose)
+        if res.found:
+            s.approach_path = res.path
+        else:
+            s.approach = None
+
+    def _done_lining_up(self, now: float) -> None:
+        """The robot stands on the passage's axis: drive it."""
+        s = self.state
+        assert s.approach is not None
+        e = s.approach.entry
+        self.events.append((now, f"lined up for the {s.approach.kind} at {e[0]:.2f} "
+                                 f"{e[1]:.2f} ({now - s.approach_since:.1f} s)"))
+        s.lined_up.append(s.approach)
+        s.traverse, s.blocked_since = s.approach, None
+        s.approach, s.approach_path = None, None
+
+    # -- the straight drive -------------------------------------------------------
+
+    def _traversing(self, pose: Pose2D, goal: Pose2D, now: float) -> bool:
+        """Whether the drive goes on: until the tail is out of a passage's straight
+        part (a corner: to the end of its way out), or 0.3 m before a goal on the
+        axis, or after ``AXIS_BLOCKED_PATIENCE`` s blocked."""
+        s = self.state
+        a = s.traverse
+        assert a is not None
+        # a passage: until the tail is out; a corner: to the end of the way out that
+        # find_pivot checked (beyond it the leg may run along a wall)
+        end = a.length + (self._tail + 0.1 if a.kind == "passage" else 0.0)
+        g_along, g_across, _ = axis_offsets(goal, a)
+        if abs(g_across) < 0.3 and g_along < end + 0.3:
+            end = g_along - 0.3
+        along, _, _ = axis_offsets(pose, a)
+        blocked = s.blocked_since is not None and now - s.blocked_since > AXIS_BLOCKED_PATIENCE
+        if along < end and not blocked and not self._path_leaves_axis(a, along):
+            return True
+        s.traverse = None
+        self.dwa.reset()
+        return False
+
+    def _path_leaves_axis(self, a: Approach, along: float) -> bool:
+        """Whether the path replanned since the drive began strays more than 0.25 m
+        from its axis within the next metre (a corner found on an older path, whose
+        new path from the corner goes another way: driving on along the old leg would
+        take the robot off it)."""
+        if self.path is None:
+            return False
+        al, ac = a.pose.inverse().transform_points(self.path[:, :2]).T
+        ahead = (al > along + 0.1) & (al < along + 1.0)
+        return bool(ahead.any() and np.abs(ac[ahead]).max() > 0.25)
+
+    def _drive_axis(self, odo: Any, map_to_odom: Pose2D, local: Any, now: float) -> ControlStep:
+        """One cycle of the drive, on the centre line between the walls as the local
+        costmap shows them where it can (:func:`centre_line`; the map's axis
+        otherwise), checked with the footprint on the local costmap: the line-following
+        law driven in closed loop over the next ``AXIS_HORIZON`` s, else straight on
+        for as long, else wait."""
+        s = self.state
+        a = s.traverse
+        assert a is not None
+        o2m = map_to_odom.inverse()
+        axis = o2m @ a.pose  # the map's axis, in odom
+        by_map = Approach(axis, (axis.x, axis.y), -1)
+        seen = centre_line(local, odo.pose, axis.theta)
+        # not this passage's walls (a corner's way out is a straight leg fitted to the
+        # grid path: up to 0.2 m beside the corridor's centre line)
+        if seen is not None and abs(axis_offsets(seen.pose, by_map)[1]) > 0.25:
+            seen = None
+        line = seen or by_map
+        v, w = follow_axis(odo.pose, line, self.speed)
+        checker = self.dwa.checker
+        checker.prepare(local)
+        ahead = axis_rollout(odo.pose, line, v, AXIS_HORIZON)
+        straight = arc_pose(v, 0.0, np.arange(0.1, AXIS_HORIZON + 0.01, 0.1),
+                            (odo.pose.x, odo.pose.y, odo.pose.theta))
+        cmd = (0.0, 0.0)
+        for c, poses in (((v, w), ahead), ((v, 0.0), straight)):
+            if not checker.collides(poses).any():
+                cmd = c
+                break
+        s.blocked_since = None if cmd[0] else (s.blocked_since or now)
+        by = "walls" if seen is not None else "map"
+        msg = (f"passage ({by}): v {cmd[0]:+.2f} w {cmd[1]:+.2f}" if cmd[0]
+               else "passage: blocked ahead, waiting")
+        return ControlStep(cmd, "axis", msg)
+
+
+def same_passage(a: Approach, done: Approach) -> bool:
+    """Whether ``a`` starts in the passage ``done`` was lined up for: its mouth on that
+    axis, between that mouth and the end of its straight part (a lidar mark or a
+    person makes the clearance dip back under the threshold inside a passage)."""
+    along, across, _ = axis_offsets(Pose2D(a.entry[0], a.entry[1], 0.0), done)
+    return abs(across) < 0.15 and done.mouth - 0.5 <= along <= done.length + 0.5
