@@ -93,13 +93,18 @@ def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     local = LocalCostmap.from_params(profile.nav.local_costmap, grid)
     # navexec plans on the whole static map (a rolling 8 m global window, as on the
     # first robot, cannot hold a goal farther than 4 m away: limitation 2).
-    global_ = GlobalCostmap.from_params(profile.nav.global_costmap, grid, rolling_window=False)
     from nav_stack.clock import SimClock
+    from nav_stack.costmap.server import SIM_COSTMAP_LATENCY, CostmapServer
     from nav_stack.planner.server import SIM_PLAN_LATENCY, PlannerServer
 
-    # plans and QR decodes are made on threads of their own; in lockstep simulation
-    # they come back after a modelled latency, on the robot when they are done
+    # plans, global costmap updates and QR decodes are made on threads of their own;
+    # in lockstep simulation they come back after a modelled latency, on the robot
+    # when they are done
     lockstep = isinstance(robot.clock, SimClock)
+    gc = profile.nav.global_costmap
+    global_ = CostmapServer(GlobalCostmap.from_params(gc, grid, rolling_window=False),
+                            update_frequency=gc.update_frequency,
+                            latency=SIM_COSTMAP_LATENCY if lockstep else None)
     planner = PlannerServer(GlobalPlanner.from_section(
         profile.nav.global_planner, footprint=fpt.from_params(profile.nav.global_costmap)
     ), latency=SIM_PLAN_LATENCY if lockstep else None)
@@ -219,6 +224,7 @@ def run(opts: RunOptions) -> RunResult:
     finally:
         robot.stop()
         stack.planner.close()
+        stack.global_costmap.close()
         if recorder is not None:
             recorder.close()  # after finish() a no-op; on an exception it seals the file
         if bag is not None:

@@ -111,6 +111,13 @@ class Worker:
         self.max_compute_s = max(self.max_compute_s, compute)
         return Done(value, error, self._submitted, now, compute, self._tag)
 
+    def wait(self) -> None:
+        """Block until the job in flight (if any) has finished; its result stays to be
+        handed over by :meth:`poll`."""
+        fut = self._future
+        if fut is not None:
+            fut.exception()  # waits; the job's own error is poll's to report
+
     def cancel(self) -> None:
         """Forget the job in flight: its result will not be handed over. The thread
         finishes it in the background (a running plan cannot be interrupted)."""
