@@ -14,7 +14,8 @@ answers, for each pose ``(x, y, θ)`` of the polygon ``P`` on a local
   largest cost on the outline, which for an inflated costmap is the same number
   since inflation falls with distance and so peaks on the outline).
 
-How, in three tiers, each vectorised over all poses:
+How, in three tiers, run pose by pose in one compiled kernel (numba, as
+:mod:`nav_stack.planner.search`; :func:`warm_up` compiles it when a checker is built):
 
 1. **Circle cover.** ``P ⊆ ⋃ disk(cᵢ, rᵢ)`` with every disk inside ``P`` grown by
    ``bulge`` (:func:`circle_cover`; 10–20 circles for the reference robot). With
@@ -31,8 +32,8 @@ How, in three tiers, each vectorised over all poses:
    table) is clear; otherwise, for each grid row of the box that holds a bad cell
    within the box's columns, the piece's exact x-extent inside that row's band comes
    from its edge half-planes, and the row's bad cells in that extent are counted with
-   a prefix sum. Conservative by ``1e-6`` cell, exact otherwise. Undecided poses after
-   a trajectory's first collision are skipped (early steps are checked first).
+   a prefix sum. Conservative by ``1e-6`` cell, exact otherwise. A trajectory is
+   checked from its first step and no further than its first rejected pose.
 3. **Cost bound.** With an :class:`InflationCostModel` (the costmap is the
    costmap_2d inflation of its lethal cells), the lethal-distance transform at the
    circle centres gives a lower bound of the footprint's distance to the nearest
@@ -40,6 +41,14 @@ How, in three tiers, each vectorised over all poses:
    upper bound of the cost. Without a model, each circle reads a max-filtered copy
    of the costmap (grey dilation by its grown disk), slower but good for any
    costmap. Either way the bound is loose by at most ``bulge + res·√2`` of distance.
+
+The kernel's arithmetic is written out operation by operation (float32 in tier 1,
+float64 in the scanline, no fused multiply-adds, the headings' sines and cosines
+taken from numpy), so its verdicts and bounds are bit for bit those of the same
+formulas evaluated with numpy arrays; the cost model's ``exp`` stays in numpy (numba's
+may differ in the last bit), applied to the kernel's clearance bounds.
+:meth:`FootprintChecker.prepare` keeps the arrays of the last two costmaps and reuses
+them for a costmap with the same cells (compared by value).
 
 Poses are ``(x, y, θ)`` of ``base_link`` in the costmap's frame. A pose whose
 ``base_link`` lies off the map is rejected on its own (ROS: ``footprintCost`` −7).
@@ -63,6 +72,7 @@ from nav_stack.costmap.grid import (
     Costmap2D,
 )
 from nav_stack.errors import InputError
+from nav_stack.planner.search import jit
 
 #: ``costs()`` value of a pose whose footprint overlaps a lethal/unknown/off-map cell.
 COLLISION = -1.0
@@ -337,12 +347,18 @@ class InflationCostModel:
         """Cost (float, 0..254) at lethal distance ``distance`` (m)."""
         d = np.asarray(distance, dtype=float)
         reach = math.ceil(self.inflation_radius / resolution) * resolution
+        # floor(252·min(exp(−k·(d − inscribed)), 1)), in place (the same operations)
+        out = np.subtract(d, self.inscribed_radius, out=np.empty_like(d))
+        np.multiply(out, -self.cost_scaling_factor, out=out)
         with np.errstate(over="ignore"):
-            factor = np.exp(-self.cost_scaling_factor * (d - self.inscribed_radius))
-        out = np.floor((INSCRIBED_INFLATED_OBSTACLE - 1) * np.minimum(factor, 1.0))
-        out = np.where(d > reach + 1e-12, 0.0, out)
-        out = np.where(d <= self.inscribed_radius, float(INSCRIBED_INFLATED_OBSTACLE), out)
-        return np.where(d <= 0.0, float(LETHAL_OBSTACLE), out)
+            np.exp(out, out=out)
+        np.minimum(out, 1.0, out=out)
+        np.multiply(out, INSCRIBED_INFLATED_OBSTACLE - 1, out=out)
+        np.floor(out, out=out)
+        out[d > reach + 1e-12] = 0.0
+        out[d <= self.inscribed_radius] = float(INSCRIBED_INFLATED_OBSTACLE)
+        out[d <= 0.0] = float(LETHAL_OBSTACLE)
+        return out
 
 
 # --------------------------------------------------------------------------- the checker
@@ -404,7 +420,9 @@ class FootprintChecker:
         self.inscribed_radius, self.circumscribed_radius = footprint_radii(self.footprint)
         self.stats = CheckStats()
         self._costmap: Costmap2D | None = None
+        self._prepared: list[tuple[tuple, NDArray[np.uint8], dict]] = []  # newest last
         self._setup_resolution(self.resolution)
+        warm_up()
 
     # -- precomputation ------------------------------------------------------------
     def _setup_resolution(self, res: float) -> None:
@@ -439,16 +457,49 @@ class FootprintChecker:
             normals /= np.hypot(normals[:, 0], normals[:, 1])[:, None]
             bands = math.floor(_diameter(piece) / res) + 2
             self._piece_geo.append((normals, bands))
-        self._all_verts = np.concatenate(self.pieces) / res
-        self._piece_sizes = np.array([len(p) for p in self.pieces])
-        self._piece_starts = np.concatenate([[0], np.cumsum(self._piece_sizes)[:-1]])
+        # The same, packed for the kernel (see _footprint_kernel).
+        sizes = np.array([len(p) for p in self.pieces], dtype=np.int64)
+        starts = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+        bands = np.array([b for _, b in self._piece_geo], dtype=np.int64)
+        self._kpieces = np.ascontiguousarray(np.stack([starts, sizes, bands], axis=1))
+        normals = np.concatenate([n for n, _ in self._piece_geo])
+        self._kverts = np.ascontiguousarray(
+            np.concatenate([np.concatenate(self.pieces) / res, normals], axis=1)
+        )
+        self._kcircle = np.ascontiguousarray(
+            np.stack([self._cx, self._cy, self._r_out, self._r_out - self._r_in])
+        )
+        self._prepared = []  # per-costmap arrays depend on the resolution
+
+    #: Costmaps whose precomputation is kept (the escape rule alternates two a cycle).
+    KEEP_PREPARED = 2
 
     def prepare(self, costmap: Costmap2D) -> None:
-        """Precompute the distance transforms and prefix sums of one costmap."""
+        """Precompute the distance transforms and prefix sums of one costmap.
+
+        The last :attr:`KEEP_PREPARED` costmaps' arrays are kept: a costmap with the
+        same cells, origin and resolution as one of them (compared by value, so a
+        costmap changed in place is prepared again) reuses its arrays."""
         if not isinstance(costmap, Costmap2D):
             raise TypeError(f"prepare() needs a Costmap2D, got {type(costmap).__name__}")
         if abs(costmap.resolution - self.resolution) > 1e-12:
             self._setup_resolution(float(costmap.resolution))
+        data = costmap.data
+        key = (float(costmap.origin[0]), float(costmap.origin[1]), float(costmap.resolution))
+        for k, (old_key, old_data, state) in enumerate(self._prepared):
+            if old_key == key and old_data.shape == data.shape and np.array_equal(old_data, data):
+                self._prepared.append(self._prepared.pop(k))
+                self.__dict__.update(state)
+                self._costmap = costmap
+                return
+        state = self._precompute(costmap)
+        self._prepared.append((key, data.copy(), state))
+        del self._prepared[: max(0, len(self._prepared) - self.KEEP_PREPARED)]
+        self.__dict__.update(state)
+        self._costmap = costmap
+
+    def _precompute(self, costmap: Costmap2D) -> dict:
+        """The per-costmap arrays of :meth:`prepare`, as attribute values."""
         res = self.resolution
         data = costmap.data
         h, w = data.shape
@@ -456,68 +507,84 @@ class FootprintChecker:
         bad[1:-1, 1:-1] = data >= LETHAL_OBSTACLE
         p = self._pad
         e_bad = cv2.distanceTransform(
-            np.where(bad, np.uint8(0), np.uint8(1)), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+            (~bad).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
         )
-        e_bad *= np.float32(res)
-        self._e_bad = np.pad(e_bad, p, constant_values=0.0).ravel()
-        self._width = w + 2 + 2 * p
-        self._offset = 1 + p
+        out: dict = {"_width": w + 2 + 2 * p, "_offset": 1 + p}
+        # Padded by p with zeros (a bad distance of 0 beyond the ring), scaled to metres.
+        padded_e = np.zeros((h + 2 + 2 * p, w + 2 + 2 * p), dtype=np.float32)
+        np.multiply(e_bad, np.float32(res), out=padded_e[p : p + h + 2, p : p + w + 2])
+        out["_e_bad"] = padded_e.ravel()
+        k_n = len(self._kernel_of)
         if self.cost_model is not None:
-            lethal = data == LETHAL_OBSTACLE
-            if lethal.any():
+            clear = data != LETHAL_OBSTACLE
+            padded_l = np.zeros_like(padded_e)
+            inner = padded_l[p + 1 : p + 1 + h, p + 1 : p + 1 + w]
+            if not clear.all():
                 e_let = cv2.distanceTransform(
-                    np.where(lethal, np.uint8(0), np.uint8(1)),
-                    cv2.DIST_L2,
-                    cv2.DIST_MASK_PRECISE,
+                    clear.view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
                 )
-                e_let *= np.float32(res)
+                np.multiply(e_let, np.float32(res), out=inner)
             else:
-                e_let = np.full((h, w), np.float32(1e6))
-            self._e_let = np.pad(e_let, p + 1, constant_values=0.0).ravel()
+                inner[:] = np.float32(1e6)
+            out["_e_let"] = padded_l.ravel()
+            out["_maxed"] = np.zeros(0, dtype=np.uint8)
+            out["_koffs"] = np.zeros(k_n, dtype=np.int64)
         else:
             padded = np.pad(data, p + 1, constant_values=NO_INFORMATION)
             maps = [
                 cv2.dilate(padded, k, borderType=cv2.BORDER_CONSTANT, borderValue=NO_INFORMATION)
                 for k in self._kernels
             ]
-            self._maxed = np.stack(maps).ravel()
-            self._map_size = padded.size
-        prefix = np.zeros((h + 2, w + 3), dtype=np.int32)
-        np.cumsum(bad, axis=1, dtype=np.int32, out=prefix[:, 1:])
-        self._prefix = prefix.ravel()
-        self._sat = cv2.integral(bad.view(np.uint8)).ravel()
-        self._ring_shape = (h + 2, w + 2)
-        self._costmap = costmap
+            out["_maxed"] = np.stack(maps).ravel()
+            out["_map_size"] = padded.size
+            out["_e_let"] = np.zeros(0, dtype=np.float32)
+            out["_koffs"] = np.asarray(self._kernel_of, dtype=np.int64) * padded.size
+        sat = cv2.integral(bad.view(np.uint8))  # (h + 3, w + 3) int32, a leading 0 row/col
+        out["_sat"] = np.ascontiguousarray(sat.ravel(), np.int32)
+        out["_prefix"] = (sat[1:] - sat[:-1]).ravel()  # per row: bad cells left of each col
+        out["_ring_shape"] = (h + 2, w + 2)
+        ox, oy = costmap.origin
+        out["_kmap"] = np.array(
+            [ox, oy, res, w, h, 1 + p, w + 2 + 2 * p, h + 2, w + 2,
+             1.0 if self.cost_model is not None else 0.0],
+            dtype=np.float64,
+        )
+        return out
 
     # -- single poses ----------------------------------------------------------------
     def costs(self, poses: ArrayLike) -> NDArray[np.float64]:
         """Per pose ``(M, 3)``: the cost bound (0..253), or :data:`COLLISION` /
         :data:`OFF_MAP`."""
-        x, y, th = self._split(poses)
-        out = np.full(x.shape, OFF_MAP)
-        on = self._on_map(x, y)
-        if on.any():
-            cost, free, certain = self._quick(x[on], y[on], th[on])
-            hit = certain.copy()
-            undecided = ~free & ~certain
-            if undecided.any():
-                hit[undecided] = self._exact(
-                    x[on][undecided], y[on][undecided], th[on][undecided]
-                )
-            out[on] = np.where(hit, COLLISION, np.minimum(cost, INSCRIBED_INFLATED_OBSTACLE))
-            self.stats = CheckStats(
-                int(on.sum()),
-                int(free.sum()),
-                int(certain.sum()),
-                int(undecided.sum()),
-                int(hit[undecided].sum()) if undecided.any() else 0,
-            )
+        verdict, value = self._poses(poses)
+        out = np.full(verdict.shape, OFF_MAP)
+        if (verdict != 2).any():
+            cost = np.minimum(self._bound(value), INSCRIBED_INFLATED_OBSTACLE)
+            out[:] = np.where(verdict == 0, cost, COLLISION)
+            out[verdict == 2] = OFF_MAP
         return out
 
     def collides(self, poses: ArrayLike) -> NDArray[np.bool_]:
         """Whether each pose's footprint overlaps a lethal, unknown or off-map cell
-        (a pose with base_link off the map collides too)."""
-        return self.costs(poses) < 0.0
+        (a pose with base_link off the map collides too): :meth:`costs` ``< 0``,
+        without the cost bound."""
+        return self._poses(poses)[0] != 0
+
+    def _poses(self, poses: ArrayLike) -> tuple[NDArray[np.int8], NDArray[np.float32]]:
+        """The kernel on single poses (each a trajectory of one step): per pose the
+        verdict (0 free, 1 collision, 2 base_link off the map) and the kernel's value;
+        :attr:`stats` updated when some pose is on the map."""
+        x, y, th = self._split(poses)
+        if x.size == 0:
+            self._require()
+            return np.zeros(0, np.int8), np.zeros(0, np.float32)
+        row = (1, x.size)
+        verdict, _, value, counts = self._run(
+            x.reshape(row), y.reshape(row), th.reshape(row), np.ones(x.size, np.int64),
+            np.ones(x.size, bool), False,
+        )
+        if counts[0]:
+            self.stats = CheckStats(*(int(v) for v in counts))
+        return verdict, value[0]
 
     # -- trajectories ----------------------------------------------------------------
     def evaluate_trajectories(
@@ -532,7 +599,7 @@ class FootprintChecker:
         ``poses`` ``(S, T, 3)``; trajectory ``s`` uses its first ``lengths[s]`` poses;
         only ``active`` ones are evaluated. When every active trajectory starts at the
         same pose (DWA's rollouts all start at the robot) that pose is checked once.
-        Undecided poses after a trajectory's first certain collision are not checked.
+        Poses after a trajectory's first rejected one are not checked.
         """
         p = np.asarray(poses, dtype=float)
         return self.evaluate_time_major(
@@ -552,88 +619,38 @@ class FootprintChecker:
         lengths: ArrayLike,
         active: ArrayLike | None = None,
         sum_scores: bool = False,
+        trig: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
     ) -> TrajectoryFootprint:
-        """:meth:`evaluate_trajectories` for poses given as ``(T, S)`` arrays."""
-        t_n, s_n = x.shape
+        """:meth:`evaluate_trajectories` for poses given as ``(T, S)`` arrays;
+        ``trig``: ``(cos th, sin th)`` when the caller has them already."""
+        s_n = x.shape[1]
         lengths = np.asarray(lengths, dtype=np.int64)
         act = np.ones(s_n, bool) if active is None else np.asarray(active, dtype=bool).copy()
         act &= lengths > 0
-        cost = np.full(s_n, np.nan)
-        coll = np.full(s_n, -1, dtype=np.int64)
-        off = np.zeros(s_n, dtype=bool)
-        valid = np.zeros(s_n, dtype=bool)
-        stats = CheckStats()
-        self.stats = stats
+        self.stats = CheckStats()
         if not act.any():
-            return TrajectoryFootprint(cost, coll, off, valid)
-        use = act[None, :] & (np.arange(t_n)[:, None] < lengths[None, :])
+            return TrajectoryFootprint(
+                np.full(s_n, np.nan), np.full(s_n, -1, np.int64), np.zeros(s_n, bool),
+                np.zeros(s_n, bool),
+            )
         act_idx = np.flatnonzero(act)
         x0s, y0s, t0s = x[0, act_idx], y[0, act_idx], th[0, act_idx]
         shared = bool(
             np.all(x0s == x0s[0]) and np.all(y0s == y0s[0]) and np.all(t0s == t0s[0])
         )
-        if shared:
-            use[0] = False
-        sel = np.flatnonzero(use)
-        xs, ys, ts = x.ravel()[sel], y.ravel()[sel], th.ravel()[sel]
-        step, owner = np.divmod(sel, s_n)
-        if shared:
-            xs = np.concatenate([x0s[:1], xs])
-            ys = np.concatenate([y0s[:1], ys])
-            ts = np.concatenate([t0s[:1], ts])
-        m = xs.size
-        stats.poses = m
-        # Per pose: 0 free, 1 collision, 2 undecided, 3 base_link off the map.
-        status = np.full(m, 3, dtype=np.int8)
-        bound = np.zeros(m, dtype=np.float32)
-        on = self._on_map(xs, ys)
-        on_idx = np.flatnonzero(on)
-        if on_idx.size:
-            c_on, free, certain = self._quick(xs[on_idx], ys[on_idx], ts[on_idx])
-            status[on_idx] = np.where(free, 0, np.where(certain, 1, 2))
-            bound[on_idx] = c_on
-            stats.quick_free = int(free.sum())
-            stats.quick_collision = int(certain.sum())
-        if shared:
-            if status[0] == 2:  # the shared first pose: one exact check for all
-                status[0] = 1 if self._exact(xs[:1], ys[:1], ts[:1])[0] else 0
-                stats.exact += 1
-            k = act_idx.size
-            owner = np.concatenate([act_idx, owner])
-            step = np.concatenate([np.zeros(k, np.int64), step])
-            status = np.concatenate([np.full(k, status[0]), status[1:]])
-            bound = np.concatenate([np.full(k, bound[0]), bound[1:]])
-            xs = np.concatenate([np.full(k, xs[0]), xs[1:]])
-            ys = np.concatenate([np.full(k, ys[0]), ys[1:]])
-            ts = np.concatenate([np.full(k, ts[0]), ts[1:]])
-        # Exact tier: undecided poses before their trajectory's first certain rejection.
-        grid = np.zeros((t_n, s_n), dtype=np.int8)
-        blocking = (status == 1) | (status == 3)
-        first_block = np.full(s_n, t_n, dtype=np.int64)
-        if blocking.any():
-            grid[step[blocking], owner[blocking]] = 1
-            hits = grid.any(axis=0)
-            first_block[hits] = grid[:, hits].argmax(axis=0)
-        need = np.flatnonzero((status == 2) & (step < first_block[owner]))
-        if need.size:
-            hit = self._exact(xs[need], ys[need], ts[need])
-            status[need] = np.where(hit, 1, 0)
-            stats.exact += int(need.size)
-            stats.exact_collision += int(hit.sum())
-        # A remaining 2 lies after a certain rejection and cannot change the verdict.
-        bad = status != 0
-        grid[:] = 0
-        grid[step[bad], owner[bad]] = status[bad]
-        any_bad = grid.any(axis=0)
-        first_bad = np.where(any_bad, (grid != 0).argmax(axis=0), 0)
-        kind = grid[first_bad, np.arange(s_n)]
-        off = act & any_bad & (kind == 3)
-        coll = np.where(act & any_bad & (kind != 3), first_bad, -1)
-        valid = act & ~any_bad
-        capped = np.zeros((t_n, s_n), dtype=np.float32)
-        capped[step, owner] = np.minimum(bound, np.float32(INSCRIBED_INFLATED_OBSTACLE))
-        agg = capped.sum(axis=0) if sum_scores else capped.max(axis=0)
-        cost = np.where(valid, agg.astype(np.float64), np.nan)
+        verdict, step, value, counts = self._run(x, y, th, lengths, act, shared, trig)
+        self.stats = CheckStats(*(int(v) for v in counts))
+        valid = act & (verdict == 0)
+        off = act & (verdict == 2)
+        coll = np.where(act & (verdict == 1), step, -1)
+        cost = np.full(s_n, np.nan)
+        if valid.any():
+            # rows past a trajectory's end hold the kernel's fill, which bounds to 0
+            capped = np.minimum(
+                self._bound(value[:, valid]), np.float32(INSCRIBED_INFLATED_OBSTACLE)
+            )
+            agg = capped.sum(axis=0) if sum_scores else capped.max(axis=0)
+            cost[valid] = agg.astype(np.float64)
         return TrajectoryFootprint(cost, coll, off, valid)
 
     # -- internals -------------------------------------------------------------------
@@ -647,177 +664,274 @@ class FootprintChecker:
             raise RuntimeError("FootprintChecker: call prepare(costmap) first")
         return self._costmap
 
-    def _on_map(self, x: NDArray, y: NDArray) -> NDArray[np.bool_]:
-        cm = self._require()
-        gx = np.floor((x - cm.origin[0]) / cm.resolution)
-        gy = np.floor((y - cm.origin[1]) / cm.resolution)
-        return (gx >= 0) & (gx < cm.width) & (gy >= 0) & (gy < cm.height)
+    def _bound(self, value: NDArray[np.float32]) -> NDArray[np.float32]:
+        """The cost bound from the kernel's per-pose value: with a cost model the
+        clearance bound (metres) goes through it, else the value is the bound."""
+        if self.cost_model is None:
+            return value
+        res = self.resolution
+        return self.cost_model.cost(np.maximum(value, 0.0), res).astype(np.float32)
 
-    def _quick(
-        self, x: NDArray, y: NDArray, th: NDArray
-    ) -> tuple[NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_]]:
-        """Tier 1 for on-map poses: (cost bound, certainly free, certainly colliding)."""
-        cm = self._require()
-        res = cm.resolution
-        gx0 = ((x - cm.origin[0]) / res + self._offset).astype(np.float32)
-        gy0 = ((y - cm.origin[1]) / res + self._offset).astype(np.float32)
-        c = np.cos(th).astype(np.float32)
-        s = np.sin(th).astype(np.float32)
-        cx = self._cx[:, None]
-        cy = self._cy[:, None]
-        tmp = np.multiply(cy, s)
-        gx = np.multiply(cx, c)
-        gx -= tmp
-        gx += gx0
-        np.multiply(cy, c, out=tmp)
-        gy = np.multiply(cx, s)
-        gy += tmp
-        gy += gy0
-        # Grid coordinates are positive (padding), so truncation is floor. int32 and
-        # np.take are several times faster than intp conversion and fancy indexing.
-        idx = gy.astype(np.int32)
-        idx *= np.int32(self._width)
-        idx += gx.astype(np.int32)
-        e = np.take(self._e_bad, idx)
-        e -= self._r_out[:, None]
-        free = e.min(axis=0) > 0.0
-        certain = np.zeros(free.shape, dtype=bool)
-        maybe = np.flatnonzero(~free)
-        if maybe.size:
-            # E − r_in < 0  <=>  (E − r_out) + (r_out − r_in) < 0
-            gap = (self._r_out - self._r_in)[:, None]
-            certain[maybe] = (e[:, maybe] + gap).min(axis=0) < 0.0
-        if self.cost_model is not None:
-            lt = np.take(self._e_let, idx)
-            lt -= self._r_out[:, None]
-            clear = lt.min(axis=0)
-            cost = self.cost_model.cost(np.maximum(clear, 0.0), res).astype(np.float32)
-        else:
-            offs = (np.asarray(self._kernel_of, dtype=np.int32) * self._map_size)[:, None]
-            cost = np.take(self._maxed, idx + offs).max(axis=0).astype(np.float32)
-        return cost, free, certain
-
-    def _exact(self, x: NDArray, y: NDArray, th: NDArray) -> NDArray[np.bool_]:
-        """Tier 2: exact overlap of the closed polygon with a bad (or off-map) cell.
-
-        Per convex piece: a piece whose bounding box holds no bad cell (summed-area
-        lookup) is clear; otherwise only the rows of the box that hold a bad cell within
-        the box's columns (row prefix sums) get the exact x-extent of the piece.
-        Arrays are laid out ``(vertex, pose)``; all pieces' boxes are found at once.
-        """
-        cm = self._require()
-        res = cm.resolution
-        hr, wr = self._ring_shape
-        verts, starts, sizes = self._all_verts, self._piece_starts, self._piece_sizes
-        gx0 = ((x - cm.origin[0]) / res + 1.0)[None, :]
-        gy0 = ((y - cm.origin[1]) / res + 1.0)[None, :]
-        c = np.cos(th)[None, :]
-        s = np.sin(th)[None, :]
-        px, py = verts[:, 0:1], verts[:, 1:2]
-        vx = gx0 + c * px - s * py  # (all vertices, n)
-        vy = gy0 + s * px + c * py
-        n_p = len(starts)
-        ymin = np.empty((n_p, x.size))
-        ymax = np.empty((n_p, x.size))
-        xmin = np.empty((n_p, x.size))
-        xmax = np.empty((n_p, x.size))
-        for k in range(n_p):  # per-piece reductions over the short (outer) axis
-            rows = slice(starts[k], starts[k] + sizes[k])
-            vy[rows].min(axis=0, out=ymin[k])
-            vy[rows].max(axis=0, out=ymax[k])
-            vx[rows].min(axis=0, out=xmin[k])
-            vx[rows].max(axis=0, out=xmax[k])
-        bx0 = np.floor(xmin - _EXACT_EPS)
-        bx1 = np.floor(xmax + _EXACT_EPS)
-        by0 = np.floor(ymin - _EXACT_EPS)
-        by1 = np.floor(ymax + _EXACT_EPS)
-        outside = (bx0 < 0) | (by0 < 0) | (bx1 > wr - 1) | (by1 > hr - 1)
-        hit = outside.any(axis=0)
-        cx0 = np.clip(bx0, 0, wr - 1).astype(np.int32)
-        cx1 = np.clip(bx1, 0, wr - 1).astype(np.int32) + 1
-        sw = wr + 1  # the summed-area table is (hr + 1, wr + 1), flattened
-        lo_r = np.clip(by0, 0, hr - 1).astype(np.int32) * sw
-        hi_r = (np.clip(by1, 0, hr - 1).astype(np.int32) + 1) * sw
-        sat = self._sat
-        near = (
-            np.take(sat, hi_r + cx1)
-            - np.take(sat, lo_r + cx1)
-            - np.take(sat, hi_r + cx0)
-            + np.take(sat, lo_r + cx0)
-        ) > 0
-        for k, (normals, bands) in enumerate(self._piece_geo):
-            todo = np.flatnonzero(near[k] & ~hit)
-            if todo.size:
-                rows = slice(starts[k], starts[k] + sizes[k])
-                hit[todo] = self._scanline(
-                    vx[rows, todo], vy[rows, todo], c[0, todo], s[0, todo], ymin[k, todo],
-                    ymax[k, todo], cx0[k, todo], cx1[k, todo], normals, bands,
-                )
-        return hit
-
-    def _scanline(
+    def _run(
         self,
-        vx: NDArray,
-        vy: NDArray,
-        c: NDArray,
-        s: NDArray,
-        ymin: NDArray,
-        ymax: NDArray,
-        cx0: NDArray,
-        cx1: NDArray,
-        normals: NDArray,
-        bands: int,
-    ) -> NDArray[np.bool_]:
-        """Whether one convex piece (vertices ``vx, vy`` ``(m, n)`` in ring-grid units)
-        overlaps a bad cell, row by row: the piece's x-extent within the row's band
-        ``[r, r + 1]`` from its edge half-planes ``n·p <= n·v``, then a prefix-sum count
-        of the row's bad cells. Only rows with a bad cell in the bounding box's columns
-        ``[cx0, cx1)`` are looked at."""
-        hr, wr = self._ring_shape
-        n = vx.shape[1]
-        stride = wr + 1
-        prefix = self._prefix
-        row0 = np.floor(ymin)
-        rows = row0[None, :] + np.arange(bands)[:, None]  # (bands, n)
-        valid = rows <= ymax[None, :]
-        r_idx = np.clip(rows, 0, hr - 1).astype(np.intp) * stride
-        in_box = np.take(prefix, r_idx + cx1[None, :]) - np.take(prefix, r_idx + cx0[None, :]) > 0
-        band_i, pose_i = np.nonzero(valid & in_box)
-        if pose_i.size == 0:
-            return np.zeros(n, dtype=bool)
-        r = rows[band_i, pose_i]
-        lo_y = np.clip(r, ymin[pose_i], ymax[pose_i])[None, :]
-        hi_y = np.clip(r + 1.0, ymin[pose_i], ymax[pose_i])[None, :]
-        cc, ss = c[None, pose_i], s[None, pose_i]
-        nxl, nyl = normals[:, 0:1], normals[:, 1:2]
-        nx = cc * nxl - ss * nyl  # (m, pairs)
-        ny = ss * nxl + cc * nyl
-        pvx, pvy = vx[:, pose_i], vy[:, pose_i]
-        off = nx * pvx + ny * pvy  # edge k: nx·X + ny·Y <= off
-        left = nx < -_NX_TOL
-        right = nx > _NX_TOL
-        safe = np.where(left | right, nx, 1.0)
-        a = off / safe
-        b = -ny / safe
-        x_lo = a + b * lo_y  # each edge line's x at the band's bottom and top
-        x_hi = a + b * hi_y
-        # x_L(y) = max of the left lines, x_R(y) = min of the right lines; over the band
-        # x_L is smallest at an end or at the leftmost vertex (x_L is convex in y).
-        lo = np.minimum(
-            np.where(left, x_lo, -np.inf).max(axis=0), np.where(left, x_hi, -np.inf).max(axis=0)
+        x: NDArray[np.float64],
+        y: NDArray[np.float64],
+        th: NDArray[np.float64],
+        lengths: NDArray[np.int64],
+        active: NDArray[np.bool_],
+        shared: bool,
+        trig: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None,
+    ) -> tuple[NDArray[np.int8], NDArray[np.int64], NDArray[np.float32], NDArray[np.int64]]:
+        """:func:`_footprint_kernel` on ``(T, S)`` poses: per trajectory the verdict
+        (0 free, 1 collision, 2 base_link off the map) and its step, the per-pose
+        values (see :meth:`_bound`), and the tier counts of :class:`CheckStats`.
+        The headings' cosines and sines come from numpy (numba's could differ in the
+        last bit), from ``trig`` when given."""
+        self._require()
+        c, s = (np.cos(th), np.sin(th)) if trig is None else trig
+        return _footprint_kernel(
+            kernel_array(x, np.float64), kernel_array(y, np.float64),
+            kernel_array(c, np.float64), kernel_array(s, np.float64),
+            kernel_array(lengths, np.int64), kernel_array(active, np.bool_),
+            bool(shared), self._kmap, self._kcircle, self._e_bad, self._e_let, self._maxed,
+            self._koffs, self._kverts, self._kpieces, self._sat, self._prefix,
         )
-        hi = np.maximum(
-            np.where(right, x_lo, np.inf).min(axis=0), np.where(right, x_hi, np.inf).min(axis=0)
-        )
-        ar = np.arange(pose_i.size)
-        il = pvx.argmin(axis=0)
-        ir = pvx.argmax(axis=0)
-        lo = np.where(np.floor(pvy[il, ar]) == r, np.minimum(lo, pvx[il, ar]), lo)
-        hi = np.where(np.floor(pvy[ir, ar]) == r, np.maximum(hi, pvx[ir, ar]), hi)
-        c0 = np.clip(np.floor(lo - _EXACT_EPS), 0, wr - 1).astype(np.intp)
-        c1 = np.clip(np.floor(hi + _EXACT_EPS), 0, wr - 1).astype(np.intp)
-        rr = np.clip(r, 0, hr - 1).astype(np.intp) * stride
-        cnt = np.take(prefix, rr + c1 + 1) - np.take(prefix, rr + c0)
-        out = np.zeros(n, dtype=bool)
-        out[pose_i[cnt > 0]] = True
-        return out
+
+
+# --------------------------------------------------------------------------- the kernel
+
+
+def kernel_array(a: ArrayLike, dtype: type) -> NDArray:
+    """``a`` as a C-contiguous, writable array of ``dtype``, copied only if needed: the
+    kernels are compiled for those, and another layout or a read-only array
+    would compile them again (inside a control tick). Cheaper than ``np.require``."""
+    if (
+        isinstance(a, np.ndarray)
+        and a.dtype == dtype
+        and a.flags.c_contiguous
+        and a.flags.writeable
+    ):
+        return a
+    return np.array(a, dtype=dtype, order="C")
+
+
+#: Value of an unchecked pose in the kernel's output: a clearance that bounds to 0.
+_FAR = 1e30
+
+
+@jit
+def _footprint_kernel(  # type: ignore[no-untyped-def]
+    x, y, c, s, lengths, active, shared, kmap, kcircle, e_bad, e_let, maxed, koffs, kverts,
+    kpieces, sat, prefix,
+):
+    """The tiers of the module docstring, pose by pose along each trajectory.
+
+    ``x, y, c, s`` ``(T, S)``: positions and the headings' cosines and sines; trajectory
+    ``j`` (if ``active``) is checked from step 0 up to its first rejected pose (or its
+    ``lengths[j]``); with ``shared`` the first pose is the same for all and checked
+    once. ``kmap``: ``[origin x, origin y, resolution, width, height, tier-1 offset,
+    tier-1 row length, ring height, ring width, cost model (1/0)]``; ``kcircle``
+    ``(4, K)``: the circle centres (cells), ``r_out`` and ``r_out − r_in`` (float32);
+    ``koffs``: per circle the offset of its max-filtered map in ``maxed``; ``kverts``
+    ``(V, 4)``: the pieces' vertices (cells) and their edges' outward normals;
+    ``kpieces`` ``(P, 3)``: each piece's first vertex, vertex count and row bands.
+
+    Returns ``verdict`` ``(S,)`` (0 free, 1 collision, 2 base_link off the map),
+    ``step`` (the rejected pose, −1), ``value`` ``(T, S)`` float32 (tier 1's
+    clearance bound with a cost model, else the max-filtered cost; :data:`_FAR` or 0
+    where unchecked, and meaningless on a rejected pose) and ``counts`` [poses, quick
+    free, quick collision, exact, exact collision]. The arithmetic is the vectorised
+    code's, operation for operation (float32 in tier 1, float64 in the exact tier), so
+    are the verdicts and values.
+    """
+    t_n, s_n = x.shape
+    ox, oy, res = kmap[0], kmap[1], kmap[2]
+    width, height, offset = kmap[3], kmap[4], kmap[5]
+    qw = np.int64(kmap[6])
+    hr1, wr1 = kmap[7] - 1.0, kmap[8] - 1.0
+    sw = np.int64(kmap[8]) + 1  # row length of the summed-area table and the prefix sums
+    model = kmap[9] > 0.0
+    cxs, cys = kcircle[0].copy(), kcircle[1].copy()
+    r_out, gap = kcircle[2].copy(), kcircle[3].copy()
+    k_n = cxs.size
+    n_p = kpieces.shape[0]
+    n_v = kverts.shape[0]
+    fill = np.float32(_FAR) if model else np.float32(0.0)
+    verdict = np.zeros(s_n, np.int8)
+    step = np.full(s_n, -1, np.int64)
+    value = np.full((t_n, s_n), fill, np.float32)
+    counts = np.zeros(5, np.int64)
+    # scratch of the exact tier: vertices, boxes, edge lines x = a + b·y
+    vx = np.empty(n_v)
+    vy = np.empty(n_v)
+    box = np.empty((n_p, 6))
+    e_a = np.empty(n_v)
+    e_b = np.empty(n_v)
+    side = np.zeros(n_v, np.int8)  # −1 left edge, 1 right edge, 0 horizontal
+    eps = _EXACT_EPS
+    inf = np.inf
+
+    def cell(k, gx0, gy0, cf, sf):  # tier 1: the flat cell of circle k's centre (float32)
+        gx = cxs[k] * cf
+        gx = gx - cys[k] * sf
+        gx = gx + gx0
+        gy = cxs[k] * sf
+        gy = gy + cys[k] * cf
+        gy = gy + gy0
+        return np.int64(np.int32(gy)) * qw + np.int64(np.int32(gx))
+
+    def quick(xv, yv, cv, sv):  # tier 1: (kind 0 free / 1 collision / 3 undecided, value)
+        gx0 = np.float32((xv - ox) / res + offset)
+        gy0 = np.float32((yv - oy) / res + offset)
+        cf = np.float32(cv)
+        sf = np.float32(sv)
+        emin = np.float32(inf)
+        gmin = np.float32(inf)
+        if model:
+            best = np.float32(inf)
+            for k in range(k_n):
+                idx = cell(k, gx0, gy0, cf, sf)
+                e = e_bad[idx] - r_out[k]
+                emin = min(emin, e)
+                gmin = min(gmin, e + gap[k])
+                best = min(best, e_let[idx] - r_out[k])
+        else:
+            best = np.float32(0.0)
+            for k in range(k_n):
+                idx = cell(k, gx0, gy0, cf, sf)
+                e = e_bad[idx] - r_out[k]
+                emin = min(emin, e)
+                gmin = min(gmin, e + gap[k])
+                best = max(best, np.float32(maxed[idx + koffs[k]]))
+        if emin > 0.0:
+            return 0, best
+        # E − r_in < 0 somewhere: a bad cell centre lies certainly inside the footprint
+        return (1 if gmin < 0.0 else 3), best
+
+    def exact(xv, yv, cv, sv):  # tier 2: does the closed polygon touch a bad cell?
+        ex0 = (xv - ox) / res + 1.0
+        ey0 = (yv - oy) / res + 1.0
+        for v in range(n_v):
+            vx[v] = ex0 + cv * kverts[v, 0] - sv * kverts[v, 1]
+            vy[v] = ey0 + sv * kverts[v, 0] + cv * kverts[v, 1]
+        for p in range(n_p):  # bounding boxes (floored), first: one off the ring is a hit
+            a0, a1 = kpieces[p, 0], kpieces[p, 0] + kpieces[p, 1]
+            xmin, xmax, ymin, ymax = vx[a0], vx[a0], vy[a0], vy[a0]
+            for v in range(a0 + 1, a1):  # (no array slices: each would cost a refcount)
+                xmin = min(xmin, vx[v])
+                xmax = max(xmax, vx[v])
+                ymin = min(ymin, vy[v])
+                ymax = max(ymax, vy[v])
+            box[p, 0] = np.floor(xmin - eps)
+            box[p, 1] = np.floor(xmax + eps)
+            box[p, 2] = np.floor(ymin - eps)
+            box[p, 3] = np.floor(ymax + eps)
+            box[p, 4] = ymin
+            box[p, 5] = ymax
+            if box[p, 0] < 0 or box[p, 2] < 0 or box[p, 1] > wr1 or box[p, 3] > hr1:
+                return True
+        for p in range(n_p):
+            cx0 = np.int64(min(max(box[p, 0], 0.0), wr1))
+            cx1 = np.int64(min(max(box[p, 1], 0.0), wr1)) + 1
+            lo_r = np.int64(min(max(box[p, 2], 0.0), hr1)) * sw
+            hi_r = (np.int64(min(max(box[p, 3], 0.0), hr1)) + 1) * sw
+            if sat[hi_r + cx1] - sat[lo_r + cx1] - sat[hi_r + cx0] + sat[lo_r + cx0] <= 0:
+                continue  # no bad cell in the box
+            a0, a1 = kpieces[p, 0], kpieces[p, 0] + kpieces[p, 1]
+            ymin, ymax = box[p, 4], box[p, 5]
+            il = a0
+            ir = a0
+            for v in range(a0, a1):  # edge v: nx·X + ny·Y <= nx·vx + ny·vy
+                nx = cv * kverts[v, 2] - sv * kverts[v, 3]
+                ny = sv * kverts[v, 2] + cv * kverts[v, 3]
+                off = nx * vx[v] + ny * vy[v]
+                side[v] = -1 if nx < -_NX_TOL else (1 if nx > _NX_TOL else 0)
+                safe = nx if side[v] != 0 else 1.0
+                e_a[v] = off / safe
+                e_b[v] = -ny / safe
+                if vx[v] < vx[il]:
+                    il = v
+                if vx[v] > vx[ir]:
+                    ir = v
+            row0 = np.floor(ymin)
+            for band in range(kpieces[p, 2]):
+                r = row0 + band
+                if not r <= ymax:
+                    break
+                ri = np.int64(min(max(r, 0.0), hr1)) * sw
+                if prefix[ri + cx1] - prefix[ri + cx0] <= 0:
+                    continue  # no bad cell of this row within the box
+                lo_y = min(max(r, ymin), ymax)
+                hi_y = min(max(r + 1.0, ymin), ymax)
+                l_lo, l_hi, r_lo, r_hi = -inf, -inf, inf, inf
+                for v in range(a0, a1):
+                    if side[v] < 0:
+                        l_lo = max(l_lo, e_a[v] + e_b[v] * lo_y)
+                        l_hi = max(l_hi, e_a[v] + e_b[v] * hi_y)
+                    elif side[v] > 0:
+                        r_lo = min(r_lo, e_a[v] + e_b[v] * lo_y)
+                        r_hi = min(r_hi, e_a[v] + e_b[v] * hi_y)
+                lo = min(l_lo, l_hi)
+                hi = max(r_lo, r_hi)
+                if np.floor(vy[il]) == r:
+                    lo = min(lo, vx[il])
+                if np.floor(vy[ir]) == r:
+                    hi = max(hi, vx[ir])
+                c0 = np.int64(min(max(np.floor(lo - eps), 0.0), wr1))
+                c1 = np.int64(min(max(np.floor(hi + eps), 0.0), wr1))
+                if prefix[ri + c1 + 1] - prefix[ri + c0] > 0:
+                    return True
+        return False
+
+    first_kind = -1  # the shared first pose's outcome, once checked
+    first_val = fill
+    for t in range(t_n):  # time outer: the arrays are (T, S), trajectories contiguous
+        for j in range(s_n):
+            if not active[j] or verdict[j] != 0 or t >= lengths[j]:
+                continue
+            if shared and t == 0 and first_kind >= 0:
+                kind, val = first_kind, first_val
+            else:
+                xv, yv, cv, sv = x[t, j], y[t, j], c[t, j], s[t, j]
+                kind, val = 2, fill
+                gx = np.floor((xv - ox) / res)
+                gy = np.floor((yv - oy) / res)
+                if gx >= 0.0 and gx < width and gy >= 0.0 and gy < height:
+                    counts[0] += 1
+                    kind, val = quick(xv, yv, cv, sv)
+                    if kind == 0:
+                        counts[1] += 1
+                    elif kind == 1:
+                        counts[2] += 1
+                    else:
+                        counts[3] += 1
+                        kind = 1 if exact(xv, yv, cv, sv) else 0
+                        counts[4] += kind
+                if shared and t == 0:
+                    first_kind, first_val = kind, val
+            value[t, j] = val
+            if kind != 0:
+                verdict[j] = kind
+                step[j] = t
+    return verdict, step, value, counts
+
+
+_warm: list[bool] = []
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the kernel, for both cost modes, once per
+    process (:class:`FootprintChecker` calls it when constructed, so that the compile
+    never lands inside a control tick)."""
+    if _warm:
+        return
+    _warm.append(True)
+    square = np.array([[0.05, 0.05], [-0.05, 0.05], [-0.05, -0.05], [0.05, -0.05]])
+    data = np.zeros((8, 8), np.uint8)
+    data[0, :] = LETHAL_OBSTACLE
+    cm = Costmap2D(data, 0.05)
+    poses = np.array([[0.2, 0.2, 0.0], [0.2, 0.1, 0.3], [-1.0, 0.2, 0.0]])
+    for model in (None, InflationCostModel(0.05, 0.2, 3.0)):
+        fc = FootprintChecker(square, 0.05, cost_model=model)
+        fc.prepare(cm)
+        fc.costs(poses)

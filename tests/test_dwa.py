@@ -230,6 +230,26 @@ def test_arc_rollout_is_the_exact_constant_velocity_arc():
     assert 0.0 < drift < 0.3 * 0.5 * ro.dt[0] * p.sim_time
 
 
+@pytest.mark.parametrize("integration", ["euler", "arc"])
+def test_rollout_of_many_samples_is_each_sample_rolled_out_alone(integration):
+    """The rollout shares sines and cosines between samples of the same (vθ, dt) and
+    assembles the poses compiled: bit for bit what each sample gives on its own."""
+    p = params(integration=integration, max_vel_y=0.2, min_vel_y=-0.2, vy_samples=3)
+    pose = np.array([0.4, -1.3, 2.9])
+    vel = np.array([0.12, 0.05, -0.2])
+    samples = sample_grid(p, dynamic_window(p, vel))
+    ro = rollout(p, pose, vel, samples)
+    cos_th, sin_th = ro.trig
+    np.testing.assert_array_equal(cos_th, np.cos(ro.theta))
+    np.testing.assert_array_equal(sin_th, np.sin(ro.theta))
+    for i in range(0, len(samples), 7):
+        one = rollout(p, pose, vel, samples[i : i + 1])
+        n = int(one.lengths[0])
+        assert ro.lengths[i] == n
+        np.testing.assert_array_equal(ro.poses[i, :n], one.poses[0, :n])
+        np.testing.assert_array_equal(ro.end[i], one.end[0])
+
+
 # --------------------------------------------------------------------------- critics
 
 
@@ -290,6 +310,30 @@ def test_grid_distances_need_no_full_wavefront_on_open_ground():
     got = field.values(np.array([5, 55, 30]), np.array([5, 5, 55]))
     assert got.tolist() == [50, 50, 25]
     assert not field.used_exact
+
+
+def test_several_targets_need_no_full_wavefront_on_open_ground():
+    data = np.zeros((60, 60), dtype=np.uint8)
+    data[10:20, 40:50] = LETHAL_OBSTACLE
+    grid = MapGrid(Costmap2D(data, RES))
+    field = grid.field(np.array([[30, c] for c in range(20, 41)]))  # a column of targets
+    got = field.values(np.array([5, 55, 30, 29]), np.array([5, 5, 55, 30]))
+    assert got.tolist() == [40, 40, 15, 1]
+    assert not field.used_exact
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_the_compiled_search_is_the_vectorised_wavefront(seed):
+    rng = np.random.default_rng(seed)
+    h, w = 30, 47
+    blocked = rng.random((h, w)) < 0.3
+    free_cells = np.argwhere(~blocked)
+    tg = free_cells[rng.choice(len(free_cells), 1 + seed, replace=False)][:, ::-1]
+    tg = np.vstack([tg, [[0, 0]]])  # a blocked target passes too
+    blocked[0, 0] = True
+    data = np.where(blocked, LETHAL_OBSTACLE, 0).astype(np.uint8)
+    field = MapGrid(Costmap2D(data, RES)).field(tg)
+    np.testing.assert_array_equal(field._full().dist, wavefront(blocked, field.targets))
 
 
 def test_plan_targets_are_the_first_run_on_known_cells():
@@ -632,6 +676,59 @@ def test_same_inputs_give_the_same_output():
         assert a.cmd == b.cmd and a.state == b.state
         np.testing.assert_array_equal(a.scores, b.scores)
         np.testing.assert_array_equal(a.rejections, b.rejections)
+
+
+def test_a_costmap_changed_in_place_is_seen_by_the_next_cycle():
+    """The planner and its checker keep the last costmaps' precomputation and reuse it
+    for equal cells: a costmap written in place (the layered costmap's view is) must
+    still be taken as new."""
+    cm = open_costmap()
+    plan = line_plan((0.0, 0.0), (1.8, 0.0))
+    goal = Pose2D(1.8, 0.0, 0.0)
+    pl = planner()
+    first = pl.compute((0.0, 0.0, 0.0), (0.2, 0.0), plan, cm, goal)
+    pl.reset()
+    again = pl.compute((0.0, 0.0, 0.0), (0.2, 0.0), plan, cm.copy(), goal)
+    np.testing.assert_array_equal(first.scores, again.scores)
+    walled = World(np.zeros((400, 400), dtype=bool), RES, (-5.0, -5.0))
+    walled.add_box(0.6, -1.0, 0.7, 1.0)
+    cm.data[:] = walled.local_costmap((0.0, 0.0), inscribed_radius=INSCRIBED).data
+    pl.reset()
+    seen = pl.compute((0.0, 0.0, 0.0), (0.2, 0.0), plan, cm, goal)
+    fresh = planner().compute((0.0, 0.0, 0.0), (0.2, 0.0), plan, cm.copy(), goal)
+    assert seen.cmd == fresh.cmd
+    np.testing.assert_array_equal(seen.scores, fresh.scores)
+    np.testing.assert_array_equal(seen.rejections, fresh.rejections)
+    assert not np.array_equal(seen.scores, first.scores)
+
+
+def test_a_cycle_never_compiles():
+    """The kernels are compiled when the planner is built, for the arrays a cycle hands
+    them, read-only costmaps (the layered costmap's view) and inputs included."""
+    from nav_stack import footprint_check
+    from nav_stack.dwa import escape, mapgrid, trajectories
+    from nav_stack.dwa import planner as dwa_planner
+
+    pl = planner(escape_margin=0.06, plan_relative_obstacle_cost=True, tail_point_distance=0.3)
+    kernels = [
+        getattr(mod, name)
+        for mod in (footprint_check, escape, mapgrid, trajectories, dwa_planner)
+        for name in dir(mod)
+        if isinstance(getattr(mod, name), type(footprint_check._footprint_kernel))
+    ]
+    assert len(kernels) >= 10
+    before = [len(k.dispatcher.signatures) for k in kernels]
+    world = corridor_world(width=0.95, length=3.0, resolution=RES, margin=4.0)
+    plan = line_plan((-1.0, 0.0), (4.0, 0.0), 201)
+    plan.flags.writeable = False
+    for pose in ((1.0, 0.02, 0.02), (1.0, -0.112, 0.0)):  # the second one touches a wall
+        cm = world.local_costmap(pose[:2], inscribed_radius=INSCRIBED)
+        cm.data.flags.writeable = False
+        arr = np.array(pose)
+        arr.flags.writeable = False
+        pl.compute(arr, (0.2, 0.0), plan, cm, Pose2D(4.0, 0.0, 0.0))
+    assert pl._guard is not None  # the escape rule ran too
+    assert [len(k.dispatcher.signatures) for k in kernels] == before
 
 
 # --------------------------------------------------------------------------- closed loop

@@ -415,3 +415,38 @@ def test_trajectory_evaluation_agrees_with_pose_by_pose_costs():
             else:
                 agg = per.sum() if sum_scores else per.max()
                 assert res.cost[i] == pytest.approx(agg, abs=1e-3)
+
+
+def test_collides_is_costs_below_zero_for_any_input_layout():
+    cm = layout(7, 30, 4, 3)
+    fc = FootprintChecker(ROBOT, RES, cost_model=MODEL)
+    fc.prepare(cm)
+    rng = np.random.default_rng(8)
+    poses = np.column_stack(
+        [rng.uniform(-1.4, 1.4, 400), rng.uniform(-1.4, 1.4, 400), rng.uniform(-4, 4, 400)]
+    )
+    costs = fc.costs(poses)
+    np.testing.assert_array_equal(fc.collides(poses), costs < 0.0)
+    frozen = np.asfortranarray(poses)  # another layout, read-only: the same answers
+    frozen.flags.writeable = False
+    np.testing.assert_array_equal(fc.costs(frozen), costs)
+    np.testing.assert_array_equal(fc.costs(poses[::-1])[::-1], costs)
+    assert fc.costs(np.zeros((0, 3))).shape == (0,)
+
+
+def test_prepare_reuses_an_equal_costmap_and_sees_a_change_in_place():
+    cm = layout(9, 10, 0, 0)
+    fc = FootprintChecker(ROBOT, RES, cost_model=MODEL)
+    pose = np.array([[0.0, 0.0, 0.3]])
+    fc.prepare(cm)
+    free = fc.costs(pose)[0]
+    assert free >= 0.0
+    arrays = fc._e_bad
+    fc.prepare(Costmap2D(cm.data.copy(), cm.resolution, cm.origin))  # the same cells
+    assert fc._e_bad is arrays and fc.costs(pose)[0] == free
+    cm.data[48, 48] = LETHAL_OBSTACLE  # under base_link, written into the same array
+    fc.prepare(cm)
+    assert fc._e_bad is not arrays and fc.costs(pose)[0] == COLLISION
+    moved = Costmap2D(cm.data, cm.resolution, (cm.origin[0] + 1.5, cm.origin[1]))
+    fc.prepare(moved)  # same cells elsewhere: prepared again
+    assert fc.costs(pose)[0] == OFF_MAP

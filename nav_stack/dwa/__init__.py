@@ -1,4 +1,4 @@
-"""DWA: ROS dwa_local_planner's sampled-trajectory controller, vectorised with numpy.
+"""DWA: ROS dwa_local_planner's sampled-trajectory controller, numpy and numba.
 
 * :mod:`~nav_stack.dwa.planner` — the controller (:class:`~nav_stack.dwa.planner.DWAPlanner`):
   one ``compute()`` per control period, its critics and its stop/rotate rules.

@@ -16,7 +16,8 @@ the robot creep onto it), and the others stay outside the body.
 
 Distances come from the footprint's signed distance field sampled once on a fine
 grid in ``base_link`` (bilinear, ~0.1 mm off the exact value); cells off that grid are
-farther than the margin and pass.
+farther than the margin and pass. :meth:`EscapeGuard.violates` runs compiled (numba),
+pose by pose, stopping at a pose's first cell too near; :func:`warm_up` compiles it.
 """
 
 from __future__ import annotations
@@ -28,7 +29,9 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack import footprint as fpt
 from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
+from nav_stack.footprint_check import kernel_array
 from nav_stack.geometry import Pose2D
+from nav_stack.planner.search import jit
 
 #: Spacing of the distance field in base_link (metres).
 FIELD_RESOLUTION = 0.002
@@ -36,8 +39,6 @@ FIELD_RESOLUTION = 0.002
 TOLERANCE = 0.001
 #: Float slack on a limit (m): the start pose itself always passes.
 _ROUNDING = 1e-9
-#: Poses checked per chunk (bounds the (poses x cells) temporaries).
-_CHUNK = 4096
 
 
 class EscapeGuard:
@@ -95,11 +96,17 @@ class EscapeGuard:
     ) -> NDArray[np.bool_]:
         """``(P,)`` whether each pose brings a cell nearer than its limit."""
         p = np.asarray(poses, dtype=float).reshape(-1, 3)
-        lim = np.asarray(limits, dtype=float)[None, :]
-        out = np.zeros(len(p), dtype=bool)
-        for a in range(0, len(p), _CHUNK):
-            out[a : a + _CHUNK] = (self.distance(p[a : a + _CHUNK], pts) < lim).any(axis=1)
-        return out
+        q = np.asarray(pts, dtype=float).reshape(-1, 2)
+        lim = kernel_array(np.reshape(limits, -1), np.float64)
+        if len(p) == 0 or len(q) == 0:
+            return np.zeros(len(p), dtype=bool)
+        th = p[:, 2]
+        return _violates_kernel(
+            p[:, 0].copy(), p[:, 1].copy(), np.cos(th), np.sin(th), q[:, 0].copy(),
+            q[:, 1].copy(), lim, kernel_array(self.field, np.float64),
+            float(self.origin[0]),
+            float(self.origin[1]), float(self.far),
+        )
 
 
 def escape_costmap(
@@ -118,3 +125,47 @@ def escape_costmap(
     out.data[cells[:, 1], cells[:, 0]] = sub
     pts = costmap.cell_to_world(cells[lethal])
     return out, (pts, guard.limits(pose, pts, costmap.resolution))
+
+
+@jit
+def _violates_kernel(px, py, c, s, qx, qy, lim, field, o0, o1, far):  # type: ignore[no-untyped-def]
+    """:meth:`EscapeGuard.violates`, pose by pose, stopping at a pose's first cell
+    nearer than its limit: :meth:`EscapeGuard.distance`'s arithmetic, operation for
+    operation (``c, s``: the poses' heading cosines and sines, from numpy)."""
+    ny, nx = field.shape
+    out = np.zeros(px.size, np.bool_)
+    for a in range(px.size):
+        for b in range(qx.size):
+            dx = qx[b] - px[a]
+            dy = qy[b] - py[a]
+            u = (c[a] * dx + s[a] * dy - o0) / FIELD_RESOLUTION
+            v = (-s[a] * dx + c[a] * dy - o1) / FIELD_RESOLUTION
+            d = far
+            if u >= 0.0 and u < nx - 1 and v >= 0.0 and v < ny - 1:
+                i = np.int64(min(max(np.floor(u), 0.0), nx - 2.0))
+                j = np.int64(min(max(np.floor(v), 0.0), ny - 2.0))
+                fu = u - i
+                fv = v - j
+                d = (
+                    field[j, i] * (1 - fu) * (1 - fv)
+                    + field[j, i + 1] * fu * (1 - fv)
+                    + field[j + 1, i] * (1 - fu) * fv
+                    + field[j + 1, i + 1] * fu * fv
+                )
+            if d < lim[b]:
+                out[a] = True
+                break
+    return out
+
+
+_warm: list[bool] = []
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`_violates_kernel` once per process
+    (the DWA planner calls it when constructed, so no escape pays for it)."""
+    if _warm:
+        return
+    _warm.append(True)
+    guard = EscapeGuard([[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1], [0.1, -0.1]], 0.01)
+    guard.violates(np.zeros((1, 3)), np.array([[0.1, 0.0]]), np.zeros(1))

@@ -1,4 +1,4 @@
-"""The DWA local planner of ROS's dwa_local_planner, vectorised over every sample and step.
+"""The DWA local planner of ROS's dwa_local_planner, over every sample and step at once.
 
 One call of :meth:`DWAPlanner.compute` is one control cycle (``1/controller_frequency``)
 of ``DWAPlannerROS::computeVelocityCommands`` (with move_base's goal check first):
@@ -99,6 +99,12 @@ itself meets between the robot and the plan point nearest the trajectory's end (
 plan sampled every 5 cm, heading along it, and never less than the cost at the
 robot's pose): a passage the plan must go through is no longer a penalty, drifting
 toward its walls still is.
+
+Speed: the per-pose loops (the grid and forward-point tests, the end points' cells,
+the footprint check, the rollout's assembly, the distance fields) are compiled with
+numba and written to give the vectorised formulas' results bit for bit; the kernels
+are compiled (or loaded from numba's cache) when a planner is constructed
+(:func:`warm_up`), never inside a cycle.
 """
 
 from __future__ import annotations
@@ -114,12 +120,21 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
 from nav_stack.dwa.escape import EscapeGuard, escape_costmap
+from nav_stack.dwa.escape import warm_up as escape_warm_up
 from nav_stack.dwa.mapgrid import DistanceField, MapGrid
+from nav_stack.dwa.mapgrid import warm_up as mapgrid_warm_up
 from nav_stack.dwa.params import DWAParams
 from nav_stack.dwa.trajectories import dynamic_window, rollout, sample_grid
+from nav_stack.dwa.trajectories import warm_up as trajectories_warm_up
 from nav_stack.errors import InputError
-from nav_stack.footprint_check import FootprintChecker, InflationCostModel, footprint_radii
+from nav_stack.footprint_check import (
+    FootprintChecker,
+    InflationCostModel,
+    footprint_radii,
+    kernel_array,
+)
 from nav_stack.geometry import Pose2D, angle_diff
+from nav_stack.planner.search import jit
 
 __all__ = [
     "REASONS",
@@ -280,7 +295,10 @@ class DWAPlanner:
             footprint, resolution, bulge=params.footprint_bulge, cost_model=cost_model
         )
         self.footprint = self.checker.footprint
+        warm_up()
         self._guard: EscapeGuard | None = None  # built on the first escape
+        # the last costmaps' MapGrids: (origin and resolution, cells, grid), newest last
+        self._grids: list[tuple[tuple[float, float, float], NDArray[np.uint8], MapGrid]] = []
         self._osc = _Oscillation()
         self._latched = False
         self._rotating = False
@@ -342,11 +360,13 @@ class DWAPlanner:
     ) -> bool:
         """``isGoalReached``: position within tolerance (or latched), heading within
         tolerance and stopped. Latches the position like ROS does."""
-        pose_a, goal_a = _pose(pose, "pose"), _pose(goal, "goal")
-        vel = _velocity(velocity)
-        if not self._position_reached(pose_a, goal_a):
+        return self._goal_reached(_pose(pose, "pose"), _pose(goal, "goal"), _velocity(velocity))
+
+    def _goal_reached(self, pose: NDArray, goal: NDArray, vel: NDArray) -> bool:
+        """:meth:`is_goal_reached` on checked arrays."""
+        if not self._position_reached(pose, goal):
             return False
-        yaw_err = float(angle_diff(goal_a[2], pose_a[2]))
+        yaw_err = float(angle_diff(goal[2], pose[2]))
         return abs(yaw_err) <= self.params.yaw_goal_tolerance and self._stopped(vel)
 
     def _position_reached(self, pose: NDArray, goal: NDArray) -> bool:
@@ -394,7 +414,7 @@ class DWAPlanner:
         self._take_plan(plan)
         # move_base asks isGoalReached() before computeVelocityCommands().
         self._count_near(pose_a, goal_a)
-        if self.is_goal_reached(pose_a, goal_a, vel):
+        if self._goal_reached(pose_a, goal_a, vel):
             return DWAResult((0.0, 0.0), "goal_reached", goal_reached=True)
         if len(plan) == 0:
             return self._fail("the global plan is empty")
@@ -476,7 +496,7 @@ class DWAPlanner:
         if p.escape_margin > 0.0 and bool(self.checker.collides(pose[None, :])[0]):
             costmap, escape = self._escape_costmap(pose, costmap)
             self.checker.prepare(costmap)
-        grid = MapGrid(costmap)
+        grid = self._map_grid(costmap)
         targets = grid.plan_run(local[:, :2])
         path = grid.field(targets)
         goal = grid.field(targets[-1:])
@@ -513,6 +533,26 @@ class DWAPlanner:
             costmap, grid, local, path, goal, front, local_goal, scales, code, ref, escape
         )
 
+    #: Costmaps whose :class:`MapGrid` is kept (the escape rule alternates two a cycle).
+    KEEP_GRIDS = 2
+
+    def _map_grid(self, costmap: Costmap2D) -> MapGrid:
+        """The costmap's :class:`MapGrid`: that of one of the last :attr:`KEEP_GRIDS`
+        costmaps when it has the same cells, origin and resolution (compared by value,
+        so a costmap changed in place gets a new one), as the footprint checker keeps
+        its arrays."""
+        data = costmap.data
+        key = (float(costmap.origin[0]), float(costmap.origin[1]), float(costmap.resolution))
+        for k, (old_key, old_data, grid) in enumerate(self._grids):
+            if old_key == key and old_data.shape == data.shape and np.array_equal(old_data, data):
+                self._grids.append(self._grids.pop(k))
+                grid.costmap = costmap
+                return grid
+        grid = MapGrid(costmap)
+        self._grids.append((key, data.copy(), grid))
+        del self._grids[: max(0, len(self._grids) - self.KEEP_GRIDS)]
+        return grid
+
     def _escape_costmap(
         self, pose: NDArray, costmap: Costmap2D
     ) -> tuple[Costmap2D, tuple[NDArray[np.float64], NDArray[np.float64]]]:
@@ -536,11 +576,20 @@ class DWAPlanner:
         if len(pts) > 1:
             seg = np.hypot(*np.diff(pts, axis=0).T)
             arc = np.concatenate([[0.0], np.cumsum(seg)])
-            keep = np.unique(np.searchsorted(arc, np.arange(0.0, arc[-1], 0.05)))
-            keep = np.union1d(keep, [len(pts) - 1])
+            keep = np.searchsorted(arc, np.arange(0.0, arc[-1], 0.05))  # sorted, <= N - 1
+            if keep.size:
+                keep = keep[np.concatenate([[True], keep[1:] != keep[:-1]])]  # unique
+            if not keep.size or keep[-1] != len(pts) - 1:
+                keep = np.append(keep, len(pts) - 1)
             pts = pts[keep]
         if len(pts) > 1:
-            d = np.gradient(pts, axis=0)
+            # np.gradient along the plan (unit spacing): central differences / 2 inside,
+            # one-sided at the ends
+            d = np.empty_like(pts)
+            np.subtract(pts[2:], pts[:-2], out=d[1:-1])
+            d[1:-1] /= 2.0
+            d[0] = pts[1] - pts[0]
+            d[-1] = pts[-1] - pts[-2]
             heading = np.arctan2(d[:, 1], d[:, 0])
         else:
             heading = np.array([pose[2]])
@@ -571,60 +620,61 @@ class DWAPlanner:
         if oscillation:
             rej[(rej == SCORED) & self._osc.forbidden(ro.velocity)] = OSCILLATION
         sc = cyc.scales
-        used = np.arange(t_n)[:, None] < ro.lengths[None, :]
         last = np.maximum(ro.lengths - 1, 0)
         costs: dict[str, NDArray[np.float64]] = {}
-
-        def cells(x: NDArray, y: NDArray) -> tuple[NDArray, NDArray, NDArray]:
-            cx = np.floor((x - ox) / res)
-            cy = np.floor((y - oy) / res)
-            inside = (cx >= 0) & (cx < cm.width) & (cy >= 0) & (cy < cm.height)
-            c = np.clip(cx, 0, cm.width - 1).astype(np.intp)
-            r = np.clip(cy, 0, cm.height - 1).astype(np.intp)
-            return c, r, inside
 
         def reject(mask: NDArray, code: int) -> None:
             rej[(rej == SCORED) & mask] = code
 
-        if sc["path"] or sc["goal"]:
-            c, r, inside = cells(ro.x, ro.y)
-            on = used & inside
-            reject((used & ~inside).any(axis=0), OFF_MAP)
-            code = np.take(cyc.failure_code, r * cm.width + c)
-            code *= on
-            bits = np.bitwise_or.reduce(code, axis=0)
-            reject((bits & 1).astype(bool), BLOCKED_CELL)
-            reject((bits & 6).astype(bool), UNREACHED)
         fpd = p.forward_point_distance
-        if sc["goal_front"] or sc["alignment"]:
-            _, _, inside = cells(ro.x + fpd * np.cos(ro.theta), ro.y + fpd * np.sin(ro.theta))
-            reject((used & ~inside).any(axis=0), OFF_MAP)
+        grid_on = bool(sc["path"] or sc["goal"])
+        front_on = bool(sc["goal_front"] or sc["alignment"])
+        if grid_on or front_on:
+            cos_th, sin_th = ro.trig
+            off, bits, front_off = _grid_checks(
+                *(kernel_array(a, np.float64) for a in (ro.x, ro.y, cos_th, sin_th)),
+                kernel_array(ro.lengths, np.int64), cyc.failure_code,
+                np.array([ox, oy, res, cm.width, cm.height, fpd]), grid_on, front_on,
+            )
+            if grid_on:
+                reject(off, OFF_MAP)
+                reject((bits & 1).astype(bool), BLOCKED_CELL)
+                reject((bits & 6).astype(bool), UNREACHED)
+            if front_on:
+                reject(front_off, OFF_MAP)
         total = np.zeros(s_n)
         idx = np.flatnonzero(rej == SCORED)
         if idx.size:
-            ex, ey, eth = ro.x[last[idx], idx], ro.y[last[idx], idx], ro.theta[last[idx], idx]
-            ec, er, _ = cells(ex, ey)
-            for name, fld in (("path", cyc.path), ("goal", cyc.goal)):
-                if sc[name]:
-                    v = np.zeros(s_n)
-                    v[idx] = sc[name] * fld.values(ec, er)
-                    costs[name] = v
-            if sc["goal_front"] or sc["alignment"]:
-                nc, nr, _ = cells(ex + fpd * np.cos(eth), ey + fpd * np.sin(eth))
-                for name, fld in (("goal_front", cyc.front), ("alignment", cyc.path)):
-                    if sc[name]:
-                        v = np.zeros(s_n)
-                        v[idx] = sc[name] * fld.values(nc, nr)
-                        costs[name] = v
-            if sc["tail"]:
-                tpd = p.tail_point_distance
-                tc, tr, _ = cells(ex - tpd * np.cos(eth), ey - tpd * np.sin(eth))
+            ex, ey = ro.x[last[idx], idx], ro.y[last[idx], idx]
+            # the cells of the last pose, its forward point and its tail point
+            cos_th, sin_th = ro.trig
+            pc, pr = _end_cells(
+                ex, ey, cos_th[last[idx], idx], sin_th[last[idx], idx],
+                np.array([ox, oy, res, cm.width, cm.height]),
+                np.array([0.0, fpd, -p.tail_point_distance]),
+            )
+            at = {"path": 0, "goal": 0, "goal_front": 1, "alignment": 1, "tail": 2}
+            fields = {"path": cyc.path, "goal": cyc.goal, "goal_front": cyc.front,
+                      "alignment": cyc.path, "tail": cyc.path}
+            # one lookup per distinct field, then each critic's part in ROS's order
+            wanted = [name for name in at if sc[name]]
+            asked: dict[int, list[str]] = {}
+            for name in wanted:
+                asked.setdefault(id(fields[name]), []).append(name)
+            got: dict[str, NDArray[np.float64]] = {}
+            n_i = idx.size
+            for names in asked.values():
+                rows = [at[name] for name in names]
+                vals = fields[names[0]].values(pc[rows].ravel(), pr[rows].ravel())
+                for k, name in enumerate(names):
+                    got[name] = vals[k * n_i : (k + 1) * n_i]
+            for name in wanted:
                 v = np.zeros(s_n)
-                v[idx] = sc["tail"] * cyc.path.values(tc, tr)
-                costs["tail"] = v
+                v[idx] = sc[name] * got[name]
+                costs[name] = v
             alive = rej == SCORED
             fp = self.checker.evaluate_time_major(
-                ro.x, ro.y, ro.theta, ro.lengths, alive, sum_scores=p.sum_scores
+                ro.x, ro.y, ro.theta, ro.lengths, alive, sum_scores=p.sum_scores, trig=ro.trig
             )
             reject(alive & fp.off_map, OFF_MAP)
             reject(alive & ~fp.valid, COLLISION)
@@ -637,12 +687,12 @@ class DWAPlanner:
                 bad[ends] = self.checker.collides(ro.end[ends])
                 reject(bad, COLLISION)
             if cyc.escape is not None and len(cyc.escape[0]):
+                used = np.arange(t_n)[:, None] < ro.lengths[None, :]
                 reject(self._goes_deeper(ro, used, rej == SCORED, cyc.escape), COLLISION)
             occ = np.where(np.isfinite(fp.cost), fp.cost, 0.0)
             if cyc.plan_ref is not None:
                 pts, ref = cyc.plan_ref
-                d2 = (ex[:, None] - pts[None, :, 0]) ** 2 + (ey[:, None] - pts[None, :, 1]) ** 2
-                near = ref[np.argmin(d2, axis=1)]
+                near = ref[_nearest_point(ex, ey, pts[:, 0].copy(), pts[:, 1].copy())]
                 occ[idx] = np.maximum(0.0, occ[idx] - near)
             costs["obstacle"] = sc["obstacle"] * occ
             if sc["twirling"]:
@@ -808,3 +858,95 @@ def _plan(value: ArrayLike) -> NDArray[np.float64]:
     if arr.shape[1] == 2:
         arr = np.concatenate([arr, np.zeros((len(arr), 1))], axis=1)
     return arr
+
+
+@jit
+def _grid_checks(x, y, c, s, lengths, code, geo, grid_on, front_on):  # type: ignore[no-untyped-def]
+    """The per-pose tests of the path / goal and forward-point critics, per trajectory:
+    ``(off, bits, front_off)``, some pose off the map, the OR of the failure codes
+    (``code``, flat) of its on-map cells, some forward point (``geo[5]`` ahead of a
+    pose along ``c, s``) off the map. ``x, y, c, s`` ``(T, S)``; trajectory ``j`` is its
+    first ``lengths[j]`` rows; ``geo``: origin x, y, resolution, width, height, forward
+    distance. Cells as the vectorised code finds them: ``floor((x − origin) / res)``."""
+    t_n, s_n = x.shape
+    ox, oy, res, width, height, fpd = geo[0], geo[1], geo[2], geo[3], geo[4], geo[5]
+    w = np.int64(width)
+    off = np.zeros(s_n, np.bool_)
+    bits = np.zeros(s_n, np.uint8)
+    front_off = np.zeros(s_n, np.bool_)
+    for t in range(t_n):
+        for j in range(s_n):
+            if t >= lengths[j]:
+                continue
+            if grid_on:
+                cx = np.floor((x[t, j] - ox) / res)
+                cy = np.floor((y[t, j] - oy) / res)
+                if cx >= 0.0 and cx < width and cy >= 0.0 and cy < height:
+                    bits[j] |= code[np.int64(cy) * w + np.int64(cx)]
+                else:
+                    off[j] = True
+            if front_on:
+                cx = np.floor((x[t, j] + fpd * c[t, j] - ox) / res)
+                cy = np.floor((y[t, j] + fpd * s[t, j] - oy) / res)
+                if not (cx >= 0.0 and cx < width and cy >= 0.0 and cy < height):
+                    front_off[j] = True
+    return off, bits, front_off
+
+
+@jit
+def _nearest_point(x, y, px, py):  # type: ignore[no-untyped-def]
+    """Per point ``(x, y)`` the index of the nearest of ``(px, py)`` (the first of
+    equals), by ``(x − px)² + (y − py)²`` as the vectorised code squares and adds."""
+    out = np.zeros(x.size, np.int64)
+    for i in range(x.size):
+        best = np.inf
+        for k in range(px.size):
+            dx = x[i] - px[k]
+            dy = y[i] - py[k]
+            d2 = dx * dx + dy * dy
+            if d2 < best:
+                best = d2
+                out[i] = k
+    return out
+
+
+@jit
+def _end_cells(x, y, c, s, geo, ahead):  # type: ignore[no-untyped-def]
+    """The cells (clipped to the map) ``(3, N)`` of the points ``ahead[i]`` along the
+    headings ``c, s`` from the poses ``x, y``: the pose itself (0), the forward point,
+    the tail point (negative). ``geo``: origin x, y, resolution, width, height. The
+    vectorised arithmetic: ``floor((x + d·cos θ − origin) / res)``."""
+    ox, oy, res, width, height = geo[0], geo[1], geo[2], geo[3], geo[4]
+    n = x.size
+    cols = np.empty((3, n), np.int64)
+    rows = np.empty((3, n), np.int64)
+    for i in range(3):
+        d = ahead[i]
+        for j in range(n):
+            px = x[j] if i == 0 else x[j] + d * c[j]
+            py = y[j] if i == 0 else y[j] + d * s[j]
+            cx = np.floor((px - ox) / res)
+            cy = np.floor((py - oy) / res)
+            cols[i, j] = np.int64(min(max(cx, 0.0), width - 1.0))
+            rows[i, j] = np.int64(min(max(cy, 0.0), height - 1.0))
+    return cols, rows
+
+
+_warm: list[bool] = []
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) this module's kernels once per process
+    (:class:`DWAPlanner` calls it when constructed, so no control tick pays for it)."""
+    if _warm:
+        return
+    _warm.append(True)
+    mapgrid_warm_up()
+    escape_warm_up()
+    trajectories_warm_up()
+    z = np.zeros((1, 1))
+    _grid_checks(z, z, z, z, np.ones(1, np.int64), np.zeros(1, np.uint8),
+                 np.array([-1.0, -1.0, 1.0, 2.0, 2.0, 0.5]), True, True)
+    _end_cells(z[0], z[0], z[0], z[0], np.array([-1.0, -1.0, 1.0, 2.0, 2.0]),
+               np.array([0.0, 0.5, -0.5]))
+    _nearest_point(z[0], z[0], z[0], z[0])

@@ -27,6 +27,13 @@ This is base_local_planner's ``SimpleTrajectoryGenerator`` and ``VelocityIterato
   ROS's forward Euler step ``x += (vx·cos θ − vy·sin θ)·dt``, ``θ += vθ·dt``, or, with
   ``integration="arc"``, the exact constant-velocity arc. Headings are continuous
   (not wrapped).
+
+With ``use_dwa`` (constant velocity) every angle of a rollout depends on its sample
+only through ``vθ`` and ``dt`` (which fixes the number of steps), so the sines and
+cosines are computed once per distinct pair, by numpy, and a compiled kernel (:func:`_gather`,
+numba) combines them with each sample's ``vx, vy``: the same operations as the
+element-wise formulas, so the same poses bit for bit. The rollout hands the
+headings' cosines and sines on (:attr:`Rollout.trig`) for the critics to reuse.
 """
 
 from __future__ import annotations
@@ -38,6 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from nav_stack.dwa.params import DWAParams
+from nav_stack.planner.search import jit
 
 _EPS = 1e-4  # SimpleTrajectoryGenerator's tolerance on the velocity limits
 
@@ -50,15 +58,16 @@ def velocity_values(lo: float, hi: float, n: int) -> NDArray[np.float64]:
         return np.array([float(lo)])
     n = max(2, int(n))
     step = (hi - lo) / max(1, n - 1)
-    cur = np.cumsum(np.concatenate([[lo], np.full(n - 2, step)]))  # sequential sums
-    nxt = cur + step
-    zero_after = (cur < 0.0) & (nxt > 0.0)
-    out = np.empty(n + int(zero_after.sum()))
-    pos = np.arange(n - 1) + np.concatenate([[0], np.cumsum(zero_after)[:-1]])
-    out[pos] = cur
-    out[pos[zero_after] + 1] = 0.0
-    out[-1] = hi
-    return out
+    out = []
+    cur = float(lo)
+    for _ in range(n - 1):  # ROS's running sum (few values: a Python loop is cheapest)
+        out.append(cur)
+        nxt = cur + step
+        if cur < 0.0 and nxt > 0.0:
+            out.append(0.0)
+        cur = nxt
+    out.append(float(hi))
+    return np.array(out)
 
 
 @dataclass(frozen=True)
@@ -101,7 +110,10 @@ def sample_grid(params: DWAParams, window: Window) -> NDArray[np.float64]:
     vx = velocity_values(window.lo[0], window.hi[0], p.vx_samples)
     vy = velocity_values(window.lo[1], window.hi[1], p.vy_samples)
     vth = velocity_values(window.lo[2], window.hi[2], p.vth_samples)
-    grid = np.stack(np.meshgrid(vx, vy, vth, indexing="ij"), axis=-1)
+    grid = np.empty((vx.size, vy.size, vth.size, 3))
+    grid[..., 0] = vx[:, None, None]
+    grid[..., 1] = vy[None, :, None]
+    grid[..., 2] = vth[None, None, :]
     return grid.reshape(-1, 3)
 
 
@@ -126,6 +138,17 @@ class Rollout:
     generated: NDArray[np.bool_]
     dt: NDArray[np.float64]
     end: NDArray[np.float64]
+    _trig: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
+
+    @property
+    def trig(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``(cos θ, sin θ)`` ``(T, S)`` of the headings (numpy's values; computed
+        once, by the rollout where it can share them between samples)."""
+        if self._trig is None:
+            self._trig = (
+                np.ascontiguousarray(np.cos(self.theta)), np.ascontiguousarray(np.sin(self.theta))
+            )
+        return self._trig
 
     @property
     def poses(self) -> NDArray[np.float64]:
@@ -179,27 +202,37 @@ def rollout(
     dt = np.where(gen, p.sim_time / np.maximum(steps, 1), 0.0)
     x0, y0, th0 = (float(v) for v in pose)
     last = np.maximum(lengths - 1, 0)
-    # Time-major (T, S). The step index of every row, clipped so that the padding
-    # repeats each trajectory's last pose.
-    kc = np.minimum(np.arange(t_n, dtype=float)[:, None], last[None, :].astype(float))
     vel = np.asarray(velocity, dtype=float)
     dtr = dt[None, :]
+    trig: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None
     if p.use_dwa:
-        vx = samples[None, :, 0]
-        vy = samples[None, :, 1]
-        vth = samples[None, :, 2]
+        # Every angle of a constant-velocity rollout depends on the sample only through
+        # vθ, dt and its length: samples differing only in vx / vy share their sines
+        # and cosines, which are most of the work. They are computed once per distinct
+        # (vθ, dt, length) (by bit pattern, so each value is exactly the one the sample
+        # would get) and gathered. Time-major (T, S): the step index of every row,
+        # clipped so that the padding repeats each trajectory's last pose; row t_n: the
+        # pose at sim_time.
+        cols, inv = _distinct_columns(samples[:, 2], dt, lengths)
+        k = np.minimum(np.arange(t_n + 1, dtype=float)[:, None], last[None, cols].astype(float))
+        k[t_n] = lengths[cols]
+        vth_u = samples[None, cols, 2]
+        dt_u = dtr[:, cols]
+        th_u = th0 + (vth_u * dt_u) * k
+        if p.integration == "arc":
+            t_u = dt_u * k
+            a_u, b_u = _arc_basis(vth_u, t_u)  # S, C of the body-frame displacement
+        else:
+            t_u, a_u, b_u = _euler_basis(th0, vth_u * dt_u, dt_u, k)  # scale, cos, sin
+        cos_u = np.cos(th_u[:t_n])
+        sin_u = np.sin(th_u[:t_n])
+        x, y, theta, cos_t, sin_t, end = _gather(
+            t_u, a_u, b_u, th_u, cos_u, sin_u, inv.astype(np.int64),
+            samples[:, 0].copy(), samples[:, 1].copy(), x0, y0, math.cos(th0),
+            math.sin(th0), p.integration == "arc",
+        )
+        trig = (cos_t, sin_t)
         cmd = samples.copy()
-
-        def before(k: NDArray[np.float64]) -> tuple[NDArray, NDArray, NDArray]:
-            """Poses before step ``k`` (any ``(R, S)`` step indices)."""
-            if p.integration == "arc":
-                px, py = _arc(x0, y0, th0, vx, vy, vth, dtr * k)
-            else:
-                px, py = _euler_constant(x0, y0, th0, vx, vy, vth * dtr, dtr, k)
-            return px, py, th0 + (vth * dtr) * k
-
-        x, y, theta = before(kc)
-        end = np.stack(before(lengths[None, :].astype(float)), axis=-1)[0]
     else:
         acc = np.array([p.acc_lim_x, p.acc_lim_y, p.acc_lim_th])
         k = np.arange(t_n + 1, dtype=float)[:, None, None]
@@ -215,25 +248,93 @@ def rollout(
         x, y, theta = x[rows, cols[None, :]], y[rows, cols[None, :]], theta[rows, cols[None, :]]
     return Rollout(
         np.ascontiguousarray(x), np.ascontiguousarray(y), np.ascontiguousarray(theta),
-        lengths.astype(np.int64), cmd, gen, dt, end,
+        lengths.astype(np.int64), cmd, gen, dt, end, trig,
     )
 
 
-def _euler_constant(
-    x0: float,
-    y0: float,
+@jit
+def _gather(t_u, a_u, b_u, th_u, cos_u, sin_u, inv, vx, vy, x0, y0, ct, st, arc):  # type: ignore[no-untyped-def]
+    """The rollout's poses from the per-(vθ, dt, length) columns ``(T + 1, U)``: sample
+    ``j`` takes column ``inv[j]`` and its own ``vx, vy`` (the vectorised formulas,
+    operation for operation). Returns ``x, y, θ, cos θ, sin θ`` ``(T, S)`` and the
+    poses at sim_time (row T) ``(S, 3)``."""
+    t1, _ = t_u.shape
+    t_n = t1 - 1
+    s_n = inv.size
+    x = np.empty((t_n, s_n))
+    y = np.empty((t_n, s_n))
+    theta = np.empty((t_n, s_n))
+    cos_t = np.empty((t_n, s_n))
+    sin_t = np.empty((t_n, s_n))
+    end = np.empty((s_n, 3))
+    for t in range(t1):
+        for j in range(s_n):
+            u = inv[j]
+            if arc:  # x0 + R(th0)·t·(vx·S − vy·C, vx·C + vy·S)
+                bx = t_u[t, u] * (vx[j] * a_u[t, u] - vy[j] * b_u[t, u])
+                by = t_u[t, u] * (vx[j] * b_u[t, u] + vy[j] * a_u[t, u])
+                px = x0 + ct * bx - st * by
+                py = y0 + st * bx + ct * by
+            else:  # x0 + scale·(vx·c − vy·s), y0 + scale·(vx·s + vy·c)
+                px = x0 + t_u[t, u] * (vx[j] * a_u[t, u] - vy[j] * b_u[t, u])
+                py = y0 + t_u[t, u] * (vx[j] * b_u[t, u] + vy[j] * a_u[t, u])
+            if t < t_n:
+                x[t, j] = px
+                y[t, j] = py
+                theta[t, j] = th_u[t, u]
+                cos_t[t, j] = cos_u[t, u]
+                sin_t[t, j] = sin_u[t, u]
+            else:
+                end[j, 0] = px
+                end[j, 1] = py
+                end[j, 2] = th_u[t, u]
+    return x, y, theta, cos_t, sin_t, end
+
+
+_warm: list[bool] = []
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) :func:`_gather` once per process (the DWA
+    planner calls it when constructed)."""
+    if _warm:
+        return
+    _warm.append(True)
+    z = np.zeros((2, 1))
+    _gather(z, z, z, z, z[:1], z[:1], np.zeros(1, np.int64), np.zeros(1), np.zeros(1),
+            0.0, 0.0, 1.0, 0.0, False)
+
+
+def _distinct_columns(
+    *keys: NDArray,
+) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The first sample of each distinct combination of ``keys`` (``(S,)`` arrays,
+    compared by bit pattern) and, per sample, the index of its combination."""
+    bits = [np.ascontiguousarray(k, dtype=np.float64).view(np.int64) for k in keys]
+    order = np.lexsort(bits[::-1])  # stable: a group's first member is its lowest index
+    new = np.zeros(order.size, dtype=bool)
+    new[:1] = True
+    for b in bits:
+        sb = b[order]
+        new[1:] |= sb[1:] != sb[:-1]
+    group = np.cumsum(new) - 1
+    inv = np.empty(order.size, dtype=np.intp)
+    inv[order] = group
+    return order[new], inv
+
+
+def _euler_basis(
     th0: float,
-    vx: NDArray[np.float64],
-    vy: NDArray[np.float64],
     phi: NDArray[np.float64],
     dt: NDArray[np.float64],
     k: NDArray[np.float64],
-) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """ROS's forward Euler steps at constant velocity, summed in closed form (any
-    broadcastable shapes; ``k`` is the step index).
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
+    """ROS's forward Euler steps at constant velocity, summed in closed form: the pose
+    before step ``k`` is ``x0 + scale·(vx·c − vy·s)``, ``y0 + scale·(vx·s + vy·c)``;
+    returns ``(scale, c, s)`` (any broadcastable shapes; ``φ = vθ·dt``).
 
-    Step ``j`` moves ``dt·(vx, vy)`` rotated by ``θ_j = th0 + j·φ`` (``φ = vθ·dt``), so
-    the pose before step ``k`` is ``x0 + dt·Σ_{j<k} R(θ_j)·(vx, vy)`` and
+    Step ``j`` moves ``dt·(vx, vy)`` rotated by ``θ_j = th0 + j·φ``, so the pose before
+    step ``k`` is ``x0 + dt·Σ_{j<k} R(θ_j)·(vx, vy)`` and
     ``Σ_{j<k} e^{iθ_j} = (sin(kφ/2) / sin(φ/2))·e^{i(th0 + (k−1)φ/2)}`` (``k·e^{iθ0}``
     when ``φ = 0``): no running sum.
     """
@@ -242,9 +343,7 @@ def _euler_constant(
     s_half = np.where(small, 1.0, np.sin(half))
     rho_k = np.where(small, k, np.sin(k * half) / s_half)  # = k·ρ_k
     mid = th0 + (k - 1.0) * half
-    c, s = np.cos(mid), np.sin(mid)
-    scale = dt * rho_k
-    return x0 + scale * (vx * c - vy * s), y0 + scale * (vx * s + vy * c)
+    return dt * rho_k, np.cos(mid), np.sin(mid)
 
 
 def _euler(
@@ -270,26 +369,18 @@ def _exclusive_cumsum(a: NDArray[np.float64]) -> NDArray[np.float64]:
     return out
 
 
-def _arc(
-    x0: float,
-    y0: float,
-    th0: float,
-    vx: NDArray[np.float64],
-    vy: NDArray[np.float64],
-    w: NDArray[np.float64],
-    t: NDArray[np.float64],
+def _arc_basis(
+    w: NDArray[np.float64], t: NDArray[np.float64]
 ) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """Exact pose after ``t`` at constant body velocity ``(vx, vy, w)``.
+    """The exact constant-velocity arc after ``t`` at body velocity ``(vx, vy, w)``:
+    returns ``(S, C)`` of the body-frame displacement
+    ``t·(vx·S − vy·C, vx·C + vy·S)`` (then rotated by the start heading).
 
-    With ``a = w·t``: the body-frame displacement is ``t·(vx·S − vy·C, vx·C + vy·S)``
-    where ``S = sin(a)/a`` and ``C = (1 − cos a)/a`` (``S → 1``, ``C → 0`` as
-    ``a → 0``), then rotated by ``th0``.
+    With ``a = w·t``: ``S = sin(a)/a`` and ``C = (1 − cos a)/a`` (``S → 1``, ``C → 0``
+    as ``a → 0``).
     """
     a = w * t
     s_ = np.sinc(a / math.pi)
     half = a / 2.0
     c_ = half * np.sinc(half / math.pi) ** 2
-    bx = t * (vx * s_ - vy * c_)
-    by = t * (vx * c_ + vy * s_)
-    ct, st = math.cos(th0), math.sin(th0)
-    return x0 + ct * bx - st * by, y0 + st * bx + ct * by
+    return s_, c_
