@@ -136,8 +136,8 @@ def test_the_first_leg_through_the_real_drivers_in_real_time(tmp_path):
 @pytest.mark.slow
 @pytest.mark.xdist_group("hil")
 @pytest.mark.skip(reason="not met yet: on this 2-core machine with the twins and a hog, "
-                  "14-18 commands of the 196 s mission still outlive the 250 ms deadline "
-                  "(the twins alone take 0.6 of a core); issue 24")
+                  "1 command of the 177 s mission still outlived the 250 ms deadline (one "
+                  "0.6 s safe stop; the twins alone take 0.6 of a core); issue 24")
 def test_the_whole_reference_mission_in_real_time_with_a_cpu_hog(tmp_path):
     """The whole tour through the real drivers while another process keeps one core
     busy: every leg reached, no collision, and not one command outlived its deadline."""
