@@ -26,7 +26,6 @@ another frame in two ways:
 from __future__ import annotations
 
 import dataclasses
-import warnings
 from dataclasses import dataclass
 from typing import Any
 
@@ -167,9 +166,14 @@ class LaserScan:
         padded = np.concatenate([r[-half:], r, r[:half]])
         win = np.lib.stride_tricks.sliding_window_view(padded, window)
         count = np.count_nonzero(np.isfinite(win), axis=1)
-        with np.errstate(all="ignore"), warnings.catch_warnings():
-            warnings.simplefilter("ignore", RuntimeWarning)
-            med = np.nanmedian(win, axis=1)
+        # the median of each window's valid ranges: sorted, NaNs go last, so the
+        # middle one (or the mean of the middle two) of the first ``count`` (numpy's
+        # nanmedian, without its per-row masked-array path: 1.5 ms a scan here)
+        s = np.sort(win, axis=1)
+        rows = np.arange(len(s))
+        lo = s[rows, np.maximum(count - 1, 0) // 2]
+        hi = s[rows, count // 2 - (count == 0)]
+        med = (lo + hi) / 2.0
         out = np.where(self.valid & (count >= min_valid), med, self.ranges)
         return dataclasses.replace(self, ranges=out)
 

@@ -1,0 +1,46 @@
+"""LaserScan's range median: numpy's nanmedian of each ray's valid neighbours."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+
+from nav_stack.scan import LaserScan
+
+
+def reference(r: np.ndarray, window: int, min_valid: int) -> np.ndarray:
+    """The median of the valid ranges of the ``window`` rays round each ray, wrapping
+    round the turn, where the ray is valid and has ``min_valid`` valid neighbours."""
+    n, half = len(r), window // 2
+    out = r.copy()
+    for i in range(n):
+        if not np.isfinite(r[i]):
+            continue
+        near = r[[(i + k) % n for k in range(-half, half + 1)]]
+        near = near[np.isfinite(near)]
+        if len(near) >= min_valid:
+            out[i] = float(np.median(near))
+    return out
+
+
+@pytest.mark.parametrize("window", [3, 5, 7])
+@pytest.mark.parametrize("dropout", [0.0, 0.3, 0.8])
+def test_median_of_the_valid_neighbours_wrapping_round_the_turn(window, dropout):
+    rng = np.random.default_rng(window * 10 + int(dropout * 10))
+    n = 450
+    r = rng.uniform(0.05, 11.0, n)
+    r[rng.random(n) < dropout] = np.nan
+    scan = LaserScan(0.0, np.linspace(-math.pi, math.pi, n, endpoint=False), r)
+    got = scan.median_filtered(window, min_valid=3).ranges
+    np.testing.assert_array_equal(got, reference(r, window, 3))
+
+
+def test_a_lone_outlier_goes_and_an_edge_keeps_its_range():
+    r = np.full(20, 2.0)
+    r[5] = 9.0  # one spurious return on a wall
+    r[10:] = 1.0  # an object nearer than the wall: two rays in, it keeps its range
+    out = LaserScan(0.0, np.linspace(0.0, 1.0, 20), r).median_filtered(5).ranges
+    assert out[5] == 2.0
+    assert out[12] == 1.0 and out[3] == 2.0
