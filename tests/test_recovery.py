@@ -151,6 +151,33 @@ def test_the_closest_reachable_point_is_in_the_robots_region_nearest_the_goal():
     assert closest_reachable(cm, Pose2D(2.9, 2.0, 0.0), Pose2D(5.0, 2.0, 0.0)) is None  # there
 
 
+
+def test_closest_reachable_drives_there_then_looks_round_within_its_own_time():
+    """With a point to go to, it drives there (DWA calls it reached here at once),
+    then turns in place; wheels that do not turn give the look up after
+    LOOK_TIMEOUT (40 s), not after a plain spin's twice-the-time-plus-5 s (36.4 s)."""
+    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from nav_stack.recovery.closest import LOOK_TIMEOUT
+
+    cm = Costmap2D.empty(6.0, 4.0, 0.05, origin=(0.0, 0.0))
+    cm.data[:, 60:64] = LETHAL_OBSTACLE  # the goal beyond a wall
+    planner = SimpleNamespace(make_plan=lambda c, s, g: SimpleNamespace(
+        found=True, path=np.array([s.as_array(), g.as_array()])))
+    dwa = SimpleNamespace(reset=lambda: None, compute=lambda *a: SimpleNamespace(
+        goal_reached=True, reason=None, cmd=(0.0, 0.0)))
+    odo = SimpleNamespace(pose=Pose2D(0.0, 0.0, 0.0), vx=0.0, vy=0.0, vth=0.0)
+    ctx = replace(wall(3.0), odometry=odo, pose=Pose2D(1.0, 2.0, 0.0),
+                  goal=Pose2D(5.0, 2.0, 0.0), global_costmap=cm, planner=planner, dwa=dwa)
+    action = ClosestReachable(0.4)
+    assert action.start(ctx) is None
+    assert action.take_notes()[0].startswith("closest reachable point 2.9")
+    assert action.step(ctx) == (False, (0.0, 0.4))  # there: the look begins at once
+    for t in np.arange(1.0, 60.0, 1.0):  # the wheels do not turn
+        done, cmd = action.step(replace(ctx, now=float(t)))
+        if done:
+            break
+    assert t == pytest.approx(LOOK_TIMEOUT + 1.0) and cmd == (0.0, 0.0)
+
 # -- the tree nodes ---------------------------------------------------------------------
 
 

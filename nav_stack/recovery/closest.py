@@ -18,8 +18,7 @@ from nav_stack.controller.follow import dwa_step
 from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE
 from nav_stack.geometry import Pose2D
 from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
-from nav_stack.recovery.room import turn_room
-from nav_stack.recovery.spin import TurnCounter
+from nav_stack.recovery.spin import Spin
 
 #: Cost at or below which a cell has room for the body (not against a wall).
 COMFORTABLE_COST = 128
@@ -71,20 +70,16 @@ class ClosestReachable(RecoveryAction):
         self._target: Pose2D | None = None
         self._path: Any = None
         self._best: tuple[float, float] | None = None  # (distance left, when) of the last progress
-        self._sign = 1.0
         self._t0 = 0.0
-        self._turn = TurnCounter()
+        self._look = Spin(2 * math.pi, spin_speed, "look", timeout=LOOK_TIMEOUT)
 
     def start(self, ctx: RecoveryContext) -> str | None:
         super().start(ctx)
-        odo = ctx.odometry
-        self._t0, self._sign = ctx.now, 1.0
-        self._turn.reset(odo.pose.theta if odo is not None else 0.0)
+        self._t0 = ctx.now
         self._plan(ctx)
-        if self._phase == "drive" or odo is None:
+        if self._phase == "drive":
             return None
-        why, self._sign = turn_room(ctx.checker, ctx.local_costmap, odo.pose, 2 * math.pi)
-        return why
+        return self._look.start(ctx)
 
     def _plan(self, ctx: RecoveryContext) -> None:
         """Choose the point and plan there (phase ``drive``), or only look around."""
@@ -106,24 +101,17 @@ class ClosestReachable(RecoveryAction):
                           f"{off:.2f} m from the goal")
 
     def step(self, ctx: RecoveryContext) -> tuple[bool, Cmd | None]:
-        elapsed = ctx.now - self._t0
-        odo = ctx.odometry
-        if odo is None:
-            return elapsed > 5.0, None
         if self._phase == "drive":
+            elapsed = ctx.now - self._t0
+            if ctx.odometry is None:
+                return elapsed > 5.0, None
             done, cmd = self._drive(ctx, elapsed)
             if not done:
                 return False, cmd
             self._phase = "look"
-            why, self._sign = turn_room(ctx.checker, ctx.local_costmap, odo.pose, 2 * math.pi)
-            if why is not None:
+            if self._look.start(ctx) is not None:
                 return True, STOP  # no room to turn there
-            self._turn.reset(odo.pose.theta)
-            self._t0, elapsed = ctx.now, 0.0
-        turned = self._turn.update(odo.pose.theta)
-        if turned >= 2 * math.pi - 0.05 or elapsed > LOOK_TIMEOUT:
-            return True, STOP
-        return False, (0.0, self._sign * self.spin_speed)
+        return self._look.step(ctx)
 
     def _drive(self, ctx: RecoveryContext, elapsed: float) -> tuple[bool, Cmd]:
         """One DWA cycle toward the point: done when there, stuck or out of time."""

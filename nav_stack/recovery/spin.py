@@ -30,15 +30,18 @@ class TurnCounter:
 
 class Spin(RecoveryAction):
     """Turn ``angle`` (rad) in place at ``speed`` (rad/s), the way the body has room
-    for (:func:`~nav_stack.recovery.room.turn_room`); given up after twice the time
-    it takes, plus 5 s. ``kind`` names it (``spin_90``, ``spin_360``: :data:`ANGLES`)."""
+    for (:func:`~nav_stack.recovery.room.turn_room`); given up after ``timeout`` s
+    (default: twice the time it takes, plus 5 s). ``kind`` names it (``spin_90``,
+    ``spin_360``: :data:`ANGLES`)."""
 
     moves = True
 
-    def __init__(self, angle: float, speed: float, kind: str = "spin") -> None:
+    def __init__(self, angle: float, speed: float, kind: str = "spin",
+                 timeout: float | None = None) -> None:
         super().__init__()
         self.angle = angle
         self.speed = speed
+        self.timeout = angle / speed * 2 + 5 if timeout is None else timeout
         self.kind = kind
         self._t0 = 0.0
         self._sign = 1.0
@@ -59,6 +62,6 @@ class Spin(RecoveryAction):
         if ctx.odometry is None:
             return elapsed > 5.0, None
         turned = self._turn.update(ctx.odometry.pose.theta)
-        if turned >= self.angle - 0.05 or elapsed > self.angle / self.speed * 2 + 5:
+        if turned >= self.angle - 0.05 or elapsed > self.timeout:
             return True, STOP
         return False, (0.0, self._sign * self.speed)
