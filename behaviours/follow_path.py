@@ -72,8 +72,7 @@ class FollowPath(NavBehaviour):
         for name in ("_valid_at", "_started", "_progress_at", "_settling_since"):
             if getattr(self, name) is not None:
                 setattr(self, name, getattr(self, name) + pause)
-        self.controller.shift_time(pause)
-        self.controller.dwa.reset()
+        self.controller.resume(pause)
 
     def update(self) -> Status:
         tick = leg_tick(self, self.resume)

@@ -13,6 +13,7 @@ from __future__ import annotations
 
 from typing import Any
 
+from behaviours.base import mission_state
 from behaviours.blackboard import LegRecord
 
 
@@ -59,8 +60,6 @@ class LegResume:
 
 def fail_leg(b: Any, leg: LegRecord, reason: str) -> None:
     """Record why ``leg`` failed on the leg, the mission and the node ``b``."""
-    from behaviours.base import mission_state
-
     leg.reason = reason
     mission_state(b).reason = reason
     b.feedback_message = reason
@@ -70,8 +69,6 @@ def leg_tick(b: Any, resume: LegResume) -> tuple[Any, float, Any, LegRecord] | N
     """A navigating node's tick on the leg: the goal, the clock time, the mission
     state and the leg's record (created for a new goal), the tick noted in
     ``resume``; None when there is no goal."""
-    from behaviours.base import mission_state
-
     goal = b.get("current_goal")
     if goal is None:
         return None

@@ -13,7 +13,6 @@ from __future__ import annotations
 
 from typing import Any
 
-import numpy as np
 import py_trees
 from py_trees.common import ParallelPolicy
 
@@ -32,8 +31,7 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
              name: str = "Navigate") -> py_trees.composites.Parallel:
     """The subtree that drives to ``current_goal`` (parameters: move_base's, and the
     line-up of :mod:`nav_stack.controller.lineup`)."""
-    footprint = None if line_up_footprint is None else np.asarray(line_up_footprint, float)
-    controller = LineUpController(dwa, planner, footprint, tight=line_up_tight,
+    controller = LineUpController(dwa, planner, line_up_footprint, tight=line_up_tight,
                                   speed=line_up_speed)
     settings = getattr(localiser, "settings", None)
     compute = ComputePath(planner, planner_frequency=planner_frequency,

@@ -31,8 +31,9 @@ class _Controller:
     def reset(self) -> None:
         self.calls.append("reset")
 
-    def shift_time(self, dt: float) -> None:
-        self.shifted += dt
+    def resume(self, pause: float) -> None:
+        self.shifted += pause
+        self.dwa.reset()
 
     def set_path(self, path, pose, costmap, now) -> None:
         self.calls.append("set_path")

@@ -125,12 +125,14 @@ class LineUpController:
         self.path = None
         self.dwa.reset()
 
-    def shift_time(self, dt: float) -> None:
-        """Move the remembered times ``dt`` s later (resuming after a pause)."""
+    def resume(self, pause: float) -> None:
+        """Go on with the leg after ``pause`` s stopped (a safe stop): the passage drive
+        and the passages done stay, the remembered times move on, DWA starts again."""
         s = self.state
-        s.approach_since += dt
+        s.approach_since += pause
         if s.blocked_since is not None:
-            s.blocked_since += dt
+            s.blocked_since += pause
+        self.dwa.reset()
 
     @property
     def display_path(self) -> NDArray[np.float64] | None:
@@ -154,12 +156,11 @@ class LineUpController:
         assert self.path is not None, "step() before set_path()"
         if s.approach is not None and lined_up(pose, s.approach):
             self._done_lining_up(now)
+        replan = False  # a drive that has just ended wants a fresh plan
         if s.traverse is not None:
-            replan = not self._traversing(pose, goal, now)
-            if not replan:
+            if self._traversing(pose, goal, now):
                 return self._drive_axis(odo, map_to_odom, local_costmap, now)
-        else:
-            replan = False
+            replan = True
         approaching = s.approach is not None and s.approach_path is not None
         target, path = (s.approach.pose, s.approach_path) if approaching else (goal, self.path)
         res = dwa_step(self.dwa, map_to_odom, odo, path, target, local_costmap)
