@@ -50,6 +50,7 @@ class CostmapServer:
         self.updates = 0
         self.error: str | None = None  # the last update's failure, if one failed
         self._published = self._copy()
+        self._cleared = False  # cleared since the update under way made its copy
 
     @property
     def costmap(self) -> Costmap2D:
@@ -79,7 +80,9 @@ class CostmapServer:
             self.error = f"the costmap update failed: {type(done.error).__name__}: {done.error}"
             done = None
         if done is not None:
-            self._published = self._copy()
+            # the update's own copy, made on its thread; a fresh one if cleared since
+            self._published = self._copy() if self._cleared else done.value
+            self._cleared = False
             self.updates += 1
         self._start(now)
         return done is not None
@@ -90,7 +93,13 @@ class CostmapServer:
         scan, sensor, robot, stamp = self._latest
         self._latest = None
         self._started = now
-        self._worker.submit(now, self.layered.update, scan, sensor, robot, stamp)
+        self._worker.submit(now, self._update, scan, sensor, robot, stamp)
+
+    def _update(self, scan: Any, sensor: Any, robot: Any, stamp: float) -> Costmap2D:
+        """The worker's job: the update, then the copy to hand over (off the control
+        thread: a whole-map copy is milliseconds on a large map)."""
+        self.layered.update(scan, sensor, robot, stamp)
+        return self._copy()
 
     def clear_outside(self, reset_distance: float, robot_xy: Any) -> None:
         """move_base's clear_costmap_recovery on the owned costmap, after the update
@@ -99,6 +108,7 @@ class CostmapServer:
         self._worker.wait()
         self.layered.clear_outside(reset_distance, robot_xy)
         self._published = self._copy()
+        self._cleared = self._worker.busy  # that update's copy predates the clearing
 
     def close(self) -> None:
         self._worker.close()
