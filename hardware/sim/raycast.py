@@ -1,4 +1,4 @@
-"""Ray casting through an occupancy grid and discs, vectorised over the rays.
+"""Ray casting through an occupancy grid (a compiled walk) and discs (numpy).
 
 The model: blocked cells are squares of side ``resolution`` (see
 :mod:`hardware.sim.world` for which cells block: occupied or unknown), and everything
@@ -18,22 +18,25 @@ The walk is sphere tracing on a clearance field, finished by an exact cell walk:
   ``t <- max(t + D[c], t_exit(c))``. Far from walls the jumps are long; next to a
   wall (``D = 0``) it walks cell by cell like Amanatides & Woo's DDA, so the first
   blocked cell is found exactly: the hit is where the ray enters it.
-* All rays advance together (numpy), finished rays drop out; each step enters a new
-  cell, so a ray takes at most ``(|dx| + |dy|) / res + 2`` steps.
+* Each step enters a new cell, so a ray takes at most ``(|dx| + |dy|) / res + 2``
+  steps. The walk is compiled with numba (:class:`~nav_stack.planner.search.jit`), a
+  ray at a time with no temporaries; its float operations are those of the numpy
+  version it replaced, so the ranges are the same bit for bit.
 
 Discs are intersected in closed form: the smallest ``t >= 0`` with
 ``|o + t u - c| = r`` (``t = b - sqrt(b^2 - |c - o|^2 + r^2)``, ``b = u . (c - o)``).
 Rays may have their own origins (a sensor moving during a turn) and, for discs,
 their own disc positions (people moving during a turn).
 
-Cost (2-core Xeon, numpy 2): a 450-ray, 12 m scan takes a median of about 1.0 ms on
-a 384 x 384 map and 1.3 ms on the 604 x 307 depot; rays that graze a long wall walk
-it cell by cell, so the slowest scans take a few ms (``navexec bench``, sim.raycast).
+Cost: a 450-ray, 12 m scan takes about 0.4-0.5 ms on the lab and the depot maps on
+a 2 GHz EPYC core, against 10-11 ms for the numpy walk (``navexec bench``,
+sim.raycast).
 """
 
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -42,6 +45,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import binary_dilation, distance_transform_edt
 
 from nav_stack.maps import OccupancyGrid
+from nav_stack.planner.search import jit
 
 _STRUCT = np.ones((3, 3), dtype=bool)
 
@@ -74,6 +78,8 @@ class RayCaster:
         self._stride = padded.shape[1]
         self._blocked = padded.ravel()
         self._clearance = clearance.ravel()
+        self._clear_cells = self._clearance / self.resolution  # in cells, for the walk
+        _warm_up()  # the walk's compile (or cache load) here, not in a running twin
         c, s = math.cos(self.origin[2]), math.sin(self.origin[2])
         self._rot = (c, s)
 
@@ -148,76 +154,75 @@ class RayCaster:
         # leaves its cell through the sides it runs along (no 0 * inf).
         ux = np.where(ux == 0.0, 1e-300, ux)
         uy = np.where(uy == 0.0, 1e-300, uy)
-        stride = self._stride
-        w2, h2 = self.width + 2, self.height + 2
-        # The state of every ray in one array, so dropping finished rays is one gather:
-        # 0 ox, 1 oy, 2 ux, 3 uy, 4 1/ux, 5 1/uy, 6 x of the side it leaves by minus ox,
-        # 7 the same for y, 8 and 9 the column and row step (+-1), 10 column, 11 row,
-        # 12 t (distance along the ray, in cells), 13 which ray.
-        ci = np.clip(np.floor(ox), 0, w2 - 1)
-        cj = np.clip(np.floor(oy), 0, h2 - 1)
-        st = np.stack(
-            [
-                ox,
-                oy,
-                ux,
-                uy,
-                1.0 / ux,
-                1.0 / uy,
-                (ux > 0.0) - ox,
-                (uy > 0.0) - oy,
-                np.where(ux > 0.0, 1.0, -1.0),
-                np.where(uy > 0.0, 1.0, -1.0),
-                ci,
-                cj,
-                np.zeros(n),
-                np.arange(n, dtype=float),
-            ]
-        )
-        flat = (cj * stride + ci).astype(np.int64)
-        t_max = max_range / res
-        blocked, clear = self._blocked, self._clearance / res
-        # Every step enters a new cell and the border stops every ray: fewer than
-        # w2 + h2 steps each.
-        for _ in range(2 * (w2 + h2) + 8):
-            done = blocked[flat]
-            if done.any():
-                out[st[13, done].astype(np.int64)] = st[12, done] * res
-                keep = ~done
-                if not keep.any():
-                    break
-                st = st[:, keep]
-                flat = flat[keep]
-            t = st[12]
-            tx = (st[10] + st[6]) * st[4]  # t at which it crosses its cell's x side
-            ty = (st[11] + st[7]) * st[5]
-            walk_x = tx <= ty
-            t_walk = np.maximum(np.where(walk_x, tx, ty), t)
-            t_jump = t + clear[flat]  # clearance: 0, or at least one cell
-            jump = t_jump > t_walk
-            t = np.where(jump, t_jump, t_walk)
-            st[12] = t
-            far = t > t_max
-            if far.any():
-                keep = ~far
-                if not keep.any():
-                    break
-                st, t, tx, ty, walk_x, jump = (
-                    st[:, keep],
-                    t[keep],
-                    tx[keep],
-                    ty[keep],
-                    walk_x[keep],
-                    jump[keep],
-                )
-            # Walk into the neighbour across the side crossed first (both at a corner);
-            # after a jump, into the cell of the landing point.
-            st[10] = np.where(jump, np.floor(st[0] + t * st[2]), st[10] + walk_x * st[8])
-            st[11] = np.where(jump, np.floor(st[1] + t * st[3]), st[11] + (ty <= tx) * st[9])
-            flat = (st[11] * stride + st[10]).astype(np.int64)
-        else:  # pragma: no cover - every step enters a new cell, the bound is never met
+        ok = _walk_rays(ox, oy, ux, uy, self._blocked, self._clear_cells, self._stride,
+                        self.width + 2, self.height + 2, max_range / res, res, out)
+        if not ok:  # pragma: no cover - every step enters a new cell, the bound is never met
             raise RuntimeError("RayCaster: ray walk did not finish")
         return out
+
+
+_warm = threading.Lock()
+_warmed = False
+
+
+def _warm_up() -> None:
+    """Compile :func:`_walk_rays` (or load it from numba's cache), once per process."""
+    global _warmed
+    with _warm:
+        if not _warmed:
+            one = np.ones(1)
+            _walk_rays(one, one, one, one, np.ones(1, dtype=bool), np.zeros(1), 1, 1, 1,
+                       1.0, 1.0, np.full(1, np.inf))
+            _warmed = True
+
+
+@jit
+def _walk_rays(ox, oy, ux, uy, blocked, clear, stride, w2, h2, t_max, res, out):
+    """The walk of the module docstring, ray by ray (compiled): ``out[k]`` = ``res`` ×
+    the distance in cells to the first blocked cell, left as it is (inf) past
+    ``t_max``. False if a ray took more steps than the border allows (never)."""
+    for k in range(len(ox)):
+        x0, y0, dx, dy = ox[k], oy[k], ux[k], uy[k]
+        inv_x, inv_y = 1.0 / dx, 1.0 / dy
+        side_x = (1.0 if dx > 0.0 else 0.0) - x0  # x of the side it leaves by, minus x0
+        side_y = (1.0 if dy > 0.0 else 0.0) - y0
+        step_x = 1.0 if dx > 0.0 else -1.0
+        step_y = 1.0 if dy > 0.0 else -1.0
+        ci = min(max(math.floor(x0), 0.0), w2 - 1.0)
+        cj = min(max(math.floor(y0), 0.0), h2 - 1.0)
+        t = 0.0
+        flat = np.int64(cj * stride + ci)
+        finished = False
+        # Every step enters a new cell and the border stops every ray.
+        for _ in range(2 * (w2 + h2) + 8):
+            if blocked[flat]:
+                out[k] = t * res
+                finished = True
+                break
+            tx = (ci + side_x) * inv_x  # t at which it crosses its cell's x side
+            ty = (cj + side_y) * inv_y
+            walk_x = tx <= ty
+            t_walk = max(tx if walk_x else ty, t)
+            t_jump = t + clear[flat]  # clearance: 0, or at least one cell
+            jump = t_jump > t_walk
+            t = t_jump if jump else t_walk
+            if t > t_max:
+                finished = True
+                break
+            # Walk into the neighbour across the side crossed first (both at a
+            # corner); after a jump, into the cell of the landing point.
+            if jump:
+                ci = math.floor(x0 + t * dx)
+                cj = math.floor(y0 + t * dy)
+            else:
+                if walk_x:
+                    ci = ci + step_x
+                if ty <= tx:
+                    cj = cj + step_y
+            flat = np.int64(cj * stride + ci)
+        if not finished:
+            return False
+    return True
 
 
 def ray_disc_ranges(
