@@ -346,6 +346,34 @@ def test_pipeline_counts() -> None:
     assert s.blind_filtered > 0 and s.self_filtered > 0
 
 
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000))
+def test_chunks_fed_at_once_give_what_feeding_them_in_turn_gives(seed: int) -> None:
+    """feed_chunks (the simulator's one pass per control period) gives the scans, the
+    stamps and the counters that feeding the same arrivals one by one gives, with
+    packets split across arrivals, junk and corrupt bytes between them."""
+    rng = np.random.default_rng(seed)
+    data = bytearray()
+    for k in range(5):
+        data += encode_revolution(rng.uniform(100.0, 8000.0, N), None, 3600, 100 * k)
+        if rng.random() < 0.5:
+            data += bytes(rng.integers(0, 256, int(rng.integers(1, 60)), dtype=np.uint8))
+    for _ in range(3):  # corrupt a few bytes
+        data[int(rng.integers(len(data)))] ^= 0xFF
+    cuts = np.sort(rng.choice(np.arange(1, len(data)), size=40, replace=False))
+    pieces = np.split(np.frombuffer(bytes(data), np.uint8), cuts)
+    chunks = [(p.tobytes(), 10.0 + 0.01 * i) for i, p in enumerate(pieces)]
+    one, batch = Ld06Pipeline(), Ld06Pipeline()
+    expected = [s for c, t in chunks for s in one.feed(c, t)]
+    got = batch.feed_chunks(chunks[:17]) + batch.feed_chunks(chunks[17:])
+    assert len(got) == len(expected) >= 2
+    for a, b in zip(got, expected, strict=True):
+        assert a.stamp == b.stamp
+        np.testing.assert_array_equal(a.ranges, b.ranges)
+        np.testing.assert_array_equal(a.angles, b.angles)
+    assert batch.stats == one.stats
+
+
 # --------------------------------------------------------------------------- serial reader
 
 

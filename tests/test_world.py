@@ -676,8 +676,8 @@ def test_sim_robot_casts_each_plc_cycle_from_its_own_pose():
     profile = load_profile(missions.path("robots", "reference.yaml"))
     robot = SimRobot(world, profile, seed=4)
     fed: list[tuple[bytes, float]] = []
-    feed = robot.pipeline.feed
-    robot.pipeline.feed = lambda data, stamp=None: (fed.append((data, stamp)), feed(data, stamp))[1]
+    feed = robot.pipeline.feed_chunks
+    robot.pipeline.feed_chunks = lambda chunks: (fed.extend(chunks), feed(chunks))[1]
     cycles: list[tuple[float, float, Pose2D, tuple]] = []
     tick = robot.plc.tick
 

@@ -101,8 +101,15 @@ class ScanAssembler:
         self._t_ms = 0.0  # unwrapped sensor time of the newest packet
         self._last_point_t_ms = 0.0
 
-    def add(self, packets: Sequence[Packet], stamp: float | None = None) -> list[LaserScan]:
-        """Take packets in stream order; return the scans of every turn they complete."""
+    def add(
+        self, packets: Sequence[Packet], stamp: float | Sequence[float] | None = None
+    ) -> list[LaserScan]:
+        """Take packets in stream order; return the scans of every turn they complete.
+
+        A turn's scan is stamped with ``stamp`` (the arrival time of the packets), or
+        with the arrival of the packet that showed the turn had ended when ``stamp``
+        gives one per packet, or (None) with the sensor's own time of its last point.
+        """
         if not packets:
             return []
         start = np.fromiter((p.start_deg for p in packets), float, len(packets))
@@ -122,8 +129,12 @@ class ScanAssembler:
         lo = 0
         for b in starts.tolist():
             self._append(angles[lo:b], dist[lo:b], inten[lo:b])
-            t_last = t_pt[b - 1] if b > 0 else self._last_point_t_ms
-            scan = self._close_turn(stamp if stamp is not None else t_last / 1000.0)
+            if stamp is None:
+                t_last = t_pt[b - 1] if b > 0 else self._last_point_t_ms
+                at = t_last / 1000.0
+            else:
+                at = stamp if isinstance(stamp, float | int) else stamp[b // POINTS_PER_PACKET]
+            scan = self._close_turn(float(at))
             if scan is not None:
                 out.append(scan)
             lo = b
@@ -380,7 +391,22 @@ class Ld06Pipeline:
         """Bytes as they arrived (at clock time ``stamp``) -> completed, filtered scans."""
         return self.add_packets(self.parser.feed(data), stamp)
 
-    def add_packets(self, packets: Sequence[Packet], stamp: float | None = None) -> list[LaserScan]:
+    def feed_chunks(self, chunks: Sequence[tuple[bytes, float]]) -> list[LaserScan]:
+        """Byte chunks as they arrived, each with its clock time: the scans that feeding
+        them one by one would give (a scan stamped with the arrival of the chunk that
+        completed it), parsed and assembled in one pass."""
+        ends: list[int] = []
+        packets = self.parser.feed(b"".join(c for c, _ in chunks), ends)
+        if not packets:
+            return []
+        bounds = np.cumsum([len(c) for c, _ in chunks])
+        which = np.searchsorted(bounds, np.asarray(ends), side="left")
+        arrivals = [float(t) for _, t in chunks]
+        return self.add_packets(packets, [arrivals[k] for k in which.tolist()])
+
+    def add_packets(
+        self, packets: Sequence[Packet], stamp: float | Sequence[float] | None = None
+    ) -> list[LaserScan]:
         """Already parsed packets -> completed, filtered scans."""
         scans = [self.filter(s) for s in self.assembler.add(packets, stamp)]
         if scans:

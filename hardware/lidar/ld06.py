@@ -449,14 +449,26 @@ class Ld06Parser:
         self.bytes_skipped += len(self._buf)
         self._buf = b""
 
-    def feed(self, data: bytes | bytearray | memoryview) -> list[Packet]:
-        """Add bytes; return the packets completed by them, in stream order."""
+    def feed(
+        self, data: bytes | bytearray | memoryview, ends: list[int] | None = None
+    ) -> list[Packet]:
+        """Add bytes; return the packets completed by them, in stream order.
+
+        ``ends``, when given, gets for each packet the offset in ``data`` just past its
+        last byte (where it was completed), so a caller that joined several arrivals
+        can tell which one completed each packet.
+        """
         data = bytes(data)
         self.bytes_in += len(data)
         out: list[Packet] = []
         # Large inputs go through in slices so the vectorised temporaries stay small.
         for i in range(0, max(len(data), 1), _CHUNK):
-            out.extend(self._feed_chunk(data[i : i + _CHUNK]))
+            held = len(self._buf)
+            got = self._feed_chunk(data[i : i + _CHUNK], ends)
+            if ends is not None and got:
+                shift = i - held  # buffer offsets -> offsets in data
+                ends[len(ends) - len(got):] = [e + shift for e in ends[len(ends) - len(got):]]
+            out.extend(got)
         return out
 
     def feed_all(self, chunks: Iterable[bytes]) -> list[Packet]:
@@ -466,7 +478,7 @@ class Ld06Parser:
             out.extend(self.feed(c))
         return out
 
-    def _feed_chunk(self, data: bytes) -> list[Packet]:
+    def _feed_chunk(self, data: bytes, ends: list[int] | None = None) -> list[Packet]:
         buf = self._buf + data if self._buf else data
         n = len(buf)
         if n < 2:
@@ -514,6 +526,8 @@ class Ld06Parser:
         if not accepted:
             return []
         idx = full[accepted]
+        if ends is not None:
+            ends.extend((idx + PACKET_SIZE).tolist())  # in buf's offsets; feed() moves them
         raws = [buf[c : c + PACKET_SIZE] for c in idx.tolist()]
         rec = np.frombuffer(b"".join(raws), dtype=PACKET_DTYPE)
         self.packets += len(raws)

@@ -22,6 +22,7 @@ import numpy as np
 from hardware.camera.detector import Detection, QrDetector
 from hardware.camera.driver import CameraHealth, Frame
 from hardware.lidar.assembler import Ld06Pipeline
+from hardware.lidar.ld06 import PACKET_SIZE
 from hardware.plc.factory import link_kwargs, twin_from_profile
 from hardware.plc.lockstep import LockstepPlc
 from hardware.plc.twin import WheelErrors
@@ -207,11 +208,11 @@ class SimRobot:
             poses = np.concatenate(
                 [np.repeat(pose.as_array()[None, :], p1 - p0, axis=0) for p0, p1, _, pose in run]
             )
-            batch = self.lidar_twin.simulate(first, run[-1][1], poses)
-            for p0, p1, stamp, _ in run:
-                for scan in self.pipeline.feed(batch.packets(p0 - first, p1 - first).to_bytes(),
-                                               stamp=stamp):
-                    self._scan = scan
+            data = self.lidar_twin.simulate(first, run[-1][1], poses).to_bytes()
+            n = PACKET_SIZE
+            chunks = [(data[(p0 - first) * n:(p1 - first) * n], stamp) for p0, p1, stamp, _ in run]
+            for scan in self.pipeline.feed_chunks(chunks):  # as if cycle by cycle
+                self._scan = scan
 
     def _cycle(self) -> None:
         t0 = self.clock.now()
