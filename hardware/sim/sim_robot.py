@@ -256,7 +256,10 @@ class SimRobot:
         self.truth.plc_commands.append(
             (t, float(self.twin.read("GVL.Vx")), float(self.twin.read("GVL.Vth")))
         )
-        c = self.world.clearance(self.footprint, self.twin.true_pose, t)
+        # Only a value below the smallest so far is kept, so the exact distance is
+        # needed only up to it (a cap above 0 keeps every touch a collision).
+        cap = min(1.0, max(self.truth.min_clearance, self.world.resolution))
+        c = self.world.clearance(self.footprint, self.twin.true_pose, t, max_distance=cap)
         if c < self.truth.min_clearance:
             self.truth.min_clearance = c
             self.truth.min_clearance_at = (t, self.twin.true_pose)

@@ -50,6 +50,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from hardware.sim.clearance import disc_clearance, square_clearance
 from nav_stack import footprint as fpt
 from nav_stack.config.yamlio import read_yaml
 from nav_stack.errors import ConfigError, MapError
@@ -449,10 +450,8 @@ class World:
         """
         poly = _as_polygon(polygon)
         best = min(float(max_distance), self._static_clearance(poly, t, float(max_distance)))
-        people = self.people_at(t)
-        if len(people):
-            d = signed_distance_to_polygon(people[:, :2], poly) - people[:, 2]
-            best = min(best, float(d.min()))
+        if self.people:
+            best = min(best, disc_clearance(poly, self.people_at(t)))
         return best
 
     def clearance(
@@ -477,49 +476,11 @@ class World:
     def _static_clearance(self, poly: NDArray[np.float64], t: float, max_d: float) -> float:
         grid = self.grid
         res = grid.resolution
-        h = 0.5 * res
         local = _local_xy(grid, poly)
         lo = np.floor((local.min(axis=0) - max_d) / res).astype(int) - 1
         hi = np.floor((local.max(axis=0) + max_d) / res).astype(int) + 1
-        cols = np.arange(lo[0], hi[0] + 1)
-        rows = np.arange(lo[1], hi[1] + 1)
-        window = np.ones((len(rows), len(cols)), dtype=bool)  # off the map blocks
-        rin = (rows >= 0) & (rows < grid.height)
-        cin = (cols >= 0) & (cols < grid.width)
-        if rin.any() and cin.any():
-            blk = self.blocked(t)
-            window[np.ix_(rin, cin)] = blk[np.ix_(rows[rin], cols[cin])]
-        jj, ii = np.nonzero(window)
-        if len(ii) == 0:
-            return max_d
-        centres = np.stack([(cols[ii] + 0.5) * res, (rows[jj] + 0.5) * res], axis=-1)
-        if points_in_polygon(centres, local).any():
-            return 0.0  # a square centre inside the polygon: overlap
-        dc = distance_to_polygon_edges(centres, local)
-        # Bounds on the distance between each square and the polygon's boundary.
-        lower = np.maximum(dc - h * math.sqrt(2.0), 0.0)
-        upper = max(float(dc.min()) - h, 0.0)
-        keep = lower <= min(upper, max_d)
-        if not keep.any():
-            return max_d
-        c = centres[keep]
-        # Polygon vertices to squares (exact for axis-aligned squares).
-        gap = np.abs(local[None, :, :] - c[:, None, :]) - h
-        d_vs = np.hypot(*np.maximum(gap, 0.0).transpose(2, 0, 1))
-        if np.any(np.all(gap <= 0.0, axis=-1)):
-            return 0.0  # a vertex inside a square
-        # Square corners to polygon edges.
-        offs = np.array([[h, h], [h, -h], [-h, -h], [-h, h]])
-        corners = (c[:, None, :] + offs[None]).reshape(-1, 2)
-        d_ce = distance_to_polygon_edges(corners, local)
-        # Edges crossing a square with no vertex inside it cross two of its sides.
-        a = local[None, :, None, :]
-        b = np.roll(local, -1, axis=0)[None, :, None, :]
-        sq = c[:, None, None, :] + offs[None, None, :, :]
-        sq_next = c[:, None, None, :] + np.roll(offs, -1, axis=0)[None, None, :, :]
-        if np.any(_segments_cross(a, b, sq, sq_next)):
-            return 0.0
-        return float(min(d_vs.min(), d_ce.min()))
+        window = (int(lo[0]), int(lo[1]), int(hi[0]), int(hi[1]))
+        return square_clearance(local, self.blocked(t), res, window, max_d)
 
 
 def rect_polygon(x_min: float, y_min: float, x_max: float, y_max: float) -> NDArray[np.float64]:

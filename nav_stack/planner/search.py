@@ -98,6 +98,14 @@ class jit:  # noqa: N801 (used as a decorator)
             compiled = self.dispatcher
         return compiled(*args)
 
+    @property
+    def _numba_type_(self) -> Any:
+        """What numba sees when a kernel calls this one: its dispatcher (so compiled
+        kernels can share compiled helpers)."""
+        from numba.core import types
+
+        return types.Dispatcher(self.dispatcher)
+
 
 #: Kernel status: done (found or every reachable cell settled), or stopped to have the
 #: bucket ring grown by :func:`search` (then called again to go on).
