@@ -385,6 +385,18 @@ def test_motion_blur_smears_along_the_image_direction_of_motion() -> None:
 # --------------------------------------------------------------------------- twin
 
 
+def test_bare_floor_frames_are_those_of_blurring_every_time() -> None:
+    """The twin keeps the blurred floor for frames with no code in view; frames with
+    and without the kept floor are the same pixels, before and after a code."""
+    code = FloorCode("goal 1 0 0 map", Pose2D(0.01, 0.0, 0.3), 0.06)
+    poses = [Pose2D(2.0, 0.0, 0.0), Pose2D(3.0, 1.0, 0.2), Pose2D(), Pose2D(2.5, 0.0, 1.0)]
+    kept, fresh = CameraTwin([code], CAM, seed=4), CameraTwin([code], CAM, seed=4)
+    for pose in poses:
+        fresh._bare = None
+        assert np.array_equal(kept.render(pose), fresh.render(pose))
+    assert kept._bare is not None
+
+
 def test_twin_is_seeded() -> None:
     code = FloorCode("goal 1 0 0 map", Pose2D(0.01, 0.0, 0.3), 0.06)
     a = CameraTwin([code], CAM, seed=4)

@@ -153,7 +153,8 @@ class CameraTwin:
         w, h = self.camera.width, self.camera.height
         self._floor = self._make_floor(floor_level, floor_contrast)
         self._noise = [
-            self._rng.normal(0.0, 1.0, (h + 32, w + 32)).astype(np.float32) for _ in range(4)
+            self.noise_std * self._rng.normal(0.0, 1.0, (h + 32, w + 32)).astype(np.float32)
+            for _ in range(4)
         ]
         self._mask = np.zeros((h, w), np.uint8)
         self._occ = np.zeros((h, w), np.float32)
@@ -165,6 +166,7 @@ class CameraTwin:
             self._occ += self._floor - self._floor.mean()
         self._occ_mask = self._mask.astype(bool)
         self._sprites: dict[tuple[str, float], _Sprite] = {}
+        self._bare: np.ndarray | None = None  # the blurred floor with no code in view
         self._failed: str | None = None
         self._frame: Frame | None = None
         self._frame_index: int | None = None
@@ -286,19 +288,26 @@ class CameraTwin:
         the robot's (v m/s, ω rad/s) for motion blur.
         """
         exposure = self.exposure if exposure is None else float(exposure)
-        img = self._floor.copy()
-        for code in self.codes_in_view(robot_pose):
-            self._draw_code(img, code, robot_pose, velocity, exposure)
-        if self.occluders:
-            np.copyto(img, self._occ, where=self._occ_mask)
-        if self.optics_sigma > 0:
-            img = cv2.GaussianBlur(img, (0, 0), self.optics_sigma)
+        codes = self.codes_in_view(robot_pose)
+        if not codes and self._bare is not None:
+            img = self._bare.copy()  # bare floor: the same pixels as blurring it again
+        else:
+            img = self._floor.copy()
+            for code in codes:
+                self._draw_code(img, code, robot_pose, velocity, exposure)
+            if self.occluders:
+                np.copyto(img, self._occ, where=self._occ_mask)
+            if self.optics_sigma > 0:
+                img = cv2.GaussianBlur(img, (0, 0), self.optics_sigma)
+            if not codes:
+                self._bare = img.copy()
         if self.noise_std > 0:
             bank = self._noise[int(self._rng.integers(len(self._noise)))]
             dy, dx = (int(i) for i in self._rng.integers(0, 32, 2))
             h, w = img.shape
-            img += self.noise_std * bank[dy : dy + h, dx : dx + w]
-        np.clip(img + 0.5, 0.0, 255.0, out=img)
+            img += bank[dy : dy + h, dx : dx + w]  # the banks are scaled by noise_std
+        img += 0.5
+        np.clip(img, 0.0, 255.0, out=img)
         out = img.astype(np.uint8)
         return cv2.cvtColor(out, cv2.COLOR_GRAY2BGR) if self.color else out
 
