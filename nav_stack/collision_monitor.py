@@ -24,7 +24,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import ArrayLike
 
-from nav_stack.footprint import pad, polygon_contains, signed_distance
+from nav_stack.footprint import pad, polygon_contains, signed_distance, warm_up
 from nav_stack.geometry import inverse_arrays, transform_points_arrays
 from nav_stack.kinematics import arc_pose
 
@@ -48,6 +48,7 @@ class CollisionRules:
         self.times = np.linspace(time_horizon / steps, time_horizon, steps)
         self.time_horizon = time_horizon
         self._stop_reach = float(np.max(np.hypot(*self.stop_poly.T)))
+        warm_up()  # the point-in-polygon kernel, before the first tick
 
     def clamp(self, cmd: tuple[float, float], pts: ArrayLike | None
               ) -> tuple[tuple[float, float], str]:

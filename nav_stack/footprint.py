@@ -30,6 +30,7 @@ that a footprint check at a pose is a gather.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -38,6 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
+from nav_stack.planner.search import jit
 
 #: Points of the polygon costmap_2d makes for a round robot.
 RADIUS_POLYGON_POINTS = 16
@@ -152,26 +154,59 @@ def polygon_contains(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.bool_]:
     Only points in the polygon's bounding box are tested edge by edge: outside it no
     edge straddles the point's row, or the ray crosses the whole polygon (an even
     number of edges) or none of it, so those points are outside by the same rule. A
-    scan's points are mostly far from the body.
+    scan's points are mostly far from the body. The test is a compiled kernel (the
+    collision monitor runs it on every scan point, several times a tick).
     """
     poly = as_polygon(polygon, "polygon")
     p = np.asarray(pts, dtype=float)
     shape = p.shape[:-1]
-    p = p.reshape(-1, 2)
-    (x0, y0), (x1, y1) = poly.min(axis=0), poly.max(axis=0)
-    idx = np.flatnonzero((p[:, 0] >= x0) & (p[:, 0] <= x1) & (p[:, 1] >= y0) & (p[:, 1] <= y1))
-    px, py = p[idx, 0], p[idx, 1]
-    hits = np.zeros(len(idx), dtype=bool)
-    xj, yj = poly[-1]
-    for xi, yi in poly:  # one pass per edge, each vectorised over the candidates
-        if yi != yj:
-            straddles = (yi > py) != (yj > py)
-            x_cross = xi + (py - yi) * ((xj - xi) / (yj - yi))
-            hits ^= straddles & (px < x_cross)
-        xj, yj = xi, yi
+    p = np.ascontiguousarray(p.reshape(-1, 2))
     inside = np.zeros(len(p), dtype=bool)
-    inside[idx] = hits
+    if len(p):
+        warm_up()
+        _contains_kernel(np.ascontiguousarray(poly), p, inside)
     return inside.reshape(shape)
+
+
+_warm = threading.Lock()
+_warmed = False
+
+
+def warm_up() -> None:
+    """Compile the point-in-polygon kernel (or load it from numba's cache) once, ahead
+    of a control tick."""
+    global _warmed
+    if _warmed:
+        return
+    with _warm:
+        if not _warmed:
+            _contains_kernel(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
+                             np.zeros((1, 2)), np.zeros(1, dtype=bool))
+            _warmed = True
+
+
+@jit
+def _contains_kernel(poly, p, inside):
+    n = poly.shape[0]
+    x0, y0 = poly[0, 0], poly[0, 1]
+    x1, y1 = x0, y0
+    for k in range(1, n):
+        x0 = min(x0, poly[k, 0])
+        x1 = max(x1, poly[k, 0])
+        y0 = min(y0, poly[k, 1])
+        y1 = max(y1, poly[k, 1])
+    for m in range(p.shape[0]):
+        x, y = p[m, 0], p[m, 1]
+        if not (x >= x0 and x <= x1 and y >= y0 and y <= y1):
+            continue  # outside the box: outside (docstring above)
+        hit = False
+        xj, yj = poly[n - 1, 0], poly[n - 1, 1]
+        for k in range(n):
+            xi, yi = poly[k, 0], poly[k, 1]
+            if yi != yj and ((yi > y) != (yj > y)) and x < xi + (y - yi) * ((xj - xi) / (yj - yi)):
+                hit = not hit
+            xj, yj = xi, yi
+        inside[m] = hit
 
 
 # --------------------------------------------------------------------------- grid lines
