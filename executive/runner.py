@@ -147,6 +147,9 @@ def prepare(opts: RunOptions) -> Session:
 
         robot.priority_warning = raise_priority(HARDWARE_NICE if opts.nice is None
                                                 else opts.nice)
+        # The control thread gets the interpreter lock back this soon from the
+        # device readers, the decode and the servers (a tick's wall time, not CPU).
+        sys.setswitchinterval(profile.executive["thread_switch_interval"])
         grid = world.grid if world else load_map(opts.world)
     else:
         from hardware.sim.sim_robot import SimRobot

@@ -286,6 +286,20 @@ def test_dwa_aliases_and_renamed_parameters():
 # --------------------------------------------------------------------------- errors
 
 
+def test_the_executive_section_sets_the_lock_wait_and_refuses_a_long_one(tmp_path):
+    ref = load_profile(REFERENCE_PROFILE)
+    assert ref.executive["thread_switch_interval"] == 0.001
+    assert parse_profile({}).executive["thread_switch_interval"] == 0.001  # the default
+    path = write(tmp_path, "params.yaml", """\
+        executive:
+          thread_switch_interval: 0.5
+        """)
+    with pytest.raises(ConfigError) as exc:
+        load_profile(path)
+    assert problems_of(exc) == [
+        "executive.thread_switch_interval: must be in (0, 0.1], got 0.5 (line 2)"]
+
+
 def test_negative_inflation_radius_is_an_error_naming_the_key(tmp_path):
     path = write(tmp_path, "params.yaml", """\
         costmap_common:

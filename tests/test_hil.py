@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import json
+import os
 import signal
 import subprocess
 import sys
@@ -135,9 +136,9 @@ def test_the_first_leg_through_the_real_drivers_in_real_time(tmp_path):
 
 @pytest.mark.slow
 @pytest.mark.xdist_group("hil")
-@pytest.mark.skip(reason="not met yet: on this 2-core machine with the twins and a hog, "
-                  "1 command of the 177 s mission still outlived the 250 ms deadline (one "
-                  "0.6 s safe stop; the twins alone take 0.6 of a core); issue 24")
+@pytest.mark.skipif(os.environ.get("PYTEST_XDIST_WORKER_COUNT", "1") != "1",
+                    reason="needs the computer to itself but for its hog (other test "
+                    "workers would be a second hog): pytest tests/test_hil.py -n 0 -k hog")
 def test_the_whole_reference_mission_in_real_time_with_a_cpu_hog(tmp_path):
     """The whole tour through the real drivers while another process keeps one core
     busy: every leg reached, no collision, and not one command outlived its deadline."""

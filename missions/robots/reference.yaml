@@ -74,6 +74,9 @@ plc:                             # TwinCAT 3 PLC, reached over ADS
   reconnect_backoff_max: 1.0      # keeps reconnection within 2 s of the PLC coming back
   symbol_prefix: "GVL."
 
+executive:                       # the navigation computer's process
+  thread_switch_interval: 0.001  # s: longest wait for the interpreter lock (Python: 0.005)
+
 navigation:
   costmap_common:
     footprint: [[0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325],

@@ -229,9 +229,21 @@ PLC: Table = {
     "symbol_prefix": string("GVL.", "prefix of the PLC's variable names"),
 }
 
+EXECUTIVE: Table = {
+    # The control thread shares the interpreter lock with the device readers, the
+    # camera decode and the servers; Python's default 5 ms lets each of them keep the
+    # control thread waiting that long every time it wants the lock back.
+    "thread_switch_interval": real(
+        0.001, "longest time another thread keeps the control thread waiting for the "
+        "interpreter lock on the robot (s; Python's default is 0.005)", gt=0, le=0.1,
+    ),
+}
+
 LIDAR_FRAME_TRANSFORM: Table = _MOUNT
 
-PROFILE_TABLES: dict[str, Table] = {"robot": ROBOT, "lidar": LIDAR, "camera": CAMERA, "plc": PLC}
+PROFILE_TABLES: dict[str, Table] = {
+    "robot": ROBOT, "lidar": LIDAR, "camera": CAMERA, "plc": PLC, "executive": EXECUTIVE,
+}
 DOCUMENT_KEYS: tuple[str, ...] = (
     *PROFILE_TABLES,
     "navigation",
@@ -273,7 +285,8 @@ class _Given:
 class RobotProfile:
     """A loaded, checked, read-only robot profile.
 
-    ``robot``, ``lidar``, ``camera`` and ``plc`` are :class:`Section` s, ``nav`` the
+    ``robot``, ``lidar``, ``camera``, ``plc`` and ``executive`` are :class:`Section` s,
+    ``nav`` the
     navigation parameters (:class:`~nav_stack.config.ros.NavParams`); ``warnings``
     lists every warning, ``sources`` the files it came from, in order.
     """
@@ -283,6 +296,7 @@ class RobotProfile:
     camera: Section
     plc: Section
     nav: ros.NavParams
+    executive: Section
     warnings: tuple[str, ...] = ()
     sources: tuple[str, ...] = ()
     _given: _Given = field(default_factory=_Given, repr=False, compare=False)
@@ -544,6 +558,7 @@ def _build(given: _Given, rep: Report, sources: Sequence[str], robot_checks: boo
         prof["camera"],
         prof["plc"],
         nav,
+        prof["executive"],
         tuple(rep.warnings),
         tuple(sources),
         given,
