@@ -26,13 +26,14 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
              progress_distance: float = 0.2, progress_time: float = 20.0,
              timeout: float = 300.0, settle_timeout: float = 4.0,
              line_up_footprint: Any = None, line_up_tight: float | None = None,
-             line_up_speed: float = 0.25, route_patience: float = 10.0,
+             line_up_speed: float = 0.25, line_up_resolution: float | None = None,
+             route_patience: float = 10.0,
              max_planning_retries: int = -1,
              name: str = "Navigate") -> py_trees.composites.Parallel:
     """The subtree that drives to ``current_goal`` (parameters: move_base's, and the
     line-up of :mod:`nav_stack.controller.lineup`)."""
     controller = LineUpController(dwa, planner, line_up_footprint, tight=line_up_tight,
-                                  speed=line_up_speed)
+                                  speed=line_up_speed, resolution=line_up_resolution)
     settings = getattr(localiser, "settings", None)
     compute = ComputePath(planner, planner_frequency=planner_frequency,
                           planner_patience=planner_patience,

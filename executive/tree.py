@@ -105,6 +105,7 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         controller_patience=mb.controller_patience,
         timeout=timeout,
         line_up_footprint=getattr(stack.planner, "footprint", None),
+        line_up_resolution=getattr(stack.global_costmap, "resolution", None),
     )
     checker = None
     if stack.local_costmap is not None:

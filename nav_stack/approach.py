@@ -47,6 +47,9 @@ from nav_stack.planner.footprint import FootprintRaster, check_path
 
 _RASTERS: dict[tuple[bytes, tuple[int, ...], float], FootprintRaster] = {}
 
+#: find_pivot's default margin (m) round the body for the turn at a corner.
+PIVOT_MARGIN = 0.07
+
 
 def raster_of(footprint: ArrayLike | FootprintRaster, resolution: float) -> FootprintRaster:
     """The footprint's 72-heading raster at ``resolution``, made once per footprint and
@@ -62,6 +65,14 @@ def raster_of(footprint: ArrayLike | FootprintRaster, resolution: float) -> Foot
             _RASTERS.pop(next(iter(_RASTERS)))
         raster = _RASTERS[key] = FootprintRaster(fp, resolution)
     return raster
+
+
+def prepare_rasters(footprint: ArrayLike, resolution: float) -> None:
+    """Make the rasters :func:`find_approach` and :func:`find_pivot` (default margin)
+    will ask for at ``resolution`` now, so the first passage or corner of a mission
+    does not build them inside a control tick (17 ms here)."""
+    raster_of(footprint, resolution)
+    raster_of(pad(footprint, PIVOT_MARGIN), resolution)
 
 
 @dataclass(frozen=True)
@@ -162,7 +173,7 @@ def find_pivot(
     max_bend: float = 0.8,
     out_limit: float = 1.5,
     horizon: float = 4.0,
-    margin: float = 0.07,
+    margin: float = PIVOT_MARGIN,
 ) -> Approach | None:
     """The first corner along ``path`` within ``horizon`` m, as an :class:`Approach`
     standing on it facing the way out, where the path turns by more than ``turn``

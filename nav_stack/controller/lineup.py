@@ -38,6 +38,7 @@ from nav_stack.approach import (
     find_pivot,
     follow_axis,
     lined_up,
+    prepare_rasters,
 )
 from nav_stack.controller.follow import dwa_step
 from nav_stack.geometry import Pose2D, angle_diff
@@ -96,11 +97,14 @@ class LineUpController:
     ``(N, 2)``: the body in base_link, or None for DWA alone; ``tight`` (m): the path
     clearance below which a place is a passage (default: less than 12 cm to spare
     beside the body on either side, the lab's 0.95 m passage, not its 1.25 m
-    corridors); ``speed`` (m/s): the drive along an axis.
+    corridors); ``speed`` (m/s): the drive along an axis; ``resolution`` (m): the
+    global costmap's, to make the footprint's rasters for it now rather than at the
+    first passage.
     """
 
     def __init__(self, dwa: Any, planner: Any, footprint: Any = None, *,
-                 tight: float | None = None, speed: float = 0.25) -> None:
+                 tight: float | None = None, speed: float = 0.25,
+                 resolution: float | None = None) -> None:
         self.dwa = dwa
         self.planner = planner
         self.footprint = None if footprint is None else np.asarray(footprint, dtype=float)
@@ -113,6 +117,8 @@ class LineUpController:
             self._tail = float(-np.min(fp[:, 0]))  # base_link to the rear (m)
             # a tight corner: rounded within the body's reach + 15 cm of an obstacle
             self._corner_near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
+            if resolution is not None:
+                prepare_rasters(fp, resolution)
         self.state = LineUpState()
         self.path: NDArray[np.float64] | None = None
         self.events: list[tuple[float, str]] = []  # drained by the caller
