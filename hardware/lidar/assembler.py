@@ -394,7 +394,8 @@ class Ld06Pipeline:
     def feed_chunks(self, chunks: Sequence[tuple[bytes, float]]) -> list[LaserScan]:
         """Byte chunks as they arrived, each with its clock time: the scans that feeding
         them one by one would give (a scan stamped with the arrival of the chunk that
-        completed it), parsed and assembled in one pass."""
+        completed it), parsed and assembled in one pass. The one difference: a turn
+        that never ends (a stalled motor) is cut at ``max_points`` once per call."""
         ends: list[int] = []
         packets = self.parser.feed(b"".join(c for c, _ in chunks), ends)
         if not packets:

@@ -188,7 +188,8 @@ class SimRobot:
 
         The lidar's packets of each cycle are cast from the robot's pose in that cycle
         but all at once at the end (one ray cast instead of one a cycle; nothing reads
-        the scan in between), then fed to the driver cycle by cycle, as they came.
+        the scan in between), then handed to the driver as each cycle's bytes with
+        their arrival times, parsed in one pass (``Ld06Pipeline.feed_chunks``).
         """
         for _ in range(max(1, round(dt / self.PLC_DT))):
             self._cycle()

@@ -445,8 +445,9 @@ class World:
         Solid: the blocked cells (squares, see the module docstring; off the map
         counts as blocked) and the people's discs. 0 when the polygon touches or
         overlaps a blocked cell, negative (the depth) when it overlaps a person;
-        capped at ``max_distance``. Exact in this model (vectorised over the cells of
-        the polygon's neighbourhood: a few hundred microseconds).
+        capped at ``max_distance``. Exact in this model (compiled kernels over the
+        cells of the polygon's neighbourhood and the people, :mod:`hardware.sim.clearance`:
+        well under a millisecond; a smaller cap is cheaper).
         """
         poly = _as_polygon(polygon)
         best = min(float(max_distance), self._static_clearance(poly, t, float(max_distance)))
