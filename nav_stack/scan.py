@@ -151,7 +151,8 @@ class LaserScan:
 
     def median_filtered(self, window: int = 5, min_valid: int = 3) -> LaserScan:
         """A copy with each valid range replaced by the median of the valid ranges of
-        the ``window`` rays around it (in angle order, wrapping round a full turn).
+        the ``window`` rays around it (in angle order, wrapping round a full turn; an
+        even window has one ray more before the ray than after it).
 
         Against range noise on surfaces several rays wide (walls, people): a median of
         five cuts a Gaussian error's σ to about 0.54 σ and drops lone outliers, while
@@ -162,8 +163,9 @@ class LaserScan:
         if window < 2 or n < window:
             return self
         half = window // 2
+        after = window - 1 - half  # = half for an odd window, half - 1 for an even one
         r = np.where(self.valid, self.ranges, np.nan)
-        padded = np.concatenate([r[-half:], r, r[:half]])
+        padded = np.concatenate([r[n - half:], r, r[:after]])
         win = np.lib.stride_tricks.sliding_window_view(padded, window)
         count = np.count_nonzero(np.isfinite(win), axis=1)
         # the median of each window's valid ranges: sorted, NaNs go last, so the

@@ -12,20 +12,22 @@ from nav_stack.scan import LaserScan
 
 def reference(r: np.ndarray, window: int, min_valid: int) -> np.ndarray:
     """The median of the valid ranges of the ``window`` rays round each ray, wrapping
-    round the turn, where the ray is valid and has ``min_valid`` valid neighbours."""
+    round the turn, where the ray is valid and has ``min_valid`` valid neighbours (an
+    even window: one ray more before it than after)."""
     n, half = len(r), window // 2
+    after = window - 1 - half
     out = r.copy()
     for i in range(n):
         if not np.isfinite(r[i]):
             continue
-        near = r[[(i + k) % n for k in range(-half, half + 1)]]
+        near = r[[(i + k) % n for k in range(-half, after + 1)]]
         near = near[np.isfinite(near)]
         if len(near) >= min_valid:
             out[i] = float(np.median(near))
     return out
 
 
-@pytest.mark.parametrize("window", [3, 5, 7])
+@pytest.mark.parametrize("window", [2, 3, 4, 5, 6, 7])
 @pytest.mark.parametrize("dropout", [0.0, 0.3, 0.8])
 def test_median_of_the_valid_neighbours_wrapping_round_the_turn(window, dropout):
     rng = np.random.default_rng(window * 10 + int(dropout * 10))
