@@ -30,7 +30,6 @@ that a footprint check at a pose is a gather.
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -39,7 +38,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 #: Points of the polygon costmap_2d makes for a round robot.
 RADIUS_POLYGON_POINTS = 16
@@ -168,21 +167,12 @@ def polygon_contains(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.bool_]:
     return inside.reshape(shape)
 
 
-_warm = threading.Lock()
-_warmed = False
-
-
+@once
 def warm_up() -> None:
     """Compile the point-in-polygon kernel (or load it from numba's cache) once, ahead
     of a control tick."""
-    global _warmed
-    if _warmed:
-        return
-    with _warm:
-        if not _warmed:
-            _contains_kernel(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]),
-                             np.zeros((1, 2)), np.zeros(1, dtype=bool))
-            _warmed = True
+    _contains_kernel(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.zeros((1, 2)),
+                     np.zeros(1, dtype=bool))
 
 
 @jit

@@ -72,7 +72,7 @@ from nav_stack.costmap.grid import (
     Costmap2D,
 )
 from nav_stack.errors import InputError
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 #: ``costs()`` value of a pose whose footprint overlaps a lethal/unknown/off-map cell.
 COLLISION = -1.0
@@ -916,16 +916,11 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
     return verdict, step, value, counts
 
 
-_warm: list[bool] = []
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernel, for both cost modes, once per
     process (:class:`FootprintChecker` calls it when constructed, so that the compile
     never lands inside a control tick)."""
-    if _warm:
-        return
-    _warm.append(True)
     square = np.array([[0.05, 0.05], [-0.05, 0.05], [-0.05, -0.05], [0.05, -0.05]])
     data = np.zeros((8, 8), np.uint8)
     data[0, :] = LETHAL_OBSTACLE

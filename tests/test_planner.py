@@ -785,7 +785,44 @@ def test_kernels_compile_without_a_disk_cache(monkeypatch: pytest.MonkeyPatch) -
 
 def test_constructing_a_planner_compiles_the_kernels() -> None:
     GlobalPlanner()
-    assert planner_search._warm and planner_footprint._warm
+    assert planner_search.warm_up.done() and planner_footprint.warm_up.done()
     for kernel in (planner_search._search_kernel, planner_search._walk_kernel,
                    planner_footprint._inside_kernel, planner_footprint._worst_kernel):
         assert kernel.dispatcher.signatures  # compiled (or loaded) for the plans' types
+
+
+def test_once_runs_a_warm_up_once_waits_for_it_and_retries_after_a_failure():
+    """The kernels' warm-ups: one run per process, other threads wait for it, a call
+    from inside returns at once, and a run that raised runs again next time."""
+    import threading
+
+    from nav_stack.planner.search import once
+
+    runs: list[str] = []
+    fail = [True]
+    go = threading.Event()
+
+    @once
+    def warm() -> None:
+        runs.append(threading.current_thread().name)
+        warm()  # re-entrant: returns at once
+        if fail[0]:
+            fail[0] = False
+            raise RuntimeError("first try")
+        go.wait()
+
+    with pytest.raises(RuntimeError):
+        warm()
+    finished: list[str] = []
+    threads = [threading.Thread(target=lambda: (warm(), finished.append("done")))
+               for _ in range(4)]
+    for t in threads:
+        t.start()
+    threads[0].join(0.2)
+    assert finished == []  # all wait while the warm-up runs
+    go.set()
+    for t in threads:
+        t.join()
+    assert len(runs) == 2 and finished == ["done"] * 4  # the failed try and one more
+    warm()
+    assert len(runs) == 2 and warm.done()

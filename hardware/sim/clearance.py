@@ -20,12 +20,11 @@ discs: a disc's clearance is its centre's signed distance to the polygon's outli
 from __future__ import annotations
 
 import math
-import threading
 
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 
 def square_clearance(
@@ -42,22 +41,12 @@ def square_clearance(
                                    blocked, c0, r0, c1, r1, float(res), float(max_d)))
 
 
-_warm = threading.Lock()
-_warmed = False
-
-
+@once
 def _warm_up() -> None:
-    """Compile :func:`_square_clearance` (or load it from numba's cache) once."""
-    global _warmed
-    if _warmed:
-        return
-    with _warm:
-        if not _warmed:
-            tri = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
-            _square_clearance(tri[0], tri[1], np.zeros((2, 2), dtype=bool), 0, 0, 1, 1,
-                              0.05, 1.0)
-            _disc_clearance(tri[0], tri[1], np.zeros((1, 3)))
-            _warmed = True
+    """Compile the kernels (or load them from numba's cache) once."""
+    tri = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    _square_clearance(tri[0], tri[1], np.zeros((2, 2), dtype=bool), 0, 0, 1, 1, 0.05, 1.0)
+    _disc_clearance(tri[0], tri[1], np.zeros((1, 3)))
 
 
 @jit

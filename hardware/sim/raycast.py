@@ -36,7 +36,6 @@ sim.raycast).
 from __future__ import annotations
 
 import math
-import threading
 from collections.abc import Sequence
 from typing import Any
 
@@ -45,7 +44,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import binary_dilation, distance_transform_edt
 
 from nav_stack.maps import OccupancyGrid
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 _STRUCT = np.ones((3, 3), dtype=bool)
 
@@ -161,19 +160,12 @@ class RayCaster:
         return out
 
 
-_warm = threading.Lock()
-_warmed = False
-
-
+@once
 def _warm_up() -> None:
     """Compile :func:`_walk_rays` (or load it from numba's cache), once per process."""
-    global _warmed
-    with _warm:
-        if not _warmed:
-            one = np.ones(1)
-            _walk_rays(one, one, one, one, np.ones(1, dtype=bool), np.zeros(1), 1, 1, 1,
-                       1.0, 1.0, np.full(1, np.inf))
-            _warmed = True
+    one = np.ones(1)
+    _walk_rays(one, one, one, one, np.ones(1, dtype=bool), np.zeros(1), 1, 1, 1, 1.0, 1.0,
+               np.full(1, np.inf))
 
 
 @jit

@@ -31,13 +31,12 @@ when they are made, so the compile never lands in a control tick.
 from __future__ import annotations
 
 import math
-import threading
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 _FREE = 0
 _LETHAL = 254
@@ -535,53 +534,45 @@ def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: 
     return 1
 
 
-_warm_lock = threading.Lock()
-_warm = False
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel on tiny grids, once per process."""
-    global _warm
-    with _warm_lock:
-        if _warm:
-            return
-        data = np.zeros((6, 6), np.uint8)
-        hits = np.zeros((6, 6), np.uint8)
-        box = np.zeros(4, np.int64)
-        ends = np.array([[0.5, 0.55], [0.05, 0.1]])
-        returns = np.array([3], np.int64)
-        none8 = np.zeros((0, 0), np.uint8)
-        passes = np.zeros(36, np.int32)
-        raytrace(data, hits, passes, ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, 3, 0.001, returns, 6,
-                 box)
-        raytrace(data, none8, passes[:0], ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, -1, 0.001,
-                 returns[:0], 6, box)
-        pts = np.array([[0.31, 0.22], [-1.0, 0.3], [0.5, 0.05]])
-        grid_cells(pts, 0.25, 0.25, 4.0, 0.0, 0.0, 0.1, 6, 6, True)
-        shift(data, 1, -1, np.uint8(0))
-        last = np.zeros((6, 6))
-        shift(last, -1, 2, -np.inf)
-        confirm_marks(data, hits, last, last, returns, 1.0, 1.0, 2, 10, 6, box)
-        confirm_marks(data, hits, last, np.zeros((0, 0)), returns, 1.0, 1.0, 2, 10, 6, box)
-        poly = np.array([[0.1, 0.1], [0.4, 0.12], [0.3, 0.45]])
-        fill_polygon(data, poly, 0.0, 0.0, 0.1, 0, box)
-        combine(data, hits, 0, 0, 6, 6, True)
-        f1 = np.zeros(6)
-        i1 = np.zeros(6, np.int64)
-        write_sampled(data, hits, f1, f1, f1, f1, 0, 0, False)
-        write_sampled_aligned(data, hits, i1, i1, 0, 0, False)
-        table = np.zeros(6, np.uint8)
-        data[2, 2] = _LETHAL
-        no_dist = np.zeros((0, 0), np.int32)
-        edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)
-        edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253,
-                    np.zeros((6, 6), np.int32))
-        ro = hits.copy()
-        ro.flags.writeable = False
-        combine(data, ro, 0, 0, 6, 6, True)
-        write_sampled(data, ro, f1, f1, f1, f1, 0, 0, False)
-        write_sampled_aligned(data, ro, i1, i1, 0, 0, False)
-        table.flags.writeable = False
-        edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)
-        edt_inflate(data, data.copy(), 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)
-        _warm = True
+    data = np.zeros((6, 6), np.uint8)
+    hits = np.zeros((6, 6), np.uint8)
+    box = np.zeros(4, np.int64)
+    ends = np.array([[0.5, 0.55], [0.05, 0.1]])
+    returns = np.array([3], np.int64)
+    none8 = np.zeros((0, 0), np.uint8)
+    passes = np.zeros(36, np.int32)
+    raytrace(data, hits, passes, ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, 3, 0.001, returns, 6,
+             box)
+    raytrace(data, none8, passes[:0], ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, -1, 0.001,
+             returns[:0], 6, box)
+    pts = np.array([[0.31, 0.22], [-1.0, 0.3], [0.5, 0.05]])
+    grid_cells(pts, 0.25, 0.25, 4.0, 0.0, 0.0, 0.1, 6, 6, True)
+    shift(data, 1, -1, np.uint8(0))
+    last = np.zeros((6, 6))
+    shift(last, -1, 2, -np.inf)
+    confirm_marks(data, hits, last, last, returns, 1.0, 1.0, 2, 10, 6, box)
+    confirm_marks(data, hits, last, np.zeros((0, 0)), returns, 1.0, 1.0, 2, 10, 6, box)
+    poly = np.array([[0.1, 0.1], [0.4, 0.12], [0.3, 0.45]])
+    fill_polygon(data, poly, 0.0, 0.0, 0.1, 0, box)
+    combine(data, hits, 0, 0, 6, 6, True)
+    f1 = np.zeros(6)
+    i1 = np.zeros(6, np.int64)
+    write_sampled(data, hits, f1, f1, f1, f1, 0, 0, False)
+    write_sampled_aligned(data, hits, i1, i1, 0, 0, False)
+    table = np.zeros(6, np.uint8)
+    data[2, 2] = _LETHAL
+    no_dist = np.zeros((0, 0), np.int32)
+    edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)
+    edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253,
+                np.zeros((6, 6), np.int32))
+    ro = hits.copy()
+    ro.flags.writeable = False
+    combine(data, ro, 0, 0, 6, 6, True)
+    write_sampled(data, ro, f1, f1, f1, f1, 0, 0, False)
+    write_sampled_aligned(data, ro, i1, i1, 0, 0, False)
+    table.flags.writeable = False
+    edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)
+    edt_inflate(data, data.copy(), 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)

@@ -31,7 +31,7 @@ from nav_stack import footprint as fpt
 from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
 from nav_stack.footprint_check import kernel_array
 from nav_stack.geometry import Pose2D
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 #: Spacing of the distance field in base_link (metres).
 FIELD_RESOLUTION = 0.002
@@ -158,14 +158,9 @@ def _violates_kernel(px, py, c, s, qx, qy, lim, field, o0, o1, far):  # type: ig
     return out
 
 
-_warm: list[bool] = []
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) :func:`_violates_kernel` once per process
     (the DWA planner calls it when constructed, so no escape pays for it)."""
-    if _warm:
-        return
-    _warm.append(True)
     guard = EscapeGuard([[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1], [0.1, -0.1]], 0.01)
     guard.violates(np.zeros((1, 3)), np.array([[0.1, 0.0]]), np.zeros(1))

@@ -41,7 +41,7 @@ from numpy.typing import NDArray
 
 from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.footprint_check import kernel_array
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 #: failure codes of :meth:`DistanceField.failures` (ROS's critic return values)
 OK = 0
@@ -442,15 +442,10 @@ def _field_values(  # type: ignore[no-untyped-def]
     return out, good
 
 
-_warm: list[bool] = []
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) :func:`_field_values` once per process (the
     DWA planner calls it when constructed)."""
-    if _warm:
-        return
-    _warm.append(True)
     grid = MapGrid(Costmap2D(np.zeros((3, 3), np.uint8), 1.0))
     cells = np.array([0, 2], np.int64)
     grid.field(np.array([[1, 1], [0, 1]])).values(cells, cells)

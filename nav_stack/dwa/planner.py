@@ -134,7 +134,7 @@ from nav_stack.footprint_check import (
     kernel_array,
 )
 from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 __all__ = [
     "REASONS",
@@ -932,15 +932,10 @@ def _end_cells(x, y, c, s, geo, ahead):  # type: ignore[no-untyped-def]
     return cols, rows
 
 
-_warm: list[bool] = []
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) this module's kernels once per process
     (:class:`DWAPlanner` calls it when constructed, so no control tick pays for it)."""
-    if _warm:
-        return
-    _warm.append(True)
     mapgrid_warm_up()
     escape_warm_up()
     trajectories_warm_up()

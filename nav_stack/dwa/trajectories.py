@@ -45,7 +45,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from nav_stack.dwa.params import DWAParams
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 _EPS = 1e-4  # SimpleTrajectoryGenerator's tolerance on the velocity limits
 
@@ -291,15 +291,10 @@ def _gather(t_u, a_u, b_u, th_u, cos_u, sin_u, inv, vx, vy, x0, y0, ct, st, arc)
     return x, y, theta, cos_t, sin_t, end
 
 
-_warm: list[bool] = []
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) :func:`_gather` once per process (the DWA
     planner calls it when constructed)."""
-    if _warm:
-        return
-    _warm.append(True)
     z = np.zeros((2, 1))
     _gather(z, z, z, z, z[:1], z[:1], np.zeros(1, np.int64), np.zeros(1), np.zeros(1),
             0.0, 0.0, 1.0, 0.0, False)

@@ -33,7 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.planner.search import jit
+from nav_stack.planner.search import jit, once
 
 
 class FootprintConflict(NamedTuple):
@@ -203,17 +203,12 @@ def _worst_kernel(data, rows, cols, bins, table, counts):  # type: ignore[no-unt
     return out
 
 
-_warm: list[bool] = []
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) this module's kernels, on a tiny footprint,
     once per process (:class:`~nav_stack.planner.global_planner.GlobalPlanner` calls it)."""
-    if _warm:
-        return
     raster = FootprintRaster(np.array([[0.1, 0.1], [-0.1, 0.1], [-0.1, -0.1]]), 0.1, 4)
     footprint_costs(Costmap2D(np.zeros((4, 4), np.uint8), 0.1), [[0.2, 0.2, 0.0]], raster)
-    _warm.append(True)
 
 
 def sweep_poses(path: ArrayLike, step: float) -> tuple[NDArray[np.float64], NDArray[np.int64]]:

@@ -107,6 +107,34 @@ class jit:  # noqa: N801 (used as a decorator)
         return types.Dispatcher(self.dispatcher)
 
 
+def once(fn: Any) -> Any:
+    """Make the argument-less ``fn`` (a kernels' warm-up) run once per process: callers
+    on other threads wait for the first run, a call from inside it (a warm-up that
+    builds an object whose constructor warms up) returns at once, and a run that
+    raises is tried again by the next caller. ``done()`` on the result tells whether it
+    has run to its end."""
+    lock = threading.RLock()
+    done = [False]
+    running = [False]  # only the running thread can see True: it holds the lock
+
+    @functools.wraps(fn)
+    def run() -> None:
+        if done[0]:
+            return
+        with lock:
+            if done[0] or running[0]:
+                return
+            running[0] = True
+            try:
+                fn()
+                done[0] = True
+            finally:
+                running[0] = False
+
+    run.done = lambda: done[0]  # type: ignore[attr-defined]  # has it run to its end?
+    return run
+
+
 #: Kernel status: done (found or every reachable cell settled), or stopped to have the
 #: bucket ring grown by :func:`search` (then called again to go on).
 DONE, GROW_RING = 0, 1
@@ -419,23 +447,15 @@ def walk(space: SearchSpace, s: int, g: int) -> NDArray[np.int64]:
     return nodes
 
 
-_warm_lock = threading.Lock()
-_warm = False
-
-
+@once
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel, on a 4 × 4 grid, once per
     process. Seconds the first time on a machine, a fraction of one with the cache."""
-    global _warm
-    with _warm_lock:
-        if _warm:
-            return
-        P = np.full((6, 6), 254, np.uint8)
-        P[1:-1, 1:-1] = 0
-        lut = np.full(256, np.inf)
-        lut[:253] = 1.0
-        space = SearchSpace(6, 6)
-        fit = np.full((6, 6), 255, np.uint8)
-        search(P, lut, space, 7, 28)  # Dijkstra
-        search(P, lut, space, 7, 28, hmin=ASTAR_SCALE, fit=fit)  # A*, footprint bits
-        _warm = True
+    P = np.full((6, 6), 254, np.uint8)
+    P[1:-1, 1:-1] = 0
+    lut = np.full(256, np.inf)
+    lut[:253] = 1.0
+    space = SearchSpace(6, 6)
+    fit = np.full((6, 6), 255, np.uint8)
+    search(P, lut, space, 7, 28)  # Dijkstra
+    search(P, lut, space, 7, 28, hmin=ASTAR_SCALE, fit=fit)  # A*, footprint bits
