@@ -5,7 +5,8 @@ path, tight passages and corners lined up for and driven straight) runs once per
 tick, the tick running at ``controller_frequency``. This node only moves blackboard
 values to it and back and keeps move_base's checks: no valid command for
 ``controller_patience`` seconds, or no progress (``progress_distance`` in
-``progress_time``), fails it and recovery takes over.
+``progress_time``: move_base's ``oscillation_distance`` and ``oscillation_timeout``,
+0 s for never), fails it and recovery takes over.
 
 When the localiser refines its estimate at rest (``refine_at_rest``), a goal the
 controller calls reached is confirmed only on a settled estimate: the robot holds
@@ -138,7 +139,7 @@ class FollowPath(NavBehaviour):
         self._valid_at = now
         self.set("cmd_vel", step.cmd)
         if not self._note_progress(est.pose, now) and step.moving and (
-                now - self._progress_at > self.progress_time):
+                self.progress_time > 0 and now - self._progress_at > self.progress_time):
             return self._fail(leg, f"no progress ({self.progress_distance:.2f} m in "
                                    f"{self.progress_time:.0f} s)")
         self.feedback_message = step.message

@@ -221,19 +221,30 @@ class ClosestReachableRecovery(RecoveryNode):
 
 
 def recovery_node(kind: str, policy: Any, local: Any = None, global_: Any = None,
-                  planner: Any = None, checker: Any = None, dwa: Any = None) -> RecoveryNode:
+                  planner: Any = None, checker: Any = None, dwa: Any = None,
+                  name: str | None = None, options: Any = None) -> RecoveryNode:
     """The node for recovery ``kind`` with the parameters of ``policy`` (an
-    :class:`executive.mission.RecoveryPolicy`) over the layered costmaps and modules."""
+    :class:`executive.mission.RecoveryPolicy`; ``options`` override them for this
+    entry) over the layered costmaps and modules, named ``name`` (default: the kind)."""
+    opts = dict(options or {})
+
+    def value(key: str) -> Any:
+        return opts.get(key, getattr(policy, key))
+
     if kind == "clear_costmap":
-        return ClearCostmapRecovery(local, global_, policy.clear_radius)
-    if kind == "wait":
-        return WaitRecovery(policy.wait_time)
-    if kind in SPIN_ANGLES:
-        return SpinRecovery(kind, policy.spin_speed, checker)
-    if kind == "back_up":
-        return BackUpRecovery(policy.backup_distance, policy.backup_speed, checker)
-    if kind == "manoeuvre":
-        return ManoeuvreRecovery(planner, checker)
-    if kind == "closest_reachable":
-        return ClosestReachableRecovery(policy.spin_speed, planner, dwa, checker)
-    raise ValueError(f"unknown recovery {kind!r}")
+        node: RecoveryNode = ClearCostmapRecovery(local, global_, value("clear_radius"))
+    elif kind == "wait":
+        node = WaitRecovery(value("wait_time"))
+    elif kind in SPIN_ANGLES:
+        node = SpinRecovery(kind, value("spin_speed"), checker)
+    elif kind == "back_up":
+        node = BackUpRecovery(value("backup_distance"), value("backup_speed"), checker)
+    elif kind == "manoeuvre":
+        node = ManoeuvreRecovery(planner, checker)
+    elif kind == "closest_reachable":
+        node = ClosestReachableRecovery(value("spin_speed"), planner, dwa, checker)
+    else:
+        raise ValueError(f"unknown recovery {kind!r}")
+    if name is not None and name != kind:
+        node.name = name
+    return node

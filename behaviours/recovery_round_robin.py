@@ -43,8 +43,9 @@ class RecoveryRoundRobin(NavBehaviour, py_trees.composites.Composite):
                  checker: Any = None, dwa: Any = None, name: str | None = None) -> None:
         super().__init__(name or f"RecoveryRoundRobin(budget {policy.budget})")
         self.budget = int(policy.budget)
-        self.add_children([recovery_node(k, policy, local, global_, planner, checker, dwa)
-                           for k in policy.behaviours if k not in NOT_IN_TREE])
+        self.add_children([recovery_node(k, policy, local, global_, planner, checker, dwa,
+                                         name=n, options=o)
+                           for k, n, o in policy.entries() if k not in NOT_IN_TREE])
 
     @property
     def moved(self) -> bool:
@@ -81,9 +82,10 @@ class RecoveryRoundRobin(NavBehaviour, py_trees.composites.Composite):
         child = self.children[len(used) % len(self.children)]
         used.append(child.kind)
         m.recoveries.append((now, child.kind))
-        m.events.append((now, f"recovery {len(used)}/{self.budget}: {child.kind}"))
-        log.warning("navigation failed (%s): recovery %s", m.reason, child.kind)
-        m.phase = f"recovering: {child.kind}"
+        label = child.kind if child.name == child.kind else f"{child.name} ({child.kind})"
+        m.events.append((now, f"recovery {len(used)}/{self.budget}: {label}"))
+        log.warning("navigation failed (%s): recovery %s", m.reason, label)
+        m.phase = f"recovering: {label}"
         return child
 
     def tick(self) -> Iterator[py_trees.behaviour.Behaviour]:

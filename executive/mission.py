@@ -44,21 +44,13 @@ from pathlib import Path
 from typing import Any
 
 from nav_stack.bounds import COORDINATE_LIMIT, DURATION_LIMIT, outside_map, pose_problem
+from nav_stack.config.ros import RECOVERY_KINDS
 from nav_stack.config.schema import show, suggest
 from nav_stack.config.yamlio import parse_yaml, read_yaml
 from nav_stack.errors import ConfigError, InputError
 
 FRAMES = ("map", "odom", "base_link")
-RECOVERIES = (
-    "clear_costmap",
-    "spin_90",
-    "spin_360",
-    "back_up",
-    "wait",
-    "closest_reachable",
-    "code_search",
-    "manoeuvre",
-)
+RECOVERIES = RECOVERY_KINDS
 DEFAULT_RECOVERIES = (
     "clear_costmap", "manoeuvre", "spin_90", "wait", "back_up", "spin_360", "closest_reachable",
     "code_search",
@@ -91,7 +83,13 @@ class Step:
 
 @dataclass(frozen=True)
 class RecoveryPolicy:
-    """Which recoveries to try, in which order, and how many per goal."""
+    """Which recoveries to try, in which order, and how many per goal.
+
+    ``names`` (one per behaviour, or empty: the kinds) name the tree's nodes, as
+    move_base's ``recovery_behaviors`` names its entries; ``options`` (one mapping per
+    behaviour, or empty) override the policy's values for one entry (a
+    ``clear_radius`` of its own). ``given``: the fields the mission file wrote.
+    """
 
     behaviours: tuple[str, ...] = DEFAULT_RECOVERIES
     budget: int = 6
@@ -101,6 +99,15 @@ class RecoveryPolicy:
     backup_speed: float = 0.1
     wait_time: float = 5.0
     code_search_distance: float = 0.25
+    names: tuple[str, ...] = ()
+    options: tuple[Mapping[str, Any], ...] = ()
+    given: frozenset[str] = frozenset()
+
+    def entries(self) -> list[tuple[str, str, Mapping[str, Any]]]:
+        """``(kind, name, options)`` of each behaviour, in order."""
+        return [(k, self.names[i] if i < len(self.names) else k,
+                 self.options[i] if i < len(self.options) else {})
+                for i, k in enumerate(self.behaviours)]
 
 
 @dataclass(frozen=True)
@@ -393,6 +400,7 @@ def parse_mission(data: Any, lines: dict | None = None, source: str = "<mission>
                     backup_distance=float(f["backup_distance"]),
                     backup_speed=float(f["backup_speed"]), wait_time=float(f["wait_time"]),
                     code_search_distance=float(f["code_search_distance"]),
+                    given=frozenset(k for k in r if k in RECOVERY_SCHEMA),
                 )
     if c.problems:
         raise MissionError(c.problems, source)

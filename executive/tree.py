@@ -62,6 +62,7 @@ from behaviours.recovery_round_robin import RecoveryRoundRobin
 from behaviours.recovery_settle import SettleAfterMove
 from behaviours.watch import SafeStop
 from executive.mission import Mission, Step, check_use
+from executive.recoveries import effective_policy
 from nav_stack.localisation import scan_time_offset
 
 
@@ -105,12 +106,15 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
     """Navigate to the current goal, with the mission's recoveries in between tries."""
     p = stack.profile
     mb = p.nav.move_base
+    policy, _ = effective_policy(mission.recovery, mb)
     nav = navigate(
         stack.planner, stack.dwa, stack.localiser,
-        planner_frequency=mb.planner_frequency if mb.is_set("planner_frequency") else 1.0,
+        planner_frequency=mb.planner_frequency,
         planner_patience=mb.planner_patience,
         max_planning_retries=mb.max_planning_retries,
         controller_patience=mb.controller_patience,
+        progress_distance=mb.oscillation_distance,
+        progress_time=mb.oscillation_timeout,
         timeout=timeout,
         line_up_footprint=getattr(stack.planner, "footprint", None),
         line_up_resolution=getattr(stack.global_costmap, "resolution", None),
@@ -122,14 +126,14 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
 
         checker = FootprintChecker(fpt.from_params(p.nav.local_costmap),
                                    stack.local_costmap.costmap.resolution)
-    recoveries = RecoveryRoundRobin(mission.recovery, stack.local_costmap, stack.global_costmap,
+    recoveries = RecoveryRoundRobin(policy, stack.local_costmap, stack.global_costmap,
                                     stack.planner, checker, dwa=stack.dwa)
     recover = py_trees.composites.Sequence("RecoverThenRetry", memory=True, children=[
         recoveries, SettleAfterMove(recoveries), py_trees.behaviours.Failure("Retry"),
     ])
     tries = py_trees.composites.Selector("NavigateOrRecover", memory=True,
                                          children=[nav, recover])
-    return RetryLeg("NavigateLeg", tries, mission.recovery.budget + 1)
+    return RetryLeg("NavigateLeg", tries, policy.budget + 1)
 
 
 def build_step(step: Step, stack: Stack, mission: Mission) -> py_trees.behaviour.Behaviour:

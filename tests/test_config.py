@@ -133,6 +133,12 @@ def test_shipped_profile_equals_reference_params(caplog):
     for section in (local, ref_local):
         section.pop("plugins", None)
         section.pop("static_layer", None)
+    # navexec's move_base choices (the robot's file had no move_base section): replan at
+    # 1 Hz, recover after 20 s without 0.2 m of progress.
+    mb, ref_mb = got["navigation"]["move_base"], ref_d["navigation"]["move_base"]
+    for key, pair in {"planner_frequency": (1.0, 0.0), "oscillation_timeout": (20.0, 0.0),
+                      "oscillation_distance": (0.2, 0.5)}.items():
+        assert (mb.pop(key), ref_mb.pop(key)) == pair, key
     for key, (shipped_value, ros_default) in extensions.items():
         assert set(values_of(got["navigation"], key)) == {shipped_value}, key
         assert set(values_of(ref_d["navigation"], key)) == {ros_default}, key

@@ -210,15 +210,19 @@ def _validate(args: argparse.Namespace) -> int:
     from executive.mission import load_mission
 
     m = load_mission(args.mission)
-    _check_use(m)
+    profile = _check_use(m)
     kinds = ", ".join(s.kind for s in m.steps)
     print(f"{args.mission}: valid mission {m.name!r} ({len(m.steps)} steps: {kinds})")
+    from executive.recoveries import effective_policy
+
+    for note in effective_policy(m.recovery, profile.nav.move_base)[1]:
+        print(f"  recovery: {note}")
     return 0
 
 
-def _check_use(m) -> None:
+def _check_use(m):
     """The checks ``run`` applies when it builds the tree: goals on the world's map,
-    recovery speeds within the robot profile's limits."""
+    recovery speeds within the robot profile's limits. Returns the profile."""
     import missions
     from executive.mission import check_use
     from hardware.sim.world import load_world
@@ -227,6 +231,7 @@ def _check_use(m) -> None:
     profile = load_config([m.robot or missions.path("robots", "reference.yaml"), *m.params])
     grid = load_world(m.world).grid if m.world else None
     check_use(m, grid, profile)
+    return profile
 
 
 def _tree(args: argparse.Namespace) -> int:

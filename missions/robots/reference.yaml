@@ -193,3 +193,12 @@ navigation:
     resample_interval: 2
     recovery_alpha_slow: 0.0     # augmented MCL off
     recovery_alpha_fast: 0.0
+
+  move_base:
+    # navexec's choices where the robot's file had no move_base section (ROS's defaults
+    # would plan once per goal and never check progress): replan at 1 Hz while
+    # following the path, as Nav2's navigator does, so people and marks seen on the way
+    # are planned around; and go to recovery when the robot has not moved 0.2 m in 20 s.
+    planner_frequency: 1.0
+    oscillation_timeout: 20.0
+    oscillation_distance: 0.2

@@ -315,7 +315,12 @@ class _Given:
         if section in ros.COSTMAP_SECTIONS:
             self.sections[section] = (old or ros.CostmapGiven()).merged(checked)
         else:
-            self.sections[section] = merge_checked(old or {}, checked)
+            merged = merge_checked(old or {}, checked)
+            spaces = [c.get("recovery_namespaces") for c in (old or {}, checked)]
+            if section == "move_base" and all(spaces):  # namespaces merge file by file
+                merged["recovery_namespaces"] = dataclasses.replace(
+                    spaces[1], value={**spaces[0].value, **spaces[1].value})
+            self.sections[section] = merged
 
 
 @dataclass(frozen=True)

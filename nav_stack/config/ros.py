@@ -42,6 +42,7 @@ from nav_stack.config.schema import (
     describe,
     integer,
     merge_checked,
+    not_supported,
     number_list,
     real,
     ref,
@@ -531,25 +532,122 @@ AMCL_ALIASES: dict[str, tuple[str, bool]] = {
     "beam_skip_error_threshold_": ("beam_skip_error_threshold", False),
 }
 
+#: The recoveries navexec has (the kinds a mission's ``recovery.behaviours`` may name).
+RECOVERY_KINDS: tuple[str, ...] = (
+    "clear_costmap", "spin_90", "spin_360", "back_up", "wait", "closest_reachable",
+    "code_search", "manoeuvre",
+)
+#: The recoveries that turn the robot in place (left out with clearing_rotation_allowed
+#: false).
+ROTATING_RECOVERIES: tuple[str, ...] = ("spin_90", "spin_360")
+#: move_base's recovery plugin types and the navexec recovery that does their work;
+#: ``navexec/<kind>`` names any of navexec's own.
+RECOVERY_TYPES: dict[str, str] = {
+    "clear_costmap_recovery/ClearCostmapRecovery": "clear_costmap",
+    "rotate_recovery/RotateRecovery": "spin_360",
+    # clears the costmaps like ClearCostmapRecovery; its speed limit while the robot
+    # drives on is not modelled (see the warning in recovery_entries)
+    "move_slow_and_clear/MoveSlowAndClear": "clear_costmap",
+    **{f"navexec/{k}": k for k in RECOVERY_KINDS if k != "code_search"},
+}
+#: The parameters of one recovery behaviour's own namespace (``move_base/<name>/...``).
+RECOVERY_NAMESPACE: Table = {
+    "reset_distance": real(
+        3.0, "ClearCostmapRecovery: obstacles farther than this from the robot are "
+        "cleared (m)", ge=0),
+    "layer_names": custom(lambda v: _string_list(v, "layer_names"), ("obstacle_layer",),
+                          "list", "ClearCostmapRecovery: the layers cleared"),
+    "force_updating": boolean(False, "ClearCostmapRecovery: update the costmaps at once"),
+    "affected_maps": string("both", "ClearCostmapRecovery: which costmaps are cleared",
+                            choices=("local", "global", "both")),
+}
+
+
+def _string_list(value: Any, what: str) -> tuple[str, ...]:
+    if not isinstance(value, list | tuple) or not all(isinstance(v, str) for v in value):
+        raise BadValueError(f"{what} must be a list of strings, got {describe(value)}")
+    return tuple(value)
+
+
+def _recovery_behaviors(value: Any) -> tuple[tuple[str, str], ...]:
+    """move_base's ``recovery_behaviors``: a list of ``{name, type}``, names unique,
+    types that navexec implements (:data:`RECOVERY_TYPES`)."""
+    if not isinstance(value, list | tuple):
+        raise BadValueError(f"must be a list of {{name: ..., type: ...}}, got {describe(value)}")
+    out: list[tuple[str, str]] = []
+    for i, item in enumerate(value):
+        if not isinstance(item, Mapping) or set(item) != {"name", "type"}:
+            raise BadValueError(f"item {i} must be a mapping of name and type, got "
+                                f"{describe(item)}")
+        name, kind = item["name"], item["type"]
+        if not isinstance(name, str) or not name.strip():
+            raise BadValueError(f"item {i}: name must be a non-empty string, got {describe(name)}")
+        if name in {n for n, _ in out}:
+            raise BadValueError(f"item {i}: the name '{name}' is used twice")
+        if kind not in RECOVERY_TYPES:
+            raise BadValueError(
+                f"item {i} ('{name}'): type {show(kind)} is not supported"
+                f"{suggest(str(kind), RECOVERY_TYPES)}; navexec has "
+                f"{', '.join(t for t in RECOVERY_TYPES if not t.startswith('navexec/'))} "
+                "and navexec/<kind> for its own recoveries "
+                f"({', '.join(k for k in RECOVERY_KINDS if k != 'code_search')})")
+        out.append((name, kind))
+    return tuple(out)
+
+
+def _namespaces(value: Any) -> Mapping[str, Any]:
+    if not isinstance(value, Mapping):
+        raise BadValueError(f"must be a mapping, got {describe(value)}")
+    return value
+
+
+_NO_SERVICES = ("navexec offers no ROS services; `navexec plan` plans on a map from the "
+                "command line")
 MOVE_BASE: Table = {
     "planner_frequency": real(0.0, "replanning rate (Hz); 0 = plan on new goals only", ge=0),
     "controller_frequency": real(20.0, "control loop rate (Hz)", gt=0),
     "planner_patience": real(5.0, "time to find a plan before recovery (s)", ge=0),
     "controller_patience": real(15.0, "time without a valid command before recovery (s)", ge=0),
-    "conservative_reset_dist": real(3.0, "recovery clears obstacles farther than this (m)", ge=0),
-    "recovery_behavior_enabled": boolean(True, "run recovery behaviours"),
-    "clearing_rotation_allowed": boolean(True, "recovery may rotate in place"),
-    "shutdown_costmaps": boolean(False, "stop the costmaps while idle"),
+    "conservative_reset_dist": real(
+        3.0, "the default clear_costmap recovery clears obstacles farther than this (m); a "
+        "mission's recovery.clear_radius wins", ge=0),
+    "recovery_behavior_enabled": boolean(True, "run recovery behaviours (false: a leg "
+                                               "fails at the first navigation failure)"),
+    "clearing_rotation_allowed": boolean(True, "recoveries may rotate in place (false: "
+                                               "spin_90 and spin_360 are left out)"),
+    "recovery_behaviors": custom(
+        _recovery_behaviors, (), "list",
+        "recoveries in order, [{name, type}] (empty: the mission's, or navexec's list); "
+        "each name's namespace under move_base holds its parameters"),
+    "recovery_namespaces": custom(
+        _namespaces, {}, "mapping",
+        "navexec: the recovery behaviours' own namespaces (move_base/<name>/...), "
+        "gathered by the loader"),
+    "shutdown_costmaps": not_supported(
+        boolean(False, "stop the costmaps while idle"),
+        "the costmaps run for the whole mission; navexec is never idle between goals"),
     "oscillation_timeout": real(
-        0.0, "time allowed to oscillate before recovery (s); 0 = any", ge=0
-    ),
-    "oscillation_distance": real(0.5, "moving this far resets the oscillation timer (m)", ge=0),
+        0.0, "time without moving oscillation_distance before recovery (s); 0 = never",
+        ge=0),
+    "oscillation_distance": real(
+        0.5, "moving this far resets the oscillation timer (m)", ge=0),
     "max_planning_retries": integer(-1, "planning attempts before recovery; -1 = unlimited", ge=-1),
-    "make_plan_clear_costmap": boolean(True, "make_plan service clears the costmap first"),
-    "make_plan_add_unreachable_goal": boolean(True, "make_plan keeps an unreachable goal"),
-    "base_global_planner": string("navfn/NavfnROS", "global planner plugin"),
-    "base_local_planner": string("base_local_planner/TrajectoryPlannerROS", "local planner plugin"),
+    "make_plan_clear_costmap": not_supported(
+        boolean(True, "make_plan service clears the costmap first"), _NO_SERVICES),
+    "make_plan_add_unreachable_goal": not_supported(
+        boolean(True, "make_plan keeps an unreachable goal"), _NO_SERVICES),
+    "base_global_planner": string(
+        "navfn/NavfnROS", "global planner plugin (navexec plans as global_planner/"
+        "GlobalPlanner whatever this says: see the warning)"),
+    "base_local_planner": string(
+        "base_local_planner/TrajectoryPlannerROS", "local planner plugin (navexec "
+        "controls as dwa_local_planner/DWAPlannerROS: see the warning)"),
     "restore_defaults": boolean(False, "dynamic_reconfigure: restore the defaults"),
+}
+#: The plugins navexec implements, and the section that configures each.
+PLANNER_PLUGINS: dict[str, tuple[str, ...]] = {
+    "base_global_planner": ("global_planner/GlobalPlanner",),
+    "base_local_planner": ("dwa_local_planner/DWAPlannerROS",),
 }
 
 COSTMAP_SECTIONS = ("costmap_common", "global_costmap", "local_costmap")
@@ -615,9 +713,31 @@ def check_costmap(body: Any, ctx: Ctx, rep: Report) -> CostmapGiven:
 
 
 def check_plain(section: str, body: Any, ctx: Ctx, rep: Report) -> Checked:
-    """Check a GlobalPlanner / DWAPlannerROS / amcl / move_base section."""
+    """Check a GlobalPlanner / DWAPlannerROS / amcl / move_base section.
+
+    In move_base a mapping under a name the table does not know is a recovery
+    behaviour's namespace (``move_base/conservative_reset/reset_distance``): checked
+    against :data:`RECOVERY_NAMESPACE` and kept as ``recovery_namespaces``, matched
+    with ``recovery_behaviors`` once every file is read."""
     table, aliases = PLAIN_SECTIONS[section]
-    return check_table(table, body, ctx, rep, aliases=aliases)
+    if section != "move_base":
+        return check_table(table, body, ctx, rep, aliases=aliases)
+    spaces: dict[str, Checked] = {}
+
+    def take_namespace(key: str, value: Any, c: Ctx) -> bool:
+        if not isinstance(value, Mapping):
+            return False
+        spaces[key] = build_section(f"move_base.{key}", RECOVERY_NAMESPACE,
+                                    check_table(RECOVERY_NAMESPACE, value, c, rep))
+        return True
+
+    out = check_table(table, body, ctx, rep, aliases=aliases, on_unknown=take_namespace)
+    if spaces:
+        old = out.get("recovery_namespaces")
+        merged = dict(old.value) if isinstance(old, Given) else {}
+        merged.update(spaces)
+        out["recovery_namespaces"] = Given(merged, f"{ctx.path}.<recovery>", ctx.file, None)
+    return out
 
 
 # --------------------------------------------------------------------------- results
@@ -905,6 +1025,7 @@ def resolve_nav(given: Mapping[str, Any], rep: Report) -> NavParams:
         given_keys = [k for k in values if plain["DWAPlannerROS"].is_set(k)]
         plain["DWAPlannerROS"] = Section("DWAPlannerROS", values, given_keys)
     _cross_checks(plain, given, rep)
+    _move_base_checks(plain["move_base"], mb_given, rep)
 
     resolver = CostmapResolver(rep)
     parts = {s: given.get(s) or CostmapGiven() for s in COSTMAP_SECTIONS}
@@ -922,6 +1043,31 @@ def resolve_nav(given: Mapping[str, Any], rep: Report) -> NavParams:
         plain["amcl"],
         plain["move_base"],
     )
+
+
+def _move_base_checks(mb: Section, given: Checked, rep: Report) -> None:
+    """The plugins navexec replaces, and the recovery namespaces no entry names."""
+    for key, implemented in PLANNER_PLUGINS.items():
+        g = given.get(key)
+        if g is not None and g.value not in implemented:
+            doing = implemented[0]
+            rep.warn_for(g.path, f"not supported: {show(g.value)}; navexec always runs "
+                                 f"{doing}, configured by its section "
+                                 f"({'GlobalPlanner' if 'global' in key else 'DWAPlannerROS'})",
+                         g)
+    names = {n for n, _ in mb.recovery_behaviors}
+    for name, t in mb.recovery_behaviors:
+        if t == "move_slow_and_clear/MoveSlowAndClear":
+            g = given["recovery_behaviors"]
+            rep.warn_for(g.path, f"'{name}' (MoveSlowAndClear) clears the costmaps; its "
+                                 "speed limit afterwards is not supported (set the DWA "
+                                 "limits instead)", g)
+    spaces = given.get("recovery_namespaces")
+    for name in (spaces.value if spaces is not None else {}):
+        if name not in names:
+            rep.warn_for(f"move_base.{name}", "unknown key: not a parameter, and no entry "
+                         f"of recovery_behaviors is named '{name}'"
+                         f"{suggest(name, [*MOVE_BASE, *names])}", spaces)
 
 
 def _cross_checks(plain: Mapping[str, Section], given: Mapping[str, Any], rep: Report) -> None:

@@ -14,6 +14,7 @@ value came from.
 
 from __future__ import annotations
 
+import dataclasses
 import difflib
 import math
 import re
@@ -186,12 +187,24 @@ Converter = Callable[[Any], Any]
 
 @dataclass(frozen=True)
 class Param:
-    """One parameter: converter (raises :class:`BadValueError`), default, kind and meaning."""
+    """One parameter: converter (raises :class:`BadValueError`), default, kind and meaning.
+
+    ``unsupported``: empty for a parameter that acts as its meaning says; otherwise
+    what navexec does instead (a ROS parameter it accepts, so that a ROS file loads,
+    but does not honour). A file that sets such a parameter to anything but its
+    default gets a "not supported" warning with that text.
+    """
 
     convert: Converter
     default: Any
     kind: str
     doc: str
+    unsupported: str = ""
+
+
+def not_supported(param: Param, instead: str) -> Param:
+    """``param`` marked as accepted but not honoured; ``instead`` says what to use."""
+    return dataclasses.replace(param, unsupported=instead)
 
 
 @dataclass(frozen=True)
@@ -490,6 +503,9 @@ def check_table(
             out[name] = Given.at(spec.convert(value), c)
         except BadValueError as exc:
             rep.error_at(c, str(exc))
+            continue
+        if spec.unsupported and out[name].value != spec.default:
+            rep.warn_at(c, f"not supported: {spec.unsupported}")
     return out
 
 
