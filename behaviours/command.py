@@ -11,6 +11,8 @@ robot.
 from __future__ import annotations
 
 import logging
+from collections.abc import Mapping
+from typing import Any
 
 import numpy as np
 from py_trees.common import Status
@@ -32,12 +34,11 @@ class CollisionMonitor(NavBehaviour):
     READS = ("cmd_vel", "scan_base", "safety")
     WRITES = ("cmd_out", "mission")
 
-    def __init__(self, footprint, stop_margin: float = 0.03, slow_margin: float = 0.05,
-                 slow_ratio: float = 0.5, time_horizon: float = 1.0, steps: int = 10,
-                 min_points: int = 2, name: str = "CollisionMonitor") -> None:
+    def __init__(self, footprint, params: Mapping[str, Any] | None = None,
+                 name: str = "CollisionMonitor") -> None:
         super().__init__(name)
-        self.rules = CollisionRules(footprint, stop_margin, slow_margin, slow_ratio,
-                                    time_horizon, steps, min_points)
+        # params: the profile's navexec.collision_monitor (CollisionRules' keywords)
+        self.rules = CollisionRules(footprint, **dict(params or {}))
         self.last_action = "none"
         self._warned = False  # logged the stop for want of scan points it still holds
 

@@ -8,7 +8,7 @@ Like move_base, a plan that cannot be made for ``planner_patience`` seconds (or
 after ``max_planning_retries`` failed attempts, when that is 0 or more) fails the
 node, and recovery takes over; so does a leg that takes longer than its timeout. A
 replanned path that is a long detour from the current route replaces it only after
-detours have been offered for ``route_patience`` seconds (:mod:`nav_stack.route`):
+detours have been offered for the route's ``patience`` seconds (:mod:`nav_stack.route`):
 people who block the short way for a moment do not send the robot the long way
 round.
 """
@@ -56,7 +56,7 @@ class ComputePath(NavBehaviour):
 
     def __init__(self, planner: Any, *, planner_frequency: float = 1.0,
                  planner_patience: float = 5.0, max_planning_retries: int = -1,
-                 timeout: float = 300.0, route_patience: float = 10.0,
+                 timeout: float = 300.0, route: RouteKeeper | None = None,
                  name: str = "ComputePath") -> None:
         super().__init__(name)
         self.planner = planner
@@ -64,7 +64,7 @@ class ComputePath(NavBehaviour):
         self.planner_patience = planner_patience
         self.max_planning_retries = int(max_planning_retries)
         self.timeout = timeout
-        self.route = RouteKeeper(patience=route_patience)
+        self.route = route if route is not None else RouteKeeper()
         self.resume = LegResume()
         self._reset()
 

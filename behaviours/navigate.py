@@ -18,27 +18,29 @@ from py_trees.common import ParallelPolicy
 
 from behaviours.compute_path import ComputePath
 from behaviours.follow_path import FollowPath
-from nav_stack.controller.lineup import LineUpController
+from nav_stack.controller.lineup import LineUpController, LineUpParams
+from nav_stack.route import RouteKeeper
 
 
 def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float = 1.0,
              planner_patience: float = 5.0, controller_patience: float = 15.0,
              progress_distance: float = 0.2, progress_time: float = 20.0,
              timeout: float = 300.0, settle_timeout: float = 4.0,
-             line_up_footprint: Any = None, line_up_tight: float | None = None,
-             line_up_speed: float = 0.25, line_up_resolution: float | None = None,
-             route_patience: float = 10.0,
+             line_up_footprint: Any = None, line_up: LineUpParams | None = None,
+             line_up_resolution: float | None = None,
+             route: RouteKeeper | None = None,
              max_planning_retries: int = -1,
              name: str = "Navigate") -> py_trees.composites.Parallel:
-    """The subtree that drives to ``current_goal`` (parameters: move_base's, and the
-    line-up of :mod:`nav_stack.controller.lineup`)."""
-    controller = LineUpController(dwa, planner, line_up_footprint, tight=line_up_tight,
-                                  speed=line_up_speed, resolution=line_up_resolution)
+    """The subtree that drives to ``current_goal`` (parameters: move_base's, the
+    line-up of :mod:`nav_stack.controller.lineup` and the route keeping of
+    :mod:`nav_stack.route`)."""
+    controller = LineUpController(dwa, planner, line_up_footprint, line_up,
+                                  resolution=line_up_resolution)
     settings = getattr(localiser, "settings", None)
     compute = ComputePath(planner, planner_frequency=planner_frequency,
                           planner_patience=planner_patience,
                           max_planning_retries=max_planning_retries, timeout=timeout,
-                          route_patience=route_patience)
+                          route=route)
     follow = FollowPath(controller, controller_patience=controller_patience,
                         progress_distance=progress_distance, progress_time=progress_time,
                         refine_at_rest=bool(getattr(settings, "refine_at_rest", False)),

@@ -23,6 +23,7 @@ from nav_stack.recovery import (
     ManoeuvreOut,
     RecoveryAction,
     RecoveryContext,
+    RecoveryParams,
     Spin,
     Wait,
 )
@@ -183,8 +184,9 @@ class ManoeuvreRecovery(RecoveryNode):
     READS = ("now", "odometry", "pose", "current_goal", "local_costmap", "global_costmap")
     WRITES = ("cmd_vel", "mission", "path")
 
-    def __init__(self, planner: Any = None, checker: Any = None) -> None:
-        super().__init__(ManoeuvreOut(), planner=planner, checker=checker)
+    def __init__(self, planner: Any = None, checker: Any = None,
+                 params: RecoveryParams | None = None) -> None:
+        super().__init__(ManoeuvreOut(params), planner=planner, checker=checker)
         self._shown = None
 
     def _publish(self, now: float) -> None:
@@ -207,8 +209,8 @@ class ClosestReachableRecovery(RecoveryNode):
     WRITES = ("cmd_vel", "mission", "dwa")
 
     def __init__(self, spin_speed: float, planner: Any = None, dwa: Any = None,
-                 checker: Any = None) -> None:
-        super().__init__(ClosestReachable(spin_speed), planner=planner, dwa=dwa,
+                 checker: Any = None, params: RecoveryParams | None = None) -> None:
+        super().__init__(ClosestReachable(spin_speed, params), planner=planner, dwa=dwa,
                          checker=checker)
         self._shown = None
 
@@ -222,10 +224,12 @@ class ClosestReachableRecovery(RecoveryNode):
 
 def recovery_node(kind: str, policy: Any, local: Any = None, global_: Any = None,
                   planner: Any = None, checker: Any = None, dwa: Any = None,
-                  name: str | None = None, options: Any = None) -> RecoveryNode:
+                  name: str | None = None, options: Any = None,
+                  params: RecoveryParams | None = None) -> RecoveryNode:
     """The node for recovery ``kind`` with the parameters of ``policy`` (an
     :class:`executive.mission.RecoveryPolicy`; ``options`` override them for this
-    entry) over the layered costmaps and modules, named ``name`` (default: the kind)."""
+    entry) and the robot's thresholds ``params`` over the layered costmaps and
+    modules, named ``name`` (default: the kind)."""
     opts = dict(options or {})
 
     def value(key: str) -> Any:
@@ -240,9 +244,9 @@ def recovery_node(kind: str, policy: Any, local: Any = None, global_: Any = None
     elif kind == "back_up":
         node = BackUpRecovery(value("backup_distance"), value("backup_speed"), checker)
     elif kind == "manoeuvre":
-        node = ManoeuvreRecovery(planner, checker)
+        node = ManoeuvreRecovery(planner, checker, params)
     elif kind == "closest_reachable":
-        node = ClosestReachableRecovery(value("spin_speed"), planner, dwa, checker)
+        node = ClosestReachableRecovery(value("spin_speed"), planner, dwa, checker, params)
     else:
         raise ValueError(f"unknown recovery {kind!r}")
     if name is not None and name != kind:

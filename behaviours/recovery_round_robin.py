@@ -40,11 +40,12 @@ class RecoveryRoundRobin(NavBehaviour, py_trees.composites.Composite):
     WRITES = ("cmd_vel", "mission")
 
     def __init__(self, policy: Any, local: Any = None, global_: Any = None, planner: Any = None,
-                 checker: Any = None, dwa: Any = None, name: str | None = None) -> None:
+                 checker: Any = None, dwa: Any = None, name: str | None = None,
+                 params: Any = None) -> None:
         super().__init__(name or f"RecoveryRoundRobin(budget {policy.budget})")
         self.budget = int(policy.budget)
         self.add_children([recovery_node(k, policy, local, global_, planner, checker, dwa,
-                                         name=n, options=o)
+                                         name=n, options=o, params=params)
                            for k, n, o in policy.entries() if k not in NOT_IN_TREE])
 
     @property

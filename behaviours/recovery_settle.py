@@ -10,13 +10,14 @@ from py_trees.common import Status
 
 from behaviours.base import NavBehaviour
 from behaviours.recovery_round_robin import RecoveryRoundRobin
-from nav_stack.recovery import STOP, Settle
+from nav_stack.recovery import SETTLE_TIME, STOP, Settle
 
 
 class SettleAfterMove(NavBehaviour):
     """After ``after`` (the round robin before it in a sequence) ran a recovery that
     moved the robot, command zero until the estimate reports itself refined at rest,
-    or :data:`~nav_stack.recovery.settle.SETTLE_TIME` has passed; otherwise SUCCESS
+    or ``settle_time`` s have passed (default
+    :data:`~nav_stack.recovery.settle.SETTLE_TIME`); otherwise SUCCESS
     at once.
 
     Blackboard Variables: reads ``now``, ``pose`` (its ``settled`` flag); writes
@@ -26,10 +27,11 @@ class SettleAfterMove(NavBehaviour):
     READS = ("now", "pose")
     WRITES = ("cmd_vel",)
 
-    def __init__(self, after: RecoveryRoundRobin, name: str = "SettleAfterMove") -> None:
+    def __init__(self, after: RecoveryRoundRobin, name: str = "SettleAfterMove",
+                 settle_time: float = SETTLE_TIME) -> None:
         super().__init__(name)
         self.after = after
-        self.settle = Settle()
+        self.settle = Settle(settle_time)
         self._holding = False
 
     def initialise(self) -> None:

@@ -60,10 +60,13 @@ from behaviours.localise import LocaliseFromQR, UpdateLocalisation
 from behaviours.navigate import navigate
 from behaviours.recovery_round_robin import RecoveryRoundRobin
 from behaviours.recovery_settle import SettleAfterMove
-from behaviours.watch import SafeStop
+from behaviours.watch import GuardLimits, SafeStop
 from executive.mission import Mission, Step, check_use
 from executive.recoveries import effective_policy
+from nav_stack.controller.lineup import LineUpParams
 from nav_stack.localisation import scan_time_offset
+from nav_stack.recovery.params import RecoveryParams
+from nav_stack.route import RouteKeeper
 
 
 @dataclass
@@ -105,7 +108,7 @@ class _Hold(py_trees.behaviour.Behaviour):
 def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.behaviour.Behaviour:
     """Navigate to the current goal, with the mission's recoveries in between tries."""
     p = stack.profile
-    mb = p.nav.move_base
+    mb, tuning = p.nav.move_base, p.navexec
     policy, _ = effective_policy(mission.recovery, mb)
     nav = navigate(
         stack.planner, stack.dwa, stack.localiser,
@@ -116,8 +119,11 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         progress_distance=mb.oscillation_distance,
         progress_time=mb.oscillation_timeout,
         timeout=timeout,
+        settle_timeout=tuning.goal.settle_timeout,
         line_up_footprint=getattr(stack.planner, "footprint", None),
+        line_up=LineUpParams.from_section(tuning.line_up),
         line_up_resolution=getattr(stack.global_costmap, "resolution", None),
+        route=RouteKeeper.from_section(tuning.route),
     )
     checker = None
     if stack.local_costmap is not None:
@@ -126,10 +132,12 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
 
         checker = FootprintChecker(fpt.from_params(p.nav.local_costmap),
                                    stack.local_costmap.costmap.resolution)
+    thresholds = RecoveryParams.from_section(tuning.recovery)
     recoveries = RecoveryRoundRobin(policy, stack.local_costmap, stack.global_costmap,
-                                    stack.planner, checker, dwa=stack.dwa)
+                                    stack.planner, checker, dwa=stack.dwa, params=thresholds)
     recover = py_trees.composites.Sequence("RecoverThenRetry", memory=True, children=[
-        recoveries, SettleAfterMove(recoveries), py_trees.behaviours.Failure("Retry"),
+        recoveries, SettleAfterMove(recoveries, settle_time=thresholds.settle_time),
+        py_trees.behaviours.Failure("Retry"),
     ])
     tries = py_trees.composites.Selector("NavigateOrRecover", memory=True,
                                          children=[nav, recover])
@@ -210,20 +218,22 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
     or the robot cannot do (:func:`~executive.mission.check_use`) raises MissionError."""
     check_use(mission, getattr(stack.localiser, "grid", None), stack.profile)
     robot = stack.robot
+    tuning = stack.profile.navexec
     steps = [_Once(build_step(s, stack, mission)) for s in mission.steps]
     mission_seq = py_trees.composites.Sequence("Mission", memory=True, children=steps)
     safety = py_trees.composites.Selector("Safety", memory=False, children=[
-        SafeStop(), mission_seq,
+        SafeStop(GuardLimits(**tuning.guards)), mission_seq,
     ])
     output = py_trees.composites.Sequence("Output", memory=False, children=[
-        CollisionMonitor(stack.profile.footprint), SendCommand(robot),
+        CollisionMonitor(stack.profile.footprint, tuning.collision_monitor), SendCommand(robot),
     ])
     run = py_trees.composites.Parallel(
         "Run", policy=ParallelPolicy.SuccessOnSelected([safety], synchronise=False),
         children=[safety, output],
     )
     refresh = py_trees.composites.Sequence("Refresh", memory=False, children=[
-        CollisionMonitor(stack.profile.footprint, name="RefreshMonitor"),
+        CollisionMonitor(stack.profile.footprint, tuning.collision_monitor,
+                         name="RefreshMonitor"),
         SendCommand(robot, name="RefreshCommand"),
     ])
     return py_trees.composites.Sequence("Root", memory=False, children=[

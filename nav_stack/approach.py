@@ -67,12 +67,13 @@ def raster_of(footprint: ArrayLike | FootprintRaster, resolution: float) -> Foot
     return raster
 
 
-def prepare_rasters(footprint: ArrayLike, resolution: float) -> None:
-    """Make the rasters :func:`find_approach` and :func:`find_pivot` (default margin)
-    will ask for at ``resolution`` now, so the first passage or corner of a mission
-    does not build them inside a control tick (17 ms here)."""
+def prepare_rasters(footprint: ArrayLike, resolution: float,
+                    pivot_margin: float = PIVOT_MARGIN) -> None:
+    """Make the rasters :func:`find_approach` and :func:`find_pivot` (with
+    ``pivot_margin``) will ask for at ``resolution`` now, so the first passage or
+    corner of a mission does not build them inside a control tick (17 ms here)."""
     raster_of(footprint, resolution)
-    raster_of(pad(footprint, PIVOT_MARGIN), resolution)
+    raster_of(pad(footprint, pivot_margin), resolution)
 
 
 @dataclass(frozen=True)

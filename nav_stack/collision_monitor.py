@@ -95,6 +95,7 @@ class CollisionRules:
         self.footprint = fp
         self._edges = _edges(fp)
         _warm_up()
+        self.stop_margin, self.slow_margin = float(stop_margin), float(slow_margin)
         self.stop_poly = pad(fp, stop_margin)
         self.slow_poly = pad(fp, slow_margin)
         self.slow_ratio = slow_ratio

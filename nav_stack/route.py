@@ -24,6 +24,7 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike
@@ -60,6 +61,13 @@ class RouteKeeper:
     ratio: float = 1.25
     margin: float = 1.0
     waiting_since: float | None = None
+
+    @classmethod
+    def from_section(cls, section: Any) -> RouteKeeper:
+        """From the profile's ``navexec.route`` (``patience``, ``detour_ratio``,
+        ``detour_margin``)."""
+        return cls(float(section["patience"]), float(section["detour_ratio"]),
+                   float(section["detour_margin"]))
 
     def __post_init__(self) -> None:
         if not (self.patience >= 0 and self.ratio >= 1 and self.margin >= 0):

@@ -8,8 +8,10 @@ from types import SimpleNamespace
 import numpy as np
 
 from nav_stack.approach import Approach
-from nav_stack.controller.lineup import LINE_UP_PATIENCE, LineUpController, same_passage
+from nav_stack.controller.lineup import LineUpController, LineUpParams, same_passage
 from nav_stack.geometry import Pose2D
+
+LINE_UP_PATIENCE = LineUpParams().patience
 
 BODY = np.array(
     [[0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325], [0.123, -0.1325],

@@ -155,9 +155,11 @@ def test_the_closest_reachable_point_is_in_the_robots_region_nearest_the_goal():
 def test_closest_reachable_drives_there_then_looks_round_within_its_own_time():
     """With a point to go to, it drives there (DWA calls it reached here at once),
     then turns in place; wheels that do not turn give the look up after
-    LOOK_TIMEOUT (40 s), not after a plain spin's twice-the-time-plus-5 s (36.4 s)."""
+    closest_look_timeout (40 s), not after a plain spin's twice-the-time-plus-5 s (36.4 s)."""
     from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-    from nav_stack.recovery.closest import LOOK_TIMEOUT
+    from nav_stack.recovery import RecoveryParams
+
+    LOOK_TIMEOUT = RecoveryParams().closest_look_timeout
 
     cm = Costmap2D.empty(6.0, 4.0, 0.05, origin=(0.0, 0.0))
     cm.data[:, 60:64] = LETHAL_OBSTACLE  # the goal beyond a wall

@@ -74,7 +74,7 @@ class _Planner:
 def _navigator() -> tuple[ComputePath, _Planner, py_trees.blackboard.Client]:
     py_trees.blackboard.Blackboard.clear()
     planner = _Planner()
-    nav = ComputePath(planner, planner_frequency=1.0, route_patience=10.0)
+    nav = ComputePath(planner, planner_frequency=1.0, route=RouteKeeper(patience=10.0))
     bb = py_trees.blackboard.Client(name="test")
     for key in ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_costmap",
                 "global_plan"):
@@ -91,7 +91,7 @@ def _navigator() -> tuple[ComputePath, _Planner, py_trees.blackboard.Client]:
 
 def test_the_navigator_keeps_a_blocked_route_then_takes_the_detour():
     """The short way is planned; then only the long way round (15 m) is offered: the
-    navigator follows the short way for route_patience s, then the long way."""
+    navigator follows the short way for the route's patience (s), then the long way."""
     nav, planner, bb = _navigator()
     bb.now = 0.0
     nav.update()

@@ -54,6 +54,7 @@ from nav_stack.config.schema import (
     suggest,
     thaw,
 )
+from nav_stack.config.tuning import NAVEXEC
 from nav_stack.config.yamlio import parse_yaml, read_yaml
 from nav_stack.errors import ConfigError
 
@@ -280,6 +281,7 @@ LIDAR_FRAME_TRANSFORM: Table = _MOUNT
 
 PROFILE_TABLES: dict[str, Table] = {
     "robot": ROBOT, "lidar": LIDAR, "camera": CAMERA, "plc": PLC, "executive": EXECUTIVE,
+    "navexec": NAVEXEC,
 }
 DOCUMENT_KEYS: tuple[str, ...] = (
     *PROFILE_TABLES,
@@ -328,9 +330,9 @@ class RobotProfile:
     """A loaded, checked, read-only robot profile.
 
     ``robot``, ``lidar``, ``camera``, ``plc`` and ``executive`` are :class:`Section` s,
-    ``nav`` the
-    navigation parameters (:class:`~nav_stack.config.ros.NavParams`); ``warnings``
-    lists every warning, ``sources`` the files it came from, in order.
+    ``nav`` the ROS navigation parameters (:class:`~nav_stack.config.ros.NavParams`),
+    ``navexec`` navexec's own (``navigation.navexec``, :mod:`nav_stack.config.tuning`);
+    ``warnings`` lists every warning, ``sources`` the files it came from, in order.
     """
 
     robot: Section
@@ -339,6 +341,7 @@ class RobotProfile:
     plc: Section
     nav: ros.NavParams
     executive: Section
+    navexec: Section
     warnings: tuple[str, ...] = ()
     sources: tuple[str, ...] = ()
     _given: _Given = field(default_factory=_Given, repr=False, compare=False)
@@ -354,6 +357,7 @@ class RobotProfile:
         """JSON-ready dict: the profile sections and ``navigation`` (resolved)."""
         out = {name: thaw(getattr(self, name)) for name in PROFILE_TABLES}
         out["navigation"] = self.nav.to_dict()
+        out["navigation"]["navexec"] = out.pop("navexec")
         return out
 
 
@@ -453,10 +457,11 @@ def _split(data: Any, root: Ctx, rep: Report, section: str | None) -> list[Piece
                 continue
             for sub, sub_body in (body or {}).items():
                 sc = c.child(sub)
-                if sub in ros.ROS_SECTIONS:
+                if sub in ros.ROS_SECTIONS or sub == "navexec":
                     pieces.extend(_pieces_of(sub, sub_body, sc, rep))
                 else:
-                    rep.warn_at(sc, f"unknown section{suggest(str(sub), ros.ROS_SECTIONS)}")
+                    rep.warn_at(sc, f"unknown section"
+                                    f"{suggest(str(sub), (*ros.ROS_SECTIONS, 'navexec'))}")
         elif key in DOCUMENT_KEYS:
             pieces.extend(_pieces_of(key, body, c, rep))
         else:
@@ -637,6 +642,7 @@ def _build(given: _Given, rep: Report, sources: Sequence[str], robot_checks: boo
         prof["plc"],
         nav,
         prof["executive"],
+        prof["navexec"],
         tuple(rep.warnings),
         tuple(sources),
         given,

@@ -12,8 +12,10 @@ over the next 1.5 s of the law in closed loop; it waits while that would touch
 something), and DWA takes over again. A corner is driven the same way: up to it, a
 turn in place there to face the way out, and out along the part of it that was
 checked. A robot that gets no command toward its approach pose for
-``LINE_UP_PATIENCE`` s drives on without lining up, and a drive ends early where the
-replanned path leaves its axis.
+``patience`` s drives on without lining up, and a drive ends early where the
+replanned path leaves its axis. The thresholds are :class:`LineUpParams`, the
+profile's ``navigation.navexec.line_up``; those that depend on the robot's size are
+margins beside its footprint.
 
 Nav2's split: this is the controller server's work (the path to follow in, a
 command out); the tree node that runs it only moves blackboard values
@@ -44,13 +46,28 @@ from nav_stack.controller.follow import dwa_step
 from nav_stack.geometry import Pose2D, angle_diff
 from nav_stack.kinematics import arc_pose
 
-#: Seconds without a valid command toward an approach pose before the robot drives
-#: on without lining up (the turn in place there is blocked from where it stopped).
-LINE_UP_PATIENCE = 3.0
-#: Seconds blocked on the axis before a passage drive hands back to DWA.
-AXIS_BLOCKED_PATIENCE = 10.0
-#: Seconds of the line-following law checked with the footprint before each command.
-AXIS_HORIZON = 1.5
+
+@dataclass(frozen=True)
+class LineUpParams:
+    """The straight drive's thresholds (``navigation.navexec.line_up``; the meanings
+    and units are :data:`nav_stack.config.tuning.LINE_UP`'s)."""
+
+    tight_margin: float = 0.12  # m beside the body: less to spare is a tight passage
+    corner_margin: float = 0.15  # m beyond the body's reach: a corner rounded nearer is tight
+    speed: float = 0.25  # m/s along the axis
+    look_ahead: float = 4.0  # m along the path
+    patience: float = 3.0  # s without a command toward an approach pose: drive on
+    blocked_patience: float = 10.0  # s blocked on the axis: hand back to DWA
+    horizon: float = 1.5  # s of the law checked with the footprint per command
+    pivot_margin: float = 0.07  # m round the body for the turn at a corner
+    exit_margin: float = 0.10  # m past where the rear leaves the passage
+    lateral_tolerance: float = 0.03  # m off the axis, still lined up
+    heading_tolerance: float = 0.05  # rad off the axis, still lined up
+
+    @classmethod
+    def from_section(cls, section: Any) -> LineUpParams:
+        """From the profile's ``navexec.line_up`` section (a mapping)."""
+        return cls(**{k: section[k] for k in cls.__dataclass_fields__})
 
 
 @dataclass
@@ -94,31 +111,30 @@ class LineUpController:
 
     ``dwa``: a :class:`~nav_stack.dwa.planner.DWAPlanner`; ``planner``: makes the
     plan to an approach pose (``make_plan(costmap, start, goal)``); ``footprint``
-    ``(N, 2)``: the body in base_link, or None for DWA alone; ``tight`` (m): the path
-    clearance below which a place is a passage (default: less than 12 cm to spare
-    beside the body on either side, the lab's 0.95 m passage, not its 1.25 m
-    corridors); ``speed`` (m/s): the drive along an axis; ``resolution`` (m): the
-    global costmap's, to make the footprint's rasters for it now rather than at the
-    first passage.
+    ``(N, 2)``: the body in base_link, or None for DWA alone; ``params``: the
+    thresholds (:class:`LineUpParams`). A place is a tight passage where the path's
+    clearance is less than the body's widest half-width plus ``tight_margin``, and a
+    corner is tight where the path rounds it within the body's reach plus
+    ``corner_margin``. ``resolution`` (m): the global costmap's, to make the
+    footprint's rasters for it now rather than at the first passage.
     """
 
-    def __init__(self, dwa: Any, planner: Any, footprint: Any = None, *,
-                 tight: float | None = None, speed: float = 0.25,
+    def __init__(self, dwa: Any, planner: Any, footprint: Any = None,
+                 params: LineUpParams | None = None, *,
                  resolution: float | None = None) -> None:
         self.dwa = dwa
         self.planner = planner
+        self.params = p = params or LineUpParams()
         self.footprint = None if footprint is None else np.asarray(footprint, dtype=float)
-        if tight is None and self.footprint is not None:
-            tight = float(np.max(np.abs(self.footprint[:, 1]))) + 0.12
-        self.tight = tight
-        self.speed = speed
+        self.tight: float | None = None
+        self.speed = p.speed
         if self.footprint is not None:
             fp = self.footprint
+            self.tight = float(np.max(np.abs(fp[:, 1]))) + p.tight_margin
             self._tail = float(-np.min(fp[:, 0]))  # base_link to the rear (m)
-            # a tight corner: rounded within the body's reach + 15 cm of an obstacle
-            self._corner_near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + 0.15
+            self._corner_near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + p.corner_margin
             if resolution is not None:
-                prepare_rasters(fp, resolution)
+                prepare_rasters(fp, resolution, p.pivot_margin)
         self.state = LineUpState()
         self.path: NDArray[np.float64] | None = None
         self.events: list[tuple[float, str]] = []  # drained by the caller
@@ -160,7 +176,7 @@ class LineUpController:
         ``odo`` (``odom``) and the goal (``map``); a path must have been set."""
         s = self.state
         assert self.path is not None, "step() before set_path()"
-        if s.approach is not None and lined_up(pose, s.approach):
+        if s.approach is not None and self._lined_up(pose, s.approach):
             self._done_lining_up(now)
         replan = False  # a drive that has just ended wants a fresh plan
         if s.traverse is not None:
@@ -187,9 +203,9 @@ class LineUpController:
 
     def no_command_for(self, seconds: float, now: float, why: str) -> bool:
         """Told that no valid command has come for ``seconds``: toward an approach
-        pose, after ``LINE_UP_PATIENCE`` s give up lining up (True: handled)."""
+        pose, after ``params.patience`` s give up lining up (True: handled)."""
         s = self.state
-        if s.approach is None or s.approach_path is None or seconds <= LINE_UP_PATIENCE:
+        if s.approach is None or s.approach_path is None or seconds <= self.params.patience:
             return False
         e = s.approach.entry
         self.events.append((now, f"no lining up for the {s.approach.kind} at "
@@ -226,27 +242,36 @@ class LineUpController:
             # the same mouth (within keep) on the new path along another axis: the axis
             # came from a path bent round marks since cleared (a cart just gone), so
             # take the new one
-            fresh = find_approach(path, costmap, fp, tight=self.tight)
+            fresh = self._find_approach(path, costmap)
             if (fresh is not None and math.dist(fresh.entry, a.entry) < keep
                     and abs(angle_diff(fresh.pose.theta, a.pose.theta)) > 0.15):
                 a = fresh
         if a is None:
-            a = find_approach(path, costmap, fp, tight=self.tight)
+            a = self._find_approach(path, costmap)
             if a is None:  # a tight corner: up to it, turn there, out straight
-                a = find_pivot(path, costmap, fp, near=self._corner_near)
+                a = find_pivot(path, costmap, fp, near=self._corner_near,
+                               horizon=self.params.look_ahead, margin=self.params.pivot_margin)
         if a is None or any(same_passage(a, done) for done in s.lined_up):
             s.approach = None
             return
         if a is not s.approach:
             s.approach, s.approach_since = a, now
             self.dwa.reset()
-        if lined_up(pose, a):  # drive it from here (step() starts the drive)
+        if self._lined_up(pose, a):  # drive it from here (step() starts the drive)
             return
         res = self.planner.make_plan(costmap, pose, a.pose)
         if res.found:
             s.approach_path = res.path
         else:
             s.approach = None
+
+    def _find_approach(self, path: NDArray[np.float64], costmap: Any) -> Approach | None:
+        return find_approach(path, costmap, self.footprint, tight=self.tight,
+                             horizon=self.params.look_ahead)
+
+    def _lined_up(self, pose: Pose2D, a: Approach) -> bool:
+        p = self.params
+        return lined_up(pose, a, lateral=p.lateral_tolerance, heading=p.heading_tolerance)
 
     def _done_lining_up(self, now: float) -> None:
         """The robot stands on the passage's axis: drive it."""
@@ -264,18 +289,19 @@ class LineUpController:
     def _traversing(self, pose: Pose2D, goal: Pose2D, now: float) -> bool:
         """Whether the drive goes on: until the tail is out of a passage's straight
         part (a corner: to the end of its way out), or 0.3 m before a goal on the
-        axis, or after ``AXIS_BLOCKED_PATIENCE`` s blocked."""
+        axis, or after ``params.blocked_patience`` s blocked."""
         s = self.state
         a = s.traverse
         assert a is not None
         # a passage: until the tail is out; a corner: to the end of the way out that
         # find_pivot checked (beyond it the leg may run along a wall)
-        end = a.length + (self._tail + 0.1 if a.kind == "passage" else 0.0)
+        end = a.length + (self._tail + self.params.exit_margin if a.kind == "passage" else 0.0)
         g_along, g_across, _ = axis_offsets(goal, a)
         if abs(g_across) < 0.3 and g_along < end + 0.3:
             end = g_along - 0.3
         along, _, _ = axis_offsets(pose, a)
-        blocked = s.blocked_since is not None and now - s.blocked_since > AXIS_BLOCKED_PATIENCE
+        blocked = (s.blocked_since is not None
+                   and now - s.blocked_since > self.params.blocked_patience)
         if along < end and not blocked and not self._path_leaves_axis(a, along):
             return True
         s.traverse = None
@@ -297,7 +323,7 @@ class LineUpController:
         """One cycle of the drive, on the centre line between the walls as the local
         costmap shows them where it can (:func:`centre_line`; the map's axis
         otherwise), checked with the footprint on the local costmap: the line-following
-        law driven in closed loop over the next ``AXIS_HORIZON`` s, else straight on
+        law driven in closed loop over the next ``params.horizon`` s, else straight on
         for as long, else wait."""
         s = self.state
         a = s.traverse
@@ -314,8 +340,9 @@ class LineUpController:
         v, w = follow_axis(odo.pose, line, self.speed)
         checker = self.dwa.checker
         checker.prepare(local)
-        ahead = axis_rollout(odo.pose, line, v, AXIS_HORIZON)
-        straight = arc_pose(v, 0.0, np.arange(0.1, AXIS_HORIZON + 0.01, 0.1),
+        horizon = self.params.horizon
+        ahead = axis_rollout(odo.pose, line, v, horizon)
+        straight = arc_pose(v, 0.0, np.arange(0.1, horizon + 0.01, 0.1),
                             (odo.pose.x, odo.pose.y, odo.pose.theta))
         cmd = (0.0, 0.0)
         for c, poses in (((v, w), ahead), ((v, 0.0), straight)):

@@ -15,6 +15,7 @@ One action per module, each with :meth:`~nav_stack.recovery.action.RecoveryActio
 * :mod:`~nav_stack.recovery.closest` — drive to the reachable point closest to the goal
   and look around there (:class:`ClosestReachable`).
 * :mod:`~nav_stack.recovery.settle` — after a move, stand still until the estimate is refined.
+* :mod:`~nav_stack.recovery.params` — their thresholds (:class:`RecoveryParams`).
 """
 
 from nav_stack.recovery.action import STOP, RecoveryAction, RecoveryContext
@@ -22,9 +23,10 @@ from nav_stack.recovery.back_up import BackUp
 from nav_stack.recovery.clear import ClearCostmaps
 from nav_stack.recovery.closest import ClosestReachable
 from nav_stack.recovery.manoeuvre import ManoeuvreOut
+from nav_stack.recovery.params import RecoveryParams
 from nav_stack.recovery.settle import SETTLE_TIME, Settle
 from nav_stack.recovery.spin import Spin
 from nav_stack.recovery.wait import Wait
 
 __all__ = ["SETTLE_TIME", "STOP", "BackUp", "ClearCostmaps", "ClosestReachable", "ManoeuvreOut",
-           "RecoveryAction", "RecoveryContext", "Settle", "Spin", "Wait"]
+           "RecoveryAction", "RecoveryContext", "RecoveryParams", "Settle", "Spin", "Wait"]

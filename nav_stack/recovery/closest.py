@@ -18,23 +18,18 @@ from nav_stack.controller.follow import dwa_step
 from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE
 from nav_stack.geometry import Pose2D
 from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from nav_stack.recovery.params import RecoveryParams
 from nav_stack.recovery.spin import Spin
 
-#: Cost at or below which a cell has room for the body (not against a wall).
-COMFORTABLE_COST = 128
-#: Nearer than this (m) the robot is as close as it gets: it only looks around.
-NEAR_ENOUGH = 0.3
-#: Progress (m nearer) that resets the stuck timer, and how long without it is stuck (s).
-PROGRESS_STEP = 0.2
-STUCK_AFTER = 20.0
-DRIVE_TIMEOUT = 90.0
-LOOK_TIMEOUT = 40.0
 
-
-def closest_reachable(costmap: Any, here: Pose2D, goal: Pose2D) -> tuple[Pose2D, float] | None:
+def closest_reachable(costmap: Any, here: Pose2D, goal: Pose2D,
+                      params: RecoveryParams | None = None) -> tuple[Pose2D, float] | None:
     """The reachable point nearest ``goal`` from ``here`` on ``costmap`` (``map``),
-    facing the goal, and its distance from the goal; None when ``here`` is off the
-    map or in an obstacle, or the point is within ``NEAR_ENOUGH`` of ``here``."""
+    preferring cells no costlier than ``closest_comfortable_cost`` (room for the body,
+    not against a wall), facing the goal, and its distance from the goal; None when
+    ``here`` is off the map or in an obstacle, or the point is within
+    ``closest_near_enough`` of ``here`` (it is as close as it gets)."""
+    p = params or RecoveryParams()
     data = costmap.data
     col, row = (int(v) for v in costmap.world_to_cell([here.x, here.y]).reshape(-1)[:2])
     if not (0 <= row < data.shape[0] and 0 <= col < data.shape[1]):
@@ -43,12 +38,12 @@ def closest_reachable(costmap: Any, here: Pose2D, goal: Pose2D) -> tuple[Pose2D,
     mine = labels == labels[row, col]
     if labels[row, col] == 0:
         return None
-    comfy = mine & (data <= COMFORTABLE_COST)
+    comfy = mine & (data <= p.closest_comfortable_cost)
     rows, cols = np.nonzero(comfy if comfy.any() else mine)
     xy = costmap.cell_to_world(np.stack([cols, rows], axis=1))
     g = np.array([goal.x, goal.y])
     k = int(np.argmin(np.hypot(*(xy - g).T)))
-    if np.hypot(*(xy[k] - [here.x, here.y])) < NEAR_ENOUGH:
+    if np.hypot(*(xy[k] - [here.x, here.y])) < p.closest_near_enough:
         return None
     target = Pose2D(float(xy[k, 0]), float(xy[k, 1]),
                     math.atan2(g[1] - xy[k, 1], g[0] - xy[k, 0]))
@@ -56,22 +51,24 @@ def closest_reachable(costmap: Any, here: Pose2D, goal: Pose2D) -> tuple[Pose2D,
 
 
 class ClosestReachable(RecoveryAction):
-    """Drive to the :func:`closest_reachable` point with DWA (given up when stuck for
-    ``STUCK_AFTER`` or after ``DRIVE_TIMEOUT``), then turn 360° at ``spin_speed``
-    where there is room; without a point (or a plan there) only the turn."""
+    """Drive to the :func:`closest_reachable` point with DWA (given up after
+    ``closest_stuck_after`` s without ``closest_progress`` m of progress, or after
+    ``closest_drive_timeout``), then turn 360° at ``spin_speed`` where there is room;
+    without a point (or a plan there) only the turn. ``params``: :class:`RecoveryParams`."""
 
     kind = "closest_reachable"
     moves = True
 
-    def __init__(self, spin_speed: float) -> None:
+    def __init__(self, spin_speed: float, params: RecoveryParams | None = None) -> None:
         super().__init__()
         self.spin_speed = spin_speed
+        self.params = p = params or RecoveryParams()
         self._phase = "look"
         self._target: Pose2D | None = None
         self._path: Any = None
         self._best: tuple[float, float] | None = None  # (distance left, when) of the last progress
         self._t0 = 0.0
-        self._look = Spin(2 * math.pi, spin_speed, "look", timeout=LOOK_TIMEOUT)
+        self._look = Spin(2 * math.pi, spin_speed, "look", timeout=p.closest_look_timeout)
 
     def start(self, ctx: RecoveryContext) -> str | None:
         super().start(ctx)
@@ -87,7 +84,7 @@ class ClosestReachable(RecoveryAction):
         est, cm, goal = ctx.pose, ctx.global_costmap, ctx.goal
         if goal is None or est is None or cm is None or ctx.planner is None or ctx.dwa is None:
             return
-        found = closest_reachable(cm, est, goal)
+        found = closest_reachable(cm, est, goal, self.params)
         if found is None:
             return
         target, off = found
@@ -122,9 +119,10 @@ class ClosestReachable(RecoveryAction):
         res = dwa_step(ctx.dwa, m2o, odo, self._path, self._target, local)
         self.dwa_result = res
         left = est.distance_to(self._target)
-        if self._best is None or left < self._best[0] - PROGRESS_STEP:
+        p = self.params
+        if self._best is None or left < self._best[0] - p.closest_progress:
             self._best = (left, ctx.now)
-        stuck = ctx.now - self._best[1] > STUCK_AFTER  # no progress (a person, a ghost)
-        if res.goal_reached or stuck or elapsed > DRIVE_TIMEOUT:
+        stuck = ctx.now - self._best[1] > p.closest_stuck_after  # a person, a ghost
+        if res.goal_reached or stuck or elapsed > p.closest_drive_timeout:
             return True, STOP
         return False, STOP if res.reason else tuple(float(c) for c in res.cmd)

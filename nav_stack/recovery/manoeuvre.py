@@ -22,11 +22,8 @@ from nav_stack.geometry import Pose2D, compose_arrays
 from nav_stack.kinematics import arc_pose
 from nav_stack.manoeuvre import ManoeuvrePlanner
 from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from nav_stack.recovery.params import RecoveryParams
 from nav_stack.recovery.spin import TurnCounter
-
-#: How far out the cells a robot stuck touching stands on may be left (m): the moves
-#: may leave them, never go deeper (:mod:`nav_stack.dwa.escape`).
-ESCAPE_MARGIN = 0.05
 
 #: Batches of the search run per cycle (:meth:`ManoeuvrePlanner.step`; about 8 ms
 #: each here), the robot held still meanwhile: the worst case, its whole ``max_nodes``
@@ -34,8 +31,6 @@ ESCAPE_MARGIN = 0.05
 #: instead of stalling one.
 SEARCH_BATCHES = 4
 
-#: How long the robot waits for a move's way to clear before it gives up (s).
-BLOCKED_PATIENCE = 5.0
 
 
 class ManoeuvreOut(RecoveryAction):
@@ -51,8 +46,9 @@ class ManoeuvreOut(RecoveryAction):
     kind = "manoeuvre"
     moves = True
 
-    def __init__(self) -> None:
+    def __init__(self, params: RecoveryParams | None = None) -> None:
         super().__init__()
+        self.params = params or RecoveryParams()
         self._global_checker: FootprintChecker | None = None  # the footprint on the global map
         self._guard: EscapeGuard | None = None
         self._search: ManoeuvrePlanner | None = None  # while it runs, over several cycles
@@ -81,7 +77,8 @@ class ManoeuvreOut(RecoveryAction):
         path[-1, 2] = (o2m @ goal).theta
         if self._global_checker is None or self._global_checker.resolution != cm.resolution:
             self._global_checker = FootprintChecker(ctx.checker.footprint, cm.resolution)
-            self._guard = EscapeGuard(ctx.checker.footprint, ESCAPE_MARGIN + cm.resolution)
+            self._guard = EscapeGuard(ctx.checker.footprint,
+                                      self.params.manoeuvre_escape_margin + cm.resolution)
         to_map = m2o.as_array()
         here = odo.pose.as_array()
         in_odom = self._guarded_costs(ctx.checker, ctx.local_costmap, here)
@@ -91,7 +88,8 @@ class ManoeuvreOut(RecoveryAction):
             a, b = in_odom(poses), in_map(compose_arrays(to_map, poses))
             return np.where((a < 0) | (b < 0), -1.0, np.maximum(a, b))
 
-        search = ManoeuvrePlanner(odo.pose.as_array(), path, costs)
+        search = ManoeuvrePlanner(odo.pose.as_array(), path, costs,
+                                  max_nodes=self.params.manoeuvre_max_nodes)
         if search.done:  # nothing to search: touching already, or on the path
             return search.reason
         self._search, self._to_map = search, to_map
@@ -123,7 +121,7 @@ class ManoeuvreOut(RecoveryAction):
         """One cycle: each move at its (v, ω) until odometry shows its length (or
         angle) done; the rest of the move is checked on the newest local costmap
         first, and the robot waits while it would touch something (it gives up after
-        ``BLOCKED_PATIENCE``)."""
+        ``manoeuvre_blocked_patience``)."""
         man, odo = self._found, ctx.odometry
         total = sum(p.duration for p in man.moves) if man else 0.0
         if man is None or elapsed > 2.0 * total + 10.0:
@@ -148,7 +146,7 @@ class ManoeuvreOut(RecoveryAction):
         if (self._guarded_costs(ctx.checker, ctx.local_costmap, here)(poses) < 0.0).any():
             if self._blocked_since is None:
                 self._blocked_since = ctx.now
-            return ctx.now - self._blocked_since > BLOCKED_PATIENCE, STOP
+            return ctx.now - self._blocked_since > self.params.manoeuvre_blocked_patience, STOP
         self._blocked_since = None
         return False, (p.v, p.w)
 
@@ -160,7 +158,8 @@ class ManoeuvreOut(RecoveryAction):
         checker.prepare(costmap)
         if not checker.collides(here[None])[0]:
             return checker.costs
-        costmap, (pts, limits) = escape_costmap(costmap, self._guard, here, ESCAPE_MARGIN)
+        costmap, (pts, limits) = escape_costmap(costmap, self._guard, here,
+                                                self.params.manoeuvre_escape_margin)
         checker.prepare(costmap)
         if not len(pts):
             return checker.costs

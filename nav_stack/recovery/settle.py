@@ -3,12 +3,13 @@
 A spin or a back-up spreads AMCL's particles by centimetres, and the next move is
 often past the corner that stopped the robot: it needs the pose, not the spread.
 After a recovery that moved the robot it holds at zero until the estimate reports
-itself refined against the map at rest, or ``SETTLE_TIME`` has passed.
+itself refined against the map at rest, or ``settle_time`` (the profile's
+``navexec.recovery``) has passed: without map features the estimate never settles.
 """
 
 from __future__ import annotations
 
-#: The longest hold after a move (s): without map features the estimate never settles.
+#: The longest hold after a move (s), without a profile (RecoveryParams.settle_time).
 SETTLE_TIME = 2.0
 
 

@@ -1,0 +1,138 @@
+"""navexec's own navigation parameters: the profile's ``navigation.navexec`` section.
+
+Beside the ROS sections, these are the values navexec adds to ROS's navigation: the
+straight drive through tight passages and round tight corners (``line_up``), route
+keeping against detours (``route``), the collision monitor (``collision_monitor``),
+the recoveries' own thresholds (``recovery``), the safety guards (``guards``) and the
+goal check (``goal``). Every one has a unit and a meaning; where a threshold depends
+on the robot's size it is a margin beside the footprint (a passage is tight when the
+body has less than ``line_up.tight_margin`` to spare on either side), so a robot of
+another size gets thresholds of its own from the same values.
+
+Each module that uses them has a parameter dataclass with the same names and
+defaults (``tests/test_tuning.py`` holds them equal), so it can be used on its own.
+"""
+
+from __future__ import annotations
+
+from nav_stack.config.schema import Group, Table, integer, real
+
+LINE_UP: Table = {
+    "tight_margin": real(
+        0.12, "a passage is tight (driven straight along its axis) where the path leaves "
+        "the body less than this to spare on either side (m)", ge=0, le=1),
+    "corner_margin": real(
+        0.15, "a corner is tight (driven up to, turned on, driven out of) where the path "
+        "rounds it within the body's reach (its farthest point from base_link) plus this "
+        "of an obstacle (m)", ge=0, le=1),
+    "speed": real(0.25, "speed of the straight drive (m/s)", gt=0, le=3),
+    "look_ahead": real(4.0, "how far along the path a tight place is looked for (m)",
+                       gt=0, le=50),
+    "patience": real(
+        3.0, "time without a valid command toward an approach pose before the robot "
+        "drives on without lining up (s)", gt=0, le=600),
+    "blocked_patience": real(
+        10.0, "time blocked on the axis before the straight drive hands back to DWA (s)",
+        gt=0, le=600),
+    "horizon": real(
+        1.5, "time of the line-following law checked with the footprint before each "
+        "command of the straight drive (s)", gt=0, le=10),
+    "pivot_margin": real(
+        0.07, "room kept round the body for the turn in place at a tight corner (m)",
+        ge=0, le=0.5),
+    "exit_margin": real(
+        0.10, "the straight drive ends this far past the point where the body's rear "
+        "leaves the passage (m)", ge=0, le=2),
+    "lateral_tolerance": real(
+        0.03, "how far off the axis the robot may stand and count as lined up (m)",
+        gt=0, le=0.5),
+    "heading_tolerance": real(
+        0.05, "how far off the axis' heading the robot may stand and count as lined up "
+        "(rad)", gt=0, le=0.5),
+}
+
+ROUTE: Table = {
+    "patience": real(
+        10.0, "a detour replaces the route only after detours have been offered this long "
+        "on end (s); 0 takes every new plan", ge=0, le=600),
+    "detour_ratio": real(
+        1.25, "a new plan is a detour when longer than this times the rest of the route "
+        "plus detour_margin", ge=1, le=10),
+    "detour_margin": real(1.0, "see detour_ratio (m)", ge=0, le=100),
+}
+
+COLLISION_MONITOR: Table = {
+    "stop_margin": real(
+        0.03, "a command stops when its motion brings the body within this of a scan point "
+        "(m)", ge=0, le=0.5),
+    "slow_margin": real(
+        0.05, "within this of a point (beyond stop_margin) the command slows (m)", ge=0,
+        le=1),
+    "slow_ratio": real(0.5, "the speed kept near a point (fraction)", gt=0, le=1),
+    "time_horizon": real(
+        1.0, "how far ahead a command's motion is checked (s)", gt=0, le=10),
+    "steps": integer(10, "poses checked along that motion", ge=1, le=200),
+    "min_points": integer(
+        2, "scan points needed inside a zone before it acts (fewer are noise)", ge=1,
+        le=100),
+    "obstacle_gap": real(
+        0.05, "points nearer each other than this are one obstacle (m)", gt=0, le=1),
+}
+
+RECOVERY: Table = {
+    "settle_time": real(
+        2.0, "after a recovery that moved, stand still this long for the estimate (s)",
+        ge=0, le=60),
+    "closest_near_enough": real(
+        0.3, "closest_reachable: nearer than this to the reachable point, only look round "
+        "(m)", ge=0, le=10),
+    "closest_progress": real(
+        0.2, "closest_reachable: getting this much nearer resets its stuck timer (m)",
+        gt=0, le=10),
+    "closest_stuck_after": real(
+        20.0, "closest_reachable: time without progress before it gives up (s)", gt=0,
+        le=600),
+    "closest_drive_timeout": real(
+        90.0, "closest_reachable: longest drive to the point (s)", gt=0, le=3600),
+    "closest_look_timeout": real(
+        40.0, "closest_reachable: longest look round there (s)", gt=0, le=3600),
+    "closest_comfortable_cost": integer(
+        128, "closest_reachable: the costliest cell counted as room for the body (0-252)",
+        ge=1, le=252),
+    "manoeuvre_escape_margin": real(
+        0.05, "manoeuvre: how far beyond the cells it stands on a robot touching an "
+        "obstacle may move (m; never deeper)", ge=0, le=0.5),
+    "manoeuvre_blocked_patience": real(
+        5.0, "manoeuvre: time waiting for a move's way to clear before giving up (s)",
+        gt=0, le=600),
+    "manoeuvre_max_nodes": integer(
+        12000, "manoeuvre: poses the search may expand before it gives up", ge=100,
+        le=1_000_000),
+}
+
+GUARDS: Table = {
+    "scan_max_age": real(0.3, "oldest lidar scan the robot drives on (s)", gt=0, le=10),
+    "odom_max_age": real(0.3, "oldest odometry the robot drives on (s)", gt=0, le=10),
+    "camera_max_age": real(
+        1.0, "oldest camera frame a step that needs the camera waits on (s)", gt=0, le=60),
+    "loc_grace": real(
+        3.0, "how long the localisation may be unsure before the robot stops (s)", ge=0,
+        le=600),
+    "resume_after": real(
+        0.5, "every guard healthy this long before the mission resumes (s)", ge=0, le=60),
+}
+
+GOAL: Table = {
+    "settle_timeout": real(
+        4.0, "at a goal, how long the robot holds still for the estimate refined at rest "
+        "(s)", ge=0, le=60),
+}
+
+NAVEXEC: Table = {
+    "line_up": Group(LINE_UP, "tight passages and corners driven straight"),
+    "route": Group(ROUTE, "keeping the route against detours"),
+    "collision_monitor": Group(COLLISION_MONITOR, "the last check on every command"),
+    "recovery": Group(RECOVERY, "the recoveries' own thresholds"),
+    "guards": Group(GUARDS, "the safety guards' freshness limits"),
+    "goal": Group(GOAL, "reaching a goal"),
+}
