@@ -15,6 +15,7 @@ import argparse
 import importlib
 import logging
 import math
+import os
 import sys
 from collections.abc import Sequence
 
@@ -167,6 +168,9 @@ def main(argv: Sequence[str] | None = None) -> int:
     except KeyboardInterrupt:  # Ctrl-C outside a run's clean stop: one line, no traceback
         print("navexec: interrupted", file=sys.stderr)
         return 130
+    except BrokenPipeError:  # the output piped into a reader that stopped (| head)
+        sys.stdout = open(os.devnull, "w")  # noqa: SIM115 - so the exit flush is quiet
+        return 141
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -53,6 +53,7 @@ BASES: dict[tuple[str, ...], list[str]] = {
     ("calibrate", "linear"): ["--odom", "1", "--measured", "1.01", "--scaling-factor", "1"],
     ("calibrate", "angular"): ["--odom", "6.28", "--measured", "6.3", "--wheel-base", "0.4"],
     ("config", "check"): ["{robot}"],
+    ("config", "params"): ["move_base"],
     ("plc", "check"): ["--ip", "127.0.0.1", "--robot", "{robot}"],
     ("lidar", "decode"): ["{log}"],
     ("qr", "decode"): ["{tmp}/code.png"],

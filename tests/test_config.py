@@ -63,11 +63,20 @@ def warned(caplog: pytest.LogCaptureFixture) -> list[str]:
 # --------------------------------------------------------------------------- reference
 
 
-def test_reference_params_loads_without_warnings(caplog):
+#: What the robot's file sets that navexec does not honour (each a "not supported").
+REFERENCE_PARAMS_UNSUPPORTED = {
+    "global_costmap.publish_frequency", "local_costmap.publish_frequency",
+    "amcl.transform_tolerance", "amcl.gui_publish_rate",
+    "costmap_common.laser_scan_sensor.topic", "global_costmap.rolling_window",
+}
+
+
+def test_reference_params_loads_warning_only_what_navexec_does_not_do(caplog):
     caplog.set_level(logging.WARNING)
     p = load_profile(REFERENCE_PARAMS)
-    assert p.warnings == ()
-    assert warned(caplog) == []
+    assert all(": not supported: " in w for w in p.warnings), p.warnings
+    assert {w.split(": ")[0] for w in p.warnings} == REFERENCE_PARAMS_UNSUPPORTED
+    assert len(warned(caplog)) == len(REFERENCE_PARAMS_UNSUPPORTED)
     assert p.nav.dwa.sim_time == 4.0
     assert p.nav["DWAPlannerROS"]["vth_samples"] == 40
     assert p.nav.dwa.acc_lim_th == 0.7
@@ -126,6 +135,11 @@ def test_shipped_profile_equals_reference_params(caplog):
         return []
 
     got, ref_d = shipped.to_dict(), ref.to_dict()
+    # What navexec does not honour the shipped profile leaves out (its comment lists
+    # it); the rolling window's size is the global costmap's, which is the map's.
+    unused = {k.split(".")[-1] for k in REFERENCE_PARAMS_UNSUPPORTED} | {"width", "height"}
+    got["navigation"], ref_d["navigation"] = (without(d["navigation"], unused)
+                                              for d in (got, ref_d))
     # One ROS value differs on purpose: the map's walls go into the local costmap too
     # (static_map, see the profile's comment), which adds a static layer there.
     local, ref_local = got["navigation"]["local_costmap"], ref_d["navigation"]["local_costmap"]
@@ -519,8 +533,8 @@ def test_split_ros_files_match_reference_params(caplog):
     files = sorted(SPLIT.glob("*.yaml"))
     assert len(files) == 6
     nav = load_ros_params(files)
-    assert warned(caplog) == []
-    assert nav.warnings == ()
+    assert len(nav.warnings) == len(REFERENCE_PARAMS_UNSUPPORTED)
+    assert all(": not supported: " in w for w in nav.warnings)
     assert nav.to_dict() == load_ros_params(REFERENCE_PARAMS).to_dict()
     # The common file's string footprint and inflation_layer block came through.
     assert nav.local_costmap.footprint == tuple(tuple(p) for p in FOOTPRINT)
@@ -785,9 +799,14 @@ def only_config_command(monkeypatch):
 
 
 def test_cli_check_valid_file(only_config_command, capsys):
+    assert cli.main(["config", "check", str(REFERENCE_PROFILE)]) == 0
+    out = capsys.readouterr().out
+    assert out == f"valid: {REFERENCE_PROFILE} (0 warnings)\n"
     assert cli.main(["config", "check", str(REFERENCE_PARAMS)]) == 0
     out = capsys.readouterr().out
-    assert out == f"valid: {REFERENCE_PARAMS} (0 warnings)\n"
+    assert out.endswith(f"valid: {REFERENCE_PARAMS} ({len(REFERENCE_PARAMS_UNSUPPORTED)} "
+                        "warnings)\n")
+    assert out.count("not supported") == len(REFERENCE_PARAMS_UNSUPPORTED)
 
 
 def test_cli_check_with_warnings_is_still_valid(only_config_command, capsys, tmp_path):

@@ -401,7 +401,10 @@ def test_bounded_update_reaches_the_whole_inflation_radius() -> None:
 
 def test_rolling_global_costmap_samples_the_map() -> None:
     grid = load_map("tests/data/maps/tb3_sandbox.yaml")
-    gc = GlobalCostmap.from_params(PROFILE.nav.global_costmap, grid)  # rolling 8 m at 0.05
+    # the robot's own file: rolling 8 m at 0.05 (the runner keeps the global costmap
+    # the whole map; the class can roll)
+    ros = load_profile("tests/data/reference_params.yaml")
+    gc = GlobalCostmap.from_params(ros.nav.global_costmap, grid)
     assert gc.rolling_window and gc.shape == (160, 160)
     robot = Pose2D(-1.0, 0.7, 0.0)
     gc.update(robot_pose=robot)

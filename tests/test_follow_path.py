@@ -42,10 +42,12 @@ class _Controller:
         return ControlStep((0.3, 0.0), "dwa", "driving", SimpleNamespace(), moving=True)
 
 
-def _setup():
+def _setup(ctl=None, **options):
+    """FollowPath over ``ctl`` (default: :class:`_Controller`) on a fresh blackboard
+    with a pose, odometry, a goal 5 m ahead and a plan to it."""
     py_trees.blackboard.Blackboard.clear()
-    ctl = _Controller()
-    node = FollowPath(ctl, progress_time=20.0)
+    ctl = ctl or _Controller()
+    node = FollowPath(ctl, **{"progress_time": 20.0, **options})
     bb = py_trees.blackboard.Client(name="test")
     for key in ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_plan",
                 "local_costmap", "global_costmap", "mission"):

@@ -9,6 +9,9 @@
   "config"}``, where ``config`` is the whole resolved configuration (the profile
   sections and ``navigation`` with every ROS parameter, defaults filled in and the
   costmaps resolved), or null when invalid.
+* ``params [SECTION] [--unsupported]``: every parameter navexec reads, section by
+  section (the ROS ones and navexec's own ``navexec.*``), with its default, meaning
+  and whether navexec honours it (``not supported: ...`` says what it does instead).
 """
 
 from __future__ import annotations
@@ -87,6 +90,53 @@ def _run_check(args: argparse.Namespace) -> int:
     return EXIT_BAD_INPUT
 
 
+def parameter_rows(section: str | None = None) -> list[tuple[str, str, str, str]]:
+    """``(name, default, meaning, support)`` of every parameter, or of one section's
+    (a ROS section, ``navexec`` or ``navexec.<group>``); support is empty when it acts."""
+    from nav_stack.config import ros
+    from nav_stack.config.schema import ANY, Group
+    from nav_stack.config.tuning import NAVEXEC
+
+    tables: dict[str, Any] = {
+        "costmap": ros.COSTMAP, "static_layer": ros.STATIC_LAYER,
+        "obstacle_layer": ros.OBSTACLE_LAYER, "voxel_layer": ros.VOXEL_LAYER,
+        "inflation_layer": ros.INFLATION_LAYER, "observation_source": ros.SOURCE,
+        "GlobalPlanner": ros.GLOBAL_PLANNER, "DWAPlannerROS": ros.DWA, "amcl": ros.AMCL,
+        "move_base": ros.MOVE_BASE,
+        **{f"navexec.{g}": spec.table for g, spec in NAVEXEC.items() if isinstance(spec, Group)},
+    }
+    rows = []
+    for name, table in tables.items():
+        if section is not None and name != section and not name.startswith(f"{section}."):
+            continue
+        for key, p in table.items():
+            if isinstance(p, Group):
+                continue
+            support = ""
+            if p.unsupported:
+                acts = p.acts_as
+                shown = ("any value" if acts is ANY else
+                         " or ".join(repr(v) for v in sorted(acts)) if isinstance(acts, frozenset)
+                         else repr(acts))
+                support = f"not supported (acts as {shown}): {p.unsupported}"
+            elif key in ros.ROS_IGNORES and not name.startswith("navexec"):
+                support = "ROS's own node ignores it too"
+            rows.append((f"{name}.{key}", repr(p.default), p.doc, support))
+    return rows
+
+
+def _run_params(args: argparse.Namespace) -> int:
+    rows = parameter_rows(args.section)
+    if not rows:
+        print(f"navexec config params: no section {args.section!r}", file=sys.stderr)
+        return EXIT_BAD_INPUT
+    if args.unsupported:
+        rows = [r for r in rows if r[3].startswith("not supported")]
+    for name, default, doc, support in rows:
+        print(f"{name} = {default}\n    {doc}" + (f"\n    {support}" if support else ""))
+    return EXIT_OK
+
+
 def register(subparsers: argparse._SubParsersAction) -> None:
     """Add ``navexec config`` and its sub-commands."""
     parser = subparsers.add_parser(
@@ -116,6 +166,18 @@ def register(subparsers: argparse._SubParsersAction) -> None:
         help="print the result and the resolved configuration as JSON",
     )
     check.set_defaults(func=_run_check)
+    params = sub.add_parser(
+        "params",
+        help="list every parameter: default, meaning, whether navexec honours it",
+        description="List the parameters navexec reads (the ROS ones under their ROS "
+        "names, and navexec's own under navexec.*) with their defaults and meanings; "
+        "those navexec accepts but does not honour say what it does instead.",
+    )
+    params.add_argument("section", nargs="?", default=None,
+                        help="only this section (e.g. move_base, navexec, navexec.line_up)")
+    params.add_argument("--unsupported", action="store_true",
+                        help="only the parameters navexec does not honour")
+    params.set_defaults(func=_run_params)
 
     def _usage(args: argparse.Namespace) -> int:
         parser.print_help(sys.stderr)

@@ -97,25 +97,25 @@ navigation:
     track_unknown_space: true
     footprint_clearing_enabled: true
     observation_sources: laser_scan_sensor
-    laser_scan_sensor: {sensor_frame: lidar_frame, data_type: LaserScan, topic: /LiDAR/LD06,
+    laser_scan_sensor: {sensor_frame: lidar_frame, data_type: LaserScan,
                         marking: true, clearing: true, obstacle_range: 4.0, raytrace_range: 4.0}
 
+  # The robot's file also set what navexec does not use (`navexec config check` on
+  # reference_params.yaml says why for each): the topic /LiDAR/LD06 above, the costmaps'
+  # publish_frequency (1.0 and 2.0), amcl's transform_tolerance 1.0 and
+  # gui_publish_rate 2.0, and an 8 m x 8 m rolling global costmap (navexec's global
+  # costmap is the whole map).
   global_costmap:
     global_frame: map
     robot_base_frame: base_link
     update_frequency: 5.0
-    publish_frequency: 1.0
     static_map: true
-    rolling_window: true
-    width: 8.0
-    height: 8.0
     resolution: 0.05
 
   local_costmap:
     global_frame: odom
     robot_base_frame: base_link
     update_frequency: 10.0
-    publish_frequency: 2.0
     # navexec's choice (the robot's file said false): the map's walls go into the
     # local costmap too, placed through map -> odom. The lidar cannot see beside its
     # wheels (limitation 3) and grazing rays thin a corner's cells, so without the map
@@ -176,8 +176,6 @@ navigation:
     odom_alpha2: 0.005
     odom_alpha3: 0.010
     odom_alpha4: 0.005
-    transform_tolerance: 1.0     # the Raspberry Pi could not keep up with less
-    gui_publish_rate: 2.0
     laser_max_beams: 30
     min_particles: 100
     max_particles: 5000

@@ -18,6 +18,7 @@ top-level value wins (navexec warns when the two differ).
 
 from __future__ import annotations
 
+import dataclasses
 import math
 import re
 from collections.abc import Mapping
@@ -27,6 +28,7 @@ from typing import Any
 import numpy as np
 
 from nav_stack.config.schema import (
+    ANY,
     BadValueError,
     Checked,
     Ctx,
@@ -460,6 +462,18 @@ DWA_ALIASES: dict[str, tuple[str, bool]] = {
 }
 
 _FRACTION = {"ge": 0.0, "le": 1.0}
+
+
+def _implemented(param: Param, values: tuple[str, ...], why: str) -> Param:
+    """``param`` (a string choice) refusing the ROS choices navexec lacks, saying so."""
+
+    def convert(value: Any) -> Any:
+        v = param.convert(value)
+        if v not in values:
+            raise BadValueError(f"{show(v)} is not supported: {why}")
+        return v
+
+    return dataclasses.replace(param, convert=convert)
 AMCL: Table = {
     "min_particles": integer(100, "fewest particles", ge=1),
     "max_particles": integer(5000, "most particles", ge=1),
@@ -493,14 +507,15 @@ AMCL: Table = {
     "laser_sigma_hit": real(0.2, "standard deviation of the hit part (m)", gt=0),
     "laser_lambda_short": real(0.1, "decay of the short part (beam model)", gt=0),
     "laser_likelihood_max_dist": real(2.0, "largest distance of the likelihood field (m)", gt=0),
-    "laser_model_type": string(
-        "likelihood_field",
-        "sensor model",
-        choices=("beam", "likelihood_field", "likelihood_field_prob"),
-    ),
-    "odom_model_type": string(
-        "diff", "motion model", choices=("diff", "omni", "diff-corrected", "omni-corrected")
-    ),
+    "laser_model_type": _implemented(
+        string("likelihood_field", "sensor model",
+               choices=("beam", "likelihood_field", "likelihood_field_prob")),
+        ("likelihood_field",), "navexec's AMCL has the likelihood_field model only"),
+    "odom_model_type": _implemented(
+        string("diff", "motion model",
+               choices=("diff", "omni", "diff-corrected", "omni-corrected")),
+        ("diff", "diff-corrected"), "navexec drives a differential-drive robot: diff and "
+        "diff-corrected only"),
     "odom_alpha1": real(0.2, "rotation noise from rotation", ge=0),
     "odom_alpha2": real(0.2, "rotation noise from translation", ge=0),
     "odom_alpha3": real(0.2, "translation noise from translation", ge=0),
@@ -649,6 +664,99 @@ PLANNER_PLUGINS: dict[str, tuple[str, ...]] = {
     "base_global_planner": ("global_planner/GlobalPlanner",),
     "base_local_planner": ("dwa_local_planner/DWAPlannerROS",),
 }
+
+# --------------------------------------------------------------------------- not supported
+
+_NO_TOPICS = "navexec publishes no ROS topics; the Rerun log (navexec run --rrd) shows it"
+_FIXED_FRAMES = ("frames are fixed: map, odom, base_link, lidar_frame (REP-105); the "
+                 "lidar's pose is the profile's lidar.mount")
+_IN_PROCESS = ("navexec hands poses between its parts in-process, never stale; late "
+               "scans or odometry stop the robot (navexec.guards)")
+_FLAT = "navexec's costmaps are 2-D (the LD06 scans one plane): heights are not modelled"
+_NO_RECONFIGURE = "navexec has no dynamic_reconfigure: the profile is read at the start"
+_BEAM = "navexec's AMCL has the likelihood_field model only (no beam model)"
+_BEAMSKIP = "beam skipping is not implemented (ROS has it for likelihood_field_prob only)"
+_ONE_MAP = "the map is read once at the start, from the mission's world or --map"
+
+#: ROS parameters the loader accepts but navexec does not honour: name -> (what navexec
+#: does instead, the value it behaves as; None: the parameter's default, ANY: none).
+UNSUPPORTED: dict[str, tuple[str, Any]] = {
+    # costmap_2d
+    "robot_base_frame": (_FIXED_FRAMES, None),
+    "transform_tolerance": (_IN_PROCESS, None),
+    "publish_frequency": (_NO_TOPICS, None),
+    "always_send_full_costmap": (_NO_TOPICS, None),
+    "footprint_topic": ("the footprint is the profile's (footprint), fixed for the run", None),
+    "min_obstacle_height": (_FLAT, None),
+    "max_obstacle_height": (_FLAT, None),
+    "origin_z": (_FLAT, None),
+    "z_resolution": (_FLAT, None),
+    "z_voxels": (_FLAT, None),
+    "unknown_threshold": (_FLAT, None),
+    "mark_threshold": (_FLAT, None),
+    "publish_voxel_map": (_NO_TOPICS, None),
+    "map_topic": (_ONE_MAP, None),
+    "first_map_only": (_ONE_MAP, True),
+    "subscribe_to_updates": (_ONE_MAP, None),
+    "topic": ("scans come from the profile's lidar (its driver or twin), whatever the "
+              "topic", ANY),
+    "sensor_frame": (_FIXED_FRAMES, frozenset({"", "lidar_frame"})),
+    "observation_persistence": ("the obstacle layer uses the newest scan; "
+                                "marking_confirmations and obstacle_timeout keep evidence",
+                                None),
+    "expected_update_rate": ("a silent lidar stops the robot after "
+                             "navexec.guards.scan_max_age", None),
+    "data_type": ("navexec's obstacle layer takes the LD06's LaserScan", "LaserScan"),
+    "map_type": (f"{_FLAT}; a voxel layer acts as an obstacle layer", None),
+    # global_planner
+    "use_quadratic": ("navexec's search is an exact 8-connected Dijkstra or A* on the "
+                      "cells' costs; no potential is interpolated", ANY),
+    "use_grid_path": ("the path always follows the cells of that search", True),
+    "old_navfn_behavior": ("navexec's search is its own, neither navfn's nor "
+                           "global_planner's potential", None),
+    "visualize_potential": (_NO_TOPICS, None),
+    "publish_potential": (_NO_TOPICS, False),
+    "publish_scale": (_NO_TOPICS, None),
+    "planner_window_x": ("the planner always searches the whole map", None),
+    "planner_window_y": ("the planner always searches the whole map", None),
+    # dwa_local_planner
+    "publish_traj_pc": (_NO_TOPICS, None),
+    "publish_cost_grid_pc": (_NO_TOPICS, None),
+    "global_frame_id": (_FIXED_FRAMES, None),
+    "odom_topic": ("odometry comes from the PLC link (or its twin)", None),
+    "restore_defaults": (_NO_RECONFIGURE, None),
+    # amcl
+    "gui_publish_rate": (_NO_TOPICS, None),
+    "save_pose_rate": ("the pose is not saved between runs: a floor code localises the "
+                       "robot (localise_qr)", -1.0),
+    "use_map_topic": (_ONE_MAP, None),
+    "laser_z_short": (_BEAM, None),
+    "laser_z_max": (_BEAM, None),
+    "laser_lambda_short": (_BEAM, None),
+    "odom_alpha5": ("only omni motion models use it; navexec's are diff and diff-corrected",
+                    None),
+    "odom_frame_id": (_FIXED_FRAMES, None),
+    "base_frame_id": (_FIXED_FRAMES, None),
+    "tf_broadcast": ("map -> odom always goes to the controller (and to a recording)", None),
+    "do_beamskip": (_BEAMSKIP, None),
+    "beam_skip_distance": (_BEAMSKIP, None),
+    "beam_skip_threshold": (_BEAMSKIP, None),
+    "beam_skip_error_threshold": (_BEAMSKIP, None),
+}
+#: Parameters ROS's own nodes accept and never use: they act as in ROS by doing nothing.
+ROS_IGNORES = ("acc_lim_trans", "stop_time_buffer", "scaling_speed", "max_scaling_factor",
+               "holonomic_robot")
+
+
+def _mark_unsupported(table: dict[str, Any]) -> None:
+    for key, (instead, acts_as) in UNSUPPORTED.items():
+        if key in table and isinstance(table[key], Param) and not table[key].unsupported:
+            table[key] = not_supported(table[key], instead, acts_as)
+
+
+for _table in (COSTMAP, STATIC_LAYER, OBSTACLE_LAYER, VOXEL_LAYER, SOURCE, GLOBAL_PLANNER,
+               DWA, AMCL, MOVE_BASE):
+    _mark_unsupported(_table)
 
 COSTMAP_SECTIONS = ("costmap_common", "global_costmap", "local_costmap")
 PLAIN_SECTIONS: dict[str, tuple[Table, dict[str, tuple[str, bool]]]] = {
@@ -964,7 +1072,16 @@ class CostmapResolver:
                 origin[key] = g
         if kind in ("obstacle", "voxel"):
             where = origin.get("observation_sources")
-            for src in dict.fromkeys(values["observation_sources"].split()):
+            names = list(dict.fromkeys(values["observation_sources"].split()))
+            at = where.path if where else f"{path}.observation_sources"
+            if not names and values["enabled"] and where is not None:
+                rep.warn_for(at, "is empty: the layer marks nothing (the lidar is not used "
+                                 "for obstacles)", where)
+            elif len(names) > 1:
+                rep.warn_for(at, f"not supported: more than one source; navexec has one lidar "
+                                 f"and feeds its scans through '{names[0]}' ("
+                                 f"{', '.join(repr(n) for n in names[1:])} not used)", where)
+            for src in names:
                 raws = nested.get(src, []) + top_subs.get(src, [])
                 if not raws:
                     rep.error_for(
@@ -1032,6 +1149,7 @@ def resolve_nav(given: Mapping[str, Any], rep: Report) -> NavParams:
     glob = resolver.resolve("global_costmap", [parts["costmap_common"], parts["global_costmap"]])
     loc = resolver.resolve("local_costmap", [parts["costmap_common"], parts["local_costmap"]])
     resolver.report_unused()
+    _frame_checks(glob, loc, parts, rep)
     # costmap_common on its own, for reference; its problems were reported above.
     common = resolver.resolve("costmap_common", [parts["costmap_common"]], Report(quiet=True))
     return NavParams(
@@ -1043,6 +1161,36 @@ def resolve_nav(given: Mapping[str, Any], rep: Report) -> NavParams:
         plain["amcl"],
         plain["move_base"],
     )
+
+
+def _given_in(key: str, parts: Mapping[str, CostmapGiven], *sections: str) -> Given | None:
+    """Where ``key`` was last written among ``sections`` (later ones win)."""
+    found = None
+    for sec in sections:
+        g = parts[sec].top.get(key)
+        found = g if g is not None else found
+    return found
+
+
+def _frame_checks(glob: CostmapParams, loc: CostmapParams, parts: Mapping[str, CostmapGiven],
+                  rep: Report) -> None:
+    """What navexec fixes about the costmaps: the global one covers the whole map in
+    ``map``; the local one rolls with the robot in ``odom``."""
+    chain = ("costmap_common", "global_costmap")
+    if glob["rolling_window"]:
+        g = _given_in("rolling_window", parts, *chain)
+        rep.warn_for(g.path if g else "global_costmap.rolling_window",
+                     "not supported: navexec's global costmap always covers the whole map "
+                     "at the map's resolution (its width, height, resolution and origin are "
+                     "the map's); a rolling window is the local costmap's", g)
+    for costmap, frame, sections in ((glob, "map", chain),
+                                     (loc, "odom", ("costmap_common", "local_costmap"))):
+        g = _given_in("global_frame", parts, *sections)
+        if g is not None and g.value != frame:  # (ROS's default 'map' for both is unset)
+            rep.warn_for(g.path,
+                         f"not supported: {show(costmap['global_frame'])}; the "
+                         f"{sections[-1].split('_')[0]} costmap is kept in '{frame}' "
+                         "(REP-105)", g)
 
 
 def _move_base_checks(mb: Section, given: Checked, rep: Report) -> None:

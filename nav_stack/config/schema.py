@@ -191,8 +191,9 @@ class Param:
 
     ``unsupported``: empty for a parameter that acts as its meaning says; otherwise
     what navexec does instead (a ROS parameter it accepts, so that a ROS file loads,
-    but does not honour). A file that sets such a parameter to anything but its
-    default gets a "not supported" warning with that text.
+    but does not honour). A file that sets such a parameter to anything but
+    ``acts_as`` (the value whose meaning navexec's behaviour matches, or a frozenset
+    of them; :data:`ANY`: none does) gets a "not supported" warning with that text.
     """
 
     convert: Converter
@@ -200,11 +201,27 @@ class Param:
     kind: str
     doc: str
     unsupported: str = ""
+    acts_as: Any = None
 
 
-def not_supported(param: Param, instead: str) -> Param:
-    """``param`` marked as accepted but not honoured; ``instead`` says what to use."""
-    return dataclasses.replace(param, unsupported=instead)
+#: ``acts_as`` of a parameter whose every value asks for something navexec does not do.
+ANY = object()
+
+
+def not_supported(param: Param, instead: str, acts_as: Any = None) -> Param:
+    """``param`` marked as accepted but not honoured; ``instead`` says what navexec
+    does; ``acts_as`` the value navexec behaves as (default: the parameter's default)."""
+    return dataclasses.replace(param, unsupported=instead,
+                               acts_as=param.default if acts_as is None else acts_as)
+
+
+def asks_unsupported(param: Param, value: Any) -> bool:
+    """Whether ``value`` of ``param`` asks for something navexec does not do."""
+    if not param.unsupported:
+        return False
+    if isinstance(param.acts_as, frozenset):
+        return value not in param.acts_as
+    return param.acts_as is ANY or value != param.acts_as
 
 
 @dataclass(frozen=True)
@@ -504,7 +521,7 @@ def check_table(
         except BadValueError as exc:
             rep.error_at(c, str(exc))
             continue
-        if spec.unsupported and out[name].value != spec.default:
+        if asks_unsupported(spec, out[name].value):
             rep.warn_at(c, f"not supported: {spec.unsupported}")
     return out
 

@@ -632,7 +632,11 @@ class ObstacleLayer:
         stamp: float,
         source: str | None = None,
     ) -> None:
-        """Expire old marks (obstacle_timeout), clear along the rays, then mark the returns."""
+        """Expire old marks (obstacle_timeout), clear along the rays, then mark the returns.
+        A layer without sources only expires its marks (ROS runs such a layer empty)."""
+        if source is None and not self.sources:
+            self.expire(stamp)
+            return
         src = self.source(source)
         obs = observation_from(data, sensor_pose, src.inf_is_valid)
         self.expire(stamp)
