@@ -121,7 +121,8 @@ def test_shipped_profile_equals_reference_params(caplog):
     # each of which keeps ROS's behaviour at its default (off, or one return marks).
     extensions = {"plan_relative_obstacle_cost": (True, False),
                   "marking_confirmations": (3, 1), "goal_aim": (0.6, 1.0),
-                  "short_horizon_retries": (2, 0), "escape_margin": (0.06, 0.0)}
+                  "short_horizon_retries": (2, 0), "escape_margin": (0.06, 0.0),
+                  "goal_rotation_check": ("heading_error", "sim_time")}
 
     def without(d, keys):
         if isinstance(d, dict):

@@ -898,3 +898,38 @@ def test_stuck_short_of_the_aimed_tolerance_it_settles_within_the_judged_one():
     states = [far.compute(pose, (0.0, 0.0), line_plan((0, 0), (0, 0.06), 5), cm, away).state
               for _ in range(cycles + 1)]
     assert "rotating_to_goal" not in states
+
+
+def _turn_at_goal(check: str, width: float, error: float) -> list[str]:
+    """The states of a turn in place at the goal position in a corridor ``width`` m
+    wide toward a heading ``error`` rad away, cycle by cycle (the odometry follows
+    the command), until it ends or is refused."""
+    cm = corridor_world(width=width, length=8.0, resolution=RES).local_costmap(
+        (3.0, 0.0), 4.0, inscribed_radius=INSCRIBED)
+    pl = planner(goal_rotation_check=check)
+    plan, goal = line_plan((2.0, 0.0), (3.0, 0.0)), Pose2D(3.0, 0.0, error)
+    th, w, states = 0.0, 0.0, []
+    for _ in range(60):
+        r = pl.compute((3.01, 0.0, th), (0.0, w), plan, cm, goal)
+        states.append(r.state)
+        if r.goal_reached or r.reason:
+            break
+        w = r.cmd[1]
+        th += w * pl.params.sim_period
+    return states
+
+
+@pytest.mark.parametrize("width, error", [(1.3, 0.157), (1.5, 0.3)])
+def test_the_turn_to_the_goal_heading_is_checked_only_as_far_as_it_goes(width, error):
+    """ROS checks the turn in place at the goal with the command held for the whole
+    sim_time (4 s: a sweep of 30° and more) and refuses the long body a 9° turn in a
+    1.3 m corridor that leaves its rear corner 15 cm from the wall; ``heading_error``
+    checks the turn itself and its stopping overshoot, and the robot turns."""
+    assert _turn_at_goal("sim_time", width, error)[-1] == "no_valid_trajectory"
+    turned = _turn_at_goal("heading_error", width, error)
+    assert turned[-1] == "goal_reached" and "no_valid_trajectory" not in turned
+
+
+def test_a_turn_that_really_hits_the_walls_is_refused_either_way():
+    """34° in 1.3 m swings the rear corner 2.5 cm past the walls."""
+    assert _turn_at_goal("heading_error", 1.3, 0.6)[-1] == "no_valid_trajectory"

@@ -152,6 +152,10 @@ navigation:
     short_horizon_retries: 2     # navexec: 4 s rollouts all collide -> try 2 s, then 1 s
     escape_margin: 0.06          # navexec: a robot that finds itself "in collision" can move off
     goal_aim: 0.6                # navexec: stop within 3 cm / 0.03 rad, judged at 5 cm / 0.05
+    # navexec: check the turn to the goal's heading only as far as it goes (ROS rolls
+    # it out over sim_time, 110 degrees and more: the long body was refused a 9 degree
+    # turn in a 1.5 m corridor)
+    goal_rotation_check: heading_error
     latch_xy_goal_tolerance: false
     # The tuning reported sim_time 2.0, vx_samples 10, vth_samples 25 and a 10 Hz
     # controller; the file on the robot had the heavier set below.

@@ -444,6 +444,11 @@ DWA: Table = {
         "scored against the plan as the forward point is (path_distance_bias): the long "
         "body lines up with the plan, 0 = off", ge=0, le=2.0,
     ),
+    "goal_rotation_check": string(
+        "sim_time", "navexec: check the turn in place at the goal over the whole sim_time "
+        "(sim_time, ROS) or only through the heading error and stopping's overshoot "
+        "(heading_error)", choices=("sim_time", "heading_error"),
+    ),
     "goal_aim": real(
         1.0, "navexec: the controller stops within this fraction of xy_goal_tolerance and "
         "yaw_goal_tolerance; the leg is still judged at the whole tolerances (on the estimate "

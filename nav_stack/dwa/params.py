@@ -6,7 +6,8 @@ Build it from a resolved profile section with :meth:`DWAParams.from_section`
 (``DWAParams.from_section(profile.nav.dwa)``) or from keywords. These fields are
 navexec's own and keep ROS's behaviour by default: ``integration``,
 ``plan_relative_obstacle_cost``, ``footprint_bulge``, ``short_horizon_retries``,
-``escape_margin``, ``tail_point_distance`` and ``judged_xy_goal_tolerance`` (0: off;
+``escape_margin``, ``tail_point_distance``, ``goal_rotation_check`` and
+``judged_xy_goal_tolerance`` (0: off;
 :meth:`~nav_stack.dwa.planner.DWAPlanner.from_profile` sets it to the profile's
 ``xy_goal_tolerance`` when ``goal_aim`` shrinks the one the planner aims at).
 
@@ -27,6 +28,7 @@ from typing import Any
 from nav_stack.errors import InputError
 
 INTEGRATIONS = ("euler", "arc")
+GOAL_ROTATION_CHECKS = ("sim_time", "heading_error")
 
 
 @dataclass(frozen=True)
@@ -42,7 +44,12 @@ class DWAParams:
     ``plan_relative_obstacle_cost`` — score only the footprint cost a trajectory
     pays *beyond* what the plan itself pays over the same stretch (see
     :mod:`nav_stack.dwa.planner`; False: ROS's absolute cost); ``footprint_bulge`` — how far the
-    footprint checker's circle cover may exceed the footprint (m).
+    footprint checker's circle cover may exceed the footprint (m);
+    ``goal_rotation_check`` — ``"sim_time"`` checks the turn in place at the goal as
+    ROS does, the command held for the whole ``sim_time`` (4 s at 0.5 rad/s is more
+    than 110°), ``"heading_error"`` only as far as the turn goes: the heading error
+    plus the overshoot of stopping from that speed (a long body that can turn the
+    9° it needs is then not refused for a 110° sweep it would never make).
     """
 
     max_vel_trans: float = 0.55
@@ -90,6 +97,7 @@ class DWAParams:
     short_horizon_retries: int = 0
     escape_margin: float = 0.0
     tail_point_distance: float = 0.0
+    goal_rotation_check: str = "sim_time"
     judged_xy_goal_tolerance: float = 0.0
 
     def __post_init__(self) -> None:
@@ -124,6 +132,9 @@ class DWAParams:
                 problems.append(f"{lo} ({a}) must be <= {hi} ({b})")
         if self.integration not in INTEGRATIONS:
             problems.append(f"integration must be one of {INTEGRATIONS}, got {self.integration!r}")
+        if self.goal_rotation_check not in GOAL_ROTATION_CHECKS:
+            problems.append(f"goal_rotation_check must be one of {GOAL_ROTATION_CHECKS}, got "
+                            f"{self.goal_rotation_check!r}")
         if problems:
             raise InputError("DWAPlannerROS: " + "; ".join(problems))
 

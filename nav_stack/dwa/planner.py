@@ -762,10 +762,12 @@ class DWAPlanner:
             **fields_,
         )
 
-    def _check(self, pose: NDArray, vel: NDArray, sample: NDArray, cyc: _Cycle) -> tuple[bool, Any]:
-        """``checkTrajectory``: roll out and score one command with every critic."""
+    def _check(self, pose: NDArray, vel: NDArray, sample: NDArray, cyc: _Cycle,
+               params: DWAParams | None = None) -> tuple[bool, Any]:
+        """``checkTrajectory``: roll out and score one command with every critic
+        (``params``: the planner's own, or a shorter ``sim_time``)."""
         self._osc.reset()
-        out = self._score(pose, vel, sample[None, :], cyc, oscillation=False)
+        out = self._score(pose, vel, sample[None, :], cyc, oscillation=False, params=params)
         ro = out["rollout"]
         if not ro.generated[0]:
             return True, pose[None, :].copy()  # ROS scores the empty trajectory as legal
@@ -800,7 +802,12 @@ class DWAPlanner:
         if yaw_err < 0:
             w = -w
         cmd = np.array([0.0, 0.0, w])
-        ok, traj = self._check(pose, vel, cmd, cyc)
+        check = None
+        if p.goal_rotation_check == "heading_error":
+            # navexec: only as far as the turn goes, the error plus stopping's overshoot
+            sweep = abs(yaw_err) + w * w / (2.0 * max(p.acc_lim_th, 1e-9))
+            check = dataclasses.replace(p, sim_time=min(p.sim_time, sweep / abs(w) + dt))
+        ok, traj = self._check(pose, vel, cmd, cyc, check)
         if not ok:
             return self._fail("rotating in place toward the goal heading would collide", **base)
         return DWAResult((0.0, w), "rotating_to_goal", trajectory=traj, **base)
