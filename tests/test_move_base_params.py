@@ -189,3 +189,10 @@ def test_planner_frequency_0_plans_only_for_a_new_goal_or_when_asked(tmp_path):
                                             load_config([REFERENCE])).iterate()
                 if isinstance(n, ComputePath))
     assert node.planner_period == pytest.approx(1.0)
+
+
+def test_the_loaders_own_recovery_namespaces_key_cannot_be_written():
+    from nav_stack.errors import ConfigError
+
+    with pytest.raises(ConfigError, match="recovery_namespaces: is filled in by the loader"):
+        parse_profile_text("move_base: {recovery_namespaces: {0: null}}\n")

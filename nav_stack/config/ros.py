@@ -616,9 +616,10 @@ def _recovery_behaviors(value: Any) -> tuple[tuple[str, str], ...]:
 
 
 def _namespaces(value: Any) -> Mapping[str, Any]:
-    if not isinstance(value, Mapping):
-        raise BadValueError(f"must be a mapping, got {describe(value)}")
-    return value
+    if isinstance(value, Mapping) and not value:
+        return {}
+    raise BadValueError("is filled in by the loader: give each recovery behaviour's "
+                        "parameters under its own name (move_base.<name>: {...})")
 
 
 _NO_SERVICES = ("navexec offers no ROS services; `navexec plan` plans on a map from the "
