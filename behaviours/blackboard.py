@@ -153,6 +153,7 @@ class LegRecord:
     clock_start: float = 0.0  # the mission clock (MissionState.clock) when it began
     timeout: float | None = None  # s of mission clock it may take (set when driven)
     timed_out: bool = False  # its timeout ran out: no recovery, no retry
+    infeasible: bool = False  # its goal cannot be taken: no recovery, no retry
 
     def overdue(self, clock: float) -> bool:
         """Whether the leg has run past its timeout at mission clock ``clock``."""

@@ -103,7 +103,10 @@ class FollowPath(NavBehaviour):
         ctl.events.clear()
         if step.replan:
             self.set("replan_requested", "drive ended")
-        if step.mode == "axis":
+        if step.infeasible:  # the goal pose cannot be taken: no recovery would help
+            leg.infeasible = True
+            return self._fail(leg, step.reason or step.message)
+        if step.mode in ("axis", "pose"):
             self.set("cmd_vel", step.cmd)
             self._note_progress(est.pose, now)
             self.feedback_message = step.message

@@ -96,7 +96,7 @@ class RetryLeg(py_trees.decorators.Retry):
         status = super().update()
         if status == Status.RUNNING and self.decorated.status == Status.FAILURE:
             m = self.bb.get("mission") if self.bb.exists("mission") else None
-            if m is not None and m.legs and m.legs[-1].timed_out:
+            if m is not None and m.legs and (m.legs[-1].timed_out or m.legs[-1].infeasible):
                 self.feedback_message = m.legs[-1].reason or "leg timed out"
                 return Status.FAILURE
         return status

@@ -28,14 +28,15 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
              timeout: float = 300.0, settle_timeout: float = 4.0,
              line_up_footprint: Any = None, line_up: LineUpParams | None = None,
              line_up_resolution: float | None = None,
-             route: RouteKeeper | None = None,
+             route: RouteKeeper | None = None, static_map: Any = None,
              max_planning_retries: int = -1,
              name: str = "Navigate") -> py_trees.composites.Parallel:
     """The subtree that drives to ``current_goal`` (parameters: move_base's, the
     line-up of :mod:`nav_stack.controller.lineup` and the route keeping of
-    :mod:`nav_stack.route`)."""
+    :mod:`nav_stack.route`; ``static_map``: the map alone as a costmap, for the
+    controller's verdict on a goal pose it cannot take)."""
     controller = LineUpController(dwa, planner, line_up_footprint, line_up,
-                                  resolution=line_up_resolution)
+                                  resolution=line_up_resolution, static_map=static_map)
     settings = getattr(localiser, "settings", None)
     compute = ComputePath(planner, planner_frequency=planner_frequency,
                           planner_patience=planner_patience,

@@ -68,7 +68,7 @@ class RecoveryRoundRobin(NavBehaviour, py_trees.composites.Composite):
         m = mission_state(self)
         now = self.get("now", 0.0)
         used = self._used(m, self.get("current_goal"))
-        if m.legs and m.legs[-1].timed_out:
+        if m.legs and (m.legs[-1].timed_out or m.legs[-1].infeasible):
             self.set("cmd_vel", STOP)
             self.feedback_message = m.legs[-1].reason or "leg timed out"
             return None

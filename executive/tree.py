@@ -105,6 +105,13 @@ class _Hold(py_trees.behaviour.Behaviour):
             self._timer.finish()
 
 
+def _static_map(global_costmap: object) -> object:
+    """The global costmap's map alone (its static layer), or None."""
+    layered = getattr(global_costmap, "layered", global_costmap)
+    static = getattr(layered, "static_costmap", None)
+    return static() if static is not None else None
+
+
 def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.behaviour.Behaviour:
     """Navigate to the current goal, with the mission's recoveries in between tries."""
     p = stack.profile
@@ -124,6 +131,7 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         line_up=LineUpParams.from_section(tuning.line_up),
         line_up_resolution=getattr(stack.global_costmap, "resolution", None),
         route=RouteKeeper.from_section(tuning.route),
+        static_map=_static_map(stack.global_costmap),
     )
     checker = None
     if stack.local_costmap is not None:

@@ -44,6 +44,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.errors import InputError
+from nav_stack.geometry import angle_diff
 
 #: A planar pose ``(x [m], y [m], θ [rad])``.
 Pose = tuple[float, float, float]
@@ -293,3 +294,19 @@ class Encoder:
     def distance(self) -> float:
         """Total wheel distance the counted increments stand for [m]."""
         return self.count * self.scaling_factor
+
+
+class TurnCounter:
+    """The angle turned since :meth:`reset`, from odometry headings (either way)."""
+
+    def __init__(self) -> None:
+        self.turned = 0.0
+        self._last = 0.0
+
+    def reset(self, heading: float) -> None:
+        self.turned, self._last = 0.0, heading
+
+    def update(self, heading: float) -> float:
+        self.turned += abs(float(angle_diff(heading, self._last)))
+        self._last = heading
+        return self.turned

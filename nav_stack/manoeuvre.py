@@ -19,6 +19,12 @@ cost-map cost along the way (clearance). Nodes are expanded in batches of the
 ``batch`` cheapest, all their primitives checked in one call, so the search is a few
 dozen vectorised steps. :meth:`ManoeuvrePlanner.step` runs a bounded part of it, so a
 caller can spread it over control cycles with the robot held still.
+
+With a ``goal`` pose instead of a path the search ends at that pose: within
+``lateral`` of its position, and within ``heading`` of its heading or where the turn
+in place to it is free (``turn_free``); the move set then adds fine moves (5 cm,
+0.1 rad) for the last few centimetres. :class:`ManoeuvreDrive` drives a manoeuvre
+found, move by move on odometry.
 """
 
 from __future__ import annotations
@@ -27,12 +33,16 @@ import heapq
 import math
 from collections.abc import Callable
 from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.geometry import angle_diff, compose_arrays
 from nav_stack.kinematics import arc_pose
+
+#: The reason of a search to a goal pose that starts where the pose is taken already.
+ALREADY_THERE = "already at the goal pose, or free to turn to it"
 
 #: ``costs(poses (K, 3)) -> (K,)``: the footprint's cost at each pose, negative in collision.
 CostFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]
@@ -57,6 +67,15 @@ class Primitive:
     @property
     def angle(self) -> float:
         return abs(self.w) * self.duration
+
+
+def fine_primitives(speed: float = 0.05, step: float = 0.05, turn: float = 0.1,
+                    turn_speed: float = 0.2) -> tuple[Primitive, ...]:
+    """Short straight moves forward and back and small turns in place: the last
+    centimetres and degrees to a goal pose."""
+    return (Primitive(speed, 0.0, step / speed), Primitive(-speed, 0.0, step / speed),
+            Primitive(0.0, turn_speed, turn / turn_speed),
+            Primitive(0.0, -turn_speed, turn / turn_speed))
 
 
 def primitives(speed: float = 0.1, step: float = 0.15, curvatures: tuple[float, ...] = (2.0, 4.0),
@@ -119,12 +138,18 @@ class ManoeuvrePlanner:
     batch: int = 24
     sample: float = 0.03
     moves: tuple[Primitive, ...] = field(default_factory=primitives)
+    goal: ArrayLike | None = None
+    turn_free: Callable[[NDArray[np.float64], float], NDArray[np.bool_]] | None = None
     result: Manoeuvre | None = field(init=False, default=None)
     reason: str | None = field(init=False, default=None)
 
     def __post_init__(self) -> None:
         start = np.asarray(self.start, dtype=float).reshape(3)
-        self._goals = self._goal_region(start, np.asarray(self.path, dtype=float))
+        if self.goal is not None:
+            self._goals = np.asarray(self.goal, dtype=float).reshape(1, 3)
+            self.moves = (*self.moves, *fine_primitives())
+        else:
+            self._goals = self._goal_region(start, np.asarray(self.path, dtype=float))
         self._nodes = [_Node(start, 0.0, -1, -1, None)]
         at_goal, h0 = self._to_goals(start[None])
         self._open: list[tuple[float, int]] = [(h0[0], 0)]
@@ -142,7 +167,11 @@ class ManoeuvrePlanner:
         elif c0 < 0.0:
             self._finish(None, "the robot's footprint already touches an obstacle")
         elif at_goal[0]:
-            self._finish(None, "already on the path")
+            self._finish(None, ALREADY_THERE if self.goal is not None else "already on the path")
+
+    @property
+    def _what(self) -> str:
+        return "no way to the goal pose" if self.goal is not None else "no way back onto the path"
 
     # -- set-up ------------------------------------------------------------------------
     def _goal_region(self, start: NDArray, path: NDArray) -> NDArray | None:
@@ -193,7 +222,12 @@ class ManoeuvrePlanner:
             return np.zeros(len(poses), dtype=bool), np.zeros(len(poses))
         d = np.hypot(poses[:, None, 0] - g[None, :, 0], poses[:, None, 1] - g[None, :, 1])
         turn = np.abs(angle_diff(poses[:, None, 2], g[None, :, 2]))
-        at = np.any((d <= self.lateral) & (turn <= self.heading), axis=1)
+        near = d <= self.lateral
+        at = np.any(near & (turn <= self.heading), axis=1)
+        if self.turn_free is not None and self.goal is not None:
+            ask = near[:, 0] & ~at  # at the goal's position: may it turn from there?
+            if ask.any():
+                at[ask] = self.turn_free(poses[ask], float(g[0, 2]))
         return at, np.min(d + self.turn_cost * turn, axis=1)
 
     def _key(self, poses: NDArray) -> NDArray[np.int64]:
@@ -246,10 +280,10 @@ class ManoeuvrePlanner:
             self._closed.add(key)
             picked.append(i)
         if not picked:
-            self._finish(None, "no way back onto the path from here")
+            self._finish(None, self._what + " from here")
             return
         if len(self._nodes) > self.max_nodes:
-            self._finish(None, f"no way back onto the path within {self.max_nodes} poses")
+            self._finish(None, f"{self._what} within {self.max_nodes} poses")
             return
         starts = np.stack([self._nodes[i].pose for i in picked])  # (B, 3)
         b, m, s = len(picked), len(self.moves), self._rel.shape[1]
@@ -280,3 +314,55 @@ class ManoeuvrePlanner:
                     heapq.heappush(self._open, (g + 1.5 * h[bi, mi], j))
         if best is not None:
             self._finish(best[1])
+
+
+class ManoeuvreDrive:
+    """Drive a found :class:`Manoeuvre` from odometry poses: each move at its
+    ``(v, ω)`` until odometry shows its length (or angle) done. Before each command the
+    rest of the move is checked with ``costs`` (negative: collision); the robot waits
+    while it would touch something."""
+
+    def __init__(self, manoeuvre: Manoeuvre, pose: Any, now: float) -> None:
+        from nav_stack.kinematics import TurnCounter
+
+        self.manoeuvre = manoeuvre
+        self.move = 0
+        self.t0 = now
+        self.blocked_since: float | None = None
+        self._start = pose
+        self._turn = TurnCounter()
+        self._turn.reset(pose.theta)
+
+    @property
+    def duration(self) -> float:
+        """Seconds the moves take at their speeds."""
+        return sum(p.duration for p in self.manoeuvre.moves)
+
+    def step(self, pose: Any, now: float, costs: CostFn) -> tuple[str, tuple[float, float]]:
+        """One cycle at odometry ``pose``: ``("done", stop)`` after the last move,
+        ``("blocked", stop)`` while the rest of this move would touch something,
+        ``("driving", (v, ω))`` otherwise."""
+        man = self.manoeuvre
+        left = 0.0  # seconds of the current move still to drive
+        while self.move < len(man.moves):
+            p = man.moves[self.move]
+            if p.v != 0.0:
+                left = (p.length - pose.distance_to(self._start)) / abs(p.v)
+            else:
+                left = (p.angle - self._turn.update(pose.theta)) / abs(p.w)
+            if left > 0.05:
+                break
+            self.move += 1
+            self._start = pose
+            self._turn.reset(pose.theta)
+        if self.move >= len(man.moves):
+            return "done", (0.0, 0.0)
+        p = man.moves[self.move]
+        here = pose.as_array()
+        ahead = arc_pose(p.v, p.w, np.linspace(0.0, left, 8)[1:], tuple(here))
+        if (costs(ahead) < 0.0).any():
+            if self.blocked_since is None:
+                self.blocked_since = now
+            return "blocked", (0.0, 0.0)
+        self.blocked_since = None
+        return "driving", (p.v, p.w)

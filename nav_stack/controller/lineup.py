@@ -20,6 +20,18 @@ margins beside its footprint.
 Nav2's split: this is the controller server's work (the path to follow in, a
 command out); the tree node that runs it only moves blackboard values
 (:mod:`behaviours.follow_path`).
+
+At the goal's position, when the turn in place to the goal's heading would touch
+something, the controller plans the rest as a manoeuvre to the goal pose
+(:class:`~nav_stack.manoeuvre.ManoeuvrePlanner` with a ``goal``: short moves forward
+and back and turns, each checked with the footprint, ending where the pose is taken
+or the turn to it is free), searched over a few cycles with the robot held still
+and then driven move by move. When none reaches the pose on the local costmap, the
+same search on the map alone (``static_map``: what the building allows, without
+people or marks) decides: if it finds none either, the step says the goal pose
+cannot be taken (``infeasible``) and the leg fails at once with that reason, not
+after every recovery; if it finds one, something not on the map is in the way and
+the usual patience and recoveries apply.
 """
 
 from __future__ import annotations
@@ -43,8 +55,20 @@ from nav_stack.approach import (
     prepare_rasters,
 )
 from nav_stack.controller.follow import dwa_step
+from nav_stack.dwa.planner import ROTATE_BLOCKED
 from nav_stack.geometry import Pose2D, angle_diff
 from nav_stack.kinematics import arc_pose
+from nav_stack.manoeuvre import ALREADY_THERE, ManoeuvreDrive, ManoeuvrePlanner
+
+#: Manoeuvres to the goal pose tried per leg before it is called impossible.
+POSE_TRIES = 2
+#: Batches of that search per cycle, the robot held still (about 8 ms each here).
+POSE_SEARCH_BATCHES = 4
+#: Heading step (rad) of the footprint checks along a turn in place.
+TURN_STEP = 0.03
+#: Half the side (m) of the map's square round the goal that the verdict searches
+#: (a manoeuvre's moves stay within a metre or two of where they start).
+VERDICT_WINDOW = 3.0
 
 
 @dataclass(frozen=True)
@@ -80,7 +104,9 @@ class ControlStep:
     there was one). ``replan``: the controller wants a fresh global plan now (a drive
     has ended). ``moving``: the command counts toward the progress check.
     ``lined_up``: the robot has just reached an approach pose and stands still
-    (the drive starts next cycle). ``message``: for the tree's feedback.
+    (the drive starts next cycle). ``infeasible``: the goal pose cannot be taken from
+    here (``reason`` says why): recovering would not help. ``message``: for the tree's
+    feedback.
     """
 
     cmd: tuple[float, float]
@@ -92,6 +118,7 @@ class ControlStep:
     replan: bool = False
     moving: bool = False
     lined_up: bool = False
+    infeasible: bool = False
 
 
 @dataclass
@@ -104,6 +131,11 @@ class LineUpState:
     lined_up: list[Approach] = field(default_factory=list)  # driven (or given up) on this leg
     traverse: Approach | None = None
     blocked_since: float | None = None
+    pose_search: ManoeuvrePlanner | None = None  # to the goal pose, over several cycles
+    pose_drive: ManoeuvreDrive | None = None  # the manoeuvre found, being driven
+    pose_tries: int = 0  # manoeuvres to the goal pose started on this leg
+    pose_verdict: ManoeuvrePlanner | None = None  # the same search on the map alone
+    pose_verdict_why: str = ""  # why the search on the local costmap found none
 
 
 class LineUpController:
@@ -121,9 +153,10 @@ class LineUpController:
 
     def __init__(self, dwa: Any, planner: Any, footprint: Any = None,
                  params: LineUpParams | None = None, *,
-                 resolution: float | None = None) -> None:
+                 resolution: float | None = None, static_map: Any = None) -> None:
         self.dwa = dwa
         self.planner = planner
+        self.static_map = static_map  # Costmap2D of the map alone (map frame), or None
         self.params = p = params or LineUpParams()
         self.footprint = None if footprint is None else np.asarray(footprint, dtype=float)
         self.tight: float | None = None
@@ -138,6 +171,9 @@ class LineUpController:
         self.state = LineUpState()
         self.path: NDArray[np.float64] | None = None
         self.events: list[tuple[float, str]] = []  # drained by the caller
+        self._static: Any = None  # the footprint checker on static_map
+        self._verdict_args: tuple[NDArray, NDArray] = (np.zeros(3), np.zeros(3))
+        self._verdict_map: Any = None  # the map round the goal the verdict searches
 
     # -- the leg ------------------------------------------------------------------
 
@@ -176,6 +212,10 @@ class LineUpController:
         ``odo`` (``odom``) and the goal (``map``); a path must have been set."""
         s = self.state
         assert self.path is not None, "step() before set_path()"
+        if s.pose_search is not None or s.pose_drive is not None or s.pose_verdict is not None:
+            out = self._pose_manoeuvre(now, odo, local_costmap)
+            if out is not None:
+                return out
         if s.approach is not None and self._lined_up(pose, s.approach):
             self._done_lining_up(now)
         replan = False  # a drive that has just ended wants a fresh plan
@@ -194,6 +234,8 @@ class LineUpController:
         if res.goal_reached:
             return ControlStep((0.0, 0.0), mode, "goal reached", res, reached=True,
                                replan=replan)
+        if res.reason == ROTATE_BLOCKED and not approaching and self.footprint is not None:
+            return self._start_pose_manoeuvre(now, odo, map_to_odom, goal, local_costmap, res)
         if res.reason is not None:
             return ControlStep((0.0, 0.0), mode, f"no valid command: {res.reason}", res,
                                reason=res.reason, replan=replan)
@@ -214,6 +256,119 @@ class LineUpController:
         s.approach, s.approach_path = None, None
         self.dwa.reset()
         return True
+
+    # -- the goal pose ------------------------------------------------------------
+
+    def _start_pose_manoeuvre(self, now: float, odo: Any, map_to_odom: Pose2D, goal: Pose2D,
+                              local: Any, res: Any) -> ControlStep:
+        """The turn in place to the goal's heading is blocked: search a manoeuvre to
+        the goal pose (in ``odom``, on the local costmap), at most ``POSE_TRIES`` per leg."""
+        s = self.state
+        if s.pose_tries >= POSE_TRIES:  # patience and the recoveries take it from here
+            why = f"{ROTATE_BLOCKED} (a manoeuvre to the goal pose tried {POSE_TRIES} times)"
+            return ControlStep((0.0, 0.0), "pose", f"no valid command: {why}", res,
+                               reason=ROTATE_BLOCKED)
+        s.pose_tries += 1
+        checker = self.dwa.checker
+        checker.prepare(local)
+        search = self._pose_search(odo.pose.as_array(), (map_to_odom.inverse() @ goal).as_array(),
+                                   checker.costs)
+        if self.static_map is not None:  # the verdict's start and goal, in map
+            self._verdict_args = ((map_to_odom @ odo.pose).as_array(), goal.as_array())
+        if search.done:  # touching already, or there
+            s.pose_search = None
+            why = search.reason or "no manoeuvre needed"
+            return ControlStep((0.0, 0.0), "pose", f"no valid command: {ROTATE_BLOCKED} "
+                               f"({why})", res, reason=ROTATE_BLOCKED)
+        s.pose_search = search
+        self.events.append((now, "the turn to the goal heading is blocked: searching a "
+                                 "manoeuvre to the goal pose"))
+        return ControlStep((0.0, 0.0), "pose", "searching a manoeuvre to the goal pose", res)
+
+    def _pose_search(self, start: NDArray[np.float64], goal: NDArray[np.float64],
+                     costs: Any) -> ManoeuvrePlanner:
+        p = self.dwa.params
+        return ManoeuvrePlanner(start, np.zeros((0, 3)), costs, lateral=p.xy_goal_tolerance,
+                                heading=p.yaw_goal_tolerance, goal=goal,
+                                turn_free=_turn_free(costs))
+
+    def _pose_manoeuvre(self, now: float, odo: Any, local: Any) -> ControlStep | None:
+        """One cycle of the search or the drive to the goal pose; None when it is over
+        and DWA takes the goal again."""
+        s = self.state
+        if s.pose_verdict is not None:
+            return self._pose_verdict(now)
+        if s.pose_search is not None:
+            search = s.pose_search
+            if not search.step(POSE_SEARCH_BATCHES):
+                return ControlStep((0.0, 0.0), "pose", "searching a manoeuvre to the goal pose")
+            s.pose_search = None
+            if search.result is None:
+                return self._no_pose_manoeuvre(now, search.reason or "none found")
+            self.events.append((now, f"manoeuvre to the goal pose: {search.result.describe()}"))
+            s.pose_drive = ManoeuvreDrive(search.result, odo.pose, now)
+        drive = s.pose_drive
+        assert drive is not None
+        checker = self.dwa.checker
+        checker.prepare(local)
+        state, cmd = drive.step(odo.pose, now, checker.costs)
+        overdue = now - drive.t0 > 2.0 * drive.duration + 10.0
+        if state == "done" or overdue or (
+                state == "blocked" and now - drive.blocked_since > self.params.blocked_patience):
+            s.pose_drive = None
+            self.dwa.reset()
+            return None
+        if state == "blocked":
+            return ControlStep((0.0, 0.0), "pose", "manoeuvre to the goal pose: blocked, waiting")
+        return ControlStep(cmd, "pose", f"manoeuvre to the goal pose: v {cmd[0]:+.2f} "
+                                        f"w {cmd[1]:+.2f}", moving=True)
+
+    def _no_pose_manoeuvre(self, now: float, why: str) -> ControlStep:
+        """No manoeuvre to the goal pose on the local costmap: ask the map alone."""
+        s = self.state
+        if self.static_map is None:
+            msg = f"no valid command: {ROTATE_BLOCKED} (no manoeuvre to the goal pose: {why})"
+            return ControlStep((0.0, 0.0), "pose", msg, reason=ROTATE_BLOCKED)
+        start, goal = self._verdict_args
+        self._verdict_map = _window(self.static_map, goal[:2], VERDICT_WINDOW)
+        checker = self._static_checker()
+        checker.prepare(self._verdict_map)
+        if checker.costs(goal[None])[0] < 0.0:
+            return self._infeasible(now, "the body at the goal pose would touch the map's "
+                                         "walls or unknown space")
+        s.pose_verdict = self._pose_search(start, goal, checker.costs)
+        s.pose_verdict_why = why
+        return self._pose_verdict(now)
+
+    def _pose_verdict(self, now: float) -> ControlStep:
+        """One cycle of the search on the map alone: none there either, the pose cannot
+        be taken; one there, something the map lacks is in the way."""
+        s = self.state
+        verdict = s.pose_verdict
+        assert verdict is not None
+        self._static_checker().prepare(self._verdict_map)
+        if not verdict.step(POSE_SEARCH_BATCHES):
+            return ControlStep((0.0, 0.0), "pose", "checking the goal pose on the map")
+        s.pose_verdict = None
+        if verdict.result is None and verdict.reason != ALREADY_THERE:
+            return self._infeasible(now, f"{verdict.reason} on the map")
+        msg = (f"no valid command: {ROTATE_BLOCKED} (something not on the map is in the way "
+               f"of a manoeuvre to the goal pose: {s.pose_verdict_why})")
+        return ControlStep((0.0, 0.0), "pose", msg, reason=ROTATE_BLOCKED)
+
+    def _infeasible(self, now: float, why: str) -> ControlStep:
+        msg = f"the goal pose cannot be taken: {why}"
+        self.events.append((now, msg))
+        return ControlStep((0.0, 0.0), "pose", msg, reason=msg, infeasible=True)
+
+    def _static_checker(self) -> Any:
+        """A footprint checker like DWA's, at the map's resolution (made once)."""
+        from nav_stack.footprint_check import FootprintChecker
+
+        res = self.static_map.resolution
+        if self._static is None or self._static.resolution != res:
+            self._static = FootprintChecker(self.dwa.checker.footprint, res)
+        return self._static
 
     # -- lining up ----------------------------------------------------------------
 
@@ -362,3 +517,32 @@ def same_passage(a: Approach, done: Approach) -> bool:
     person makes the clearance dip back under the threshold inside a passage)."""
     along, across, _ = axis_offsets(Pose2D(a.entry[0], a.entry[1], 0.0), done)
     return abs(across) < 0.15 and done.mouth - 0.5 <= along <= done.length + 0.5
+
+
+def _turn_free(costs: Any) -> Any:
+    """``turn_free(poses (K, 3), heading)``: whether each pose may turn in place to
+    ``heading`` with its footprint clear all the way (checked every ``TURN_STEP``)."""
+
+    def free(poses: NDArray[np.float64], heading: float) -> NDArray[np.bool_]:
+        err = angle_diff(heading, poses[:, 2])
+        n = max(2, int(np.ceil(np.max(np.abs(err)) / TURN_STEP)) + 1)
+        frac = np.linspace(0.0, 1.0, n)
+        sweep = np.repeat(poses[:, None, :], n, axis=1)
+        sweep[:, :, 2] = poses[:, None, 2] + err[:, None] * frac[None, :]
+        return np.all(costs(sweep.reshape(-1, 3)).reshape(len(poses), n) >= 0.0, axis=1)
+
+    return free
+
+
+def _window(costmap: Any, centre: Any, half: float) -> Any:
+    """The part of ``costmap`` within ``half`` m of ``centre`` (a square), as a costmap."""
+    from nav_stack.costmap.grid import Costmap2D
+
+    res, (ox, oy) = costmap.resolution, costmap.origin
+    h, w = costmap.data.shape
+    c0 = int(np.clip(np.floor((centre[0] - half - ox) / res), 0, w))
+    c1 = int(np.clip(np.ceil((centre[0] + half - ox) / res), 0, w))
+    r0 = int(np.clip(np.floor((centre[1] - half - oy) / res), 0, h))
+    r1 = int(np.clip(np.ceil((centre[1] + half - oy) / res), 0, h))
+    data = np.ascontiguousarray(costmap.data[r0:max(r1, r0 + 1), c0:max(c1, c0 + 1)])
+    return Costmap2D(data, res, (ox + c0 * res, oy + r0 * res), costmap.frame_id)

@@ -192,6 +192,18 @@ class LayeredCostmap:
     def obstacle_layers(self) -> list[ObstacleLayer]:
         return [x for x in self.layers if isinstance(x, ObstacleLayer)]
 
+    def static_costmap(self) -> Costmap2D | None:
+        """The static layer's map as a costmap in ``map`` (its own cells: lethal where
+        the map is occupied, unknown where it is), or None without a static layer or
+        for a map whose origin is rotated. What the building allows, without what the
+        sensors saw: the controller's verdict on a goal pose that cannot be taken."""
+        layer = next((x for x in self.layers if isinstance(x, StaticLayer)), None)
+        if layer is None or layer.map.origin[2] != 0.0:
+            return None
+        m = layer.map
+        return Costmap2D(np.ascontiguousarray(layer.costs, dtype=np.uint8), m.resolution,
+                         (float(m.origin[0]), float(m.origin[1])), "map")
+
     @property
     def inflation_cells(self) -> int:
         """Largest inflation radius of the layers, in cells."""

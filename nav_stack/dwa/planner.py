@@ -809,8 +809,12 @@ class DWAPlanner:
             check = dataclasses.replace(p, sim_time=min(p.sim_time, sweep / abs(w) + dt))
         ok, traj = self._check(pose, vel, cmd, cyc, check)
         if not ok:
-            return self._fail("rotating in place toward the goal heading would collide", **base)
+            return self._fail(ROTATE_BLOCKED, **base)
         return DWAResult((0.0, w), "rotating_to_goal", trajectory=traj, **base)
+
+
+#: The reason of a turn in place to the goal's heading that would touch something.
+ROTATE_BLOCKED = "rotating in place toward the goal heading would collide"
 
 
 def _summary(rej: NDArray[np.int8], cyc: _Cycle) -> str:

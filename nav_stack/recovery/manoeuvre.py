@@ -18,12 +18,10 @@ from numpy.typing import NDArray
 
 from nav_stack.dwa.escape import EscapeGuard, escape_costmap
 from nav_stack.footprint_check import FootprintChecker
-from nav_stack.geometry import Pose2D, compose_arrays
-from nav_stack.kinematics import arc_pose
-from nav_stack.manoeuvre import ManoeuvrePlanner
+from nav_stack.geometry import compose_arrays
+from nav_stack.manoeuvre import ManoeuvreDrive, ManoeuvrePlanner
 from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
 from nav_stack.recovery.params import RecoveryParams
-from nav_stack.recovery.spin import TurnCounter
 
 #: Batches of the search run per cycle (:meth:`ManoeuvrePlanner.step`; about 8 ms
 #: each here), the robot held still meanwhile: the worst case, its whole ``max_nodes``
@@ -54,17 +52,13 @@ class ManoeuvreOut(RecoveryAction):
         self._search: ManoeuvrePlanner | None = None  # while it runs, over several cycles
         self._to_map: NDArray | None = None
         self._found: Any = None  # the nav_stack.manoeuvre.Manoeuvre being driven
-        self._move = 0
-        self._move_start: Pose2D | None = None
-        self._turn = TurnCounter()
-        self._blocked_since: float | None = None
+        self._drive_state: ManoeuvreDrive | None = None  # the moves, driven on odometry
         self._t0 = 0.0
 
     def start(self, ctx: RecoveryContext) -> str | None:
         super().start(ctx)
-        self._t0, self._search, self._found = ctx.now, None, None
+        self._t0, self._search, self._found, self._drive_state = ctx.now, None, None, None
         odo, est, goal, cm = ctx.odometry, ctx.pose, ctx.goal, ctx.global_costmap
-        self._turn.reset(odo.pose.theta if odo is not None else 0.0)
         if (goal is None or est is None or cm is None or odo is None or ctx.planner is None
                 or ctx.checker is None):
             return "no pose, goal, costmap or planner"
@@ -109,46 +103,26 @@ class ManoeuvreOut(RecoveryAction):
                 self.skipped = search.reason  # nothing moved: no need to settle
                 return True, STOP
             found = search.result
-            self._found, self._move, self._t0 = found, 0, ctx.now
-            self._move_start, self._blocked_since = odo.pose, None
-            self._turn.reset(odo.pose.theta)
+            self._found, self._t0 = found, ctx.now
+            self._drive_state = ManoeuvreDrive(found, odo.pose, ctx.now)
             self.notes.append(f"manoeuvre: {found.describe()}")
             self.path = compose_arrays(self._to_map, found.poses)
             elapsed = 0.0
         return self._drive(ctx, elapsed)
 
     def _drive(self, ctx: RecoveryContext, elapsed: float) -> tuple[bool, Cmd]:
-        """One cycle: each move at its (v, ω) until odometry shows its length (or
-        angle) done; the rest of the move is checked on the newest local costmap
-        first, and the robot waits while it would touch something (it gives up after
-        ``manoeuvre_blocked_patience``)."""
-        man, odo = self._found, ctx.odometry
-        total = sum(p.duration for p in man.moves) if man else 0.0
-        if man is None or elapsed > 2.0 * total + 10.0:
+        """One cycle of :class:`~nav_stack.manoeuvre.ManoeuvreDrive`, checked on the
+        newest local costmap; it gives up after ``manoeuvre_blocked_patience`` blocked,
+        or twice the moves' time plus 10 s."""
+        drive, odo = self._drive_state, ctx.odometry
+        if drive is None or elapsed > 2.0 * drive.duration + 10.0:
             return True, STOP
-        left = 0.0  # seconds of the current move still to drive
-        while self._move < len(man.moves):
-            p = man.moves[self._move]
-            if p.v != 0.0:
-                left = (p.length - odo.pose.distance_to(self._move_start)) / abs(p.v)
-            else:
-                left = (p.angle - self._turn.update(odo.pose.theta)) / abs(p.w)
-            if left > 0.05:
-                break
-            self._move += 1
-            self._move_start = odo.pose
-            self._turn.reset(odo.pose.theta)
-        if self._move >= len(man.moves):
-            return True, STOP
-        p = man.moves[self._move]
         here = odo.pose.as_array()
-        poses = arc_pose(p.v, p.w, np.linspace(0.0, left, 8)[1:], tuple(here))
-        if (self._guarded_costs(ctx.checker, ctx.local_costmap, here)(poses) < 0.0).any():
-            if self._blocked_since is None:
-                self._blocked_since = ctx.now
-            return ctx.now - self._blocked_since > self.params.manoeuvre_blocked_patience, STOP
-        self._blocked_since = None
-        return False, (p.v, p.w)
+        state, cmd = drive.step(odo.pose, ctx.now,
+                                self._guarded_costs(ctx.checker, ctx.local_costmap, here))
+        if state == "blocked":
+            return ctx.now - drive.blocked_since > self.params.manoeuvre_blocked_patience, STOP
+        return state == "done", cmd
 
     def _guarded_costs(self, checker: Any, costmap: Any,
                        here: NDArray) -> Callable[[NDArray], NDArray]:

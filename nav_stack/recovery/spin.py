@@ -4,28 +4,12 @@ from __future__ import annotations
 
 import math
 
-from nav_stack.geometry import angle_diff
+from nav_stack.kinematics import TurnCounter
 from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
 from nav_stack.recovery.room import turn_room
 
 #: The spins a mission's policy may name, and their angles (rad).
 ANGLES = {"spin_90": math.pi / 2, "spin_360": 2 * math.pi}
-
-
-class TurnCounter:
-    """The angle turned since :meth:`reset`, from odometry headings (either way)."""
-
-    def __init__(self) -> None:
-        self.turned = 0.0
-        self._last = 0.0
-
-    def reset(self, heading: float) -> None:
-        self.turned, self._last = 0.0, heading
-
-    def update(self, heading: float) -> float:
-        self.turned += abs(float(angle_diff(heading, self._last)))
-        self._last = heading
-        return self.turned
 
 
 class Spin(RecoveryAction):
