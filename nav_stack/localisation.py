@@ -479,7 +479,7 @@ class Localiser:
         xy_std = float(math.sqrt(max(0.0, float(np.linalg.eigvalsh(cov[:2, :2]).max()))))
         th_std = float(math.sqrt(max(0.0, float(cov[2, 2]))))
         ess = f.last_ess_fraction
-        explained = f.beams_explained(est.pose, s.explained_sigmas)
+        explained = f.beams_explained(None, s.explained_sigmas)  # the newest scan, from there
         reasons: list[str] = []
         if not f.initialised or f.last_beams is None:
             reasons.append("no laser update yet")

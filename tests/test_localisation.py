@@ -432,6 +432,31 @@ def test_quality_signal_and_its_reasons():
     assert not q.ok and any("beams explained" in r for r in q.reasons)
 
 
+def test_the_map_agreement_of_a_robot_standing_still_follows_what_it_sees_now():
+    """Stopped (no filter update for want of motion), the robot is crowded by people
+    for a moment: the newest scans disagree with the map and the quality says so; once
+    they have gone it says all is well again, still without a filter update (it used
+    to judge the last update's scan for as long as the robot stood, and a safe stop
+    on it never ended)."""
+    import dataclasses
+
+    start = WORLD.robot_start
+    params = amcl(initial_pose_x=start.x, initial_pose_y=start.y, initial_pose_a=start.theta,
+                  initial_cov_xx=0.05**2, initial_cov_yy=0.05**2, initial_cov_aa=0.05**2)
+    sim = Sim(start, seed=6, params=params)
+    drive(sim, Route([(3.5, 1.8)]), 8.0)
+    sim.hold(3.0)  # stopped (and any refinement at rest done)
+    assert sim.loc.quality().ok
+    updates = sim.updates
+    scan = sim.lidar.scan_at(sim.plc.clock.now(), sim.twin.true_pose)
+    crowded = dataclasses.replace(scan, ranges=np.minimum(scan.ranges, 0.35))
+    sim.loc.on_scan(crowded)
+    q = sim.loc.quality()
+    assert not q.ok and any("beams explained" in r for r in q.reasons)
+    sim.hold(0.3)  # the people have gone
+    assert sim.loc.quality().ok and sim.updates == updates
+
+
 def test_same_seed_same_run():
     def run(seed: int) -> list[tuple[float, float, float]]:
         start = WORLD.robot_start

@@ -341,6 +341,7 @@ class AmclFilter:
         self.last_ess: float | None = None
         self.last_ess_fraction: float | None = None
         self.last_beams: BeamSet | None = None
+        self.newest_beams: tuple[BeamSet, Pose2D] | None = None  # and its odometry pose
         self.last_injected = 0.0
         self._stats: ClusterStats | None = None
         # cos θ, sin θ of the headings of the array in _trig_of (see _heading_trig)
@@ -484,6 +485,10 @@ class AmclFilter:
         """
         p = self.params
         ref = self._odom_ref
+        beams = self.beams_of(scan)  # a scan in a wrong frame fails before any change
+        # the newest scan, update or not: the map agreement of a robot standing still
+        # must follow what it sees now (a person who stood in front has gone)
+        self.newest_beams = (beams, odom_pose)
         if ref is None:
             self._resample_count = 0
         else:
@@ -492,7 +497,6 @@ class AmclFilter:
             moved = abs(dx) > p.update_min_d or abs(dy) > p.update_min_d
             if not (moved or abs(dth) > p.update_min_a or self._force):
                 return False
-        beams = self.beams_of(scan)  # a scan in a wrong frame fails before any change
         if ref is not None:
             self._poses = sample_motion(
                 self._poses, ref, odom_pose, p.alphas, self.rng, p.odom_model_type
@@ -604,12 +608,18 @@ class AmclFilter:
         return self.estimate().pose.compose(self._odom_ref.inverse())
 
     def beams_explained(self, pose: Pose2D | None = None, multiple: float = 3.0) -> float | None:
-        """Share of the last scan's used beams whose end point, seen from ``pose`` (the
-        estimate by default), lies within ``multiple · laser_sigma_hit`` of an occupied
-        cell. None before any scan or when the scan had no usable beam."""
-        beams = self.last_beams
-        if beams is None or len(beams) == 0:
+        """Share of the newest scan's used beams whose end point, seen from ``pose``
+        (default: the estimate, moved on by the odometry since the last update to
+        where that scan was taken), lies within ``multiple · laser_sigma_hit`` of an
+        occupied cell. None before any scan or when the scan had no usable beam."""
+        if self.newest_beams is None:
             return None
-        pose = pose if pose is not None else self.estimate().pose
+        beams, at = self.newest_beams
+        if len(beams) == 0:
+            return None
+        if pose is None:
+            pose = self.estimate().pose
+            if self._odom_ref is not None:
+                pose = pose.compose(self._odom_ref.inverse().compose(at))
         z = self.field.distance_at(pose.transform_points(beams.points))
         return float(np.mean(z < multiple * self.params.laser_sigma_hit))
