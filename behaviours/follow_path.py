@@ -106,7 +106,9 @@ class FollowPath(NavBehaviour):
         if step.infeasible:  # the goal pose cannot be taken: no recovery would help
             leg.infeasible = True
             return self._fail(leg, step.reason or step.message)
-        if step.mode in ("axis", "pose"):
+        if step.mode == "axis" or (step.mode == "pose" and step.reason is None):
+            if step.mode == "pose":  # searching or driving a manoeuvre to the goal pose
+                self._valid_at = now
             self.set("cmd_vel", step.cmd)
             self._note_progress(est.pose, now)
             self.feedback_message = step.message

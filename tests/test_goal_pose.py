@@ -140,3 +140,36 @@ def test_a_small_turn_is_still_made_in_place(heading):
     _k, step, _, events = drive(_corridor(1.5), heading)
     assert step.reached and not any("manoeuvre" in text for _, text in events)
 
+
+
+def test_a_blocked_goal_pose_the_map_allows_goes_to_recovery_after_the_patience():
+    """The controller keeps saying the goal pose is blocked by something not on the
+    map: FollowPath fails after controller_patience (recovery takes over), it does not
+    hold the robot for the leg's whole timeout."""
+    from tests.test_follow_path import _setup, _tick
+
+    class Blocked:
+        dwa = SimpleNamespace(reset=lambda: None)
+        display_path = None
+
+        def __init__(self) -> None:
+            self.events: list = []
+
+        def reset(self) -> None: ...
+
+        def resume(self, pause: float) -> None: ...
+
+        def set_path(self, *args) -> None: ...
+
+        def no_command_for(self, *args) -> bool:
+            return False
+
+        def step(self, *args) -> ControlStep:
+            return ControlStep((0.0, 0.0), "pose", f"no valid command: {ROTATE_BLOCKED}",
+                               reason=ROTATE_BLOCKED)
+
+    node, _, bb, m = _setup(Blocked(), controller_patience=5.0)
+    failed_at = next(t for t in np.arange(0.0, 8.0, 0.5)
+                     if _tick(node, bb, float(t)) == Status.FAILURE)
+    assert failed_at == 5.5 and m.reason.startswith("no valid command for 5 s")
+    assert not m.legs[-1].infeasible
