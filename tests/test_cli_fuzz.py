@@ -24,6 +24,7 @@ import io
 import os
 import shutil
 import signal
+import sys
 from pathlib import Path
 
 import pytest
@@ -187,9 +188,11 @@ def stage_paths(tmp: Path) -> dict[str, str]:
 
 
 def run_cli(argv: list[str], cwd: Path | None = None) -> tuple[int, str]:
-    """``cli.main(argv)`` in-process, in ``cwd`` (relative outputs land there): (exit
-    code, stderr), bounded by an alarm."""
+    """``cli.main(argv)`` in-process, in ``cwd`` (relative outputs land there), with an
+    empty standard input (``lidar decode -`` reads it): (exit code, stderr), bounded by
+    an alarm."""
     err = io.StringIO()
+    stdin, sys.stdin = sys.stdin, io.TextIOWrapper(io.BytesIO(b""))
     previous = signal.signal(signal.SIGALRM, _alarm)
     here = os.getcwd()
     if cwd is not None:
@@ -205,6 +208,7 @@ def run_cli(argv: list[str], cwd: Path | None = None) -> tuple[int, str]:
         signal.alarm(0)
         signal.signal(signal.SIGALRM, previous)
         os.chdir(here)
+        sys.stdin = stdin
     return code, err.getvalue()
 
 
