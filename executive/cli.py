@@ -38,6 +38,7 @@ COMMAND_MODULES: tuple[str, ...] = (
     "executive.commands.log_cmd",
     "executive.commands.localise_cmd",
     "executive.commands.scenarios_cmd",
+    "executive.commands.world_cmd",
 )
 
 EXIT_OK = 0

@@ -69,6 +69,8 @@ BASES: dict[tuple[str, ...], list[str]] = {
     ("record",): ["{tmp}/rec", "--duration", "0.5", "--world", "{world}"],
     ("localise",): ["--map", "{map}", "--log", "{log}"],
     ("scenarios",): ["--list"],
+    ("world", "generate"): ["--kind", "office", "--seed", "1", "--out", "{tmp}/gen"],
+    ("world", "from-map"): ["{map}", "--seed", "1", "--out", "{tmp}/onmap"],
 }
 
 
