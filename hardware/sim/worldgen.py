@@ -35,12 +35,15 @@ racks are occupied cells inside the floor.
 range (``rng.integers`` over cells): every corridor, aisle and cross aisle width
 uniformly from 1.10, 1.15, ..., 3.00 m (:data:`CORRIDOR_WIDTH`), every door width
 uniformly from 0.80, 0.85, ..., 1.60 m (:data:`DOOR_WIDTH`); the other sizes above
-likewise from their ranges. A layout that cannot hold a feasible tour is drawn again
-from the same generator (:data:`MAX_ATTEMPTS` times at most), so the widths of the
-worlds written are those draws conditioned on feasibility: still within the ranges,
-slightly fewer narrow corridors than uniform. The widths drawn are recorded in
-:attr:`GeneratedWorld.corridors` and :attr:`GeneratedWorld.doors` (as measured on
-the map: the free run across them between walls).
+likewise from their ranges. A layout that cannot hold a feasible tour would be drawn
+again from the same generator (:data:`MAX_ATTEMPTS` times at most), which would bias
+the widths towards feasible ones; in seeds 0-59 of every kind no layout was drawn
+twice (each has a lobby, staging area or landings to tour), and the corridor widths
+written were spread evenly over the range. Tours avoid what the robot cannot drive
+(narrow corridors it would have to turn in, doors under 1.0 m: see below). The
+widths drawn are recorded in :attr:`GeneratedWorld.corridors` and
+:attr:`GeneratedWorld.doors` (as measured on the map: the free run across them
+between walls).
 
 **The tour.** The reference robot is long (base_link at its front axle, body to
 0.752 m behind it), so it needs a disc of about 0.76 m radius to turn in place, and
@@ -66,12 +69,13 @@ collision), and with 0.08 m of drive margin through 0.90 m doors after a turn in
 corridor (it gave up).
 
 **Obstacles and people.** 2-4 boxes and carts the map does not know stand near walls
-in wide places (local width >= 2.4 m), at least 1.6 m from every code and 1 m from
-every door; with them in, the tour's poses must still be one component of the
-configuration space, else the last one placed is dropped. 1-3 people walk pingpong
-paths of 3-8 m along corridors, aisles and halls (radius 0.25 m, speed 0.40-0.90 m/s,
-start delay 0-8 s), preferring lanes 1.8 m wide or more (room to pass them), and
-keeping 1.5 m from the codes and 0.5 m from the doors.
+in wide places (local width >= 2.4 m) within 1 m of where the robot can drive, at
+least 1.6 m from every code and 1 m from every door; with them in, the tour's poses
+must still be one component of the configuration space, else the last one placed is
+dropped. 1-3 people walk pingpong paths of 3-8 m along corridors, aisles and halls
+(radius 0.25 m, speed 0.40-0.90 m/s, start delay 0-8 s) where the robot can drive,
+preferring lanes 1.8 m wide or more (room to pass them), and keeping 1.5 m from the
+codes and 0.5 m from the doors.
 """
 
 from __future__ import annotations
@@ -133,11 +137,11 @@ ROUTE_MARGIN = 0.12
 TURN_SWEEP_MARGIN = 0.12
 #: Room beyond the footprint's circumscribed radius at the start and the goals (m).
 TURN_MARGIN = 0.25
-#: Least distance (m) between consecutive poses of the tour, and between any two.
+#: Least straight-line distance (m) between consecutive poses of the tour.
 MIN_LEG = 4.0
 #: Longest drivable path (m) of a leg: keeps a tour to minutes of driving.
 MAX_LEG = 20.0
-MIN_SEPARATION = 2.0
+MIN_SEPARATION = 2.0  # m between any two poses of the tour
 N_GOALS = (3, 5)  # goals of a generated tour (plus the start)
 N_PEOPLE = (1, 3)
 N_OBSTACLES = (2, 4)
@@ -272,8 +276,7 @@ def _door_width(rng: np.random.Generator) -> int:
 
 def _num(v: float, digits: int = 3) -> str:
     """Short, exact-enough text of a number for the YAML files (no -0.0)."""
-    r = round(float(v), digits) + 0.0
-    return repr(int(r)) + ".0" if r.is_integer() and abs(r) < 1e15 else repr(r)
+    return repr(round(float(v), digits) + 0.0)
 
 
 def _pose_text(p: Pose2D) -> str:
@@ -306,7 +309,8 @@ class _Layout:
     lanes: list[tuple[tuple[float, float], tuple[float, float]]] = field(default_factory=list)
     summary: str = ""
 
-    def corridor(self, name: str, kind: str, rect: CellRect, axis: str, width: int) -> None:
+    def passage(self, name: str, kind: str, rect: CellRect, axis: str, width: int) -> None:
+        """Record a corridor, aisle or door (its free rectangle, travel axis, width)."""
         self.passages.append((name, kind, rect, axis, width))
 
     def lane(self, x0: int, y0: int, x1: int, y1: int) -> None:
@@ -376,13 +380,13 @@ def _office(rng: np.random.Generator) -> _Layout:
     for ci, c in enumerate(corridors):
         lay.floors.append(c)
         w = c[3] - c[1]
-        lay.corridor(f"corridor{ci + 1}", "corridor", (x_rooms0, c[1], x_rooms1, c[3]), "x", w)
+        lay.passage(f"corridor{ci + 1}", "corridor", (x_rooms0, c[1], x_rooms1, c[3]), "x", w)
         mid = (c[1] + c[3]) // 2
         lay.lane(x_rooms0 + 10, mid, lobby_x0 - 10, mid)
     if west:
         c1, c2 = corridors
         lay.floors.append((0, c1[1], west_w, c2[3]))
-        lay.corridor("corridor_west", "corridor", (0, c1[3] + T, west_w, c2[1] - T), "y", west_w)
+        lay.passage("corridor_west", "corridor", (0, c1[3] + T, west_w, c2[1] - T), "y", west_w)
         lay.lane(west_w // 2, c1[3], west_w // 2, c2[1])
     lay.lane(lobby_x0 + lobby_w // 2, 10, lobby_x0 + lobby_w // 2, y - 10)
     n_rooms, doors = 0, []
@@ -395,7 +399,7 @@ def _office(rng: np.random.Generator) -> _Layout:
             d0 = int(rng.integers(a + inset, b - inset - dw + 1))
             door = (d0, y1, d0 + dw, y1 + T) if side > 0 else (d0, y0 - T, d0 + dw, y0)
             lay.floors.append(door)
-            lay.corridor(f"door{n_rooms}", "door", door, "y", dw)
+            lay.passage(f"door{n_rooms}", "door", door, "y", dw)
             doors.append(dw)
             room_w = (b - a) * RESOLUTION
             if rng.random() < 0.6 and room_w >= 2.6:  # a desk against the far wall
@@ -458,20 +462,20 @@ def _warehouse(rng: np.random.Generator) -> _Layout:
             lay.solids.append((b0, r0, b1, r1))
     for i, w in enumerate(aisles):
         for j, (b0, b1) in enumerate(blocks):
-            lay.corridor(f"aisle{i + 1}{'ab'[j] if middle else ''}", "aisle",
+            lay.passage(f"aisle{i + 1}{'ab'[j] if middle else ''}", "aisle",
                          (b0, rows[i][1], b1, rows[i + 1][0]), "x", w)
         mid = rows[i][1] + w // 2
         lay.lane(rx0 + 10, mid, rx1 - 10, mid)
     y_lo, y_hi = rows[0][0], rows[-1][1]
-    lay.corridor("cross_west", "cross_aisle", (0, y_lo, rx0, y_hi), "y", west_w)
-    lay.corridor("cross_east", "cross_aisle", (rx1, y_lo, width, y_hi), "y", east_w)
-    lay.corridor("cross_north", "cross_aisle", (rx0, top, rx1, lay.height), "x", north_w)
+    lay.passage("cross_west", "cross_aisle", (0, y_lo, rx0, y_hi), "y", west_w)
+    lay.passage("cross_east", "cross_aisle", (rx1, y_lo, width, y_hi), "y", east_w)
+    lay.passage("cross_north", "cross_aisle", (rx0, top, rx1, lay.height), "x", north_w)
     lay.lane(west_w // 2, y_lo, west_w // 2, lay.height - 10)
     lay.lane(width - east_w // 2, y_lo, width - east_w // 2, lay.height - 10)
     lay.lane(rx0, top + north_w // 2, rx1, top + north_w // 2)
     if middle:
         (_, c0), (c1, _) = blocks
-        lay.corridor("cross_middle", "cross_aisle", (c0, y_lo, c1, y_hi), "y", middle_w)
+        lay.passage("cross_middle", "cross_aisle", (c0, y_lo, c1, y_hi), "y", middle_w)
         lay.lane((c0 + c1) // 2, y_lo, (c0 + c1) // 2, y_hi)
     # pallets against the south wall of the staging area, the lane along its middle
     pal_d = _cells(1.0)
@@ -543,12 +547,12 @@ def _corridors(rng: np.random.Generator) -> _Layout:
         if j0 == j1:  # along x
             y0 = ys[j0] - w // 2
             lay.floors.append((xs[i0], y0, xs[i1], y0 + w))
-            lay.corridor(f"corridor{k + 1}", "corridor", (ha[2], y0, hb[0], y0 + w), "x", w)
+            lay.passage(f"corridor{k + 1}", "corridor", (ha[2], y0, hb[0], y0 + w), "x", w)
             lay.lane(ha[2], ys[j0], hb[0], ys[j0])
         else:
             x0 = xs[i0] - w // 2
             lay.floors.append((x0, ys[j0], x0 + w, ys[j1]))
-            lay.corridor(f"corridor{k + 1}", "corridor", (x0, ha[3], x0 + w, hb[1]), "y", w)
+            lay.passage(f"corridor{k + 1}", "corridor", (x0, ha[3], x0 + w, hb[1]), "y", w)
             lay.lane(xs[i0], ha[3], xs[i0], hb[1])
     ws = sorted(widths.values())
     lay.summary = (
@@ -1158,6 +1162,14 @@ def _mission_text(name: str, world_file: str, header: list[str], tour: _Tour) ->
     return "\n".join(lines) + "\n" + RECOVERY_BLOCK
 
 
+def _write(path: Path, data: str | bytes) -> None:
+    """:func:`~nav_stack.outputs.write_atomic`, an OSError as an InputError (exit 2)."""
+    try:
+        write_atomic(path, data)
+    except OSError as exc:
+        raise InputError(f"{path}: cannot write: {exc.strerror or exc}") from None
+
+
 def _prepare_dir(out_dir: Path) -> Path:
     out = Path(out_dir)
     if out.exists() and not out.is_dir():
@@ -1240,9 +1252,9 @@ def _finish(rng: np.random.Generator, *, name: str, kind: str, seed: int, out: P
               f" -> start, shortest drivable legs {legs} m."]
     world_path = out / f"{name}.yaml"
     mission_path = out / f"{name}_mission.yaml"
-    write_atomic(world_path, _world_text(name, header, description, seed % 2**31, map_name,
-                                         robot_start, tour, obstacles, people))
-    write_atomic(mission_path, _mission_text(name, world_path.name, header, tour))
+    _write(world_path, _world_text(name, header, description, seed, map_name, robot_start,
+                                   tour, obstacles, people))
+    _write(mission_path, _mission_text(name, world_path.name, header, tour))
     loaded = load_world(world_path)  # every generated world must load
     for p in poses:
         if loaded.collides(fp, p, 0.0, 0.0):
@@ -1327,7 +1339,7 @@ def _copy_map(map_yaml: Path, out: Path, name: str) -> tuple[Path, Path]:
     for p in (image, yaml_path):
         if p.resolve() in (Path(map_yaml).resolve(), meta.image.resolve()):
             raise InputError(f"{p}: would overwrite the input map; choose another --name or --out")
-    write_atomic(image, blob)
+    _write(image, blob)
     x, y, yaw = meta.origin
     text = (
         f"image: {image.name}\n"
@@ -1339,7 +1351,7 @@ def _copy_map(map_yaml: Path, out: Path, name: str) -> tuple[Path, Path]:
         f"mode: {meta.mode}\n"
         f"{IMAGE_RECORD_PREFIX} bytes={len(blob)} sha256={hashlib.sha256(blob).hexdigest()}\n"
     )
-    write_atomic(yaml_path, text)
+    _write(yaml_path, text)
     return yaml_path, image
 
 
