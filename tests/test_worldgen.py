@@ -29,8 +29,8 @@ from nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
 SEEDS = (0, 1, 2)
 CASES = list(itertools.product(worldgen.KINDS, SEEDS))
 FOOTPRINT = worldgen.reference_footprint()
-#: The generated office whose tour the slow test drives (a short tour: 4 legs).
-SLOW_OFFICE_SEED = 1
+#: The generated office whose tour the slow test drives (4 legs through doors, 50 m).
+SLOW_OFFICE_SEED = 3
 
 
 @pytest.fixture(scope="module")
@@ -369,6 +369,8 @@ def test_world_from_map_command(cli, tmp_path, capsys):
     ["world", "generate", "--kind", "castle", "--seed", "0", "--out", "OUT"],
     ["world", "generate", "--kind", "office", "--seed", "-3", "--out", "OUT"],
     ["world", "generate", "--kind", "office", "--seed", "0", "--out", "FILE"],
+    ["world", "generate", "--kind", "office", "--seed", "0", "--out", "bad\x00name"],
+    ["world", "generate", "--kind", "office", "--seed", "0", "--out", "x" * 300],
     ["world", "from-map", "BROKEN", "--seed", "0", "--out", "OUT"],
     ["world", "from-map", "MISSING", "--seed", "0", "--out", "OUT"],
     ["world", "from-map", str(MAPS / "depot.yaml"), "--seed", "0", "--out", "OUT",

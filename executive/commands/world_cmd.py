@@ -54,11 +54,17 @@ def guard_outputs(paths: tuple[Path, ...], force: bool) -> None:
 def _out_dir(text: str) -> Path:
     from nav_stack.errors import InputError
 
-    out = Path(text)
     if str(text) == "":
         raise InputError("--out: the path is empty")
-    if out.exists() and not out.is_dir():
-        raise InputError(f"--out {out}: is a file, not a folder")
+    if "\x00" in text:
+        raise InputError(f"--out {text!r}: not a usable folder name: a NUL byte")
+    out = Path(text)
+    try:
+        if out.exists() and not out.is_dir():
+            raise InputError(f"--out {out}: is a file, not a folder")
+    except (OSError, ValueError) as exc:  # a NUL byte, a name too long, ...
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise InputError(f"--out {text!r}: not a usable folder name: {why}") from None
     return out
 
 

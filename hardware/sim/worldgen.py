@@ -1172,12 +1172,13 @@ def _write(path: Path, data: str | bytes) -> None:
 
 def _prepare_dir(out_dir: Path) -> Path:
     out = Path(out_dir)
-    if out.exists() and not out.is_dir():
-        raise InputError(f"output folder {out}: is a file, not a folder")
     try:
+        if out.exists() and not out.is_dir():
+            raise InputError(f"output folder {out}: is a file, not a folder")
         out.mkdir(parents=True, exist_ok=True)
-    except OSError as exc:
-        raise InputError(f"output folder {out}: cannot create it: {exc.strerror or exc}") from None
+    except (OSError, ValueError) as exc:  # no permission, a NUL byte, a name too long
+        why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
+        raise InputError(f"output folder {str(out)!r}: cannot create it: {why}") from None
     return out
 
 
