@@ -835,3 +835,78 @@ def test_a_person_the_robot_comes_up_to_while_they_step_aside_steps_aside_again(
     (other,) = spots - {tuple(spot)}
     assert math.dist(other, home) < math.dist(tuple(spot), home)
     assert 0 not in robot._aside and np.array_equal(robot.world.people[0].path, walk.path)
+
+
+def _walk_at_robot(firm: bool, seconds: float, blockers=None, person=None):
+    """A person walking straight at the robot's nose, the robot standing still."""
+    from hardware.sim.sim_robot import Disturbances, SimRobot
+    from hardware.sim.world import Person, load_world
+
+    world = load_world(LAB)
+    start = world.robot_start
+    if person is None:
+        a, b = start.transform_points(np.array([[2.5, 0.0], [-1.5, 0.0]]))
+        person = Person("ida", 0.25, 0.6, np.array([a, b]), mode="once")
+    robot = SimRobot(world.with_changes(people=[person]),
+                     load_profile(missions.path("robots", "reference.yaml")), seed=1,
+                     disturbances=Disturbances(firm_people=firm, blockers=blockers or {}))
+    robot.start()
+    seen = []
+    for _ in range(round(seconds / 0.2)):
+        robot.advance(0.2)
+        t = robot.clock.now()
+        seen.append((t, np.array(robot.world.people[0].position_at(t))))
+    return robot, start, seen
+
+
+def _gaps(robot, start, seen):
+    from hardware.sim.world import signed_distance_to_polygon
+
+    body = start.transform_points(robot.footprint)
+    return np.array([signed_distance_to_polygon(xy[None, :], body)[0] - 0.25 for _, xy in seen])
+
+
+def test_firm_people_walk_up_to_the_robot_and_stand_there_instead_of_giving_way():
+    """A firm person keeps walking until a hand's breadth from the body (polite ones keep
+    a quarter metre and turn back within seconds), never touches it, and after standing
+    FIRM.turn_back_after s in front of a robot that does not move goes back."""
+    from hardware.sim.sim_robot import FIRM, POLITE
+
+    robot, start, seen = _walk_at_robot(True, 20.0)
+    gaps = _gaps(robot, start, seen)
+    assert gaps.min() > 0.0  # never into the body
+    assert gaps[-1] < POLITE.gap  # closer than a polite person ever comes
+    assert gaps[-1] == pytest.approx(gaps[-10], abs=1e-6)  # standing, not turning back
+    polite, pstart, pseen = _walk_at_robot(False, 20.0)
+    assert _gaps(polite, pstart, pseen).min() >= POLITE.gap - 0.05
+    robot, start, seen = _walk_at_robot(True, FIRM.turn_back_after + 12.0)
+    assert _gaps(robot, start, seen)[-1] > 1.0  # tired of waiting: gone back
+
+
+def test_a_blocker_stands_until_the_robot_comes_near_then_holds_and_walks_on():
+    """A blocker (a person chatting in a doorway) stands at their first point however
+    long the robot is away; once the robot is near they stand ``hold`` s more and walk
+    their path once."""
+    from hardware.sim.world import Person, load_world
+
+    start = load_world(LAB).robot_start
+    a, b = start.transform_points(np.array([[1.6, 0.0], [1.6, 3.0]]))
+    blocker = Person("jo", 0.25, 0.6, np.array([a, b]), mode="once")
+    _, _, seen = _walk_at_robot(False, 12.0, blockers={"jo": 6.0}, person=blocker)
+    early = [xy for t, xy in seen if t < 6.0]
+    assert np.allclose(early, a, atol=1e-6)  # stands there while the robot is near
+    assert np.allclose(seen[-1][1], b, atol=0.05)  # then walked to the end and stays
+    far = Person("jo", 0.25, 0.6, np.array([a + np.array([30.0, 0.0]), b]), mode="once")
+    with pytest.raises(ValueError, match="no person named"):
+        _walk_at_robot(False, 0.2, blockers={"kim": 1.0}, person=far)
+
+
+def test_a_person_walking_once_stays_at_the_end_and_turns_back_the_way_they_came():
+    from hardware.sim.world import Person
+
+    p = Person("lu", 0.25, 1.0, ((0.0, 0.0), (2.0, 0.0), (2.0, 2.0)), mode="once")
+    assert np.allclose(p.positions_at([1.0, 3.0, 10.0]), [[1.0, 0.0], [2.0, 1.0], [2.0, 2.0]])
+    back = p.turned_back(3.0)
+    assert np.allclose(back.path, [[2.0, 1.0], [2.0, 0.0], [0.0, 0.0]])
+    assert np.allclose(back.position_at(4.0), (2.0, 0.0))
+    assert p.turned_back(10.0) is None  # at the end: nothing to turn back along

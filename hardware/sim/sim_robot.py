@@ -61,9 +61,52 @@ class Disturbances:
     lidar_dropout: float = 0.0
     lidar_noise: float | None = None  # None: the profile's range noise
     show_codes: bool = True  # a person shows the world's shown_codes
-    polite_people: bool = True  # people wait rather than walk into the robot
+    polite_people: bool = True  # people mind the robot (False: they walk through it)
+    # people do not give way: they keep walking and stop only short of touching the
+    # robot (FIRM manners); False: POLITE manners (they wait, turn back, step aside)
+    firm_people: bool = False
+    # people who stand at their path's first point until the robot's body has come
+    # within BLOCKER_NEAR of them, then stand this many seconds more and walk on
+    # (a person chatting in a doorway): name -> seconds
+    blockers: dict[str, float] = field(default_factory=dict)
     shown_at: float = 3.0  # when the person starts showing the first code (s)
     shown_for: float = 8.0
+
+
+@dataclass(frozen=True)
+class Manners:
+    """How simulated people treat the robot (metres, seconds).
+
+    A person looks ``lookahead`` s along their path; when walking on would bring them
+    within ``gap`` of the robot's body, nearer than they are now, they wait where they
+    are. Kept waiting ``turn_back_after`` s they turn back along their path;
+    ``back_off`` True: they also turn back when the robot closes in on them while they
+    wait, and then keep ``wary_gap`` for ``wary_for`` s; ``step_aside`` True: one whose
+    way back leads into the robot too steps aside (:mod:`hardware.sim.step_aside`).
+    """
+
+    lookahead: float
+    gap: float
+    turn_back_after: float
+    back_off: bool
+    step_aside: bool
+    wary_gap: float
+    wary_for: float
+
+
+#: People who give way: they keep a quarter metre, turn back after 4 s of waiting and
+#: step out of the robot's way.
+POLITE = Manners(lookahead=0.6, gap=0.25, turn_back_after=4.0, back_off=True,
+                 step_aside=True, wary_gap=0.6, wary_for=20.0)
+#: People who do not: they walk their path, stop only a hand's breadth short of the
+#: body, never step aside, and turn back only after standing half a minute in front
+#: of a robot that does not move for them. The robot must wait, yield or pass.
+FIRM = Manners(lookahead=0.1, gap=0.05, turn_back_after=30.0, back_off=False,
+               step_aside=False, wary_gap=0.05, wary_for=0.0)
+#: A blocker's start delay until the robot comes near (s): longer than any mission.
+BLOCKED_FOREVER = 1.0e7
+#: A blocker leaves once the robot's body has come this near (m), after their hold.
+BLOCKER_NEAR = 1.5
 
 
 @dataclass
@@ -145,6 +188,8 @@ class SimRobot:
         self._waited: dict[int, float] = {}  # person index -> seconds kept waiting
         self._aside: dict[int, step_aside.Aside] = {}  # person index -> stepping aside
         self._wary: dict[int, float] = {}  # person index -> keeps the wider gap until
+        self.manners = FIRM if self.dist.firm_people else POLITE
+        self._blocking = self._blockers()  # person index -> hold (s), still standing
         self._estop_state = False
         self._shown_index = 0
         self._shown_since: float | None = None
@@ -238,6 +283,8 @@ class SimRobot:
         if self._k % self.LOG_EVERY == 0:
             self.truth.poses.append((t1, pose))
         self._show_codes(t1, pose)
+        if self._blocking:
+            self._release_blockers(t1, pose)
         if self.dist.polite_people and self.world.people:
             if self._aside:
                 self._aside_legs(t1)
@@ -277,33 +324,57 @@ class SimRobot:
                 self.truth.collisions += 1
             self.truth.collision_times.append(t)
 
-    YIELD_LOOKAHEAD = 0.6  # s: how far ahead a person looks
     ROBOT_TOP_SPEED = 1.0  # m/s: more than base_link can go (0.5 m/s a wheel)
-    YIELD_GAP = 0.25  # m: the gap a person keeps to the robot's body
-    TURN_BACK_AFTER = 4.0  # s: a person kept waiting this long turns back
-    WARY_GAP, WARY_FOR = 0.6, 20.0  # m, s: the gap kept after turning back, and how long
+    TURN_BACK_AFTER = POLITE.turn_back_after  # s (the polite people's, for the tests)
+
+    def _blockers(self) -> dict[int, float]:
+        """The blockers (``Disturbances.blockers``), standing at their first point."""
+        names = {p.name: i for i, p in enumerate(self.world.people)}
+        missing = sorted(set(self.dist.blockers) - set(names))
+        if missing:
+            raise ValueError(f"blockers: no person named {', '.join(missing)} in the world")
+        out = {}
+        for name, hold in self.dist.blockers.items():
+            if not (hold >= 0.0 and math.isfinite(hold)):
+                raise ValueError(f"blockers: {name}: hold must be >= 0 s, got {hold}")
+            i = names[name]
+            self.world.people[i] = replace(self.world.people[i], start_delay=BLOCKED_FOREVER)
+            out[i] = float(hold)
+        return out
+
+    def _release_blockers(self, t: float, pose: Pose2D) -> None:
+        """A blocker still standing walks on ``hold`` s after the robot came near."""
+        people = self.world.people
+        for i, hold in list(self._blocking.items()):
+            p = people[i]
+            x, y = p.position_at(t)
+            if math.hypot(x - pose.x, y - pose.y) - p.radius <= self._body_reach + BLOCKER_NEAR:
+                people[i] = replace(p, start_delay=t + hold)
+                del self._blocking[i]
 
     def _people_yield(self, t: float, pose: Pose2D) -> None:
-        """People walk their paths but, like people, do not walk into the robot: one
-        whose position ``YIELD_LOOKAHEAD`` s ahead comes within ``YIELD_GAP`` of the
-        robot's body, nearer than they are now, waits where they are (their schedule
-        slips by one cycle). One kept waiting ``TURN_BACK_AFTER`` s (a robot that waits
-        for them in turn), or that the robot comes within ``YIELD_GAP`` of while they
-        wait, turns back along their path (:meth:`~hardware.sim.world.Person.turned_back`),
-        and for ``WARY_FOR`` s keeps ``WARY_GAP`` to the robot instead, room to drive
-        round them. One whose way back would close on the robot too (the end of their
-        line) steps aside instead (:mod:`hardware.sim.step_aside`); one kept waiting
-        while aside steps aside again from where they stand."""
+        """People walk their paths but, like people, do not walk into the robot (see
+        :class:`Manners`, POLITE or FIRM): one whose position ``lookahead`` s ahead
+        comes within ``gap`` of the robot's body, nearer than they are now, waits where
+        they are (their schedule slips by one cycle). One kept waiting
+        ``turn_back_after`` s (a robot that waits for them in turn), or (``back_off``)
+        that the robot comes within ``gap`` of while they wait, turns back along their
+        path (:meth:`~hardware.sim.world.Person.turned_back`), and for ``wary_for`` s
+        keeps ``wary_gap`` to the robot instead, room to drive round them. With
+        ``step_aside``, one whose way back would close on the robot too (the end of
+        their line) steps aside instead (:mod:`hardware.sim.step_aside`); one kept
+        waiting while aside steps aside again from where they stand."""
         if self._k < self._yield_next:
             return  # nobody can be within reach yet (see below)
+        m = self.manners
         people = self.world.people
-        ahead = np.array([p.position_at(t + self.YIELD_LOOKAHEAD) for p in people])
+        ahead = np.array([p.position_at(t + m.lookahead) for p in people])
         now_xy = np.array([p.position_at(t) for p in people])
         radii = np.array([p.radius for p in people])
         # Nobody within reach (the body's farthest corner plus the widest gap): no one
         # waits, the exact test below would find the same; and nobody can be before
         # the gap closes at the people's and the robot's top speeds.
-        reach = self._body_reach + self.WARY_GAP
+        reach = self._body_reach + max(m.gap, m.wary_gap)
         near = np.minimum(np.hypot(ahead[:, 0] - pose.x, ahead[:, 1] - pose.y),
                           np.hypot(now_xy[:, 0] - pose.x, now_xy[:, 1] - pose.y)) - radii
         slack = float(near.min()) - reach
@@ -314,13 +385,13 @@ class SimRobot:
             return
         local = pose.inverse().transform_points(ahead)
         gap = signed_distance_to_polygon(local, self.footprint) - radii
-        keep = np.array([self.WARY_GAP if t < self._wary.get(i, -math.inf) else self.YIELD_GAP
+        keep = np.array([m.wary_gap if t < self._wary.get(i, -math.inf) else m.gap
                          for i in range(len(people))])
         now_gap = (signed_distance_to_polygon(pose.inverse().transform_points(now_xy),
                                               self.footprint) - radii)
         # wait only when walking on would bring them nearer (never when walking away)
         waiting = set(np.flatnonzero((gap < keep) & (gap < now_gap)).tolist())
-        crowded = now_gap < self.YIELD_GAP  # the robot is closing in on them: step back
+        crowded = now_gap < m.gap  # the robot is closing in on them: step back
         if waiting:
             self._flush_lidar()  # the packets so far saw the people as they were
         for i in range(len(people)):
@@ -329,12 +400,12 @@ class SimRobot:
                 continue
             p = people[i]
             self._waited[i] = self._waited.get(i, 0.0) + self.PLC_DT
-            tired = self._waited[i] >= self.TURN_BACK_AFTER
+            tired = self._waited[i] >= m.turn_back_after
             aside = self._aside.get(i)  # while aside they never turn back
             fresh = t >= self._wary.get(i, -math.inf)  # not already stepping back
-            back = (p.turned_back(t) if aside is None and (tired or (crowded[i] and fresh))
-                    else None)
-            if tired and (aside is not None or back is None
+            backs_off = m.back_off and crowded[i] and fresh
+            back = (p.turned_back(t) if aside is None and (tired or backs_off) else None)
+            if tired and m.step_aside and (aside is not None or back is None
                           or not self._walks_away(back, t, pose, now_gap[i])):
                 spot = step_aside.find_spot(self.world, t, p.position_at(t), p.radius, pose,
                                             pose.transform_points(self.footprint), keep[i])
@@ -346,15 +417,15 @@ class SimRobot:
             if back is not None:
                 people[i] = back
                 self._waited.pop(i)
-                self._wary[i] = t + self.WARY_FOR
+                self._wary[i] = t + m.wary_for
             else:
                 people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
 
     def _walks_away(self, person: Person, t: float, pose: Pose2D, gap: float) -> bool:
         """Whether ``person``, walking on from ``t``, is farther from the body than
-        ``gap`` in ``YIELD_LOOKAHEAD`` s."""
+        ``gap`` in ``lookahead`` s."""
         ahead = pose.inverse().transform_points(
-            np.array([person.position_at(t + self.YIELD_LOOKAHEAD)]))
+            np.array([person.position_at(t + self.manners.lookahead)]))
         return float(signed_distance_to_polygon(ahead, self.footprint)[0]) - person.radius > gap
 
     def _aside_legs(self, t: float) -> None:

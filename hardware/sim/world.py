@@ -21,7 +21,7 @@ A world file is YAML; paths in it are relative to its folder::
       - name: alice
         radius: 0.25
         speed: 0.7                 # m/s along the path
-        mode: pingpong             # or loop (back to the first point, round again)
+        mode: pingpong             # or loop (back to the first point, round again), or once
         start_delay: 2.0           # stands at the first point until then (s)
         path: [[4.0, 7.6], [4.0, 5.2]]
     points: {"1": [1.5, 1.5, 0.0]}  # named poses, for missions and tests
@@ -64,7 +64,7 @@ BLOCKING_VALUE = 50
 #: Side of the reference QR codes (m): about 74 px at 0.0008125 m/px.
 DEFAULT_CODE_SIZE = 0.06
 DEFAULT_PERSON_RADIUS = 0.25
-PERSON_MODES = ("loop", "pingpong")
+PERSON_MODES = ("loop", "pingpong", "once")
 
 # --------------------------------------------------------------------------- polygons
 
@@ -206,7 +206,8 @@ class Person:
     """A person walking at constant ``speed`` along a polyline ``path`` (K >= 2, map).
 
     ``mode`` "loop" walks back from the last point to the first and round again
-    (``direction`` -1: the other way round); "pingpong" turns round at each end.
+    (``direction`` -1: the other way round); "pingpong" turns round at each end;
+    "once" walks the path once and stays at its end.
     Before ``start_delay`` seconds the person stands at the first point. A disc of
     ``radius`` for the lidar and for collisions.
     """
@@ -262,6 +263,8 @@ class Person:
             s = np.zeros_like(s)
         elif self.mode == "loop":
             s = np.mod(s * self.direction, total)
+        elif self.mode == "once":
+            s = np.minimum(s, total)
         else:
             u = np.mod(s, 2.0 * total)
             s = np.where(u <= total, u, 2.0 * total - u)
@@ -276,6 +279,15 @@ class Person:
         total = self.length
         if walked <= 0.0 or total <= 0.0 or self.speed <= 0.0:
             return None
+        if self.mode == "once":  # back the way they came, from where they are
+            if walked >= total:
+                return None
+            x, y = self.position_at(t)
+            done = self._cum <= walked
+            back = np.vstack([[x, y], self._walk[done][::-1]])
+            if len(back) < 2 or np.allclose(back[0], back[-1]):
+                return None
+            return replace(self, path=back, start_delay=t)
         if self.mode == "pingpong":
             u = walked % (2.0 * total)
             delay, direction = t - (2.0 * total - u) / self.speed, self.direction
