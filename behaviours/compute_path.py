@@ -11,6 +11,11 @@ replanned path that is a long detour from the current route replaces it only aft
 detours have been offered for the route's ``patience`` seconds (:mod:`nav_stack.route`):
 people who block the short way for a moment do not send the robot the long way
 round.
+
+A goal no plan reaches is judged once on the map alone (``static_map``: the walls the
+building has, without what the sensors saw): when the map itself leaves no way there
+(a door narrower than the robot, a goal inside a desk), no recovery can help, and
+the leg fails at once with that reason instead of after its recoveries.
 """
 
 from __future__ import annotations
@@ -57,6 +62,7 @@ class ComputePath(NavBehaviour):
     def __init__(self, planner: Any, *, planner_frequency: float = 1.0,
                  planner_patience: float = 5.0, max_planning_retries: int = -1,
                  timeout: float = 300.0, route: RouteKeeper | None = None,
+                 static_map: Any = None, start_reach: float = 1.0,
                  name: str = "ComputePath") -> None:
         super().__init__(name)
         self.planner = planner
@@ -65,6 +71,10 @@ class ComputePath(NavBehaviour):
         self.max_planning_retries = int(max_planning_retries)
         self.timeout = timeout
         self.route = route if route is not None else RouteKeeper()
+        self.static_map = static_map  # Costmap2D of the map alone (map frame), or None
+        # m: a body that does not fit this near its start is the robot touching what is
+        # round it now (it drives off), not the map leaving no room
+        self.start_reach = start_reach
         self.resume = LegResume()
         self._reset()
 
@@ -74,6 +84,7 @@ class ComputePath(NavBehaviour):
         self._plan_failing_since: float | None = None
         self._plan_failures = 0  # failed plans in a row (max_planning_retries)
         self._plan_reason = ""
+        self._map_verdict: Any = None  # the goal judged on the map alone: None, "asked", "ok"
         as_server(self.planner).cancel()
         self.route.reset()
 
@@ -114,6 +125,11 @@ class ComputePath(NavBehaviour):
             self._planned_at = now
             self.set("replan_requested", None)
         done = server.result(now)
+        if done is not None and done.tag == ("map", goal.pose):
+            verdict = self._judge_on_map(leg, done)
+            if verdict is not None:
+                return verdict
+            done = None
         if done is not None and done.tag == goal.pose:
             res = done.value
             if done.error is not None:
@@ -130,6 +146,11 @@ class ComputePath(NavBehaviour):
                 self._plan_failing_since = self._plan_failing_since or done.submitted
                 self._plan_failures += 1
                 self._plan_reason = res.reason
+                if self.static_map is not None and self._map_verdict is None:
+                    # is it the map, or what the sensors saw? (server idle: result taken)
+                    server.request(now, self.static_map, est.pose, goal.pose,
+                                   tag=("map", goal.pose))
+                    self._map_verdict = "asked"
                 if 0 <= self.max_planning_retries < self._plan_failures:
                     return self._fail(leg, f"no global plan after {self._plan_failures} "
                                            f"attempts: {res.reason}")
@@ -147,6 +168,27 @@ class ComputePath(NavBehaviour):
                                       f"{self.route.waited(now):.0f} of "
                                       f"{self.route.patience:.0f} s)")
         return Status.RUNNING
+
+    def _judge_on_map(self, leg: Any, done: Any) -> Status | None:
+        """The plan on the map alone came back: none there either fails the leg at
+        once (no recovery clears a wall); one there leaves it to the recoveries."""
+        res = done.value
+        why = None
+        if done.error is None and not res.found and "start" not in (res.reason or ""):
+            why = res.reason
+        elif done.error is None and res.found and res.footprint_replanned:
+            start = res.path[0, :2]
+            far = [c for c in res.footprint_conflicts
+                   if math.dist((c.pose.x, c.pose.y), start) > self.start_reach]
+            if far:
+                c = far[0]
+                why = (f"the body does not fit the map at ({c.pose.x:.2f}, {c.pose.y:.2f}) "
+                       "and no way round fits")
+        if why is None:
+            self._map_verdict = "ok"  # what blocks the way is not the map's
+            return None
+        leg.infeasible = True
+        return self._fail(leg, f"the goal cannot be reached on the map: {why}")
 
     def _fail(self, leg: Any, reason: str) -> Status:
         self.set("global_plan", None)  # the controller holds still, then stops

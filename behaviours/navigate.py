@@ -19,7 +19,16 @@ from py_trees.common import ParallelPolicy
 from behaviours.compute_path import ComputePath
 from behaviours.follow_path import FollowPath
 from nav_stack.controller.lineup import LineUpController, LineUpParams
+from nav_stack.footprint import circumscribed_radius
 from nav_stack.route import RouteKeeper
+
+
+def _reach(footprint: Any) -> float:
+    """How far from its start a body that does not fit is the robot's own contact (m):
+    the footprint's circumscribed radius and a quarter metre (1 m without one)."""
+    if footprint is None:
+        return 1.0
+    return circumscribed_radius(footprint) + 0.25
 
 
 def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float = 1.0,
@@ -34,14 +43,15 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
     """The subtree that drives to ``current_goal`` (parameters: move_base's, the
     line-up of :mod:`nav_stack.controller.lineup` and the route keeping of
     :mod:`nav_stack.route`; ``static_map``: the map alone as a costmap, for the
-    controller's verdict on a goal pose it cannot take)."""
+    verdict on a goal no plan reaches and on a goal pose the controller cannot take)."""
     controller = LineUpController(dwa, planner, line_up_footprint, line_up,
                                   resolution=line_up_resolution, static_map=static_map)
     settings = getattr(localiser, "settings", None)
     compute = ComputePath(planner, planner_frequency=planner_frequency,
                           planner_patience=planner_patience,
                           max_planning_retries=max_planning_retries, timeout=timeout,
-                          route=route)
+                          route=route, static_map=static_map,
+                          start_reach=_reach(line_up_footprint))
     follow = FollowPath(controller, controller_patience=controller_patience,
                         progress_distance=progress_distance, progress_time=progress_time,
                         refine_at_rest=bool(getattr(settings, "refine_at_rest", False)),

@@ -71,7 +71,8 @@ class MissionSpec:
     ``floor_goal_codes``: the mission reads its goals from codes on the floor (the
     ``partly_visible`` disturbance needs that). ``feasible`` False: the mission cannot
     succeed by design; a run then passes when it fails cleanly with a reason matching
-    ``expect_reason`` (a regular expression). ``wall_s`` is a rough wall time per run
+    ``expect_reason`` (a regular expression), within ``fail_within`` s of mission time
+    when that is set. ``wall_s`` is a rough wall time per run
     on one core, used to start long runs first and to estimate the total.
     """
 
@@ -82,6 +83,7 @@ class MissionSpec:
     floor_goal_codes: bool = False
     feasible: bool = True
     expect_reason: str | None = None
+    fail_within: float | None = None
     wall_s: float = 60.0
 
 
@@ -138,7 +140,8 @@ MISSIONS: dict[str, MissionSpec] = {m.name: m for m in (
                 text=_DEPOT_SHORT, wall_s=3.0),
     MissionSpec("unreachable", "a goal inside a desk: infeasible by design",
                 text=_UNREACHABLE, feasible=False,
-                expect_reason=r"no global plan.*gave up after \d+ recover", wall_s=4.0),
+                expect_reason=r"the goal cannot be reached on the map: .*blocked cell",
+                fail_within=60.0, wall_s=4.0),
 )}
 
 DISTURBANCES: dict[str, DisturbanceSpec] = {d.name: d for d in (
@@ -357,6 +360,9 @@ def judge(cell: Cell, rec: dict[str, Any]) -> tuple[bool, str]:
     pattern = cell.mission.expect_reason
     if pattern and not re.search(pattern, reason):
         return False, f"reason does not match {pattern!r}"
+    within, took = cell.mission.fail_within, rec.get("sim_time_s")
+    if within is not None and took is not None and took > within:
+        return False, f"gave up after {took:.0f} s, not within {within:.0f} s"
     return True, ""
 
 

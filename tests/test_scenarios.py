@@ -237,19 +237,39 @@ def test_safe_stops_do_not_restart_a_steps_timeout(tmp_path):
     assert s["sim_time_s"] <= 8.0 + 1.0  # the first tick, the tick that sees it, the end
 
 
-def run_unreachable(tmp_path: Path, timeout: float, budget: int, wait_time: float) -> dict:
-    """The summary of a goto into a desk of the lab (no plan can reach it) after
-    localising, with the recoveries clear_costmap, wait, spin_90."""
+#: A goal the map leaves open but an unmapped box covers (the lab's point 3): only
+#: the lidar can tell it is unreachable, so the recoveries get their turn.
+WALLED_GOAL = (9.3, 2.55)
+
+
+def _walled_in_lab(half: float = 0.3):
+    """The lab with an unmapped box on ``WALLED_GOAL``."""
+    from hardware.sim.world import rect_polygon
+
+    x, y = WALLED_GOAL
+    world = load_world(missions.path("worlds", "lab", "lab.yaml"))
+    return world.with_obstacle(rect_polygon(x - half, y - half, x + half, y + half))
+
+
+def run_unreachable(tmp_path: Path, timeout: float, budget: int, wait_time: float,
+                    on_map: bool = False) -> dict:
+    """The summary of a goto no plan reaches, after localising, with the recoveries
+    clear_costmap, wait, spin_90: a goal under an unmapped box, or (``on_map``)
+    one inside a desk of the lab's map."""
+    goal = "[8.6, 6.0, 0.0]" if on_map else f"[{WALLED_GOAL[0]}, {WALLED_GOAL[1]}, 0.0]"
     body = ("steps:\n  - localise_qr: {timeout: 30}\n"
-            f"  - goto: {{pose: [8.6, 6.0, 0.0], frame: map, timeout: {timeout}}}\n"
+            f"  - goto: {{pose: {goal}, frame: map, timeout: {timeout}}}\n"
             "recovery: {behaviours: [clear_costmap, wait, spin_90], "
             f"budget: {budget}, wait_time: {wait_time}}}\nmax_time: 300\n")
-    return run(RunOptions(mission=write_mission(tmp_path, body), progress=False)).summary
+    world = None if on_map else _walled_in_lab()
+    return run(RunOptions(mission=write_mission(tmp_path, body), progress=False,
+                          world_override=world)).summary
 
 
 def test_recoveries_do_not_restart_a_legs_timeout(tmp_path):
-    """An unreachable goal with a 20 s leg timeout and a budget of 8 recoveries: the leg
-    ends on its timeout, counted across the recoveries, not on the budget."""
+    """A goal under an unmapped box with a 20 s leg timeout and a budget of 8
+    recoveries: the leg ends on its timeout, counted across the recoveries, not on the
+    budget."""
     s = run_unreachable(tmp_path, timeout=20, budget=8, wait_time=4)
     assert not s["success"] and "leg timed out after 20 s" in s["reason"], s["reason"]
     localised = next(e["t"] for e in s["events"] if "localised from" in e["event"])
@@ -257,28 +277,43 @@ def test_recoveries_do_not_restart_a_legs_timeout(tmp_path):
     assert len(s["recoveries"]) < 8 and s["collisions"] == 0
 
 
-def test_unreachable_goal_fails_cleanly_after_the_budget(tmp_path):
+def test_a_goal_only_the_lidar_sees_blocked_fails_cleanly_after_the_budget(tmp_path):
     s = run_unreachable(tmp_path, timeout=200, budget=3, wait_time=2)
-    assert not s["success"]
-    assert "no global plan" in s["reason"] and "gave up after 3 recoveries" in s["reason"]
+    assert not s["success"] and "cannot be reached on the map" not in s["reason"]
+    assert "gave up after 3 recoveries" in s["reason"], s["reason"]
     assert [r["kind"] for r in s["recoveries"]] == ["clear_costmap", "wait", "spin_90"]
     assert s["collisions"] == 0
     assert s["sim_time_s"] < 300  # it gave up; it did not time out
 
 
+def test_a_goal_the_map_itself_closes_off_fails_at_once_without_recoveries(tmp_path):
+    """A goal inside a desk of the map: no recovery can open a wall, so the leg fails
+    as soon as the plan on the map alone comes back, with the planner's reason."""
+    s = run_unreachable(tmp_path, timeout=200, budget=3, wait_time=2, on_map=True)
+    assert not s["success"] and s["collisions"] == 0
+    assert "the goal cannot be reached on the map" in s["reason"], s["reason"]
+    assert "blocked cell" in s["reason"] and "gave up after" not in s["reason"]
+    assert s["recoveries"] == []
+    localised = next(e["t"] for e in s["events"] if "localised from" in e["event"])
+    assert s["sim_time_s"] - localised < 10.0
+
+
 def test_closest_reachable_drives_up_to_the_unreachable_goal_then_gives_up(tmp_path):
-    """A goal inside the island desk: no plan, so the robot drives to the reachable
-    point closest to it, looks round there, and only then gives up (limitation 2)."""
+    """A goal under an unmapped box: no plan, so the robot drives to the
+    reachable point closest to it, looks round there, and only then gives up
+    (limitation 2)."""
     body = ("steps:\n  - localise_qr: {timeout: 30}\n"
-            "  - goto: {pose: [8.6, 6.0, 0.0], frame: map, timeout: 300}\n"
+            f"  - goto: {{pose: [{WALLED_GOAL[0]}, {WALLED_GOAL[1]}, 0.0], frame: map, "
+            "timeout: 300}\n"
             "recovery: {behaviours: [closest_reachable], budget: 1}\n"
             "max_time: 400\n")
-    res = run(RunOptions(mission=write_mission(tmp_path, body), progress=False))
+    res = run(RunOptions(mission=write_mission(tmp_path, body), progress=False,
+                         world_override=_walled_in_lab()))
     s = res.summary
     assert not s["success"] and "gave up after 1 recoveries" in s["reason"]
     assert s["collisions"] == 0
     assert any("closest reachable point" in e["event"] for e in s["events"]), s["events"]
     _, end = res.robot.truth.poses[-1]
     # it drove toward the desk (from 7.3 m away; alice walking the corridor may stop it)
-    assert math.hypot(end.x - 8.6, end.y - 6.0) < 3.5
+    assert math.hypot(end.x - WALLED_GOAL[0], end.y - WALLED_GOAL[1]) < 3.5
     assert s["sim_time_s"] < 200

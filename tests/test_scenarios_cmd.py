@@ -79,9 +79,10 @@ def test_judge_feasible_and_infeasible_runs() -> None:
     assert judge(ok, _record(success=False, reason="x"))[0] is False
     assert judge(ok, _record(collisions=2)) == (False, "2 collision(s)")
     assert judge(ok, _record(error="Boom"))[0] is False
-    reason = ("no global plan for 5 s: goal (8.6, 6.0) is in a blocked cell; gave up after 3 "
-              "recoveries (clear_costmap, wait, spin_90)")
-    assert judge(bad, _record(success=False, reason=reason)) == (True, "")
+    reason = "the goal cannot be reached on the map: goal (8.6, 6.0) is in a blocked cell"
+    assert judge(bad, _record(success=False, reason=reason, sim_time_s=12.0)) == (True, "")
+    slow = _record(success=False, reason=reason, sim_time_s=75.0)
+    assert judge(bad, slow) == (False, "gave up after 75 s, not within 60 s")
     assert judge(bad, _record())[0] is False  # an infeasible mission must not succeed
     assert judge(bad, _record(success=False, reason=""))[1] == "failed without a reason"
     timed_out = _record(success=False, reason="mission time limit of 300 s reached")
@@ -196,7 +197,7 @@ def test_quick_slice_through_the_command(tmp_path, capsys: pytest.CaptureFixture
     infeasible = by["unreachable/none"]
     assert infeasible["success_rate"] == 0.0 and infeasible["met_rate"] == 1.0
     (reason,) = infeasible["reasons"]
-    assert "no global plan" in reason and "gave up after 3 recoveries" in reason
+    assert "cannot be reached on the map" in reason and "gave up after" not in reason
     for r in report["runs"]:
         assert r["error"] is None and r["met"] and r["wall_time_s"] > 0
     lines = captured.out.splitlines()
