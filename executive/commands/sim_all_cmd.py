@@ -78,6 +78,10 @@ def write_profile(src: Path, out: Path, ip: str, lidar_port: str, camera_url: st
     plc["ip"], plc["ams_net_id"] = ip, f"{ip}.1.1"
     doc.setdefault("lidar", {})["port"] = lidar_port
     doc.setdefault("camera", {})["device"] = camera_url
+    files = doc.get("ros_params")
+    if isinstance(files, list):  # relative to the profile's folder, not to the copy's
+        doc["ros_params"] = [str((src.parent / f).resolve()) if isinstance(f, str) else f
+                             for f in files]
     tmp = out.with_name(out.name + ".tmp")
     tmp.write_text("# written by navexec sim all: the robot's devices are its twins\n"
                    + yaml.safe_dump(doc, sort_keys=False))

@@ -6,7 +6,14 @@ ROS parameter files as a ROS user has them: ``reference_params.yaml`` (ROS secti
 at the top level, plus ``lidar_frame_transform`` and ``camera``), and split files
 such as ``dwa_local_planner_params.yaml`` with or without their top-level
 namespace. A file without one gets its section from ``section=``, else from its
-name, else from the section whose parameters its keys are.
+name, else from the section whose parameters its keys are. A roslaunch XML file
+(``.launch``, ``.launch.xml``, ``.xml``) gives the ``<param>`` and ``<rosparam>``
+values of its amcl and move_base nodes (:mod:`nav_stack.config.launch_xml`).
+
+A profile may list its robot's ROS files as they are, ``ros_params: [file, ...]``
+(paths relative to the profile's folder): each is laid on the profile in turn, as if
+listed after it (``load_profile(profile)`` is ``load_config([profile, *files])``), so
+"this robot" is one file whatever the mission.
 
 Defaults: the navigation parameters default to the ROS defaults, so an empty file
 is valid; ``robot``, ``lidar``, ``camera`` and ``plc`` default to the reference
@@ -31,6 +38,7 @@ from typing import Any
 import numpy as np
 
 from nav_stack.config import ros
+from nav_stack.config.launch_xml import is_launch_file, read_launch
 from nav_stack.config.schema import (
     BadValueError,
     Checked,
@@ -290,6 +298,12 @@ DOCUMENT_KEYS: tuple[str, ...] = (
     "lidar_frame_transform",
 )
 
+#: The profile's key listing the robot's ROS parameter files (not a section).
+ROS_PARAMS_KEY = "ros_params"
+#: Deepest chain of files naming further files in ``ros_params``.
+ROS_PARAMS_DEPTH = 8
+
+
 #: File-name hints for a file without its namespace: (part of the name, section).
 FILE_NAME_SECTIONS: tuple[tuple[str, str], ...] = (
     ("costmap_common", "costmap_common"),
@@ -431,6 +445,13 @@ def _split(data: Any, root: Ctx, rep: Report, section: str | None) -> list[Piece
             None,
         )
         return []
+    if ROS_PARAMS_KEY in data:  # still here: not read from a file (parse_profile)
+        rep.error_at(root.child(ROS_PARAMS_KEY),
+                     "only a profile file may list ROS parameter files (paths relative "
+                     "to its folder): load it with load_profile or load_config")
+        data = {k: v for k, v in data.items() if k != ROS_PARAMS_KEY}
+        if not data:
+            return []
     if not _looks_namespaced(data):
         guess, why = section or _section_from_name(root.file), ""
         if guess is None:
@@ -465,7 +486,7 @@ def _split(data: Any, root: Ctx, rep: Report, section: str | None) -> list[Piece
         elif key in DOCUMENT_KEYS:
             pieces.extend(_pieces_of(key, body, c, rep))
         else:
-            rep.warn_at(c, f"unknown section{suggest(key, DOCUMENT_KEYS)}")
+            rep.warn_at(c, f"unknown section{suggest(key, (*DOCUMENT_KEYS, ROS_PARAMS_KEY))}")
     return pieces
 
 
@@ -485,7 +506,29 @@ def _pieces_of(section: str, body: Any, ctx: Ctx, rep: Report) -> list[Piece]:
     return [(section, body, ctx)]
 
 
+#: DWA's sample counts: dwa_planner.cpp takes one below 1 as 1, with a warning.
+_DWA_SAMPLES = ("vx_samples", "vy_samples", "vth_samples")
+
+
+def _dwa_samples_as_ros(body: Any, ctx: Ctx, rep: Report) -> Any:
+    """``body`` with DWA sample counts below 1 set to 1, as dwa_local_planner does
+    (TurtleBot3's files have ``vy_samples: 0`` for a robot that cannot move sideways)."""
+    if not isinstance(body, Mapping):
+        return body
+    low = [k for k in _DWA_SAMPLES if isinstance(body.get(k), int | float)
+           and not isinstance(body.get(k), bool) and body[k] < 1
+           and float(body[k]).is_integer()]
+    if not low:
+        return body
+    for k in low:
+        rep.warn_at(ctx.child(k), f"{body[k]} is taken as 1, as dwa_local_planner does (it "
+                                  "samples at least one value)")
+    return {**body, **dict.fromkeys(low, 1)}
+
+
 def _check_piece(section: str, body: Any, ctx: Ctx, rep: Report, given: _Given) -> None:
+    if section == "DWAPlannerROS":
+        body = _dwa_samples_as_ros(body, ctx, rep)
     if section in ros.COSTMAP_SECTIONS:
         given.add(section, ros.check_costmap(body, ctx, rep))
     elif section in ros.PLAIN_SECTIONS:
@@ -660,6 +703,79 @@ def _finish(rep: Report, source: str | None, logged: Sequence[Any] = ()) -> None
         raise err
 
 
+@dataclass
+class _Doc:
+    """One parsed document to check: a YAML file, or a part of a launch file."""
+
+    file: str
+    data: Any
+    lines: Mapping[tuple[Any, ...], int]
+    dups: Sequence[str] = ()
+    warnings: Sequence[tuple[str, str, str, int | None]] = ()
+
+
+def _ros_params(data: Any, lines: Mapping[tuple[Any, ...], int], file: str,
+                errors: list[tuple[str, str]]) -> list[str]:
+    """The files a profile's ``ros_params`` lists, relative to the profile's folder,
+    taken out of ``data``. Bad entries are added to ``errors`` as (file, problem)."""
+    if not isinstance(data, dict) or ROS_PARAMS_KEY not in data:
+        return []
+    value = data.pop(ROS_PARAMS_KEY)
+    where = lines.get((ROS_PARAMS_KEY,))
+    at = f" (line {where})" if where else ""
+    if not isinstance(value, list):
+        errors.append((file, f"{ROS_PARAMS_KEY}: must be a list of ROS parameter files "
+                             f"(paths relative to this file), got {describe(value)}{at}"))
+        return []
+    out: list[str] = []
+    folder = Path(file).parent
+    for i, item in enumerate(value):
+        line = lines.get((ROS_PARAMS_KEY, i))
+        if not isinstance(item, str) or not item.strip():
+            errors.append((file, f"{ROS_PARAMS_KEY}[{i}]: must be a file path, got "
+                                 f"{describe(item)}" + (f" (line {line})" if line else "")))
+            continue
+        target = Path(item)
+        out.append(str(target if target.is_absolute() else folder / target))
+    return out
+
+
+def _read_docs(files: Sequence[str], errors: list[tuple[str, str]],
+               chain: tuple[str, ...] = ()) -> list[_Doc]:
+    """Parse ``files`` in order into documents: YAML files as they are, launch files
+    (:mod:`nav_stack.config.launch_xml`) as their nodes' parameters, and after a
+    profile the files its ``ros_params`` names (laid on it, as if listed after it).
+    Files that cannot be read add (file, problem) to ``errors``."""
+    docs: list[_Doc] = []
+    for f in files:
+        key = str(Path(f).resolve())
+        if key in chain:
+            errors.append((f, f"{ROS_PARAMS_KEY}: the file names itself (through "
+                              f"{' -> '.join(Path(c).name for c in chain)})"))
+            continue
+        try:
+            if is_launch_file(f):
+                got = read_launch(f)
+                docs.extend(_Doc(d.file, d.data, d.lines, d.dups) for d in got.docs)
+                if got.warnings:
+                    docs.append(_Doc(f, {}, {}, (), got.warnings))
+                continue
+            data, lines, dups = read_yaml(f)
+        except ConfigError as exc:
+            for problem in exc.problems:
+                errors.append((exc.source or f, problem))
+            continue
+        more = _ros_params(data, lines, f, errors)
+        docs.append(_Doc(f, data, lines, dups))
+        if more:
+            if len(chain) >= ROS_PARAMS_DEPTH:
+                errors.append((f, f"{ROS_PARAMS_KEY}: files name further files more than "
+                                  f"{ROS_PARAMS_DEPTH} deep"))
+                continue
+            docs.extend(_read_docs(more, errors, (*chain, key)))
+    return docs
+
+
 def _load(
     paths: Sequence[PathLike],
     section: str | None,
@@ -667,21 +783,24 @@ def _load(
     robot_checks: bool = True,
 ) -> RobotProfile:
     files = [str(p) for p in paths]
-    sources = [*(base.sources if base else ()), *files]
-    multi = len(sources) > 1
+    errors: list[tuple[str, str]] = []
+    docs = _read_docs(files, errors)
+    read = list(dict.fromkeys([*files, *(d.file for d in docs)]))
+    sources = [*(base.sources if base else ()), *read]
+    multi = len({*sources, *(f for f, _ in errors)}) > 1  # messages then name their file
     rep = Report(multi=multi)
     given = _Given()
     if base is not None:
         given.sections = dict(base._given.sections)
         rep.warning_entries.extend(base._given.file_warnings)
-    for f in files:
-        try:
-            data, lines, dups = read_yaml(f)
-        except ConfigError as exc:
-            for problem in exc.problems:
-                rep.error(f if multi else "", problem)
+    for file, problem in errors:
+        rep.error(file if multi else "", problem)
+    for doc in docs:
+        for path, message, file, line in doc.warnings:
+            rep.warn(path, message, file, line)
+        if doc.warnings and not doc.data:
             continue
-        _ingest(data, Ctx(file=f, lines=lines), dups, rep, given, section)
+        _ingest(doc.data, Ctx(file=doc.file, lines=doc.lines), doc.dups, rep, given, section)
     profile = _build(given, rep, sources, robot_checks)
     _finish(
         rep,

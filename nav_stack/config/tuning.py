@@ -25,7 +25,9 @@ LINE_UP: Table = {
         0.15, "a corner is tight (driven up to, turned on, driven out of) where the path "
         "rounds it within the body's reach (its farthest point from base_link) plus this "
         "of an obstacle (m)", ge=0, le=1),
-    "speed": real(0.25, "speed of the straight drive (m/s)", gt=0, le=3),
+    "speed": real(0.25, "speed of the straight drive (m/s; at most DWAPlannerROS.max_vel_x "
+                  "and max_vel_trans, so a slower robot drives at its own top speed)",
+                  gt=0, le=3),
     "look_ahead": real(4.0, "how far along the path a tight place is looked for (m)",
                        gt=0, le=50),
     "patience": real(

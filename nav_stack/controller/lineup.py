@@ -6,12 +6,12 @@ barely wider than the body, or parks its front against a corner the grid path cu
 :class:`LineUpController` follows the global path with DWA, and where a tight
 passage or corner lies ahead (:mod:`nav_stack.approach`) it first drives to the
 approach pose before the mouth and turns to face along the axis; then it follows the
-axis at ``line_up_speed`` until the tail is out of the passage (on the centre line
-between the walls the local costmap shows, each command checked with the footprint
-over the next 1.5 s of the law in closed loop; it waits while that would touch
-something), and DWA takes over again. A corner is driven the same way: up to it, a
-turn in place there to face the way out, and out along the part of it that was
-checked. A robot that gets no command toward its approach pose for
+axis at ``line_up.speed`` (at most DWA's ``max_vel_x``) until the tail is out of
+the passage (on the centre line between the walls the local costmap shows, each
+command checked with the footprint over the next 1.5 s of the law in closed loop; it
+waits while that would touch something), and DWA takes over again. A corner is driven
+the same way: up to it, a turn in place there to face the way out, and out along the
+part of it that was checked. A robot that gets no command toward its approach pose for
 ``patience`` s drives on without lining up, and a drive ends early where the
 replanned path leaves its axis. The thresholds are :class:`LineUpParams`, the
 profile's ``navigation.navexec.line_up``; those that depend on the robot's size are
@@ -160,7 +160,12 @@ class LineUpController:
         self.params = p = params or LineUpParams()
         self.footprint = None if footprint is None else np.asarray(footprint, dtype=float)
         self.tight: float | None = None
-        self.speed = p.speed
+        # never faster than DWA may drive the robot: a small robot's limit (0.22 m/s)
+        # is below the drive's default, and the PLC link would cut v but not ω
+        limits = getattr(dwa, "params", None)
+        top = [getattr(limits, k, None) for k in ("max_vel_x", "max_vel_trans")]
+        top = [float(v) for v in top if isinstance(v, int | float) and v > 0]
+        self.speed = min([p.speed, *top])
         if self.footprint is not None:
             fp = self.footprint
             self.tight = float(np.max(np.abs(fp[:, 1]))) + p.tight_margin
