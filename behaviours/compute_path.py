@@ -12,7 +12,8 @@ detours have been offered for the route's ``patience`` seconds (:mod:`nav_stack.
 people who block the short way for a moment do not send the robot the long way
 round.
 
-A goal no plan reaches is judged once on the map alone (``static_map``: the walls the
+A goal no plan reaches (or only a path the body does not fit on) is judged once on
+the map alone (``static_map``: the walls the
 building has, without what the sensors saw): when the map itself leaves no way there
 (a door narrower than the robot, a goal inside a desk), no recovery can help, and
 the leg fails at once with that reason instead of after its recoveries.
@@ -135,6 +136,9 @@ class ComputePath(NavBehaviour):
             if done.error is not None:
                 res = _failed_plan(f"the planner failed: {type(done.error).__name__}: "
                                    f"{done.error}")
+            if res.found and self._misfit(res) is not None:
+                # a path the body does not fit on: is it the map, or what the sensors saw?
+                self._ask_the_map(server, now, est.pose, goal.pose)
             if res.found:
                 self._plan_failing_since, self._plan_failures = None, 0
                 # a long detour replaces the route only after route_patience s of them
@@ -146,11 +150,7 @@ class ComputePath(NavBehaviour):
                 self._plan_failing_since = self._plan_failing_since or done.submitted
                 self._plan_failures += 1
                 self._plan_reason = res.reason
-                if self.static_map is not None and self._map_verdict is None:
-                    # is it the map, or what the sensors saw? (server idle: result taken)
-                    server.request(now, self.static_map, est.pose, goal.pose,
-                                   tag=("map", goal.pose))
-                    self._map_verdict = "asked"
+                self._ask_the_map(server, now, est.pose, goal.pose)
                 if 0 <= self.max_planning_retries < self._plan_failures:
                     return self._fail(leg, f"no global plan after {self._plan_failures} "
                                            f"attempts: {res.reason}")
@@ -169,6 +169,25 @@ class ComputePath(NavBehaviour):
                                       f"{self.route.patience:.0f} s)")
         return Status.RUNNING
 
+    def _ask_the_map(self, server: Any, now: float, start: Any, goal: Any) -> None:
+        """Plan once more on the map alone (the server is idle: its result was taken)."""
+        if self.static_map is not None and self._map_verdict is None:
+            server.request(now, self.static_map, start, goal, tag=("map", goal))
+            self._map_verdict = "asked"
+
+    def _misfit(self, res: Any) -> str | None:
+        """Where a found path's body does not fit and no way round was found, farther
+        than ``start_reach`` from its start; None when it fits."""
+        if not getattr(res, "footprint_replanned", False):
+            return None
+        start = res.path[0, :2]
+        far = [c for c in res.footprint_conflicts
+               if math.dist((c.pose.x, c.pose.y), start) > self.start_reach]
+        if not far:
+            return None
+        return (f"the body does not fit the map at ({far[0].pose.x:.2f}, {far[0].pose.y:.2f}) "
+                "and no way round fits")
+
     def _judge_on_map(self, leg: Any, done: Any) -> Status | None:
         """The plan on the map alone came back: none there either fails the leg at
         once (no recovery clears a wall); one there leaves it to the recoveries."""
@@ -176,14 +195,8 @@ class ComputePath(NavBehaviour):
         why = None
         if done.error is None and not res.found and "start" not in (res.reason or ""):
             why = res.reason
-        elif done.error is None and res.found and res.footprint_replanned:
-            start = res.path[0, :2]
-            far = [c for c in res.footprint_conflicts
-                   if math.dist((c.pose.x, c.pose.y), start) > self.start_reach]
-            if far:
-                c = far[0]
-                why = (f"the body does not fit the map at ({c.pose.x:.2f}, {c.pose.y:.2f}) "
-                       "and no way round fits")
+        elif done.error is None and res.found:
+            why = self._misfit(res)
         if why is None:
             self._map_verdict = "ok"  # what blocks the way is not the map's
             return None

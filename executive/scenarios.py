@@ -223,6 +223,25 @@ class Job:
     seed: int
     mission_path: str
 
+    @property
+    def name(self) -> str:
+        return self.cell.name
+
+    @property
+    def wall_s(self) -> float:
+        return self.cell.mission.wall_s
+
+    def run(self) -> dict[str, Any]:
+        return run_job(self)
+
+    def crashed(self, why: str) -> dict[str, Any]:
+        """The record of a run whose worker process died."""
+        return {"cell": self.cell.name, "mission": self.cell.mission.name,
+                "disturbance": self.cell.disturbance.name, "seed": self.seed,
+                "feasible": self.cell.feasible, "success": False, "reason": why,
+                "collisions": 0, "sim_time_s": None, "wall_time_s": None, "recoveries": 0,
+                "error": "worker process died", "met": False, "why": "the run crashed"}
+
 
 def mission_file(spec: MissionSpec, folder: Path) -> Path:
     """The mission's file: the shipped one, or its inline text written to ``folder``."""
@@ -342,13 +361,15 @@ def _setup(job: Job) -> tuple[RunOptions, int]:
     return opts, people_added
 
 
-def judge(cell: Cell, rec: dict[str, Any]) -> tuple[bool, str]:
-    """Whether a run met its cell's expectation, and if not, why."""
+def judge_run(rec: dict[str, Any], feasible: bool, expect_reason: str | None = None,
+              fail_within: float | None = None) -> tuple[bool, str]:
+    """Whether a run's record meets its expectation (success, or a clean failure with
+    a reason matching ``expect_reason`` within ``fail_within`` s), and if not, why."""
     if rec.get("error"):
         return False, "the run crashed"
     if rec["collisions"]:
         return False, f"{rec['collisions']} collision(s)"
-    if cell.feasible:
+    if feasible:
         return (True, "") if rec["success"] else (False, "failed")
     if rec["success"]:
         return False, "succeeded, but the mission is infeasible"
@@ -357,13 +378,17 @@ def judge(cell: Cell, rec: dict[str, Any]) -> tuple[bool, str]:
         return False, "failed without a reason"
     if reason.startswith("mission time limit"):
         return False, "ran into the time limit instead of giving up"
-    pattern = cell.mission.expect_reason
-    if pattern and not re.search(pattern, reason):
-        return False, f"reason does not match {pattern!r}"
-    within, took = cell.mission.fail_within, rec.get("sim_time_s")
-    if within is not None and took is not None and took > within:
-        return False, f"gave up after {took:.0f} s, not within {within:.0f} s"
+    if expect_reason and not re.search(expect_reason, reason):
+        return False, f"reason does not match {expect_reason!r}"
+    took = rec.get("sim_time_s")
+    if fail_within is not None and took is not None and took > fail_within:
+        return False, f"gave up after {took:.0f} s, not within {fail_within:.0f} s"
     return True, ""
+
+
+def judge(cell: Cell, rec: dict[str, Any]) -> tuple[bool, str]:
+    """Whether a run met its cell's expectation, and if not, why."""
+    return judge_run(rec, cell.feasible, cell.mission.expect_reason, cell.mission.fail_within)
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -418,34 +443,37 @@ def _stop_workers(pool: ProcessPoolExecutor) -> None:
         proc.kill()
 
 
-def run_jobs(jobs: Sequence[Job], workers: int,
+def _run_one(job: Any) -> dict[str, Any]:
+    return job.run()
+
+
+def run_jobs(jobs: Sequence[Any], workers: int,
              on_done: Callable[[dict[str, Any], int, int], None] | None = None,
              ) -> list[dict[str, Any]]:
     """Run every job in a pool of ``workers`` processes, one fresh process per job
     (forked from a server that has imported the stack once). Long missions first.
+
+    A job has a ``name`` and a ``seed`` (together unique), a rough ``wall_s``,
+    ``run()`` (in the worker: its record, never raising) and ``crashed(why)`` (the
+    record of a run whose process died): :class:`Job`, :class:`executive.zoo.ZooJob`.
 
     As in any multiprocessing program, a calling script's ``__main__`` must be safe to
     import (``if __name__ == "__main__":``): each worker imports it again.
     """
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(_PRELOAD)
-    order = sorted(jobs, key=lambda j: -j.cell.mission.wall_s)
+    order = sorted(jobs, key=lambda j: -j.wall_s)
     records: list[dict[str, Any]] = []
     pool = ProcessPoolExecutor(max_workers=workers, mp_context=ctx, max_tasks_per_child=1,
                                initializer=_init_worker)
     try:
-        futures: dict[Future, Job] = {pool.submit(run_job, j): j for j in order}
+        futures: dict[Future, Any] = {pool.submit(_run_one, j): j for j in order}
         for fut in as_completed(futures):
             job = futures[fut]
             try:
                 rec = fut.result()
             except BrokenProcessPool as exc:  # a worker died (killed, out of memory)
-                rec = {"cell": job.cell.name, "mission": job.cell.mission.name,
-                       "disturbance": job.cell.disturbance.name, "seed": job.seed,
-                       "feasible": job.cell.feasible, "success": False,
-                       "reason": f"worker process died: {exc}", "collisions": 0,
-                       "sim_time_s": None, "wall_time_s": None, "recoveries": 0,
-                       "error": "worker process died", "met": False, "why": "the run crashed"}
+                rec = job.crashed(f"worker process died: {exc}")
             records.append(rec)
             if on_done is not None:
                 on_done(rec, len(records), len(order))
@@ -454,7 +482,7 @@ def run_jobs(jobs: Sequence[Job], workers: int,
         raise
     finally:
         pool.shutdown(wait=True, cancel_futures=True)
-    key = {(j.cell.name, j.seed): i for i, j in enumerate(jobs)}
+    key = {(j.name, j.seed): i for i, j in enumerate(jobs)}
     records.sort(key=lambda r: key[(r["cell"], r["seed"])])
     return records
 

@@ -1,9 +1,13 @@
-"""``navexec scenarios [--seeds N] [--jobs J] [--json PATH] [--only PATTERN ...] [--quick]``.
+"""``navexec scenarios [--suite matrix|zoo] [--seeds N] [--jobs J] [--json PATH] ...``.
 
 Runs the scenario matrix of :mod:`executive.scenarios` (missions x disturbances x
 seeds) in the simulator on all cores and prints a table per cell. Exit 0 when every
 feasible cell succeeded on every seed with zero collisions and every infeasible
 cell failed cleanly with a reason, 1 otherwise, 2 for bad arguments.
+
+``--suite zoo`` runs :mod:`executive.zoo` instead (generated and real buildings x
+robots x people, on the ``--split`` seed range); exit 0 when at least 99 % of its
+feasible runs succeed, none collides and every infeasible one fails cleanly.
 """
 
 from __future__ import annotations
@@ -42,6 +46,18 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--quick", action="store_true",
                    help="the CI slice: 1 seed, 2 short cells (link drops, infeasible goal)")
     p.add_argument("--list", action="store_true", help="list the cells and exit")
+    p.add_argument("--suite", choices=("matrix", "zoo"), default="matrix",
+                   help="matrix: the missions x disturbances (default); zoo: generated and "
+                        "real buildings x both robots x polite and firm people")
+    p.add_argument("--split", choices=("report", "tune"), default="report",
+                   help="zoo: the world seeds to run: report (1000-1049, never tuned on; "
+                        "default) or tune (0-49)")
+    p.add_argument("--full", action="store_true",
+                   help="zoo: every seed with every robot and people (4x the runs)")
+    p.add_argument("--no-buildings", action="store_true",
+                   help="zoo: generated worlds only")
+    p.add_argument("--rrd-dir", metavar="DIR",
+                   help="zoo: write a Rerun recording of the first run of each world kind here")
     p.set_defaults(func=_run)
 
 
@@ -49,12 +65,65 @@ def _interrupt(signum: int, frame: object) -> None:
     raise KeyboardInterrupt(f"signal {signum}")
 
 
+def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
+    from pathlib import Path
+
+    from executive import scenarios, zoo
+
+    if args.quick or args.only or args.first_seed:
+        raise InputError("--suite zoo: --quick, --only and --first-seed are for the matrix; "
+                         "choose the worlds with --split, --seeds, --full, --no-buildings")
+    cases = zoo.cases(args.split, args.seeds, full=args.full,
+                      with_buildings=not args.no_buildings)
+    if args.list:
+        for c in cases:
+            kind = "feasible" if c.feasible else "infeasible"
+            print(f"{c.name:<40} seed {c.seed:<5} {kind:<10} {c.source}")
+        return 0
+    to_stdout = args.json == "-"
+    if args.json and not to_stdout:
+        check_output_path(args.json, "--json")
+    rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
+    if rrd_dir is not None:
+        rrd_dir.mkdir(parents=True, exist_ok=True)
+    est = sum(c.wall_s for c in cases) / max(1, min(jobs, len(cases)))
+    sys.stderr.write(f"navexec scenarios --suite zoo ({args.split} seeds): {len(cases)} runs "
+                     f"on {jobs} processes, about {est / 60:.0f} min\n")
+    previous = signal.signal(signal.SIGTERM, _interrupt)
+    try:
+        report = zoo.run_zoo(cases, jobs, rrd_dir)
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    report["split"] = args.split
+    text = json.dumps(scenarios.finite_json(report), indent=2, default=str, allow_nan=False)
+    if to_stdout:
+        print(text)
+    else:
+        print(zoo.format_table(report))
+        if args.json:
+            _write_json(args.json, text)
+    return 0 if report["ok"] else 1
+
+
+def _write_json(path: str, text: str) -> None:
+    """Temporary file + rename: an old report stays whole until replaced."""
+    try:
+        write_atomic(path, text + "\n")
+    except OSError as exc:
+        raise InputError(f"--json {path}: cannot write the report: "
+                         f"{exc.strerror or exc}") from None
+
+
 def _run(args: argparse.Namespace) -> int:
     from executive import scenarios
 
     # --seeds, --first-seed and --jobs are range-checked as parsed (cli.FLAG_RANGES)
-    seeds = args.seeds if args.seeds is not None else (1 if args.quick else 3)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)
+    if args.suite == "zoo":
+        return _run_zoo(args, jobs)
+    if args.full or args.no_buildings or args.rrd_dir or args.split != "report":
+        raise InputError("--split, --full, --no-buildings and --rrd-dir are for --suite zoo")
+    seeds = args.seeds if args.seeds is not None else (1 if args.quick else 3)
     cells = scenarios.cells(args.only, quick=args.quick)
     if not cells:
         known = ", ".join(c.name for c in scenarios.cells(quick=args.quick))
@@ -84,10 +153,6 @@ def _run(args: argparse.Namespace) -> int:
         print(text)
     else:
         print(scenarios.format_table(report))
-        if args.json:  # temporary file + rename: an old report stays whole until replaced
-            try:
-                write_atomic(args.json, text + "\n")
-            except OSError as exc:
-                raise InputError(f"--json {args.json}: cannot write the report: "
-                                 f"{exc.strerror or exc}") from None
+        if args.json:
+            _write_json(args.json, text)
     return 0 if report["ok"] else 1

@@ -1,0 +1,480 @@
+"""``navexec scenarios --suite zoo``: buildings and robots navexec was never tuned on.
+
+The zoo is the test of issue 26: generated buildings (:mod:`hardware.sim.worldgen`,
+office / warehouse / corridors, each from its seed), the real buildings shipped in
+``missions/worlds/zoo`` (maps built from public lidar logs), two robots (the
+reference robot and the TurtleBot3 Burger, each from its own profile) and two kinds of
+people: ``polite`` ones, who give way, and ``firm`` ones, who do not
+(:data:`hardware.sim.sim_robot.FIRM`; in generated buildings one of them also stands
+in a doorway on the tour until the robot comes, and for :data:`BLOCKER_HOLD` s more).
+
+World seeds come in two ranges: :data:`TUNE_SEEDS`, the worlds navexec may be looked
+at and tuned on, and :data:`REPORT_SEEDS`, the worlds the report is made on and
+nobody tunes on. A range's seeds are spread over the kinds, robots and people in
+turn (seed ``i`` of the range: kind ``i mod 3``, robot ``(i div 3) mod 2``, people
+``(i div 6) mod 2``), so 50 seeds give each combination four or five worlds;
+``full`` runs every seed with every robot and people instead. Every real building
+runs with every robot and people.
+
+Infeasible by design: every :data:`NARROW_EVERY`-th seed also gives a
+``narrow_door`` run: one door of the generated office on the map made narrower
+than the robot (:data:`NARROW_FRACTION` of its width), and a goal behind it that no
+other way reaches. It passes when the robot gives up with "cannot be reached on
+the map" within :data:`NARROW_FAIL_WITHIN` s of mission time, without a collision.
+
+Every run is a fresh process (the pool of :mod:`executive.scenarios`); a run's world,
+mission and robot depend only on the case, so the same case gives the same run.
+"""
+
+from __future__ import annotations
+
+import math
+import tempfile
+import time
+import traceback
+from collections.abc import Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+import missions
+
+#: The robots, by name: their profiles under ``missions/``.
+ROBOTS: dict[str, str] = {
+    "reference": "robots/reference.yaml",
+    "burger": "robots/turtlebot3_burger.yaml",
+}
+#: The people: polite ones give way, firm ones do not.
+PEOPLE: tuple[str, ...] = ("polite", "firm")
+#: World seeds navexec may be developed and tuned on.
+TUNE_SEEDS = range(0, 50)
+#: World seeds the report is made on: never used while tuning.
+REPORT_SEEDS = range(1000, 1050)
+SPLITS: dict[str, range] = {"tune": TUNE_SEEDS, "report": REPORT_SEEDS}
+#: Every this-many-th seed of a range also gives an infeasible narrow-door run.
+NARROW_EVERY = 5
+#: The narrowed door's width as a fraction of the robot's width.
+NARROW_FRACTION = 0.8
+#: An infeasible goal must be given up within this much mission time (s).
+NARROW_FAIL_WITHIN = 60.0
+#: How long the doorway blocker stands there once the robot has come near (s).
+BLOCKER_HOLD = 20.0
+#: The blocker walks this far out of the doorway when they go (m).
+BLOCKER_WALK = 2.5
+#: Kept clear of walls along the blocker's way out (m): a person's radius and a little.
+BLOCKER_CLEARANCE = 0.3
+#: Rough wall time of a run on one core (s), to start long runs first.
+WALL_S = {"generated": 150.0, "building": 300.0, "narrow_door": 20.0}
+ZOO_DIR = "worlds/zoo"
+
+
+# --------------------------------------------------------------------------- cases
+
+
+@dataclass(frozen=True)
+class ZooCase:
+    """One run of the zoo: a world, a robot, the people and a seed.
+
+    ``source``: ``generated`` (``world`` is a worldgen kind, built from ``seed``),
+    ``building`` (``world`` names a folder of ``missions/worlds/zoo``; ``seed`` seeds
+    the simulation) or ``narrow_door`` (a generated ``world`` with a door narrowed
+    below the robot's width: infeasible by design).
+    """
+
+    source: str
+    world: str
+    seed: int
+    robot: str
+    people: str
+    split: str = "report"
+
+    @property
+    def feasible(self) -> bool:
+        return self.source != "narrow_door"
+
+    @property
+    def row(self) -> str:
+        """The report table's row: the kind, the building, or ``narrow_door``."""
+        return "narrow_door" if self.source == "narrow_door" else self.world
+
+    @property
+    def name(self) -> str:
+        """The cell: row/robot/people (e.g. ``office/burger/firm``)."""
+        return f"{self.row}/{self.robot}/{self.people}"
+
+    @property
+    def wall_s(self) -> float:
+        return WALL_S[self.source]
+
+
+def buildings() -> list[str]:
+    """The real buildings shipped in ``missions/worlds/zoo`` (folders with a mission)."""
+    root = missions.path(*ZOO_DIR.split("/"))
+    if not root.is_dir():
+        return []
+    return sorted(d.name for d in root.iterdir()
+                  if d.is_dir() and (d / f"{d.name}_mission.yaml").is_file())
+
+
+def cases(split: str = "report", seeds: int | None = None, full: bool = False,
+          with_buildings: bool = True) -> list[ZooCase]:
+    """The zoo's runs on a seed range (``seeds``: only its first N)."""
+    from hardware.sim.worldgen import KINDS
+
+    if split not in SPLITS:
+        raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
+    rng = list(SPLITS[split])[: seeds if seeds is not None else None]
+    robots = list(ROBOTS)
+    out: list[ZooCase] = []
+    for i, seed in enumerate(rng):
+        kind = KINDS[i % len(KINDS)]
+        if full:
+            out += [ZooCase("generated", kind, seed, r, p, split) for r in robots for p in PEOPLE]
+        else:
+            r = robots[(i // len(KINDS)) % len(robots)]
+            p = PEOPLE[(i // (len(KINDS) * len(robots))) % len(PEOPLE)]
+            out.append(ZooCase("generated", kind, seed, r, p, split))
+        if i % NARROW_EVERY == 0:  # offices have doors (corridors and warehouses none)
+            r = robots[(i // NARROW_EVERY) % len(robots)]
+            out.append(ZooCase("narrow_door", "office", seed, r, "polite", split))
+    if with_buildings:
+        first = rng[0] if rng else 0
+        out += [ZooCase("building", b, first, r, p, split)
+                for b in buildings() for r in robots for p in PEOPLE]
+    return out
+
+
+# --------------------------------------------------------------------------- worlds
+
+
+def robot_width(footprint: np.ndarray) -> float:
+    """The body's width across its heading (m)."""
+    return float(np.ptp(np.asarray(footprint, dtype=float)[:, 1]))
+
+
+def narrow_door(world: Any, door: Any, gap: float) -> Any:
+    """``world`` with ``door`` (a :class:`~hardware.sim.worldgen.Passage`) walled in on
+    the map to a ``gap`` m opening in its middle (the robot's map and the world alike)."""
+    from nav_stack.maps import OccupancyGrid
+
+    grid = world.grid
+    x0, y0, x1, y1 = door.rect
+    rows, cols = np.mgrid[0:grid.height, 0:grid.width]
+    xy = grid.cell_to_world(np.stack([cols.ravel(), rows.ravel()], axis=-1))
+    x, y = xy[:, 0].reshape(rows.shape), xy[:, 1].reshape(rows.shape)
+    inside = (x >= x0) & (x <= x1) & (y >= y0) & (y <= y1)
+    across, mid = (y, 0.5 * (y0 + y1)) if door.axis == "x" else (x, 0.5 * (x0 + x1))
+    wall = inside & (np.abs(across - mid) > 0.5 * gap)
+    data = grid.data.copy()
+    data[wall] = 100
+    new = OccupancyGrid(data, grid.resolution, grid.origin, grid.mode, grid.source)
+    return world.with_changes(grid=new)
+
+
+def _behind(before: Any, world: Any, door: Any, fp: np.ndarray, start: Any) -> Any:
+    """A free goal pose just past ``door``, facing through it, that the world
+    ``before`` connects to ``start`` and the narrowed ``world`` no longer does; None if
+    neither side is one."""
+    from hardware.sim.worldgen import poses_connected
+    from nav_stack.geometry import Pose2D
+
+    x0, y0, x1, y1 = door.rect
+    cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
+    reach = float(np.max(np.hypot(fp[:, 0], fp[:, 1])))
+    for sign in (1.0, -1.0):
+        d = sign * (reach + 0.6)
+        if door.axis == "x":
+            pose = Pose2D(cx + d, cy, 0.0 if sign > 0 else math.pi)
+        else:
+            pose = Pose2D(cx, cy + d, math.pi / 2 if sign > 0 else -math.pi / 2)
+        if world.collides(fp, pose, 0.0, 0.05):
+            continue
+        if (not poses_connected(world, [start, pose], fp)
+                and poses_connected(before, [start, pose], fp)):
+            return pose
+    return None
+
+
+def _narrow_door_setup(case: ZooCase, folder: Path,
+                       footprint: np.ndarray) -> tuple[Path, Any, Any, Any]:
+    """The infeasible run's mission and world: a door narrowed below the robot's
+    width, a goal behind it (returned too, with the start it is closed off from)."""
+    from hardware.sim import worldgen
+    from hardware.sim.world import load_world
+
+    gw = worldgen.generate(case.world, case.seed, folder)
+    world = load_world(gw.world)
+    gap = NARROW_FRACTION * robot_width(footprint)
+    order = np.random.default_rng([case.seed, 0xD00]).permutation(len(gw.doors))
+    for k in order:
+        door = gw.doors[int(k)]
+        narrowed = narrow_door(world, door, gap)
+        goal = _behind(world, narrowed, door, np.asarray(footprint, float), gw.start)
+        if goal is not None:
+            break
+    else:
+        raise RuntimeError(f"{gw.name}: no door closes off a goal (narrow_door)")
+    text = (f"mission: {gw.name}-narrow-door\n"
+            f"description: \"a goal behind a door narrowed to {gap:.2f} m, infeasible\"\n"
+            f"world: {gw.world.name}\nmax_time: 300\n"
+            "steps:\n  - localise_qr: {timeout: 60, search: turn}\n"
+            f"  - goto: {{pose: [{goal.x:.3f}, {goal.y:.3f}, {goal.theta:.4f}], frame: map, "
+            "timeout: 200}\n"
+            "recovery: {behaviours: [clear_costmap, manoeuvre, spin_90, wait, back_up], "
+            "budget: 5}\n")
+    path = folder / f"{gw.name}_narrow_mission.yaml"
+    path.write_text(text)
+    return path, narrowed, goal, gw.start
+
+
+def _blocker(world: Any, gw: Any, seed: int) -> Any:
+    """One more person, standing in the door nearest a goal of the tour (seeded among
+    those within 6 m of one), who walks :data:`BLOCKER_WALK` m out of it, clear of the
+    walls; None when no door has such a way out."""
+    from hardware.sim.world import Person
+
+    if not gw.doors:
+        return None
+    goals = np.array([[p.x, p.y] for p in gw.goals])
+    room = world.room_for_key(0)
+    grid = world.grid
+    options = []
+    for door in gw.doors:
+        x0, y0, x1, y1 = door.rect
+        c = np.array([0.5 * (x0 + x1), 0.5 * (y0 + y1)])
+        if np.min(np.hypot(*(goals - c).T)) > 6.0:
+            continue
+        axis = np.array([1.0, 0.0]) if door.axis == "x" else np.array([0.0, 1.0])
+        for sign in (1.0, -1.0):
+            end = c + sign * BLOCKER_WALK * axis
+            pts = c + np.linspace(0.0, 1.0, 12)[:, None] * (end - c)
+            cells = grid.world_to_cell(pts)
+            if not grid.in_bounds(cells).all():
+                continue
+            if (room[cells[:, 1], cells[:, 0]][1:] >= BLOCKER_CLEARANCE).all():
+                options.append((c, end))
+    if not options:
+        return None
+    c, end = options[int(np.random.default_rng([seed, 0xB10C]).integers(len(options)))]
+    return Person("doorway", 0.25, 0.6, np.array([c, end]), mode="once")
+
+
+# --------------------------------------------------------------------------- one run
+
+
+def _record(case: ZooCase) -> dict[str, Any]:
+    return {
+        "cell": case.name, "source": case.source, "world": case.world, "row": case.row,
+        "robot": case.robot, "people": case.people, "seed": case.seed, "split": case.split,
+        "feasible": case.feasible, "success": False, "reason": None, "collisions": 0,
+        "sim_time_s": None, "wall_time_s": None, "recoveries": 0, "recovery_kinds": [],
+        "legs": 0, "legs_reached": 0, "min_clearance_m": None, "blocker": False,
+        "error": None,
+    }
+
+
+#: What an infeasible run's reason must say.
+NARROW_REASON = "cannot be reached on the map"
+
+
+def judge(case: ZooCase, rec: dict[str, Any]) -> tuple[bool, str]:
+    """Whether a run met its case's expectation, and if not, why."""
+    from executive.scenarios import judge_run
+
+    return judge_run(rec, case.feasible, NARROW_REASON, NARROW_FAIL_WITHIN)
+
+
+def run_case(case: ZooCase, rrd: str | None = None) -> dict[str, Any]:
+    """Build the case's world, run its mission (in a worker process) and return the
+    record; never raises."""
+    rec = _record(case)
+    wall0 = time.perf_counter()
+    try:
+        from executive.runner import RunOptions, run
+        from hardware.sim import worldgen
+        from hardware.sim.sim_robot import Disturbances
+        from hardware.sim.world import load_world
+        from nav_stack.config import load_profile
+
+        robot = missions.path(*ROBOTS[case.robot].split("/"))
+        firm = case.people == "firm"
+        blockers: dict[str, float] = {}
+        with tempfile.TemporaryDirectory(prefix="navexec-zoo-") as tmp:
+            folder = Path(tmp)
+            world = None
+            if case.source == "narrow_door":
+                fp = load_profile(robot).footprint
+                mission, world, _, _ = _narrow_door_setup(case, folder, np.asarray(fp, float))
+            elif case.source == "generated":
+                gw = worldgen.generate(case.world, case.seed, folder)
+                mission = gw.mission
+                if firm:
+                    world = load_world(gw.world)
+                    person = _blocker(world, gw, case.seed)
+                    if person is not None:
+                        world = world.with_changes(people=[*world.people, person])
+                        blockers = {person.name: BLOCKER_HOLD}
+                        rec["blocker"] = True
+            else:
+                mission = missions.path(*ZOO_DIR.split("/"), case.world,
+                                        f"{case.world}_mission.yaml")
+            dist = Disturbances(firm_people=firm, blockers=blockers)
+            opts = RunOptions(mission=Path(mission), robot=robot, seed=case.seed,
+                              progress=False, disturbances=dist, world_override=world,
+                              rrd=Path(rrd) if rrd else None)
+            s = run(opts).summary
+        rec.update(
+            success=bool(s["success"]), reason=s["reason"], collisions=int(s["collisions"] or 0),
+            sim_time_s=float(s["sim_time_s"]), recoveries=len(s["recoveries"]),
+            recovery_kinds=[r["kind"] for r in s["recoveries"]], legs=len(s["legs"]),
+            legs_reached=sum(1 for leg in s["legs"] if leg["reached"]),
+            min_clearance_m=s["min_clearance_m"], min_clearance_at=s.get("min_clearance_at"),
+        )
+    except Exception as exc:  # a crash is a result too: it is reported, not raised
+        rec["error"] = f"{type(exc).__name__}: {exc}"
+        rec["reason"] = f"crashed: {type(exc).__name__}: {exc}"
+        rec["traceback"] = traceback.format_exc(limit=8)
+    rec["wall_time_s"] = time.perf_counter() - wall0
+    rec["met"], rec["why"] = judge(case, rec)
+    return rec
+
+
+@dataclass(frozen=True)
+class ZooJob:
+    """A case for the pool of :func:`executive.scenarios.run_jobs` (``rrd``: record it)."""
+
+    case: ZooCase
+    rrd: str | None = None
+
+    @property
+    def name(self) -> str:
+        return self.case.name
+
+    @property
+    def seed(self) -> int:
+        return self.case.seed
+
+    @property
+    def wall_s(self) -> float:
+        return self.case.wall_s
+
+    def run(self) -> dict[str, Any]:
+        return run_case(self.case, self.rrd)
+
+    def crashed(self, why: str) -> dict[str, Any]:
+        rec = _record(self.case)
+        rec.update(reason=why, error=why, met=False, why="the run crashed")
+        return rec
+
+
+def jobs_for(zoo_cases: Sequence[ZooCase], rrd_dir: Path | None = None) -> list[ZooJob]:
+    """A job per case; with ``rrd_dir``, the first case of each row is recorded there."""
+    out, recorded = [], set()
+    for c in zoo_cases:
+        rrd = None
+        if rrd_dir is not None and c.row not in recorded:
+            recorded.add(c.row)
+            rrd = str(Path(rrd_dir) / f"zoo_{c.row}_{c.robot}_{c.people}_{c.seed}.rrd")
+        out.append(ZooJob(c, rrd))
+    return out
+
+
+# --------------------------------------------------------------------------- the report
+
+
+def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
+    """The report: per cell and per table entry (row x robot x people), and totals."""
+    from executive.scenarios import _mean
+
+    cells: dict[str, list[dict[str, Any]]] = {}
+    for r in records:
+        cells.setdefault(r["cell"], []).append(r)
+    cell_reports = []
+    for name, recs in cells.items():
+        met = sum(1 for r in recs if r["met"])
+        cell_reports.append({
+            "cell": name, "row": recs[0]["row"], "robot": recs[0]["robot"],
+            "people": recs[0]["people"], "feasible": recs[0]["feasible"], "runs": len(recs),
+            "seeds": [r["seed"] for r in recs],
+            "successes": sum(1 for r in recs if r["success"]), "met": met,
+            "collisions": sum(int(r["collisions"] or 0) for r in recs),
+            "mean_sim_time_s": _mean(r["sim_time_s"] for r in recs),
+            "mean_wall_time_s": _mean(r["wall_time_s"] for r in recs),
+            "mean_recoveries": _mean(r["recoveries"] for r in recs),
+            "failures": [{"seed": r["seed"], "reason": r["reason"], "why": r["why"],
+                          "legs_reached": r.get("legs_reached"), "legs": r.get("legs")}
+                         for r in recs if not r["met"]],
+        })
+    feasible = [r for r in records if r["feasible"]]
+    infeasible = [r for r in records if not r["feasible"]]
+    ok_f = sum(1 for r in feasible if r["met"])
+    rate = ok_f / len(feasible) if feasible else 0.0
+    collisions = sum(int(r["collisions"] or 0) for r in records)
+    ok = (bool(records) and rate >= 0.99 and collisions == 0
+          and all(r["met"] for r in infeasible))
+    return {
+        "ok": ok,
+        "cells": cell_reports,
+        "totals": {
+            "runs": len(records), "feasible_runs": len(feasible), "feasible_met": ok_f,
+            "feasible_rate": rate, "infeasible_runs": len(infeasible),
+            "infeasible_met": sum(1 for r in infeasible if r["met"]),
+            "collisions": collisions,
+        },
+    }
+
+
+def format_table(report: dict[str, Any]) -> str:
+    """Rows (kinds, buildings, narrow doors) x columns (robot / people): met of runs."""
+    cols = [(r, p) for r in ROBOTS for p in PEOPLE]
+    by = {(c["row"], c["robot"], c["people"]): c for c in report["cells"]}
+    rows = list(dict.fromkeys(c["row"] for c in report["cells"]))
+    head = f"{'world':<16}" + "".join(f"{r + ' / ' + p:>20}" for r, p in cols) + "  coll"
+    lines = [head, "-" * len(head)]
+    for row in rows:
+        line = f"{row:<16}"
+        coll = 0
+        for r, p in cols:
+            c = by.get((row, r, p))
+            line += f"{(str(c['met']) + '/' + str(c['runs'])) if c else '-':>20}"
+            coll += c["collisions"] if c else 0
+        lines.append(line + f"  {coll:>4}")
+    notes = []
+    for c in report["cells"]:
+        for f in c["failures"]:
+            legs = f" (legs {f['legs_reached']}/{f['legs']})" if f.get("legs") else ""
+            notes.append(f"  {c['cell']} seed {f['seed']}: {f['why']}: {f['reason']}{legs}")
+    if notes:
+        lines += ["", "not met:", *notes]
+    t = report["totals"]
+    lines += ["", f"feasible {t['feasible_met']}/{t['feasible_runs']} "
+                  f"({100 * t['feasible_rate']:.1f} %), infeasible failed cleanly "
+                  f"{t['infeasible_met']}/{t['infeasible_runs']}, collisions "
+                  f"{t['collisions']}: {'PASS' if report['ok'] else 'FAIL'}"]
+    return "\n".join(lines)
+
+
+def run_zoo(zoo_cases: Sequence[ZooCase], workers: int, rrd_dir: Path | None = None,
+            progress: bool = True) -> dict[str, Any]:
+    """Run the cases on ``workers`` processes and return the report (JSON-ready)."""
+    import sys
+
+    from executive.bench import machine_info
+    from executive.scenarios import _fmt, run_jobs
+
+    def tell(rec: dict[str, Any], done: int, total: int) -> None:
+        if progress:
+            state = "ok" if rec["met"] else f"NOT MET ({rec['why']})"
+            result = "success" if rec["success"] else f"failed: {rec['reason']}"
+            sys.stderr.write(f"[{done}/{total}] {rec['cell']} seed {rec['seed']}: {result} "
+                             f"({_fmt(rec['wall_time_s'])} s wall) {state}\n")
+            sys.stderr.flush()
+
+    wall0 = time.perf_counter()
+    records = run_jobs(jobs_for(zoo_cases, rrd_dir), workers, tell)
+    report = summarise(records)
+    report.update(suite="zoo", jobs=workers, machine=machine_info(), runs=records)
+    report["totals"]["wall_time_s"] = time.perf_counter() - wall0
+    return report

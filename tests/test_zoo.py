@@ -1,0 +1,122 @@
+"""The zoo suite (``navexec scenarios --suite zoo``): its cases, its infeasible doors,
+its judgement and report, and one infeasible run end to end."""
+
+from __future__ import annotations
+
+import itertools
+from collections import Counter
+
+import numpy as np
+import pytest
+
+import missions
+from executive import cli, zoo
+from hardware.sim import worldgen
+from hardware.sim.world import load_world
+from nav_stack.config import load_profile
+
+
+def test_fifty_report_seeds_cover_every_kind_robot_and_people_and_never_the_tune_range():
+    cases = zoo.cases("report", with_buildings=False)
+    gen = [c for c in cases if c.source == "generated"]
+    assert len(gen) == 50 and {c.seed for c in gen} == set(zoo.REPORT_SEEDS)
+    assert not {c.seed for c in cases} & set(zoo.TUNE_SEEDS)
+    combos = Counter((c.world, c.robot, c.people) for c in gen)
+    every = set(itertools.product(worldgen.KINDS, zoo.ROBOTS, zoo.PEOPLE))
+    assert set(combos) == every and min(combos.values()) >= 4
+    narrow = [c for c in cases if c.source == "narrow_door"]
+    assert len(narrow) == 10 and not any(c.feasible for c in narrow)
+    assert {c.robot for c in narrow} == set(zoo.ROBOTS)
+    full = zoo.cases("tune", seeds=3, full=True, with_buildings=False)
+    assert len([c for c in full if c.source == "generated"]) == 3 * 4
+    names = [(c.name, c.seed) for c in zoo.cases("report")]
+    assert len(names) == len(set(names))  # the pool's records are keyed by them
+
+
+def test_every_shipped_building_runs_with_both_robots_and_both_kinds_of_people():
+    shipped = zoo.buildings()
+    assert shipped  # missions/worlds/zoo holds the real buildings
+    runs = [c for c in zoo.cases("report", seeds=1) if c.source == "building"]
+    assert Counter(c.world for c in runs) == dict.fromkeys(shipped, 4)
+
+
+@pytest.mark.parametrize("robot", list(zoo.ROBOTS))
+def test_a_narrowed_door_closes_off_the_goal_behind_it_for_that_robot(robot, tmp_path):
+    fp = np.asarray(load_profile(missions.path(*zoo.ROBOTS[robot].split("/"))).footprint)
+    case = zoo.ZooCase("narrow_door", "office", 1000, robot, "polite")
+    mission, narrowed, pose, start = zoo._narrow_door_setup(case, tmp_path, fp)
+    text = mission.read_text()
+    assert "goto" in text and "localise_qr" in text and f"{pose.x:.3f}" in text
+    gw_world = load_world(tmp_path / "office_1000.yaml")
+    assert not narrowed.collides(fp, pose, 0.0, 0.05)  # the goal itself is free
+    assert worldgen.poses_connected(gw_world, [start, pose], fp)  # open before
+    assert not worldgen.poses_connected(narrowed, [start, pose], fp)  # closed after
+    assert (narrowed.grid.data != gw_world.grid.data).sum() > 0
+    gap = zoo.NARROW_FRACTION * zoo.robot_width(fp)
+    assert gap < zoo.robot_width(fp)
+
+
+def _rec(**kw):
+    rec = {"success": False, "reason": None, "collisions": 0, "error": None,
+           "sim_time_s": 10.0}
+    rec.update(kw)
+    return rec
+
+
+def test_judge_feasible_runs_and_infeasible_doors():
+    ok = zoo.ZooCase("generated", "office", 1, "reference", "firm")
+    door = zoo.ZooCase("narrow_door", "office", 1, "burger", "polite")
+    assert zoo.judge(ok, _rec(success=True)) == (True, "")
+    assert zoo.judge(ok, _rec(success=True, collisions=1)) == (False, "1 collision(s)")
+    assert zoo.judge(ok, _rec(reason="leg timed out")) == (False, "failed")
+    why = "the goal cannot be reached on the map: the body does not fit the map at (1, 2)"
+    assert zoo.judge(door, _rec(reason=why)) == (True, "")
+    assert zoo.judge(door, _rec(reason=why, sim_time_s=75.0))[0] is False
+    assert zoo.judge(door, _rec(reason="no progress; gave up after 5 recoveries"))[0] is False
+    assert zoo.judge(door, _rec(success=True))[0] is False
+    assert zoo.judge(door, _rec(reason=why, error="Boom"))[0] is False
+
+
+def test_report_table_counts_met_runs_per_world_robot_and_people():
+    def rec(case, met, coll=0):
+        r = zoo._record(case)
+        r.update(met=met, why="" if met else "failed", success=met, collisions=coll,
+                 sim_time_s=100.0, wall_time_s=50.0, recoveries=0, reason=None if met else "x")
+        return r
+
+    a = zoo.ZooCase("generated", "office", 1, "reference", "polite")
+    b = zoo.ZooCase("generated", "office", 2, "reference", "polite")
+    c = zoo.ZooCase("generated", "warehouse", 3, "burger", "firm")
+    d = zoo.ZooCase("narrow_door", "office", 1, "burger", "polite")
+    report = zoo.summarise([rec(a, True), rec(b, False), rec(c, True), rec(d, True)])
+    t = report["totals"]
+    assert (t["feasible_runs"], t["feasible_met"], t["infeasible_met"]) == (3, 2, 1)
+    assert not report["ok"]  # 2 of 3 is below 99 %
+    table = zoo.format_table(report)
+    office = next(line for line in table.splitlines() if line.startswith("office"))
+    assert office.split()[1] == "1/2"
+    assert "office/reference/polite seed 2: failed" in table
+    assert zoo.summarise([rec(a, True), rec(c, True)])["ok"]
+    assert not zoo.summarise([rec(a, True), rec(c, True, coll=1)])["ok"]
+
+
+def test_zoo_flags_belong_to_the_zoo(capsys):
+    assert cli.main(["scenarios", "--full", "--list"]) == 2
+    assert "--suite zoo" in capsys.readouterr().err
+    assert cli.main(["scenarios", "--suite", "zoo", "--quick"]) == 2
+    assert cli.main(["scenarios", "--suite", "zoo", "--split", "tune", "--seeds", "5",
+                     "--no-buildings", "--list"]) == 0
+    out = capsys.readouterr().out.splitlines()
+    assert len(out) == 5 + 1 and out[0].startswith("office/reference/polite")
+    assert any(line.startswith("narrow_door/") and "infeasible" in line for line in out)
+
+
+@pytest.mark.slow
+def test_a_door_narrower_than_the_robot_fails_at_once_with_its_reason():
+    """The infeasible case end to end: localise, then give up on the goal behind the
+    narrowed door within a minute of mission time, without recoveries or a collision."""
+    rec = zoo.run_case(zoo.ZooCase("narrow_door", "office", 1000, "reference", "polite"))
+    assert rec["error"] is None, rec.get("traceback")
+    assert rec["met"], (rec["why"], rec["reason"])
+    assert "cannot be reached on the map" in rec["reason"]
+    assert rec["sim_time_s"] < zoo.NARROW_FAIL_WITHIN and rec["recoveries"] == 0
