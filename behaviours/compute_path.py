@@ -13,10 +13,11 @@ people who block the short way for a moment do not send the robot the long way
 round.
 
 A goal no plan reaches (or only a path the body does not fit on) is judged once on
-the map alone (``static_map``: the walls the
-building has, without what the sensors saw): when the map itself leaves no way there
-(a door narrower than the robot, a goal inside a desk), no recovery can help, and
-the leg fails at once with that reason instead of after its recoveries.
+the map alone (``static_map``: the walls the building has, without what the sensors
+saw): when the map itself certainly leaves no way there (the goal inside a desk; no
+passage wide enough for the largest disc inside the body,
+:mod:`nav_stack.reachability`: a door narrower than the robot), no recovery can help,
+and the leg fails at once with that reason instead of after its recoveries.
 """
 
 from __future__ import annotations
@@ -30,7 +31,10 @@ from py_trees.common import Status
 from behaviours.base import NavBehaviour
 from behaviours.blackboard import PlanRecord
 from behaviours.leg import LegResume, fail_leg, leg_tick
+from nav_stack.costmap.grid import LETHAL_OBSTACLE
+from nav_stack.footprint import polygon_contains
 from nav_stack.planner.server import as_server
+from nav_stack.reachability import DiscReach
 from nav_stack.route import RouteKeeper
 
 
@@ -63,7 +67,7 @@ class ComputePath(NavBehaviour):
     def __init__(self, planner: Any, *, planner_frequency: float = 1.0,
                  planner_patience: float = 5.0, max_planning_retries: int = -1,
                  timeout: float = 300.0, route: RouteKeeper | None = None,
-                 static_map: Any = None, start_reach: float = 1.0,
+                 static_map: Any = None, footprint: Any = None,
                  name: str = "ComputePath") -> None:
         super().__init__(name)
         self.planner = planner
@@ -73,9 +77,11 @@ class ComputePath(NavBehaviour):
         self.timeout = timeout
         self.route = route if route is not None else RouteKeeper()
         self.static_map = static_map  # Costmap2D of the map alone (map frame), or None
-        # m: a body that does not fit this near its start is the robot touching what is
-        # round it now (it drives off), not the map leaving no room
-        self.start_reach = start_reach
+        self.footprint = None if footprint is None else np.asarray(footprint, dtype=float)
+        # base_link inside the body: a goal whose base_link is in a wall cannot be taken
+        self._origin_inside = self.footprint is not None and bool(
+            polygon_contains(self.footprint, np.zeros((1, 2)))[0])
+        self._reach: DiscReach | None = None  # built at the first verdict (the map once)
         self.resume = LegResume()
         self._reset()
 
@@ -85,7 +91,7 @@ class ComputePath(NavBehaviour):
         self._plan_failing_since: float | None = None
         self._plan_failures = 0  # failed plans in a row (max_planning_retries)
         self._plan_reason = ""
-        self._map_verdict: Any = None  # the goal judged on the map alone: None, "asked", "ok"
+        self._map_verdict: Any = None  # set once the goal was judged on the map alone
         as_server(self.planner).cancel()
         self.route.reset()
 
@@ -126,19 +132,17 @@ class ComputePath(NavBehaviour):
             self._planned_at = now
             self.set("replan_requested", None)
         done = server.result(now)
-        if done is not None and done.tag == ("map", goal.pose):
-            verdict = self._judge_on_map(leg, done)
-            if verdict is not None:
-                return verdict
-            done = None
         if done is not None and done.tag == goal.pose:
             res = done.value
             if done.error is not None:
                 res = _failed_plan(f"the planner failed: {type(done.error).__name__}: "
                                    f"{done.error}")
-            if res.found and self._misfit(res) is not None:
-                # a path the body does not fit on: is it the map, or what the sensors saw?
-                self._ask_the_map(server, now, est.pose, goal.pose)
+            if not res.found or res.footprint_conflicts:
+                # no plan, or none the body fits on: is it the map, or what the sensors saw?
+                why = self._closed_on_map(est.pose, goal.pose)
+                if why is not None:
+                    leg.infeasible = True
+                    return self._fail(leg, f"the goal cannot be reached on the map: {why}")
             if res.found:
                 self._plan_failing_since, self._plan_failures = None, 0
                 # a long detour replaces the route only after route_patience s of them
@@ -150,7 +154,6 @@ class ComputePath(NavBehaviour):
                 self._plan_failing_since = self._plan_failing_since or done.submitted
                 self._plan_failures += 1
                 self._plan_reason = res.reason
-                self._ask_the_map(server, now, est.pose, goal.pose)
                 if 0 <= self.max_planning_retries < self._plan_failures:
                     return self._fail(leg, f"no global plan after {self._plan_failures} "
                                            f"attempts: {res.reason}")
@@ -169,39 +172,23 @@ class ComputePath(NavBehaviour):
                                       f"{self.route.patience:.0f} s)")
         return Status.RUNNING
 
-    def _ask_the_map(self, server: Any, now: float, start: Any, goal: Any) -> None:
-        """Plan once more on the map alone (the server is idle: its result was taken)."""
-        if self.static_map is not None and self._map_verdict is None:
-            server.request(now, self.static_map, start, goal, tag=("map", goal))
-            self._map_verdict = "asked"
-
-    def _misfit(self, res: Any) -> str | None:
-        """Where a found path's body does not fit and no way round was found, farther
-        than ``start_reach`` from its start; None when it fits."""
-        if not getattr(res, "footprint_replanned", False):
+    def _closed_on_map(self, start: Any, goal: Any) -> str | None:
+        """Why the map alone leaves the body no way from ``start`` to ``goal`` (judged
+        once a goal; certain, :mod:`nav_stack.reachability`), or None when it may."""
+        if self.static_map is None or self.footprint is None or self._map_verdict is not None:
             return None
-        start = res.path[0, :2]
-        far = [c for c in res.footprint_conflicts
-               if math.dist((c.pose.x, c.pose.y), start) > self.start_reach]
-        if not far:
-            return None
-        return (f"the body does not fit the map at ({far[0].pose.x:.2f}, {far[0].pose.y:.2f}) "
-                "and no way round fits")
-
-    def _judge_on_map(self, leg: Any, done: Any) -> Status | None:
-        """The plan on the map alone came back: none there either fails the leg at
-        once (no recovery clears a wall); one there leaves it to the recoveries."""
-        res = done.value
-        why = None
-        if done.error is None and not res.found and "start" not in (res.reason or ""):
-            why = res.reason
-        elif done.error is None and res.found:
-            why = self._misfit(res)
-        if why is None:
-            self._map_verdict = "ok"  # what blocks the way is not the map's
-            return None
-        leg.infeasible = True
-        return self._fail(leg, f"the goal cannot be reached on the map: {why}")
+        self._map_verdict = "judged"
+        cm = self.static_map
+        cell = cm.world_to_cell([goal.x, goal.y])
+        if (self._origin_inside and bool(cm.in_bounds(cell))
+                and cm.data[int(cell[1]), int(cell[0])] >= LETHAL_OBSTACLE):
+            return f"the goal ({goal.x:.2f}, {goal.y:.2f}) lies in a wall or obstacle of the map"
+        if self._reach is None:
+            self._reach = DiscReach(cm, self.footprint)
+        if self._reach.connected(start, goal) is False:
+            return (f"no way on the map is wide enough for the body (a "
+                    f"{2 * self._reach.radius:.2f} m disc inside it cannot pass)")
+        return None
 
     def _fail(self, leg: Any, reason: str) -> Status:
         self.set("global_plan", None)  # the controller holds still, then stops

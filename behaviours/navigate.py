@@ -19,16 +19,7 @@ from py_trees.common import ParallelPolicy
 from behaviours.compute_path import ComputePath
 from behaviours.follow_path import FollowPath
 from nav_stack.controller.lineup import LineUpController, LineUpParams
-from nav_stack.footprint import circumscribed_radius
 from nav_stack.route import RouteKeeper
-
-
-def _reach(footprint: Any) -> float:
-    """How far from its start a body that does not fit is the robot's own contact (m):
-    the footprint's circumscribed radius and a quarter metre (1 m without one)."""
-    if footprint is None:
-        return 1.0
-    return circumscribed_radius(footprint) + 0.25
 
 
 def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float = 1.0,
@@ -37,13 +28,14 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
              timeout: float = 300.0, settle_timeout: float = 4.0,
              line_up_footprint: Any = None, line_up: LineUpParams | None = None,
              line_up_resolution: float | None = None,
-             route: RouteKeeper | None = None, static_map: Any = None,
+             route: RouteKeeper | None = None, static_map: Any = None, body: Any = None,
              max_planning_retries: int = -1,
              name: str = "Navigate") -> py_trees.composites.Parallel:
     """The subtree that drives to ``current_goal`` (parameters: move_base's, the
     line-up of :mod:`nav_stack.controller.lineup` and the route keeping of
     :mod:`nav_stack.route`; ``static_map``: the map alone as a costmap, for the
-    verdict on a goal no plan reaches and on a goal pose the controller cannot take)."""
+    verdict on a goal no plan reaches and on a goal pose the controller cannot take;
+    ``body``: the robot's own footprint, unpadded, for the first)."""
     controller = LineUpController(dwa, planner, line_up_footprint, line_up,
                                   resolution=line_up_resolution, static_map=static_map)
     settings = getattr(localiser, "settings", None)
@@ -51,7 +43,7 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
                           planner_patience=planner_patience,
                           max_planning_retries=max_planning_retries, timeout=timeout,
                           route=route, static_map=static_map,
-                          start_reach=_reach(line_up_footprint))
+                          footprint=body if body is not None else line_up_footprint)
     follow = FollowPath(controller, controller_patience=controller_patience,
                         progress_distance=progress_distance, progress_time=progress_time,
                         refine_at_rest=bool(getattr(settings, "refine_at_rest", False)),

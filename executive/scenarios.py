@@ -140,7 +140,7 @@ MISSIONS: dict[str, MissionSpec] = {m.name: m for m in (
                 text=_DEPOT_SHORT, wall_s=3.0),
     MissionSpec("unreachable", "a goal inside a desk: infeasible by design",
                 text=_UNREACHABLE, feasible=False,
-                expect_reason=r"the goal cannot be reached on the map: .*blocked cell",
+                expect_reason=r"the goal cannot be reached on the map: .*lies in a wall",
                 fail_within=60.0, wall_s=4.0),
 )}
 

@@ -132,6 +132,7 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         line_up_resolution=getattr(stack.global_costmap, "resolution", None),
         route=RouteKeeper.from_section(tuning.route),
         static_map=_static_map(stack.global_costmap),
+        body=p.footprint,
     )
     checker = None
     if stack.local_costmap is not None:

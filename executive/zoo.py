@@ -18,8 +18,9 @@ runs with every robot and people.
 
 Infeasible by design: every :data:`NARROW_EVERY`-th seed also gives a
 ``narrow_door`` run: one door of the generated office on the map made narrower
-than the robot (:data:`NARROW_FRACTION` of its width), and a goal behind it that no
-other way reaches. It passes when the robot gives up with "cannot be reached on
+than the robot (:data:`NARROW_FRACTION` of the largest disc inside its body, and two
+map cells less than that disc: :func:`door_gap`), and a goal behind it that no other
+way reaches. It passes when the robot gives up with "cannot be reached on
 the map" within :data:`NARROW_FAIL_WITHIN` s of mission time, without a collision.
 
 Every run is a fresh process (the pool of :mod:`executive.scenarios`); a run's world,
@@ -55,7 +56,7 @@ REPORT_SEEDS = range(1000, 1050)
 SPLITS: dict[str, range] = {"tune": TUNE_SEEDS, "report": REPORT_SEEDS}
 #: Every this-many-th seed of a range also gives an infeasible narrow-door run.
 NARROW_EVERY = 5
-#: The narrowed door's width as a fraction of the robot's width.
+#: The narrowed door's width as a fraction of the largest disc inside the body.
 NARROW_FRACTION = 0.8
 #: An infeasible goal must be given up within this much mission time (s).
 NARROW_FAIL_WITHIN = 60.0
@@ -149,9 +150,14 @@ def cases(split: str = "report", seeds: int | None = None, full: bool = False,
 # --------------------------------------------------------------------------- worlds
 
 
-def robot_width(footprint: np.ndarray) -> float:
-    """The body's width across its heading (m)."""
-    return float(np.ptp(np.asarray(footprint, dtype=float)[:, 1]))
+def door_gap(footprint: np.ndarray, resolution: float) -> float:
+    """How wide a door the robot certainly cannot pass (m): :data:`NARROW_FRACTION` of
+    the diameter of the largest disc inside its body, and two map cells narrower than
+    that disc (a map cannot show a gap finer than its cells)."""
+    from nav_stack.reachability import largest_inscribed_disc
+
+    d = 2.0 * largest_inscribed_disc(footprint)[1]
+    return max(0.0, min(NARROW_FRACTION * d, d - 2.0 * resolution))
 
 
 def narrow_door(world: Any, door: Any, gap: float) -> Any:
@@ -206,7 +212,7 @@ def _narrow_door_setup(case: ZooCase, folder: Path,
 
     gw = worldgen.generate(case.world, case.seed, folder)
     world = load_world(gw.world)
-    gap = NARROW_FRACTION * robot_width(footprint)
+    gap = door_gap(footprint, world.resolution)
     order = np.random.default_rng([case.seed, 0xD00]).permutation(len(gw.doors))
     for k in order:
         door = gw.doors[int(k)]

@@ -288,11 +288,11 @@ def test_a_goal_only_the_lidar_sees_blocked_fails_cleanly_after_the_budget(tmp_p
 
 def test_a_goal_the_map_itself_closes_off_fails_at_once_without_recoveries(tmp_path):
     """A goal inside a desk of the map: no recovery can open a wall, so the leg fails
-    as soon as the plan on the map alone comes back, with the planner's reason."""
+    as soon as no plan comes, with the reason."""
     s = run_unreachable(tmp_path, timeout=200, budget=3, wait_time=2, on_map=True)
     assert not s["success"] and s["collisions"] == 0
     assert "the goal cannot be reached on the map" in s["reason"], s["reason"]
-    assert "blocked cell" in s["reason"] and "gave up after" not in s["reason"]
+    assert "lies in a wall" in s["reason"] and "gave up after" not in s["reason"]
     assert s["recoveries"] == []
     localised = next(e["t"] for e in s["events"] if "localised from" in e["event"])
     assert s["sim_time_s"] - localised < 10.0

@@ -79,7 +79,8 @@ def test_judge_feasible_and_infeasible_runs() -> None:
     assert judge(ok, _record(success=False, reason="x"))[0] is False
     assert judge(ok, _record(collisions=2)) == (False, "2 collision(s)")
     assert judge(ok, _record(error="Boom"))[0] is False
-    reason = "the goal cannot be reached on the map: goal (8.6, 6.0) is in a blocked cell"
+    reason = ("the goal cannot be reached on the map: the goal (8.60, 6.00) lies in a wall or "
+              "obstacle of the map")
     assert judge(bad, _record(success=False, reason=reason, sim_time_s=12.0)) == (True, "")
     slow = _record(success=False, reason=reason, sim_time_s=75.0)
     assert judge(bad, slow) == (False, "gave up after 75 s, not within 60 s")

@@ -52,8 +52,14 @@ def test_a_narrowed_door_closes_off_the_goal_behind_it_for_that_robot(robot, tmp
     assert worldgen.poses_connected(gw_world, [start, pose], fp)  # open before
     assert not worldgen.poses_connected(narrowed, [start, pose], fp)  # closed after
     assert (narrowed.grid.data != gw_world.grid.data).sum() > 0
-    gap = zoo.NARROW_FRACTION * zoo.robot_width(fp)
-    assert gap < zoo.robot_width(fp)
+    gap = zoo.door_gap(fp, narrowed.resolution)
+    assert gap < np.ptp(fp[:, 1]) and gap < np.ptp(fp[:, 0])  # narrower than the body
+    from nav_stack.reachability import DiscReach
+    from nav_stack.costmap.grid import Costmap2D
+
+    reach = DiscReach(Costmap2D(np.where(narrowed.grid.data == 100, 254, 0).astype(np.uint8),
+                                narrowed.resolution, narrowed.grid.origin[:2], "map"), fp)
+    assert reach.connected(start, pose) is False  # certain: what the robot is told
 
 
 def _rec(**kw):
