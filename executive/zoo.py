@@ -6,7 +6,8 @@ office / warehouse / corridors, each from its seed), the real buildings shipped 
 reference robot and the TurtleBot3 Burger, each from its own profile) and two kinds of
 people: ``polite`` ones, who give way, and ``firm`` ones, who do not
 (:data:`hardware.sim.sim_robot.FIRM`; in generated buildings one of them also stands
-in a doorway on the tour until the robot comes, and for :data:`BLOCKER_HOLD` s more).
+in a doorway near a goal until the robot comes, and for :data:`BLOCKER_HOLD` s more,
+then paces out of it and back).
 
 World seeds come in two ranges: :data:`TUNE_SEEDS`, the worlds navexec may be looked
 at and tuned on, and :data:`REPORT_SEEDS`, the worlds the report is made on and
@@ -236,9 +237,9 @@ def _narrow_door_setup(case: ZooCase, folder: Path,
 
 
 def _blocker(world: Any, gw: Any, seed: int) -> Any:
-    """One more person, standing in the door nearest a goal of the tour (seeded among
-    those within 6 m of one), who walks :data:`BLOCKER_WALK` m out of it, clear of the
-    walls; None when no door has such a way out."""
+    """One more person, standing in a door near a goal of the tour (seeded among those
+    within 6 m of one), who then paces :data:`BLOCKER_WALK` m out of it and back,
+    clear of the walls; None when no door has such a way out."""
     from hardware.sim.world import Person
 
     if not gw.doors:
@@ -264,7 +265,7 @@ def _blocker(world: Any, gw: Any, seed: int) -> Any:
     if not options:
         return None
     c, end = options[int(np.random.default_rng([seed, 0xB10C]).integers(len(options)))]
-    return Person("doorway", 0.25, 0.6, np.array([c, end]), mode="once")
+    return Person("doorway", 0.25, 0.6, np.array([c, end]), mode="pingpong")
 
 
 # --------------------------------------------------------------------------- one run

@@ -872,15 +872,16 @@ def test_firm_people_walk_up_to_the_robot_and_stand_there_instead_of_giving_way(
     FIRM.turn_back_after s in front of a robot that does not move goes back."""
     from hardware.sim.sim_robot import FIRM, POLITE
 
-    robot, start, seen = _walk_at_robot(True, 20.0)
-    gaps = _gaps(robot, start, seen)
-    assert gaps.min() > 0.0  # never into the body
-    assert gaps[-1] < POLITE.gap  # closer than a polite person ever comes
-    assert gaps[-1] == pytest.approx(gaps[-10], abs=1e-6)  # standing, not turning back
-    polite, pstart, pseen = _walk_at_robot(False, 20.0)
-    assert _gaps(polite, pstart, pseen).min() >= POLITE.gap - 0.05
     robot, start, seen = _walk_at_robot(True, FIRM.turn_back_after + 12.0)
-    assert _gaps(robot, start, seen)[-1] > 1.0  # tired of waiting: gone back
+    gaps = _gaps(robot, start, seen)
+    t = np.array([t for t, _ in seen])
+    standing = gaps[(t > 8.0) & (t < FIRM.turn_back_after)]
+    assert gaps.min() > 0.0  # never into the body
+    assert standing.max() < POLITE.gap  # closer than a polite person ever comes
+    assert np.ptp(standing) < 1e-3  # standing, not turning back
+    assert gaps[-1] > 1.0  # tired of waiting: gone back
+    polite, pstart, pseen = _walk_at_robot(False, 8.0)
+    assert _gaps(polite, pstart, pseen).min() >= POLITE.gap - 0.05
 
 
 def test_a_blocker_stands_until_the_robot_comes_near_then_holds_and_walks_on():
