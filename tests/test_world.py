@@ -897,6 +897,12 @@ def test_a_blocker_stands_until_the_robot_comes_near_then_holds_and_walks_on():
     early = [xy for t, xy in seen if t < 6.0]
     assert np.allclose(early, a, atol=1e-6)  # stands there while the robot is near
     assert np.allclose(seen[-1][1], b, atol=0.05)  # then walked to the end and stays
+    # their path leads toward the robot: they leave the other way, through where they stand
+    a2, toward_end, away_end = start.transform_points(
+        np.array([[1.6, 0.4], [1.6, -0.5], [1.6, 1.3]]))
+    toward = Person("jo", 0.25, 0.6, np.array([a2, toward_end]), mode="once")
+    _, _, seen = _walk_at_robot(False, 14.0, blockers={"jo": 6.0}, person=toward)
+    assert np.allclose(seen[-1][1], away_end, atol=0.05)
     far = Person("jo", 0.25, 0.6, np.array([a + np.array([30.0, 0.0]), b]), mode="once")
     with pytest.raises(ValueError, match="no person named"):
         _walk_at_robot(False, 0.2, blockers={"kim": 1.0}, person=far)

@@ -66,8 +66,8 @@ class Disturbances:
     # robot (FIRM manners); False: POLITE manners (they wait, turn back, step aside)
     firm_people: bool = False
     # people who stand at their path's first point until the robot's body has come
-    # within BLOCKER_NEAR of them, then stand this many seconds more and walk on
-    # (a person chatting in a doorway): name -> seconds
+    # within BLOCKER_NEAR of them, then stand this many seconds more and walk on, away
+    # from the robot (a person chatting in a doorway): name -> seconds
     blockers: dict[str, float] = field(default_factory=dict)
     shown_at: float = 3.0  # when the person starts showing the first code (s)
     shown_for: float = 8.0
@@ -343,14 +343,38 @@ class SimRobot:
         return out
 
     def _release_blockers(self, t: float, pose: Pose2D) -> None:
-        """A blocker still standing walks on ``hold`` s after the robot came near."""
+        """A blocker still standing walks on ``hold`` s after the robot came near, away
+        from it: when their path leads toward the robot and its mirror through where
+        they stand is as clear, they take the mirror (out of a door on the far side)."""
         people = self.world.people
         for i, hold in list(self._blocking.items()):
             p = people[i]
             x, y = p.position_at(t)
-            if math.hypot(x - pose.x, y - pose.y) - p.radius <= self._body_reach + BLOCKER_NEAR:
-                people[i] = replace(p, start_delay=t + hold)
-                del self._blocking[i]
+            if math.hypot(x - pose.x, y - pose.y) - p.radius > self._body_reach + BLOCKER_NEAR:
+                continue
+            path = np.asarray(p.path, dtype=float)
+            mirror = 2.0 * path[0] - path[1:]
+            here = np.array([pose.x, pose.y])
+            if (np.linalg.norm(mirror[-1] - here) > np.linalg.norm(path[-1] - here)
+                    and self._clear_walk(np.vstack([path[:1], mirror]), p.radius)):
+                p = replace(p, path=np.vstack([path[:1], mirror]))
+            people[i] = replace(p, start_delay=t + hold)
+            del self._blocking[i]
+
+    def _clear_walk(self, path: np.ndarray, radius: float) -> bool:
+        """Whether a person of ``radius`` can walk ``path`` (K, 2) clear of the map's walls
+        and the obstacles (every 5 cm)."""
+        grid = self.world.grid
+        room = self.world.room_for_key(0)
+        seg = np.diff(path, axis=0)
+        n = max(2, int(np.ceil(np.hypot(*seg.T).sum() / 0.05)) + 1)
+        cum = np.concatenate([[0.0], np.cumsum(np.hypot(*seg.T))])
+        s = np.linspace(0.0, cum[-1], n)
+        pts = np.stack([np.interp(s, cum, path[:, 0]), np.interp(s, cum, path[:, 1])], axis=1)
+        cells = grid.world_to_cell(pts)
+        if not grid.in_bounds(cells).all():
+            return False
+        return bool((room[cells[:, 1], cells[:, 0]][1:] >= radius).all())
 
     def _people_yield(self, t: float, pose: Pose2D) -> None:
         """People walk their paths but, like people, do not walk into the robot (see
