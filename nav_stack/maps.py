@@ -31,8 +31,12 @@ rotated origin gives the right world positions (for yaw = 0 both agree exactly).
 
 PGM (binary P5 and ASCII P2, 8 or 16 bit, comments anywhere in the header) is parsed
 here so that a broken file gets a precise message; other formats (PNG, BMP, ...) are
-read with OpenCV. Every problem with the files raises :class:`~nav_stack.errors.MapError`
-naming the file and what is wrong.
+read with OpenCV, as map_server reads them (colour channels averaged, alpha as above).
+:func:`read_png` / :func:`write_png` are the strict 8-bit grayscale PNG pair beside
+:func:`read_pgm` / :func:`write_pgm`: the same pixels in a file some 30 times smaller (a
+building's map: 30-45 KB instead of 1-2 MB), for maps shipped in the repository. Every
+problem with the files raises :class:`~nav_stack.errors.MapError` naming the file and
+what is wrong.
 
 Files are read through :mod:`nav_stack.inputs`: a map YAML of at most 1 MiB, an image of
 at most 4 bytes per cell of :data:`MAX_MAP_CELLS` (plus 1 MiB), regular files only.
@@ -623,6 +627,80 @@ def _pgm_bytes(arr: np.ndarray, maxval: int, comment: str | None) -> bytes:
     return head.encode("ascii", "replace") + arr.astype(dtype).tobytes()
 
 
+# --------------------------------------------------------------------------- PNG
+
+_PNG_SIGNATURE = b"\x89PNG\r\n\x1a\n"
+_PNG_COLOUR_TYPES = {0: "grayscale", 2: "RGB", 3: "palette", 4: "grayscale + alpha",
+                     6: "RGBA"}
+
+
+def parse_png(blob: bytes, source: str | os.PathLike[str] = "<bytes>") -> np.ndarray:
+    """Decode an 8-bit grayscale PNG from ``blob``; see :func:`read_png`."""
+    where = str(source)
+    if blob[:8] != _PNG_SIGNATURE:
+        raise MapError(f"{where}: not a PNG file: bad signature {blob[:8]!r}")
+    if len(blob) < 33 or blob[12:16] != b"IHDR":
+        raise MapError(f"{where}: corrupt PNG: no image header (IHDR) after the signature")
+    width, height = int.from_bytes(blob[16:20], "big"), int.from_bytes(blob[20:24], "big")
+    depth, colour = blob[24], blob[25]
+    if colour != 0 or depth != 8:
+        kind = _PNG_COLOUR_TYPES.get(colour, f"colour type {colour}")
+        raise MapError(f"{where}: not an 8-bit grayscale PNG: {kind}, {depth} bit per sample "
+                       "(save the map as 8-bit grayscale)")
+    if width == 0 or height == 0:
+        raise MapError(f"{where}: bad PNG header: empty image ({width} x {height} pixels)")
+    if width * height > MAX_MAP_CELLS:
+        raise MapError(f"{where}: image too large: {width} x {height} pixels, at most "
+                       f"{MAX_MAP_CELLS} cells are supported")
+    try:
+        img = cv2.imdecode(np.frombuffer(blob, dtype=np.uint8), cv2.IMREAD_UNCHANGED)
+    except cv2.error as exc:
+        raise MapError(f"{where}: corrupt PNG: cannot decode it: {exc}") from None
+    if img is None:
+        raise MapError(f"{where}: corrupt PNG: cannot decode it (truncated or damaged data)")
+    if img.ndim != 2 or img.dtype != np.uint8 or img.shape != (height, width):
+        raise MapError(f"{where}: corrupt PNG: decoded to {img.shape} {img.dtype}, the header "
+                       f"says {width} x {height} 8-bit grayscale")
+    return img
+
+
+def read_png(path: str | os.PathLike[str]) -> np.ndarray:
+    """Read an 8-bit grayscale PNG map image: pixels (height, width) uint8, top row first.
+
+    Decoded with OpenCV; a file that is not a PNG, is damaged or truncated, or holds
+    colour, alpha, a palette or 16-bit samples is a :class:`MapError` naming it. Its
+    pixels mean what a PGM's do (:func:`pixels_to_occupancy` with maxval 255).
+    """
+    p = Path(path)
+    return parse_png(_read_bytes(p, "image file"), p)
+
+
+def _png_bytes(arr: np.ndarray, where: Path) -> bytes:
+    """The bytes of a PNG of ``arr`` (uint8, 2-D grey or 3-D BGR(A))."""
+    ok, buf = cv2.imencode(".png", arr)
+    if not ok:  # pragma: no cover - OpenCV always encodes uint8 1/3/4-channel images
+        raise MapError(f"{where}: PNG encoding failed")
+    return buf.tobytes()
+
+
+def write_png(path: str | os.PathLike[str], pixels: np.ndarray) -> Path:
+    """Write ``pixels`` (2-D uint8, image order) as an 8-bit grayscale PNG, atomically.
+
+    Lossless: :func:`read_png` gives the same pixels back. A PNG of a building's map is
+    some 30 times smaller than its PGM (long runs of one grey level compress well).
+    """
+    arr = np.asarray(pixels)
+    if arr.ndim != 2 or arr.shape[0] == 0 or arr.shape[1] == 0:
+        raise ValueError(f"write_png: pixels must be a non-empty 2-D array, got {arr.shape}")
+    if arr.dtype != np.uint8:
+        if arr.size and (arr.min() < 0 or arr.max() > 255):
+            raise ValueError("write_png: pixel values must be in 0..255")
+        arr = arr.astype(np.uint8)
+    out = Path(path)
+    _atomic_write(out, _png_bytes(np.ascontiguousarray(arr), out))
+    return out
+
+
 # --------------------------------------------------------------------------- loading
 
 
@@ -881,10 +959,7 @@ def save_map(
             img, 255, f"CREATOR: navexec nav_stack.maps {grid.resolution:.3f} m/pix"
         )
     else:
-        ok, buf = cv2.imencode(".png", img)
-        if not ok:  # pragma: no cover - OpenCV always encodes uint8 1/4-channel images
-            raise MapError(f"{image_path}: PNG encoding failed")
-        payload = buf.tobytes()
+        payload = _png_bytes(img, image_path)
     _atomic_write(image_path, payload)
 
     x, y, yaw = grid.origin

@@ -50,6 +50,25 @@ def test_build_from_true_poses(tmp_path, capsys):
     assert "150 scans; poses from truth" in stderr
 
 
+def test_build_writes_a_png_when_asked(tmp_path, capsys):
+    from nav_stack.maps import read_map_yaml, read_png
+
+    pgm, png = tmp_path / "a.yaml", tmp_path / "b.yaml"
+    for out, extra in ((pgm, []), (png, ["--image", "png"])):
+        rc, stdout, stderr = run(["map", "build", INTEL, "--out", out, "--poses", "truth",
+                                  "--limit", "40", "--json", *extra], capsys)
+        assert rc == 0, stderr
+    assert json.loads(stdout)["image"] == str(tmp_path / "b.png")
+    assert read_map_yaml(png).image == tmp_path / "b.png"
+    assert not (tmp_path / "b.pgm").exists() and (tmp_path / "a.pgm").exists()
+    assert read_png(tmp_path / "b.png").shape == (load_map(png).height, load_map(png).width)
+    a, b = load_map(pgm), load_map(png)
+    assert np.array_equal(a.data, b.data) and a.origin == b.origin  # the same cells
+    assert (tmp_path / "b.png").stat().st_size * 5 < (tmp_path / "a.pgm").stat().st_size
+    rc, _, stderr = run(["map", "build", INTEL, "--out", png, "--image", "jpg"], capsys)
+    assert rc == 2 and "invalid choice" in stderr
+
+
 def test_build_with_slam_writes_trajectory_and_recording(tmp_path, capsys):
     out, traj, rrd = tmp_path / "m.yaml", tmp_path / "t.txt", tmp_path / "b.rrd"
     rc, stdout, stderr = run(["map", "build", INTEL, "--out", out, "--noisy-odometry", "1",

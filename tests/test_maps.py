@@ -24,11 +24,14 @@ from nav_stack.maps import (
     OccupancyGrid,
     load_map,
     parse_pgm,
+    parse_png,
     pixels_to_occupancy,
     read_map_yaml,
     read_pgm,
+    read_png,
     save_map,
     write_pgm,
+    write_png,
 )
 
 MAPS_DIR = Path(__file__).parent / "data" / "maps"
@@ -635,3 +638,104 @@ def test_garbage_yaml_raises_only_map_error(text: str) -> None:
             read_map_yaml(path)
         except MapError as exc:
             assert str(path) in str(exc)
+
+
+# ----------------------------------------------------------------- PNG
+
+
+def test_png_round_trip_keeps_pixels_and_cells(tmp_path: Path) -> None:
+    """write_png / read_png give the pixels back; the map means what its PGM means."""
+    rng = np.random.default_rng(7)
+    pixels = rng.choice(np.array([0, 205, 254, 100, 17], np.uint8), size=(37, 53))
+    out = write_png(tmp_path / "m.png", pixels)
+    assert out.read_bytes()[:8] == b"\x89PNG\r\n\x1a\n"
+    assert not list(tmp_path.glob("*.tmp*"))  # written through a temporary name
+    np.testing.assert_array_equal(read_png(out), pixels)
+    write_pgm(tmp_path / "m.pgm", pixels)
+    for negate in (0, 1):
+        from_png = load_map(write_map(tmp_path, None, image_file="m.png", negate=negate))
+        from_pgm = load_map(write_map(tmp_path, None, image_file="m.pgm", negate=negate))
+        np.testing.assert_array_equal(from_png.data, from_pgm.data)
+        assert set(np.unique(from_png.data)) <= {-1, 0, 100}
+    # the top row of the image is the map's last row, as for a PGM
+    grid = load_map(write_map(tmp_path, None, image_file="m.png"))
+    np.testing.assert_array_equal(grid.data[-1], pixels_to_occupancy(pixels[:1])[0])
+
+
+def test_save_map_as_png_round_trips_a_trinary_grid(tmp_path: Path) -> None:
+    data = np.full((20, 30), -1, np.int8)
+    data[2:18, 3:27] = 0
+    data[5, 4:20] = 100
+    grid = OccupancyGrid(data, 0.05, (-1.5, 2.0, 0.0))
+    out = save_map(grid, tmp_path / "t.yaml", "t.png")
+    pixels = read_png(tmp_path / "t.png")  # 8-bit grey, map_saver's levels
+    assert set(np.unique(pixels)) == {0, 205, 254}
+    np.testing.assert_array_equal(load_map(out).data, data)
+    save_map(grid, tmp_path / "t_pgm.yaml")
+    np.testing.assert_array_equal(load_map(tmp_path / "t_pgm.yaml").data, data)
+    assert (tmp_path / "t.png").stat().st_size < (tmp_path / "t_pgm.pgm").stat().st_size
+
+
+def test_write_png_refuses_bad_pixels(tmp_path: Path) -> None:
+    with pytest.raises(ValueError, match="2-D"):
+        write_png(tmp_path / "a.png", np.zeros((3, 4, 3), np.uint8))
+    with pytest.raises(ValueError, match=re.escape("0..255")):
+        write_png(tmp_path / "a.png", np.full((3, 4), 300))
+    with pytest.raises(MapError, match="cannot write"):
+        write_png(tmp_path / "missing" / "a.png", np.zeros((3, 4), np.uint8))
+
+
+@pytest.mark.parametrize(("blob", "message"), [
+    (b"", "not a PNG file"),
+    (b"P5 2 2 255\n....", "not a PNG file"),
+    (b"\x89PNG\r\n\x1a\n broken", "corrupt PNG: no image header"),
+])
+def test_broken_png_is_named(tmp_path: Path, blob: bytes, message: str) -> None:
+    path = tmp_path / "m.png"
+    path.write_bytes(blob)
+    with pytest.raises(MapError) as err:
+        read_png(path)
+    assert str(err.value).startswith(f"{path}: "), err.value
+    assert message in str(err.value)
+
+
+def test_truncated_and_damaged_png_are_named(tmp_path: Path) -> None:
+    ok, buf = cv2.imencode(".png", np.tile(np.arange(64, dtype=np.uint8), (40, 1)))
+    assert ok
+    blob = buf.tobytes()
+    damaged = bytearray(blob)
+    damaged[45] ^= 0xFF  # inside the compressed pixels
+    for name, data in (("cut.png", blob[: len(blob) // 2]), ("bad.png", bytes(damaged))):
+        path = tmp_path / name
+        path.write_bytes(data)
+        with pytest.raises(MapError, match=re.escape(f"{path}: corrupt PNG")):
+            read_png(path)
+        # load_map names the image and the map it belongs to
+        yaml_path = write_map(tmp_path, None, image_file=name)
+        with pytest.raises(MapError, match=re.escape(f"{path}: cannot decode image")):
+            load_map(yaml_path)
+
+
+@pytest.mark.parametrize(("image", "kind"), [
+    (np.zeros((4, 5, 3), np.uint8), "RGB"),
+    (np.zeros((4, 5, 4), np.uint8), "RGBA"),
+    (np.zeros((4, 5), np.uint16), "16 bit"),
+])
+def test_non_grayscale_png_is_refused_by_read_png(tmp_path: Path, image: np.ndarray,
+                                                  kind: str) -> None:
+    ok, buf = cv2.imencode(".png", image)
+    assert ok
+    path = tmp_path / "c.png"
+    path.write_bytes(buf.tobytes())
+    with pytest.raises(MapError, match=re.escape(f"{path}: not an 8-bit grayscale PNG")) as err:
+        read_png(path)
+    assert kind in str(err.value)
+    # map_server reads such images (channels averaged): load_map still does
+    load_map(write_map(tmp_path, None, image_file="c.png"))
+
+
+def test_png_header_too_large_is_refused_before_decoding() -> None:
+    blob = (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR" + (200_000).to_bytes(4, "big")
+            + (200_000).to_bytes(4, "big") + b"\x08\x00\x00\x00\x00" + b"\x00" * 8)
+    with pytest.raises(MapError, match="image too large"):
+        parse_png(blob, "big.png")

@@ -23,7 +23,7 @@ from hardware.sim import worldgen
 from hardware.sim.world import blocked_cells, load_world
 from nav_stack.errors import InputError, MapError
 from nav_stack.geometry import Pose2D
-from nav_stack.maps import load_map
+from nav_stack.maps import load_map, read_png
 from nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
 
 SEEDS = (0, 1, 2)
@@ -308,6 +308,102 @@ def test_from_map_puts_a_tour_on_a_real_map(name, tmp_path):
         assert a.read_bytes() == b.read_bytes()
 
 
+def route_mask(world):
+    """The cells near the shortest drivable paths of a world's tour, recomputed the
+    way :func:`worldgen.from_map` computes them (on the map, without the obstacles)."""
+    frame = worldgen._frame(world.grid, blocked_cells(world.grid))
+    cs = worldgen.ConfigSpace(frame.blocked, frame.res, FOOTPRINT)
+    poses = _tour(world)
+    rows, cols = frame.cell([poses[0].x, poses[0].y])
+    comp = cs.component(int(rows), int(cols), poses[0].theta)
+    geo = worldgen._Geodesic(cs, frame, comp)
+    tour = worldgen._Tour(poses[0], poses[1:], [], comp, geo.reach, geo)
+    return worldgen._route_near(tour, frame), frame, geo.reach
+
+
+def test_from_map_puts_people_and_obstacles_on_the_tour_route(tmp_path):
+    """On a map bigger than the tour, people walk and obstacles stand where the robot
+    drives (near its shortest paths), not anywhere it could drive."""
+    g = worldgen.from_map(MAPS / "warehouse.yaml", 5, tmp_path, "w", n_goals=3, n_people=2,
+                          min_leg=8.0)
+    world = load_world(g.world)
+    assert world.people and world.obstacles
+    mask, frame, reach = route_mask(world)
+    assert 0 < mask.sum() < 0.5 * reach.sum()  # the tour drives a part of the building
+    near = ndimage.distance_transform_edt(~mask) * frame.res
+    for person in world.people:
+        path = np.asarray(person.path)
+        pts = path[0] + np.linspace(0, 1, 30)[:, None] * (path[-1] - path[0])
+        assert frame.sample(near, pts, np.inf).max() <= 0.5 + frame.res, person.name
+    for poly in world.obstacles:
+        assert frame.sample(near, poly.mean(axis=0)[None], np.inf)[0] <= 1.0 + frame.res
+    poses = _tour(world)
+    for a, b in itertools.pairwise([*poses, poses[0]]):  # spread by min_leg
+        assert math.hypot(b.x - a.x, b.y - a.y) >= 8.0 - 1e-9
+    assert "--min-leg 8" in g.world.read_text().splitlines()[1]
+
+
+def test_from_map_can_write_the_map_as_png(tmp_path):
+    src = MAPS / "depot.yaml"
+    g = worldgen.from_map(src, 2, tmp_path, "d", n_goals=3, n_people=1, image_suffix="png")
+    assert g.map_image == tmp_path / "d_map.png"
+    assert read_png(g.map_image).shape == load_map(src).data.shape
+    assert np.array_equal(load_map(g.map_yaml).data, load_map(src).data)  # the same cells
+    assert g.map_image.stat().st_size * 3 < (MAPS / "depot.pgm").stat().st_size
+    assert "--image png" in g.world.read_text().splitlines()[1]
+    # from that PNG map again, as it is: the bytes are copied
+    again = worldgen.from_map(g.map_yaml, 2, tmp_path / "again", "d", n_goals=3, n_people=1)
+    assert again.map_image.read_bytes() == g.map_image.read_bytes()
+    with pytest.raises(InputError, match="image format"):
+        worldgen.from_map(src, 2, tmp_path / "x", "d", image_suffix="jpg")
+
+
+def _hall_with_windows(tmp_path: Path) -> Path:
+    """A 30 x 12 m hall: walls on the map round its west 22 m, windows round the rest
+    (no wall on the map: the unknown the lidar saw through, as in freiburg-101)."""
+    from nav_stack.maps import OCCUPIED, UNKNOWN, OccupancyGrid, save_map
+
+    res, m = 0.05, 10
+    w, h = round(30 / res), round(12 / res)
+    data = np.full((h + 2 * m, w + 2 * m), UNKNOWN, np.int8)
+    data[m - 4 : m + h + 4, m - 4 : m + round(22 / res)] = OCCUPIED
+    data[m : m + h, m : m + w] = 0
+    return save_map(OccupancyGrid(data, res, (-m * res, -m * res, 0.0)), tmp_path / "hall.yaml")
+
+
+def test_from_map_keeps_the_tour_where_the_lidar_sees_the_map(tmp_path):
+    """Beams that end on unknown cells (solid for the simulator, no wall in AMCL's map)
+    are not explained; poses and routes there stop the robot (localisation not
+    confident), so the tour stays where most beams end on mapped walls."""
+    from hardware.sim.world import BLOCKING_VALUE
+
+    src = _hall_with_windows(tmp_path)
+    grid = load_map(src)
+    frame = worldgen._frame(grid, blocked_cells(grid))
+    occupied = worldgen._frame(grid, grid.data >= BLOCKING_VALUE).blocked
+    near = ndimage.distance_transform_edt(~occupied) * frame.res
+    share = worldgen._explained(frame, near, np.array([[4.0, 6.0], [28.0, 6.0]]))
+    assert share[0] > 0.95 and share[1] < 0.2
+    # tours are drawn again until every pose is seen well (seeds 0 and 2 had poses by
+    # the windows in their first draws)
+    for seed in (0, 2):
+        g = worldgen.from_map(src, seed, tmp_path / str(seed), "hall", n_goals=3, n_people=1)
+        poses = _tour(load_world(g.world))
+        xy = np.array([[p.x, p.y] for p in poses])
+        assert (worldgen._explained(frame, near, xy) >= worldgen.MIN_EXPLAINED).all()
+        assert (xy[:, 0] < 22.0).all()
+
+
+def test_from_map_says_when_the_lidar_sees_too_little_anywhere(tmp_path):
+    from nav_stack.maps import UNKNOWN, OccupancyGrid, save_map
+
+    data = np.full((260, 460), UNKNOWN, np.int8)
+    data[10:250, 10:450] = 0  # a 22 x 12 m hall seen only through windows
+    src = save_map(OccupancyGrid(data, 0.05), tmp_path / "glass.yaml")
+    with pytest.raises(InputError, match="the lidar would see too little of the map"):
+        worldgen.from_map(src, 0, tmp_path / "out", "glass", n_goals=3)
+
+
 def test_from_map_says_when_the_robot_cannot_turn_anywhere(tmp_path):
     # the TurtleBot3 sandbox: a few metres across, pillars a metre apart
     with pytest.raises(InputError, match="turn on the spot"):
@@ -340,6 +436,8 @@ def test_command_constants_match_the_generator():
     assert world_cmd.KINDS == worldgen.KINDS
     assert world_cmd.CORRIDOR_WIDTH == worldgen.CORRIDOR_WIDTH
     assert world_cmd.DOOR_WIDTH == worldgen.DOOR_WIDTH
+    assert (world_cmd.MIN_LEG, world_cmd.MAX_LEG) == (worldgen.MIN_LEG, worldgen.MAX_LEG)
+    assert tuple(f".{s}" for s in world_cmd.IMAGES) == worldgen.IMAGE_SUFFIXES
 
 
 def test_world_generate_command(cli, tmp_path, capsys):
@@ -353,6 +451,21 @@ def test_world_generate_command(cli, tmp_path, capsys):
         assert (out / name).is_file()
     assert "corridors_4: corridors world (seed 4)" in text
     load_mission(out / "corridors_4_mission.yaml")
+
+
+def test_world_from_map_command_png_and_min_leg(cli, tmp_path, capsys):
+    src = MAPS / "depot.yaml"
+    assert cli(["world", "from-map", str(src), "--seed", "2", "--out", str(tmp_path),
+                "--goals", "3", "--people", "1", "--image", "png", "--min-leg", "5"]) == 0
+    text = capsys.readouterr().out
+    assert f"wrote {tmp_path / 'depot_2_map.png'}" in text
+    assert read_png(tmp_path / "depot_2_map.png").shape == load_map(src).data.shape
+    header = (tmp_path / "depot_2.yaml").read_text().splitlines()[1]
+    assert "--goals 3 --people 1 --min-leg 5 --image png" in header
+    for bad in (["--image", "gif"], ["--min-leg", "-1"], ["--min-leg", "25"]):
+        assert cli(["world", "from-map", str(src), "--seed", "2", "--out", str(tmp_path / "b"),
+                    *bad]) == 2
+        assert "Traceback" not in capsys.readouterr().err
 
 
 def test_world_from_map_command(cli, tmp_path, capsys):

@@ -54,8 +54,8 @@ def test_a_narrowed_door_closes_off_the_goal_behind_it_for_that_robot(robot, tmp
     assert (narrowed.grid.data != gw_world.grid.data).sum() > 0
     gap = zoo.door_gap(fp, narrowed.resolution)
     assert gap < np.ptp(fp[:, 1]) and gap < np.ptp(fp[:, 0])  # narrower than the body
-    from nav_stack.reachability import DiscReach
     from nav_stack.costmap.grid import Costmap2D
+    from nav_stack.reachability import DiscReach
 
     reach = DiscReach(Costmap2D(np.where(narrowed.grid.data == 100, 254, 0).astype(np.uint8),
                                 narrowed.resolution, narrowed.grid.origin[:2], "map"), fp)

@@ -5,11 +5,12 @@ Sub-commands (``navexec map <sub>``), each added by one function in
 
 * ``info MAP.yaml [--json]``: size, resolution, origin and cell counts of a map.
 * ``build INPUT --out MAP.yaml [--resolution R] [--poses truth|odometry|slam]
-  [--noisy-odometry SEED] [--trajectory PATH] [--rrd PATH]``: a map from a recording
-  (any log :func:`hardware.logs.read_log` reads): log-odds occupancy of the scans at
-  the recorded true / corrected poses, at the odometry poses, or at the poses 2-D
-  graph SLAM (:mod:`nav_stack.slam`) finds. Progress goes to standard error; when the
-  log holds true poses the relative pose error of the poses used is printed too.
+  [--image pgm|png] [--noisy-odometry SEED] [--trajectory PATH] [--rrd PATH]``: a map
+  from a recording (any log :func:`hardware.logs.read_log` reads): log-odds occupancy
+  of the scans at the recorded true / corrected poses, at the odometry poses, or at the
+  poses 2-D graph SLAM (:mod:`nav_stack.slam`) finds, saved with a PGM (default) or an
+  8-bit grayscale PNG image. Progress goes to standard error; when the log holds true
+  poses the relative pose error of the poses used is printed too.
 * ``clean MAP.yaml [--out OUT.yaml] [--min-speck N] [--erase POLYGONS.yaml]``:
   isolated occupied specks set free, polygons overwritten (:mod:`nav_stack.slam.clean`).
 * ``eval ESTIMATE REFERENCE [--separations K ...] [--by index|distance] [--json]``:
@@ -194,6 +195,8 @@ def _format_rpe(rows: list[dict[str, Any]], by: str) -> str:
 # --------------------------------------------------------------------------- build
 
 POSE_SOURCES = ("truth", "odometry", "slam")
+#: ``--image`` formats of ``map build`` and the suffix of the image each writes.
+IMAGE_SUFFIXES = {"pgm": ".pgm", "png": ".png"}
 
 
 class _BuildRecorder:
@@ -365,7 +368,8 @@ def build_map_from_log(
 def _run_build(args: argparse.Namespace) -> int:  # --resolution, --max-range: cli ranges
     # every output before the recording is read and the map built (exit 2 at once)
     out = check_output_path(args.out, "--out")
-    check_output_path(out.with_suffix(".pgm"), "--out (its image)")
+    image_name = out.stem + IMAGE_SUFFIXES[args.image]
+    check_output_path(out.parent / image_name, "--out (its image)")
     if args.trajectory:
         check_output_path(args.trajectory, "--trajectory")
     if args.rrd:
@@ -389,7 +393,7 @@ def _run_build(args: argparse.Namespace) -> int:  # --resolution, --max-range: c
         built = build_map_from_log(log, args.poses, args.resolution, odom, args.max_range,
                                    say, recorder, anchor=args.anchor)
         grid = built["grid"]
-        save_map(grid, out)
+        save_map(grid, out, image_name)
     except ValueError as exc:
         raise InputError(str(exc)) from None
     poses = built["poses"]
@@ -404,6 +408,7 @@ def _run_build(args: argparse.Namespace) -> int:  # --resolution, --max-range: c
         "poses": args.poses,
         "noisy_odometry_seed": args.noisy_odometry,
         "map": str(out),
+        "image": str(out.parent / image_name),
         "width": grid.width,
         "height": grid.height,
         "resolution": grid.resolution,
@@ -464,7 +469,11 @@ def _register_build(sub: Any) -> None:
         "closure, pose-graph optimisation).",
     )
     p.add_argument("input", metavar="INPUT", help="recording: CARMEN log (.log/.gz) or ROS bag")
-    p.add_argument("--out", required=True, metavar="MAP.yaml", help="map to write (YAML + PGM)")
+    p.add_argument("--out", required=True, metavar="MAP.yaml",
+                   help="map to write (YAML + image beside it, named after it)")
+    p.add_argument("--image", choices=tuple(IMAGE_SUFFIXES), default="pgm",
+                   help="image format: pgm (map_saver's, the default) or png (8-bit "
+                   "grayscale, the same cells in some 30 times fewer bytes)")
     p.add_argument("--resolution", type=float, default=0.05, help="cell size, m (0.05)")
     p.add_argument("--poses", choices=POSE_SOURCES, default="slam",
                    help="where the scans are placed: recorded true poses, odometry, or SLAM")

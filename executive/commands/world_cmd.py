@@ -7,8 +7,11 @@ Sub-commands:
   ``<kind>_<seed>.yaml`` and the mission ``<kind>_<seed>_mission.yaml`` into DIR (the
   same kind and seed give the same bytes).
 * ``from-map MAP.yaml --seed N --out DIR [--name NAME] [--goals K] [--people K]
-  [--force]``: the same tour, people and obstacles on an existing map_server map,
-  copied into DIR as ``<NAME>_map.*`` (NAME defaults to the map's name and the seed).
+  [--min-leg M] [--image pgm|png] [--force]``: the same tour, people and obstacles on
+  an existing map_server map, copied into DIR as ``<NAME>_map.*`` (NAME defaults to
+  the map's name and the seed; ``--image`` re-encodes the copy, e.g. a 1-2 MB PGM of a
+  building as a 30-45 KB PNG with the same cells; ``--min-leg`` spreads the tour over
+  a large building).
 
 Both print the files written and a one-line summary, and exit 0; bad input (an
 output folder that is a file, a map that does not load, a map without room for the
@@ -31,6 +34,11 @@ EXIT_BAD_INPUT = 2
 KINDS = ("office", "warehouse", "corridors")
 CORRIDOR_WIDTH = (1.1, 3.0)
 DOOR_WIDTH = (0.8, 1.6)
+#: :data:`hardware.sim.worldgen.MIN_LEG` and :data:`~hardware.sim.worldgen.MAX_LEG`, m.
+MIN_LEG = 4.0
+MAX_LEG = 20.0
+#: ``from-map --image`` formats (:data:`hardware.sim.worldgen.IMAGE_SUFFIXES`).
+IMAGES = ("pgm", "png")
 
 
 def guard_outputs(paths: tuple[Path, ...], force: bool) -> None:
@@ -100,11 +108,14 @@ def run_from_map(args: argparse.Namespace) -> int:
         raise InputError(f"--goals: must be in [1, 20], got {args.goals}")
     if not 0 <= args.people <= 10:
         raise InputError(f"--people: must be in [0, 10], got {args.people}")
+    if not 0.0 <= args.min_leg <= MAX_LEG:
+        raise InputError(f"--min-leg: must be in [0, {MAX_LEG:g}] m, got {args.min_leg:g}")
     map_yaml = Path(args.map)
     meta = read_map_yaml(map_yaml)  # MapError (exit 2) names the file and the problem
     load_map(meta)
     name = worldgen.check_name(args.name or f"{map_yaml.stem}_{args.seed}")
-    suffix = meta.image.suffix.lower() or ".pgm"
+    image = None if args.image is None else f".{args.image}"
+    suffix = worldgen.map_image_suffix(meta, image)
     paths = worldgen.output_paths(out, name, suffix)
     sources = {map_yaml.resolve(), meta.image.resolve()}
     for p in paths:
@@ -114,7 +125,8 @@ def run_from_map(args: argparse.Namespace) -> int:
     if out.is_dir():
         guard_outputs(paths, args.force)
     result = worldgen.from_map(map_yaml, args.seed, out, name, n_goals=args.goals,
-                               n_people=args.people)
+                               n_people=args.people, min_leg=args.min_leg,
+                               image_suffix=image)
     _report(result)
     return EXIT_OK
 
@@ -151,6 +163,12 @@ def register(subparsers: Any) -> None:
     m.add_argument("--name", help="name of the files (default: the map's name and the seed)")
     m.add_argument("--goals", type=int, default=4, help="goal poses of the tour (default 4)")
     m.add_argument("--people", type=int, default=2, help="people walking (default 2)")
+    m.add_argument("--min-leg", type=float, default=MIN_LEG, metavar="M",
+                   help=f"least straight-line distance between consecutive poses, m "
+                   f"(default {MIN_LEG:g}; at most {MAX_LEG:g}, the longest drive of a leg)")
+    m.add_argument("--image", choices=IMAGES,
+                   help="image format of the copied map (default: the input's); png "
+                   "re-encodes an 8-bit grayscale map with the same cells, far smaller")
     m.add_argument("--force", action="store_true",
                    help="overwrite files shipped under missions/")
     m.set_defaults(func=run_from_map)

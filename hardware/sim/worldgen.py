@@ -75,16 +75,27 @@ must still be one component of the configuration space, else the last one placed
 dropped. 1-3 people walk pingpong paths of 3-8 m along corridors, aisles and halls
 (radius 0.25 m, speed 0.40-0.90 m/s, start delay 0-8 s) where the robot can drive,
 preferring lanes 1.8 m wide or more (room to pass them), and keeping 1.5 m from the
-codes and 0.5 m from the doors.
+codes and 0.5 m from the doors. On an existing map (:func:`from_map`: a real building,
+many times the size of its tour) "where the robot can drive" is narrowed to within
+:data:`ROUTE_NEAR` of the tour's shortest drivable paths, so that people walk and
+obstacles stand on the corridors the tour drives, and half the people's lanes are drawn
+through the narrower parts of the route (a tour's wide places are mostly its codes'
+turning places, which people keep away from). And a tour is drawn again while a pose
+or a point of its route is where the lidar would see too little of the map
+(:data:`MIN_EXPLAINED`): beside glass walls and windows a real map is unknown, solid
+for the simulator but no wall for the localiser, which then stops the robot. The map
+can be copied as it is or re-encoded as an 8-bit grayscale PNG (``image_suffix``), the
+same cells in a file some 30 times smaller than a building's PGM.
 """
 
 from __future__ import annotations
 
 import hashlib
+import itertools
 import json
 import math
 import re
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -97,6 +108,7 @@ from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
 from hardware.sim.world import (
+    BLOCKING_VALUE,
     World,
     blocked_cells,
     load_world,
@@ -109,8 +121,10 @@ from nav_stack.maps import (
     IMAGE_RECORD_PREFIX,
     OCCUPIED,
     UNKNOWN,
+    MapMetadata,
     OccupancyGrid,
     load_map,
+    read_image,
     read_map_yaml,
     save_map,
 )
@@ -809,6 +823,10 @@ class _Tour:
     legs: list[float]
     component: int
     reach: NDArray[np.bool_]  # (H, W) analysis cells base_link can reach on the tour
+    geo: _Geodesic | None = None  # the drivable distances the tour was chosen on
+    #: (H, W) cells near the tour's shortest drivable paths (:func:`_route_near`), where
+    #: people and obstacles go on a map without a layout; None: anywhere in ``reach``
+    route: NDArray[np.bool_] | None = None
 
 
 def _turn_clear(world: World, fp: NDArray, p: Pose2D, margin: float) -> bool:
@@ -819,10 +837,14 @@ def _turn_clear(world: World, fp: NDArray, p: Pose2D, margin: float) -> bool:
 
 def _choose_tour(rng: np.random.Generator, world: World, frame: _Frame, cs: ConfigSpace,
                  fp: NDArray, n_goals: int, min_leg: float, n_dirs: int,
-                 tries: int = 12) -> tuple[_Tour | None, str]:
+                 tries: int = 12, seen: Callable[[NDArray], NDArray] | None = None,
+                 ) -> tuple[_Tour | None, str]:
     """Start and goals in one component, where the robot can turn, consecutive ones
     ``min_leg`` .. :data:`MAX_LEG` apart (straight line / drivable path); None and why
-    not."""
+    not. With ``seen`` (points -> share of the lidar's beams the map explains there,
+    :func:`_explained`) a tour is drawn again while a pose is below
+    :data:`MIN_EXPLAINED` or a point of its route (every :data:`ROUTE_SAMPLE` m) below
+    :data:`MIN_EXPLAINED_ROUTE`."""
     room = _room(frame.blocked, frame.res)
     circ = float(np.hypot(fp[:, 0], fp[:, 1]).max())
     turn = cs.turn_free() & (room >= circ + TURN_MARGIN)
@@ -885,7 +907,19 @@ def _choose_tour(rng: np.random.Generator, world: World, frame: _Frame, cs: Conf
         if not all(_turn_clear(world, fp, p, ROUTE_MARGIN) for p in poses):
             reason = "a chosen pose failed the exact footprint check"
             continue
-        return _Tour(poses[0], poses[1:], legs, comp, geo.reach), ""
+        if seen is not None:
+            pts = _route_samples(geo, frame, [rows[i] for i in chosen], [cols[i] for i in chosen])
+            need = np.full(len(pts), MIN_EXPLAINED_ROUTE)
+            need[: len(chosen)] = MIN_EXPLAINED  # the poses come first
+            short = seen(pts) - need
+            if short.min() < 0.0:
+                k = int(np.argmin(short))
+                reason = (f"the lidar would see too little of the map at ({pts[k, 0]:.2f}, "
+                          f"{pts[k, 1]:.2f}) on the tour: {short[k] + need[k]:.0%} of its "
+                          f"beams end on mapped walls < {need[k]:.0%} (glass, windows or "
+                          "unknown cells around)")
+                continue
+        return _Tour(poses[0], poses[1:], legs, comp, geo.reach, geo), ""
     return None, reason
 
 
@@ -917,6 +951,95 @@ class _Geodesic:
                      limit=limit)
         return d.reshape(self.shape)
 
+    def path(self, a: tuple[int, int], b: tuple[int, int],
+             limit: float = np.inf) -> NDArray[np.int64]:
+        """(K, 2) the cells ``[row, col]`` of a shortest drivable path from cell ``a`` to
+        cell ``b`` (both ends included; empty when ``b`` is not within ``limit``)."""
+        w = self.shape[1]
+        src, dst = int(a[0]) * w + int(a[1]), int(b[0]) * w + int(b[1])
+        d, pred = dijkstra(self.graph, directed=False, indices=src, limit=limit,
+                           return_predecessors=True)
+        if not np.isfinite(d[dst]):
+            return np.zeros((0, 2), dtype=np.int64)
+        out = [dst]
+        while out[-1] != src:
+            out.append(int(pred[out[-1]]))
+        idx = np.array(out[::-1], dtype=np.int64)
+        return np.stack([idx // w, idx % w], axis=-1)
+
+
+#: How far (m) from the tour's shortest drivable paths people and obstacles go on a map
+#: without a layout (:func:`from_map`): in the corridors and halls the robot drives.
+ROUTE_NEAR = 1.0
+#: The reference lidar's range (m, ``lidar.range_max``) and how near a mapped wall (m)
+#: a beam's end must be to count as explained by the map: AMCL's test of confidence,
+#: ``explained_sigmas`` (3) x ``laser_sigma_hit`` (0.045 m), in nav_stack.localisation.
+LIDAR_RANGE = 12.0
+EXPLAINED_WITHIN = 0.135
+#: The least share of beams the map must explain at a tour's poses (where the robot
+#: stands, localises and waits for codes) and along its route (:func:`from_map`). The
+#: localiser stops the robot below 0.5; people and unmapped obstacles take beams too.
+#: On a real map the spaces behind glass walls and windows, and between the rays seen
+#: through them, are unknown: solid for the simulator, no wall in AMCL's map. A
+#: freiburg-101 tour that started beside its windows (22 % explained) never left the start.
+MIN_EXPLAINED = 0.7
+MIN_EXPLAINED_ROUTE = 0.6
+ROUTE_SAMPLE = 1.0  # m between the route's points checked for MIN_EXPLAINED
+N_SEEN_RAYS = 72
+
+
+def _route_samples(geo: _Geodesic, frame: _Frame, rows: Sequence[int],
+                   cols: Sequence[int]) -> NDArray[np.float64]:
+    """(P, 2) map points of a tour (cells ``rows``/``cols``, the start first) and of its
+    shortest drivable paths round back to the start, every :data:`ROUTE_SAMPLE` m."""
+    cells = list(zip(rows, cols, strict=True))
+    step = max(1, round(ROUTE_SAMPLE / frame.res))
+    pts = [np.asarray(cells, dtype=np.int64)]
+    for a, b in itertools.pairwise([*cells, cells[0]]):
+        path = geo.path(a, b, 1.5 * MAX_LEG)
+        pts.append(path[::step])
+    rc = np.concatenate(pts)
+    return frame.centres(rc[:, 0], rc[:, 1])
+
+
+def _explained(frame: _Frame, near: NDArray[np.float64], xy: NDArray[np.float64],
+               max_range: float = LIDAR_RANGE) -> NDArray[np.float64]:
+    """(P,) share of a lidar's beams at each point that end within
+    :data:`EXPLAINED_WITHIN` of an occupied cell (``near``: distance to the nearest
+    one, m), cast as the simulator casts them (every blocked cell stops a beam, unknown
+    ones too); beams that reach ``max_range`` are not counted, as the localiser drops
+    them."""
+    ang = np.arange(N_SEEN_RAYS) * (2.0 * math.pi / N_SEEN_RAYS)
+    length = _rays(~frame.blocked, frame, xy, ang, max_range)
+    used = length < max_range - 1e-9
+    yaw = frame.grid.origin[2]
+    d = (length + 0.5 * frame.res)[..., None] * np.stack(
+        [np.cos(ang + yaw), np.sin(ang + yaw)], axis=-1)[None]
+    ends = xy[:, None, :] + d
+    hit = frame.sample(near, ends, np.inf) <= EXPLAINED_WITHIN
+    n = used.sum(axis=1)
+    return np.where(n > 0, (hit & used).sum(axis=1) / np.maximum(n, 1), 0.0)
+
+
+def _route_near(tour: _Tour, frame: _Frame, near: float = ROUTE_NEAR) -> NDArray[np.bool_]:
+    """(H, W) the reachable cells within ``near`` of the tour's shortest drivable paths.
+
+    On a building the size of a real one (a map built from a lidar log: 50-100 m
+    across, many corridors) the tour drives a small part of it; people and obstacles
+    anywhere the robot *could* drive were mostly in corridors it never entered.
+    """
+    assert tour.geo is not None
+    poses = [tour.start, *tour.goals, tour.start]
+    on = np.zeros(frame.blocked.shape, dtype=bool)
+    for a, b in itertools.pairwise(poses):
+        ra, ca = frame.cell([a.x, a.y])
+        rb, cb = frame.cell([b.x, b.y])
+        cells = tour.geo.path((int(ra), int(ca)), (int(rb), int(cb)), 1.5 * MAX_LEG)
+        on[cells[:, 0], cells[:, 1]] = True
+    if not on.any():
+        return tour.reach
+    return (ndimage.distance_transform_edt(~on) * frame.res <= near) & tour.reach
+
 
 # --------------------------------------------------------------------------- extras
 
@@ -933,7 +1056,8 @@ def _place_obstacles(rng: np.random.Generator, world: World, frame: _Frame, fp: 
     rows, cols = np.mgrid[0:h, 0:w]
     xy = frame.centres(rows, cols)
     # where the robot goes (it would never meet one anywhere else), but not on its codes
-    far = ndimage.distance_transform_edt(~tour.reach) * res <= 1.0
+    drive = tour.reach if tour.route is None else tour.route
+    far = ndimage.distance_transform_edt(~drive) * res <= 1.0
     for p in (tour.start, *tour.goals):
         far &= np.hypot(xy[..., 0] - p.x, xy[..., 1] - p.y) >= OBSTACLE_CODE_CLEARANCE
     if door_mask is not None and door_mask.any():
@@ -983,20 +1107,39 @@ def _place_obstacles(rng: np.random.Generator, world: World, frame: _Frame, fp: 
     return placed
 
 
-def _map_lanes(rng: np.random.Generator, frame: _Frame, room: NDArray,
-               n: int = 60) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+def _map_lanes(rng: np.random.Generator, frame: _Frame, room: NDArray, n: int = 60,
+               seeds: NDArray[np.bool_] | None = None,
+               ) -> list[tuple[tuple[float, float], tuple[float, float]]]:
     """Lanes on a map without a layout: through random wide cells, along the longest
-    free axis there (8 directions)."""
-    ok = room >= WIDE_LANE_ROOM
-    if not ok.any():
-        ok = room >= NARROW_LANE_ROOM
-    rows, cols = np.nonzero(ok)
-    if not len(rows):
+    free axis there (8 directions).
+
+    With ``seeds`` (the cells near the tour's route) half the lanes go through wide
+    cells of it and half through narrower ones: the wide places on a route are mostly
+    the turning places where its codes lie, which people keep away from, so with wide
+    cells only a tour through corridors got no people at all.
+    """
+    wide = room >= WIDE_LANE_ROOM
+    narrow = room >= NARROW_LANE_ROOM
+    if seeds is not None:
+        half = (n + 1) // 2
+        return [*_lanes_through(rng, frame, seeds & wide, wide, half),
+                *_lanes_through(rng, frame, seeds & narrow & ~wide, narrow, n - half)]
+    ok = wide if wide.any() else narrow
+    return _lanes_through(rng, frame, ok, ok, n)
+
+
+def _lanes_through(rng: np.random.Generator, frame: _Frame, where: NDArray[np.bool_],
+                   free: NDArray[np.bool_], n: int,
+                   ) -> list[tuple[tuple[float, float], tuple[float, float]]]:
+    """Up to ``n`` lanes through random cells of ``where``, each the longest run of
+    ``free`` cells through its cell along one of 8 directions."""
+    rows, cols = np.nonzero(where)
+    if not len(rows) or n <= 0:
         return []
     pick = rng.choice(len(rows), size=min(n, len(rows)), replace=False)
     xy = frame.centres(rows[pick], cols[pick])
     ang = np.arange(8) * (math.pi / 4)
-    ray = _rays(ok, frame, xy, ang)
+    ray = _rays(free, frame, xy, ang)
     axis = ray[:, :4] + ray[:, 4:]
     k = np.argmax(axis, axis=1)
     yaw = frame.grid.origin[2]
@@ -1241,7 +1384,8 @@ def _finish(rng: np.random.Generator, *, name: str, kind: str, seed: int, out: P
     ff = _frame(full.grid, full.blocked(0.0)) if obstacles else frame
     room = _room(ff.blocked, ff.res)
     poses = [tour.start, *tour.goals]
-    people = _place_people(rng, ff, room, lanes, poses, door_mask, n_people, tour.reach)
+    people = _place_people(rng, ff, room, lanes, poses, door_mask, n_people,
+                           tour.reach if tour.route is None else tour.route)
     robot_start = _robot_start(rng, full, fp, tour.start)
     notes = []
     if len(people) < n_people:
@@ -1330,16 +1474,59 @@ def generate(kind: str, seed: int, out_dir: Path, *,
                        f"(last: {reason})")
 
 
-def _copy_map(map_yaml: Path, out: Path, name: str) -> tuple[Path, Path]:
-    """Copy a map_server map as ``<name>_map.yaml`` + ``<name>_map<image suffix>``: the
-    image's bytes as they are, a YAML with the same values and the image's record."""
-    meta = read_map_yaml(map_yaml)
+#: Image formats :func:`from_map` can write the copied map in.
+IMAGE_SUFFIXES = (".pgm", ".png")
+
+
+def map_image_suffix(meta: MapMetadata, image_suffix: str | None = None) -> str:
+    """The suffix of the image :func:`from_map` writes: ``image_suffix`` (one of
+    :data:`IMAGE_SUFFIXES`), or by default the input image's own."""
+    if image_suffix is None:
+        return meta.image.suffix.lower() or ".pgm"
+    suffix = str(image_suffix).lower()
+    if not suffix.startswith("."):
+        suffix = "." + suffix
+    if suffix not in IMAGE_SUFFIXES:
+        raise InputError(f"image format {image_suffix!r}: must be one of "
+                         f"{', '.join(s[1:] for s in IMAGE_SUFFIXES)}")
+    return suffix
+
+
+def _image_bytes(meta: MapMetadata, suffix: str) -> bytes:
+    """The map's image as ``suffix``: its bytes as they are when it is one already,
+    else the same pixels re-encoded (8-bit grayscale only: that keeps every cell)."""
     blob = meta.image.read_bytes()
-    image = out / f"{name}_map{meta.image.suffix.lower() or '.pgm'}"
+    if (meta.image.suffix.lower() or ".pgm") == suffix:
+        return blob
+    pixels, maxval = read_image(meta.image)
+    if pixels.ndim != 2 or pixels.dtype != np.uint8 or maxval != 255:
+        raise InputError(f"{meta.image}: cannot convert to {suffix[1:].upper()}: only 8-bit "
+                         f"grayscale images are converted (this one is {pixels.dtype}, "
+                         f"{1 if pixels.ndim == 2 else pixels.shape[-1]} channel(s), maxval "
+                         f"{maxval})")
+    if suffix == ".png":
+        ok, buf = cv2.imencode(".png", np.ascontiguousarray(pixels))
+        if not ok:  # pragma: no cover - OpenCV always encodes 8-bit grey
+            raise InputError(f"{meta.image}: PNG encoding failed")
+        return buf.tobytes()
+    head = f"P5\n# CREATOR: navexec worldgen from {meta.image.name}\n"
+    return head.encode("ascii", "replace") + f"{pixels.shape[1]} {pixels.shape[0]}\n255\n".encode(
+        "ascii") + pixels.tobytes()
+
+
+def _copy_map(map_yaml: Path, out: Path, name: str,
+              image_suffix: str | None = None) -> tuple[Path, Path]:
+    """Copy a map_server map as ``<name>_map.yaml`` + ``<name>_map<image suffix>``: the
+    image's bytes as they are (or its pixels as ``image_suffix``), a YAML with the same
+    values and the image's record."""
+    meta = read_map_yaml(map_yaml)
+    suffix = map_image_suffix(meta, image_suffix)
+    image = out / f"{name}_map{suffix}"
     yaml_path = out / f"{name}_map.yaml"
     for p in (image, yaml_path):
         if p.resolve() in (Path(map_yaml).resolve(), meta.image.resolve()):
             raise InputError(f"{p}: would overwrite the input map; choose another --name or --out")
+    blob = _image_bytes(meta, suffix)
     _write(image, blob)
     x, y, yaw = meta.origin
     text = (
@@ -1358,11 +1545,17 @@ def _copy_map(map_yaml: Path, out: Path, name: str) -> tuple[Path, Path]:
 
 def from_map(map_yaml: Path, seed: int, out_dir: Path, name: str, *,
              footprint: ArrayLike | None = None, n_goals: int = 4, n_people: int = 2,
-             n_obstacles: int | None = None, min_leg: float = MIN_LEG) -> GeneratedWorld:
+             n_obstacles: int | None = None, min_leg: float = MIN_LEG,
+             image_suffix: str | None = None) -> GeneratedWorld:
     """A QR tour with ``n_goals`` goals, people and unmapped obstacles on an existing
-    map_server map (copied into ``out_dir``); the same choices as :func:`generate`.
+    map_server map (copied into ``out_dir``); the same choices as :func:`generate`,
+    except that people and obstacles go near the tour's route (:func:`_route_near`),
+    not anywhere the robot could drive.
 
-    :class:`~nav_stack.errors.MapError` when the map does not load,
+    ``min_leg`` (m) is the least straight-line distance between consecutive poses (a
+    large building wants more than :data:`MIN_LEG` to spread the tour);
+    ``image_suffix`` (``.pgm`` or ``.png``, default: the input's) the copied map's
+    image format. :class:`~nav_stack.errors.MapError` when the map does not load,
     :class:`~nav_stack.errors.InputError` when it has no room for such a tour.
     """
     seed = _seed(seed)
@@ -1371,26 +1564,36 @@ def from_map(map_yaml: Path, seed: int, out_dir: Path, name: str, *,
         raise InputError(f"goals: must be 1..20, got {n_goals}")
     if not 0 <= int(n_people) <= 10:
         raise InputError(f"people: must be 0..10, got {n_people}")
+    if not (math.isfinite(float(min_leg)) and 0.0 <= float(min_leg) <= MAX_LEG):
+        raise InputError(f"min_leg: must be 0..{MAX_LEG:g} m, got {min_leg}")
     fp = _footprint(footprint)
-    grid = load_map(map_yaml)
+    meta = read_map_yaml(map_yaml)
+    suffix = map_image_suffix(meta, image_suffix)
+    grid = load_map(meta)
     rng = np.random.default_rng(seed)
     world = World(grid=grid, name=name)
     frame = _frame(grid, blocked_cells(grid))
     cs = ConfigSpace(frame.blocked, frame.res, fp)
+    occupied = _frame(grid, grid.data >= BLOCKING_VALUE).blocked
+    near = ndimage.distance_transform_edt(~occupied) * frame.res
     tour, reason = _choose_tour(rng, world, frame, cs, fp, int(n_goals), float(min_leg), 8,
-                                tries=30)
+                                tries=30, seen=lambda xy: _explained(frame, near, xy))
     if tour is None:
         raise InputError(f"{map_yaml}: no QR tour of {n_goals} goals for this robot: {reason}")
     out = _prepare_dir(out_dir)
-    yaml_path, image = _copy_map(Path(map_yaml), out, name)
+    yaml_path, image = _copy_map(Path(map_yaml), out, name, suffix)
+    extra = "" if float(min_leg) == MIN_LEG else f" --min-leg {float(min_leg):g}"
+    if image_suffix is not None:
+        extra += f" --image {suffix[1:]}"
     header = [
         f"Generated by hardware.sim.worldgen from the map {Path(map_yaml).name}, seed {seed}",
         f"(navexec world from-map {Path(map_yaml).name} --seed {seed} --name {name} "
-        f"--goals {n_goals} --people {n_people}). Frames: map, metres, radians.",
+        f"--goals {n_goals} --people {n_people}{extra}). Frames: map, metres, radians.",
     ]
     if n_obstacles is None:
         n_obstacles = int(rng.integers(N_OBSTACLES[0], N_OBSTACLES[1] + 1))
-    lanes = _map_lanes(rng, frame, _room(frame.blocked, frame.res))
+    tour.route = _route_near(tour, frame)
+    lanes = _map_lanes(rng, frame, _room(frame.blocked, frame.res), seeds=tour.route)
     return _finish(
         rng, name=name, kind="map", seed=seed, out=out, grid=grid, map_name=yaml_path.name,
         map_image=image, map_yaml=yaml_path, tour=tour, world=world, frame=frame, fp=fp,
@@ -1402,6 +1605,7 @@ def from_map(map_yaml: Path, seed: int, out_dir: Path, name: str, *,
 __all__ = [
     "CORRIDOR_WIDTH",
     "DOOR_WIDTH",
+    "IMAGE_SUFFIXES",
     "KINDS",
     "ConfigSpace",
     "GeneratedWorld",
@@ -1411,6 +1615,7 @@ __all__ = [
     "footprint_kernel",
     "from_map",
     "generate",
+    "map_image_suffix",
     "output_paths",
     "poses_connected",
     "reference_footprint",
