@@ -12,13 +12,14 @@ get from ``a`` to ``b``: a door narrower than ``2ρ`` (the robot's width, for a
 rectangular one) closes what lies behind it.
 
 The shrunk space is taken from the distances between cell centres
-(``distance_transform_edt``), with ``ρ`` lowered by half a cell's diagonal: a point
-of the disc centre's true way is within that of its cell's centre, and a cell centre
-is no nearer a blocked cell's centre than to its square, so every cell the true way
-passes is kept and consecutive ones touch. Discretisation can only join parts, never
+(``distance_transform_edt``), with ``ρ`` lowered by ``(√2 − 1)·res/2``. For a point
+``p`` of the disc centre's true way, in cell ``c``, every blocked cell's centre ``q``
+is at least ``ρ + res/2`` from ``p`` (a square's nearest point is at most ``|p − q| −
+res/2`` away), and ``c``'s centre is within ``res/√2`` of ``p``, so ``c``'s centre is
+at least ``ρ − (√2 − 1)·res/2`` from every blocked centre: every cell the true way
+passes is kept, and consecutive ones touch. Discretisation can only join parts, never
 split them: the answer "disconnected" is never wrong for this map, "connected" is
-only a maybe (on a 5 cm map it cannot tell a small robot's body from a slot a few
-centimetres narrower). A disc that does not fit at ``a`` or ``b`` at all (the
+only a maybe. A disc that does not fit at ``a`` or ``b`` at all (the
 robot touching something, or a goal in a wall) gives no answer (``None``).
 """
 
@@ -63,7 +64,7 @@ class DiscReach:
         res = costmap.resolution
         blocked = np.asarray(costmap.data) >= LETHAL_OBSTACLE
         room = ndimage.distance_transform_edt(~blocked) * res  # centre to blocked centre
-        free = room >= max(self.radius - res / np.sqrt(2.0), 0.0)
+        free = room >= max(self.radius - (np.sqrt(2.0) - 1.0) * res / 2.0, 0.0)
         self.labels, self.parts = ndimage.label(free, structure=np.ones((3, 3), bool))
 
     def part(self, pose: Pose2D) -> int:

@@ -57,3 +57,15 @@ def test_a_disc_that_does_not_fit_gives_no_answer():
     reach = DiscReach(_wall_with_door(1.0), BOX)
     assert reach.connected(Pose2D(0.1, 3.0, 0.0), Pose2D(8.0, 3.0, 0.0)) is None
     assert reach.connected(Pose2D(-5.0, 3.0, 0.0), Pose2D(8.0, 3.0, 0.0)) is None
+
+
+def test_a_two_cell_slot_closes_the_far_side_for_a_small_robot():
+    """A TurtleBot3-sized body (a 0.14 m disc inside it) and a door two 5 cm cells wide:
+    certainly closed, though the cells are free on the map."""
+    small = np.array([[-0.105, -0.105], [-0.105, 0.105], [0.041, 0.105], [0.041, -0.105]])
+    cm = _wall_with_door(0.06)  # keeps the two cells whose centres are 2.5 cm off the middle
+    assert (cm.data[:, int(5.0 / RES)] == 0).sum() == 2
+    reach = DiscReach(cm, small)
+    assert reach.connected(Pose2D(2.0, 3.0, 0.0), Pose2D(8.0, 3.0, 0.0)) is False
+    wide = DiscReach(_wall_with_door(0.2), small)
+    assert wide.connected(Pose2D(2.0, 3.0, 0.0), Pose2D(8.0, 3.0, 0.0)) is True
