@@ -137,7 +137,7 @@ class ComputePath(NavBehaviour):
             if done.error is not None:
                 res = _failed_plan(f"the planner failed: {type(done.error).__name__}: "
                                    f"{done.error}")
-            if not res.found or res.footprint_conflicts:
+            if not res.found or getattr(res, "footprint_conflicts", None):
                 # no plan, or none the body fits on: is it the map, or what the sensors saw?
                 why = self._closed_on_map(est.pose, goal.pose)
                 if why is not None:

@@ -55,8 +55,10 @@ def check_success(s: dict, legs: int | None = None) -> None:
         assert ex <= TRUE_XY and eyaw <= TRUE_YAW, leg
 
 
-# Seeds 0-9 are the acceptance of issue 7.
-@pytest.mark.parametrize("seed", range(10))
+# Issue 7's acceptance was seeds 0-9; CI drives three of them (a full tour each, about
+# a minute), and the matrix's reference/people cell the rest
+# (`navexec scenarios --only 'reference/people' --seeds 10`).
+@pytest.mark.parametrize("seed", range(3))
 def test_reference_mission_with_people(seed):
     res = run(RunOptions(seed=seed, progress=False))
     check_success(res.summary, legs=4)

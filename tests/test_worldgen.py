@@ -29,8 +29,9 @@ from nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
 SEEDS = (0, 1, 2)
 CASES = list(itertools.product(worldgen.KINDS, SEEDS))
 FOOTPRINT = worldgen.reference_footprint()
-#: The generated office whose tour the slow test drives (4 legs through doors, 50 m).
-SLOW_OFFICE_SEED = 3
+#: The generated office whose tour the slow test drives (a short tour, 4 legs; the
+#: zoo suite drives the longer ones through doors).
+SLOW_OFFICE_SEED = 1
 
 
 @pytest.fixture(scope="module")
