@@ -181,7 +181,7 @@ class ComputePath(NavBehaviour):
         cm = self.static_map
         cell = cm.world_to_cell([goal.x, goal.y])
         if (self._origin_inside and bool(cm.in_bounds(cell))
-                and cm.data[int(cell[1]), int(cell[0])] >= LETHAL_OBSTACLE):
+                and cm.data[int(cell[1]), int(cell[0])] == LETHAL_OBSTACLE):
             return f"the goal ({goal.x:.2f}, {goal.y:.2f}) lies in a wall or obstacle of the map"
         if self._reach is None:
             self._reach = DiscReach(cm, self.footprint)

@@ -62,7 +62,7 @@ class DiscReach:
         self.costmap = costmap
         self.centre, self.radius = largest_inscribed_disc(footprint)
         res = costmap.resolution
-        blocked = np.asarray(costmap.data) >= LETHAL_OBSTACLE
+        blocked = np.asarray(costmap.data) == LETHAL_OBSTACLE  # unknown (255) does not block
         room = ndimage.distance_transform_edt(~blocked) * res  # centre to blocked centre
         free = room >= max(self.radius - (np.sqrt(2.0) - 1.0) * res / 2.0, 0.0)
         self.labels, self.parts = ndimage.label(free, structure=np.ones((3, 3), bool))

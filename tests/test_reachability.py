@@ -69,3 +69,15 @@ def test_a_two_cell_slot_closes_the_far_side_for_a_small_robot():
     assert reach.connected(Pose2D(2.0, 3.0, 0.0), Pose2D(8.0, 3.0, 0.0)) is False
     wide = DiscReach(_wall_with_door(0.2), small)
     assert wide.connected(Pose2D(2.0, 3.0, 0.0), Pose2D(8.0, 3.0, 0.0)) is True
+
+
+def test_unknown_space_does_not_close_a_way():
+    """Cells the map does not know (255) may be free: a way through them stays open."""
+    from nav_stack.costmap.grid import NO_INFORMATION
+
+    cm = _wall_with_door(1.0)
+    data = cm.data.copy()
+    data[:, int(5.0 / RES)] = NO_INFORMATION  # the wall is unknown, not occupied
+    data[[0, -1], :] = LETHAL_OBSTACLE
+    reach = DiscReach(Costmap2D(data, RES, (0.0, 0.0), "map"), BOX)
+    assert reach.connected(Pose2D(2.0, 1.0, 0.0), Pose2D(8.0, 1.0, 0.0)) is True
