@@ -91,7 +91,7 @@ class ComputePath(NavBehaviour):
         self._plan_failing_since: float | None = None
         self._plan_failures = 0  # failed plans in a row (max_planning_retries)
         self._plan_reason = ""
-        self._map_verdict: Any = None  # set once the goal was judged on the map alone
+        self._map_judged = False  # the goal was judged on the map alone (once a goal)
         as_server(self.planner).cancel()
         self.route.reset()
 
@@ -175,9 +175,9 @@ class ComputePath(NavBehaviour):
     def _closed_on_map(self, start: Any, goal: Any) -> str | None:
         """Why the map alone leaves the body no way from ``start`` to ``goal`` (judged
         once a goal; certain, :mod:`nav_stack.reachability`), or None when it may."""
-        if self.static_map is None or self.footprint is None or self._map_verdict is not None:
+        if self.static_map is None or self.footprint is None or self._map_judged:
             return None
-        self._map_verdict = "judged"
+        self._map_judged = True
         cm = self.static_map
         cell = cm.world_to_cell([goal.x, goal.y])
         if (self._origin_inside and bool(cm.in_bounds(cell))

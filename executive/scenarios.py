@@ -391,6 +391,33 @@ def judge(cell: Cell, rec: dict[str, Any]) -> tuple[bool, str]:
     return judge_run(rec, cell.feasible, cell.mission.expect_reason, cell.mission.fail_within)
 
 
+def summary_fields(s: dict[str, Any]) -> dict[str, Any]:
+    """A run record's outcome fields, from the run's summary."""
+    return {
+        "success": bool(s["success"]), "reason": s["reason"],
+        "collisions": int(s["collisions"] or 0), "sim_time_s": float(s["sim_time_s"]),
+        "recoveries": len(s["recoveries"]), "recovery_kinds": [r["kind"] for r in s["recoveries"]],
+        "legs": len(s["legs"]), "legs_reached": sum(1 for leg in s["legs"] if leg["reached"]),
+        "min_clearance_m": s["min_clearance_m"], "min_clearance_at": s.get("min_clearance_at"),
+    }
+
+
+def crash_fields(exc: Exception) -> dict[str, Any]:
+    """A run record's fields when the run raised (a crash is a result too)."""
+    return {"error": f"{type(exc).__name__}: {exc}",
+            "reason": f"crashed: {type(exc).__name__}: {exc}",
+            "traceback": traceback.format_exc(limit=8)}
+
+
+def progress_line(rec: dict[str, Any], done: int, total: int) -> None:
+    """One finished run on standard error: its outcome and whether it met its cell's."""
+    state = "ok" if rec["met"] else f"NOT MET ({rec['why']})"
+    result = "success" if rec["success"] else f"failed: {rec['reason']}"
+    sys.stderr.write(f"[{done}/{total}] {rec['cell']} seed {rec['seed']}: {result} "
+                     f"({_fmt(rec['wall_time_s'])} s wall) {state}\n")
+    sys.stderr.flush()
+
+
 def run_job(job: Job) -> dict[str, Any]:
     """Run one job (in a worker process) and return its record; never raises."""
     rec: dict[str, Any] = {
@@ -407,17 +434,9 @@ def run_job(job: Job) -> dict[str, Any]:
 
         opts, rec["people_added"] = _setup(job)
         s = run(opts).summary
-        rec.update(
-            success=bool(s["success"]), reason=s["reason"], collisions=int(s["collisions"] or 0),
-            sim_time_s=float(s["sim_time_s"]), recoveries=len(s["recoveries"]),
-            recovery_kinds=[r["kind"] for r in s["recoveries"]], legs=len(s["legs"]),
-            legs_reached=sum(1 for leg in s["legs"] if leg["reached"]),
-            min_clearance_m=s["min_clearance_m"],
-        )
+        rec.update(summary_fields(s))
     except Exception as exc:  # a crash is a result too: it is reported, not raised
-        rec["error"] = f"{type(exc).__name__}: {exc}"
-        rec["reason"] = f"crashed: {type(exc).__name__}: {exc}"
-        rec["traceback"] = traceback.format_exc(limit=8)
+        rec.update(crash_fields(exc))
     rec["wall_time_s"] = time.perf_counter() - wall0
     rec["met"], rec["why"] = judge(job.cell, rec)
     return rec
@@ -593,21 +612,13 @@ def run_matrix(matrix: Matrix, progress: bool = True) -> dict[str, Any]:
     """Run the matrix and return the report (the JSON object)."""
     from executive.bench import machine_info
 
-    def tell(rec: dict[str, Any], done: int, total: int) -> None:
-        if progress:
-            state = "ok" if rec["met"] else f"NOT MET ({rec['why']})"
-            result = "success" if rec["success"] else f"failed: {rec['reason']}"
-            sys.stderr.write(f"[{done}/{total}] {rec['cell']} seed {rec['seed']}: {result} "
-                             f"({_fmt(rec['wall_time_s'])} s wall) {state}\n")
-            sys.stderr.flush()
-
     wall0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="navexec-scenarios-") as folder:
         paths = {m.name: str(mission_file(m, Path(folder)))
                  for m in {c.mission.name: c.mission for c in matrix.cells}.values()}
         jobs = [Job(c, s, paths[c.mission.name]) for c in matrix.cells
                 for s in range(matrix.first_seed, matrix.first_seed + matrix.seeds)]
-        records = run_jobs(jobs, matrix.jobs, tell)
+        records = run_jobs(jobs, matrix.jobs, progress_line if progress else None)
     by_cell: dict[str, list[dict[str, Any]]] = {c.name: [] for c in matrix.cells}
     for r in records:
         by_cell[r["cell"]].append(r)

@@ -33,7 +33,6 @@ from __future__ import annotations
 import math
 import tempfile
 import time
-import traceback
 from collections.abc import Sequence
 from dataclasses import dataclass
 from pathlib import Path
@@ -300,6 +299,7 @@ def run_case(case: ZooCase, rrd: str | None = None) -> dict[str, Any]:
     wall0 = time.perf_counter()
     try:
         from executive.runner import RunOptions, run
+        from executive.scenarios import crash_fields, summary_fields
         from hardware.sim import worldgen
         from hardware.sim.sim_robot import Disturbances
         from hardware.sim.world import load_world
@@ -332,17 +332,9 @@ def run_case(case: ZooCase, rrd: str | None = None) -> dict[str, Any]:
                               progress=False, disturbances=dist, world_override=world,
                               rrd=Path(rrd) if rrd else None)
             s = run(opts).summary
-        rec.update(
-            success=bool(s["success"]), reason=s["reason"], collisions=int(s["collisions"] or 0),
-            sim_time_s=float(s["sim_time_s"]), recoveries=len(s["recoveries"]),
-            recovery_kinds=[r["kind"] for r in s["recoveries"]], legs=len(s["legs"]),
-            legs_reached=sum(1 for leg in s["legs"] if leg["reached"]),
-            min_clearance_m=s["min_clearance_m"], min_clearance_at=s.get("min_clearance_at"),
-        )
+        rec.update(summary_fields(s))
     except Exception as exc:  # a crash is a result too: it is reported, not raised
-        rec["error"] = f"{type(exc).__name__}: {exc}"
-        rec["reason"] = f"crashed: {type(exc).__name__}: {exc}"
-        rec["traceback"] = traceback.format_exc(limit=8)
+        rec.update(crash_fields(exc))
     rec["wall_time_s"] = time.perf_counter() - wall0
     rec["met"], rec["why"] = judge(case, rec)
     return rec
@@ -466,21 +458,12 @@ def format_table(report: dict[str, Any]) -> str:
 def run_zoo(zoo_cases: Sequence[ZooCase], workers: int, rrd_dir: Path | None = None,
             progress: bool = True) -> dict[str, Any]:
     """Run the cases on ``workers`` processes and return the report (JSON-ready)."""
-    import sys
-
     from executive.bench import machine_info
-    from executive.scenarios import _fmt, run_jobs
-
-    def tell(rec: dict[str, Any], done: int, total: int) -> None:
-        if progress:
-            state = "ok" if rec["met"] else f"NOT MET ({rec['why']})"
-            result = "success" if rec["success"] else f"failed: {rec['reason']}"
-            sys.stderr.write(f"[{done}/{total}] {rec['cell']} seed {rec['seed']}: {result} "
-                             f"({_fmt(rec['wall_time_s'])} s wall) {state}\n")
-            sys.stderr.flush()
+    from executive.scenarios import progress_line, run_jobs
 
     wall0 = time.perf_counter()
-    records = run_jobs(jobs_for(zoo_cases, rrd_dir), workers, tell)
+    records = run_jobs(jobs_for(zoo_cases, rrd_dir), workers,
+                       progress_line if progress else None)
     report = summarise(records)
     report.update(suite="zoo", jobs=workers, machine=machine_info(), runs=records)
     report["totals"]["wall_time_s"] = time.perf_counter() - wall0

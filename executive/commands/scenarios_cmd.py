@@ -17,6 +17,8 @@ import json
 import os
 import signal
 import sys
+from collections.abc import Callable
+from typing import Any
 
 from nav_stack.errors import InputError
 from nav_stack.outputs import check_output_path, write_atomic
@@ -68,7 +70,7 @@ def _interrupt(signum: int, frame: object) -> None:
 def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
     from pathlib import Path
 
-    from executive import scenarios, zoo
+    from executive import zoo
 
     if args.quick or args.only or args.first_seed:
         raise InputError("--suite zoo: --quick, --only and --first-seed are for the matrix; "
@@ -80,8 +82,7 @@ def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
             kind = "feasible" if c.feasible else "infeasible"
             print(f"{c.name:<40} seed {c.seed:<5} {kind:<10} {c.source}")
         return 0
-    to_stdout = args.json == "-"
-    if args.json and not to_stdout:
+    if args.json and args.json != "-":  # before the runs: a typo must not cost their hours
         check_output_path(args.json, "--json")
     rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
     if rrd_dir is not None:
@@ -89,29 +90,40 @@ def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
     est = sum(c.wall_s for c in cases) / max(1, min(jobs, len(cases)))
     sys.stderr.write(f"navexec scenarios --suite zoo ({args.split} seeds): {len(cases)} runs "
                      f"on {jobs} processes, about {est / 60:.0f} min\n")
+    report = _terminable(lambda: zoo.run_zoo(cases, jobs, rrd_dir))
+    report["split"] = args.split
+    return _emit(args.json, report, zoo.format_table)
+
+
+def _terminable(work: Callable[[], dict[str, Any]]) -> dict[str, Any]:
+    """``work()`` with SIGTERM unwinding like Ctrl-C: a terminated suite (kill, a CI
+    timeout) stops its runs too."""
     previous = signal.signal(signal.SIGTERM, _interrupt)
     try:
-        report = zoo.run_zoo(cases, jobs, rrd_dir)
+        return work()
     finally:
         signal.signal(signal.SIGTERM, previous)
-    report["split"] = args.split
+
+
+def _emit(json_path: str | None, report: dict[str, Any],
+          table: Callable[[dict[str, Any]], str]) -> int:
+    """The report as JSON on standard output (``-``), or as its table and, with a path,
+    JSON written there (temporary file + rename: an old report stays whole until
+    replaced); the exit code."""
+    from executive import scenarios
+
     text = json.dumps(scenarios.finite_json(report), indent=2, default=str, allow_nan=False)
-    if to_stdout:
+    if json_path == "-":
         print(text)
     else:
-        print(zoo.format_table(report))
-        if args.json:
-            _write_json(args.json, text)
+        print(table(report))
+        if json_path:
+            try:
+                write_atomic(json_path, text + "\n")
+            except OSError as exc:
+                raise InputError(f"--json {json_path}: cannot write the report: "
+                                 f"{exc.strerror or exc}") from None
     return 0 if report["ok"] else 1
-
-
-def _write_json(path: str, text: str) -> None:
-    """Temporary file + rename: an old report stays whole until replaced."""
-    try:
-        write_atomic(path, text + "\n")
-    except OSError as exc:
-        raise InputError(f"--json {path}: cannot write the report: "
-                         f"{exc.strerror or exc}") from None
 
 
 def _run(args: argparse.Namespace) -> int:
@@ -134,25 +146,12 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{c.name:<30} {kind:<10} {c.mission.description}; "
                   f"{c.disturbance.description}")
         return 0
-    to_stdout = args.json == "-"
-    if args.json and not to_stdout:  # before the matrix: a typo must not cost its hours
+    if args.json and args.json != "-":  # before the matrix: a typo must not cost its hours
         check_output_path(args.json, "--json")
     matrix = scenarios.Matrix(cells, seeds=seeds, jobs=jobs, first_seed=args.first_seed)
     est = matrix.estimate_s()
     sys.stderr.write(f"navexec scenarios: {len(cells)} cells x {seeds} seeds = "
                      f"{len(cells) * seeds} runs on {jobs} processes, about "
                      f"{f'{est:.0f} s' if est < 120 else f'{est / 60:.0f} min'}\n")
-    # a terminated matrix (kill, a CI timeout) unwinds like Ctrl-C: its runs stop too
-    previous = signal.signal(signal.SIGTERM, _interrupt)
-    try:
-        report = scenarios.run_matrix(matrix, progress=True)
-    finally:
-        signal.signal(signal.SIGTERM, previous)
-    text = json.dumps(scenarios.finite_json(report), indent=2, default=str, allow_nan=False)
-    if to_stdout:
-        print(text)
-    else:
-        print(scenarios.format_table(report))
-        if args.json:
-            _write_json(args.json, text)
-    return 0 if report["ok"] else 1
+    report = _terminable(lambda: scenarios.run_matrix(matrix, progress=True))
+    return _emit(args.json, report, scenarios.format_table)
