@@ -7,7 +7,7 @@ reference robot and the TurtleBot3 Burger, each from its own profile) and two ki
 people: ``polite`` ones, who give way, and ``firm`` ones, who do not
 (:data:`hardware.sim.sim_robot.FIRM`; in generated buildings one of them also stands
 in a doorway near a goal until the robot comes, and for :data:`BLOCKER_HOLD` s more,
-then paces out of it and back).
+then steps out of it and leaves along the hall beyond).
 
 World seeds come in two ranges: :data:`TUNE_SEEDS`, the worlds navexec may be looked
 at and tuned on, and :data:`REPORT_SEEDS`, the worlds the report is made on and
@@ -62,8 +62,10 @@ NARROW_FRACTION = 0.8
 NARROW_FAIL_WITHIN = 60.0
 #: How long the doorway blocker stands there once the robot has come near (s).
 BLOCKER_HOLD = 20.0
-#: The blocker walks this far out of the doorway when they go (m).
-BLOCKER_WALK = 2.5
+#: The blocker steps this far out of the doorway when they go (m) ...
+BLOCKER_OUT = 1.0
+#: ... and then walks this far along the hall there, at most, and stays (m).
+BLOCKER_WALK = 4.0
 #: Kept clear of walls along the blocker's way out (m): a person's radius and a little.
 BLOCKER_CLEARANCE = 0.3
 #: Rough wall time of a run on one core (s), to start long runs first.
@@ -237,8 +239,11 @@ def _narrow_door_setup(case: ZooCase, folder: Path,
 
 def _blocker(world: Any, gw: Any, seed: int) -> Any:
     """One more person, standing in a door near a goal of the tour (seeded among those
-    within 6 m of one), who then paces :data:`BLOCKER_WALK` m out of it and back,
-    clear of the walls; None when no door has such a way out."""
+    within 6 m of one), who when they go steps :data:`BLOCKER_OUT` m out of it and
+    walks up to :data:`BLOCKER_WALK` m along the hall there (the longest way clear of
+    the walls, at least half of it), once; None when no door has such a way out.
+    Walked through the door the other way (the robot coming from that side), the way
+    is mirrored through the door (:meth:`hardware.sim.sim_robot.SimRobot`'s release)."""
     from hardware.sim.world import Person
 
     if not gw.doors:
@@ -246,6 +251,13 @@ def _blocker(world: Any, gw: Any, seed: int) -> Any:
     goals = np.array([[p.x, p.y] for p in gw.goals])
     room = world.room_for_key(0)
     grid = world.grid
+
+    def clear(a: np.ndarray, b: np.ndarray) -> bool:
+        pts = a + np.linspace(0.0, 1.0, 2 + int(np.hypot(*(b - a)) / 0.1))[:, None] * (b - a)
+        cells = grid.world_to_cell(pts)
+        return bool(grid.in_bounds(cells).all()
+                    and (room[cells[:, 1], cells[:, 0]][1:] >= BLOCKER_CLEARANCE).all())
+
     options = []
     for door in gw.doors:
         x0, y0, x1, y1 = door.rect
@@ -254,17 +266,19 @@ def _blocker(world: Any, gw: Any, seed: int) -> Any:
             continue
         axis = np.array([1.0, 0.0]) if door.axis == "x" else np.array([0.0, 1.0])
         for sign in (1.0, -1.0):
-            end = c + sign * BLOCKER_WALK * axis
-            pts = c + np.linspace(0.0, 1.0, 12)[:, None] * (end - c)
-            cells = grid.world_to_cell(pts)
-            if not grid.in_bounds(cells).all():
+            out = c + sign * BLOCKER_OUT * axis
+            if not clear(c, out):
                 continue
-            if (room[cells[:, 1], cells[:, 0]][1:] >= BLOCKER_CLEARANCE).all():
-                options.append((c, end))
+            for turn in (1.0, -1.0):
+                along = turn * axis[::-1]
+                walk = next((d for d in np.linspace(BLOCKER_WALK, 0.5 * BLOCKER_WALK, 5)
+                             if clear(out, out + d * along)), None)
+                if walk is not None:
+                    options.append(np.array([c, out, out + walk * along]))
     if not options:
         return None
-    c, end = options[int(np.random.default_rng([seed, 0xB10C]).integers(len(options)))]
-    return Person("doorway", 0.25, 0.6, np.array([c, end]), mode="pingpong")
+    path = options[int(np.random.default_rng([seed, 0xB10C]).integers(len(options)))]
+    return Person("doorway", 0.25, 0.6, path, mode="once")
 
 
 # --------------------------------------------------------------------------- one run

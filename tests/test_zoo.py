@@ -126,3 +126,26 @@ def test_a_door_narrower_than_the_robot_fails_at_once_with_its_reason():
     assert rec["met"], (rec["why"], rec["reason"])
     assert "cannot be reached on the map" in rec["reason"]
     assert rec["sim_time_s"] < zoo.NARROW_FAIL_WITHIN and rec["recoveries"] == 0
+
+
+@pytest.mark.parametrize("seed", [0, 6, 13])
+def test_the_doorway_blocker_steps_out_and_leaves_along_the_hall_clear_of_walls(seed, tmp_path):
+    gw = worldgen.generate("office", seed, tmp_path)
+    world = load_world(gw.world)
+    person = zoo._blocker(world, gw, seed)
+    assert person is not None and person.mode == "once"
+    c, out, end = person.path
+    door = min(gw.doors, key=lambda d: np.hypot(0.5 * (d.rect[0] + d.rect[2]) - c[0],
+                                                 0.5 * (d.rect[1] + d.rect[3]) - c[1]))
+    x0, y0, x1, y1 = door.rect
+    assert x0 <= c[0] <= x1 and y0 <= c[1] <= y1  # they start in the doorway
+    assert np.hypot(*(out - c)) == pytest.approx(zoo.BLOCKER_OUT)
+    walk = np.hypot(*(end - out))
+    assert 0.5 * zoo.BLOCKER_WALK - 1e-9 <= walk <= zoo.BLOCKER_WALK + 1e-9
+    assert abs(np.dot(out - c, end - out)) < 1e-9  # they turn along the hall
+    # they end up away from the door, and stay there
+    assert np.allclose(person.position_at(1e6), end)
+    t = np.linspace(0.0, person.length / person.speed, 200)
+    cells = world.grid.world_to_cell(person.positions_at(t))
+    room = world.room_for_key(0)
+    assert (room[cells[:, 1], cells[:, 0]][1:] >= zoo.BLOCKER_CLEARANCE - 1e-9).all()
