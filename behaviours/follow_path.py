@@ -12,6 +12,13 @@ When the localiser refines its estimate at rest (``refine_at_rest``), a goal the
 controller calls reached is confirmed only on a settled estimate: the robot holds
 still (up to ``settle_timeout`` s) until the scans taken there have been fitted to
 the map; if the refined pose is outside the tolerances the controller drives on.
+
+A robot among people waits for them: blocked (no valid command, or no progress) with
+something the map does not have within ``people.near`` of the body
+(:class:`nav_stack.unmapped.UnmappedWatch`: a person, a trolley), it holds still up to
+``people.wait`` s for the way to clear, its patience and progress clocks stopped;
+the map's own walls never make it wait. Once the way is clear it drives on; when the
+wait runs out, the clocks run and recovery follows as before.
 """
 
 from __future__ import annotations
@@ -23,6 +30,7 @@ from py_trees.common import Status
 
 from behaviours.base import NavBehaviour
 from behaviours.leg import LegResume, fail_leg, leg_tick
+from nav_stack.unmapped import UnmappedWatch, WaitParams
 
 
 class FollowPath(NavBehaviour):
@@ -30,18 +38,20 @@ class FollowPath(NavBehaviour):
     tolerances, RUNNING (holding still) until the first plan of the leg comes.
 
     Blackboard Variables: reads ``now``, ``pose``, ``odometry``, ``map_to_odom``,
-    ``current_goal``, ``global_plan``, ``local_costmap``, ``global_costmap``; writes
+    ``current_goal``, ``global_plan``, ``local_costmap``, ``global_costmap``,
+    ``scan_base`` (for what is in the way); writes
     ``path`` (what is followed: the plan, or the plan to an approach pose), ``dwa``,
     ``cmd_vel``, ``replan_requested``, ``mission``.
     """
 
     READS = ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_plan",
-             "local_costmap", "global_costmap")
+             "local_costmap", "global_costmap", "scan_base")
     WRITES = ("path", "dwa", "cmd_vel", "replan_requested", "mission")
 
     def __init__(self, controller: Any, *, controller_patience: float = 15.0,
                  progress_distance: float = 0.2, progress_time: float = 20.0,
                  refine_at_rest: bool = False, settle_timeout: float = 4.0,
+                 watch: UnmappedWatch | None = None, people: WaitParams | None = None,
                  name: str = "FollowPath") -> None:
         super().__init__(name)
         self.controller = controller
@@ -50,7 +60,13 @@ class FollowPath(NavBehaviour):
         self.progress_time = progress_time
         self.refine_at_rest = refine_at_rest
         self.settle_timeout = settle_timeout
+        self.watch = watch  # what the map does not have near the body (None: never wait)
+        self.people = people or WaitParams()
         self.resume = LegResume()
+        # since when something is in the way; kept through the recoveries of a leg, so
+        # the leg waits people.wait s for one obstacle, not that much per recovery
+        self._way_since: float | None = None
+        self._way_leg: Any = None
         self._reset()
 
     def _reset(self) -> None:
@@ -60,6 +76,7 @@ class FollowPath(NavBehaviour):
         self._progress_pose = None
         self._progress_at: float | None = None
         self._settling_since: float | None = None
+        self._holding = False  # holding still for the way to clear
 
     def initialise(self) -> None:
         now = self.get("now", 0.0)
@@ -70,7 +87,7 @@ class FollowPath(NavBehaviour):
             return
         # a safe stop interrupted the leg: the passage drive, the passages done and the
         # timers go on where they were (the DWA's own state starts again)
-        for name in ("_valid_at", "_started", "_progress_at", "_settling_since"):
+        for name in ("_valid_at", "_started", "_progress_at", "_settling_since", "_way_since"):
             if getattr(self, name) is not None:
                 setattr(self, name, getattr(self, name) + pause)
         self.controller.resume(pause)
@@ -80,6 +97,8 @@ class FollowPath(NavBehaviour):
         if tick is None:
             return Status.SUCCESS
         goal, now, m, leg = tick
+        if leg is not self._way_leg:
+            self._way_leg, self._way_since = leg, None
         est, odo, m2o = self.get("pose"), self.get("odometry"), self.get("map_to_odom")
         if est is None or odo is None or m2o is None:
             self.set("cmd_vel", (0.0, 0.0))
@@ -106,6 +125,8 @@ class FollowPath(NavBehaviour):
         if step.infeasible:  # the goal pose cannot be taken: no recovery would help
             leg.infeasible = True
             return self._fail(leg, step.reason or step.message)
+        if self._holding and self._hold(now, est.pose):
+            return Status.RUNNING
         if step.mode == "axis" or (step.mode == "pose" and step.reason is None):
             if step.mode == "pose":  # searching or driving a manoeuvre to the goal pose
                 self._valid_at = now
@@ -135,6 +156,8 @@ class FollowPath(NavBehaviour):
             self.feedback_message = step.message
             if not step.replan:  # move_base's replan when its controller fails
                 self.set("replan_requested", "no valid command")
+            if self._hold(now, est.pose):
+                return Status.RUNNING
             if ctl.no_command_for(now - self._valid_at, now, step.reason):
                 self._valid_at = now
             elif now - self._valid_at > self.controller_patience:
@@ -143,8 +166,12 @@ class FollowPath(NavBehaviour):
             return Status.RUNNING
         self._valid_at = now
         self.set("cmd_vel", step.cmd)
-        if not self._note_progress(est.pose, now) and step.moving and (
+        if self._note_progress(est.pose, now):
+            self._way_since = None  # whatever was in the way is behind
+        elif step.moving and (
                 self.progress_time > 0 and now - self._progress_at > self.progress_time):
+            if self._hold(now, est.pose):
+                return Status.RUNNING
             return self._fail(leg, f"no progress ({self.progress_distance:.2f} m in "
                                    f"{self.progress_time:.0f} s)")
         self.feedback_message = step.message
@@ -157,6 +184,31 @@ class FollowPath(NavBehaviour):
             self._progress_pose, self._progress_at = pose, now
             return True
         return False
+
+    def _hold(self, now: float, pose: Any) -> bool:
+        """Blocked: hold still (True) while something the map does not have is within
+        ``people.near`` of the body and ``people.wait`` has not run out since it came;
+        the patience and progress clocks start again from now meanwhile."""
+        way = None
+        if self.watch is not None and self.people.wait > 0.0:
+            pts = self.get("scan_base")
+            way = self.watch.check(pts, pose) if pts is not None else None
+        if not way:
+            self._holding, self._way_since = False, None
+            return False
+        if self._way_since is None:
+            self._way_since = now
+        waited = now - self._way_since
+        if waited > self.people.wait:
+            self._holding = False  # the clocks run on; the way still counts as blocked
+            return False
+        self._holding = True
+        self._valid_at, self._progress_pose, self._progress_at = now, pose, now
+        self.set("cmd_vel", (0.0, 0.0))
+        self.feedback_message = (f"waiting for the way to clear ({waited:.0f} of "
+                                 f"{self.people.wait:.0f} s): {way.points} points the map "
+                                 f"does not have within {way.nearest:.2f} m of the body")
+        return True
 
     def _must_settle(self, est: Any, now: float) -> bool:
         """True while a reached goal waits for the estimate refined at rest."""

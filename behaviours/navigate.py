@@ -20,6 +20,7 @@ from behaviours.compute_path import ComputePath
 from behaviours.follow_path import FollowPath
 from nav_stack.controller.lineup import LineUpController, LineUpParams
 from nav_stack.route import RouteKeeper
+from nav_stack.unmapped import UnmappedWatch, WaitParams
 
 
 def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float = 1.0,
@@ -29,13 +30,14 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
              line_up_footprint: Any = None, line_up: LineUpParams | None = None,
              line_up_resolution: float | None = None,
              route: RouteKeeper | None = None, static_map: Any = None, body: Any = None,
-             max_planning_retries: int = -1,
+             max_planning_retries: int = -1, people: WaitParams | None = None,
              name: str = "Navigate") -> py_trees.composites.Parallel:
     """The subtree that drives to ``current_goal`` (parameters: move_base's, the
     line-up of :mod:`nav_stack.controller.lineup` and the route keeping of
     :mod:`nav_stack.route`; ``static_map``: the map alone as a costmap, for the
     verdict on a goal no plan reaches and on a goal pose the controller cannot take;
-    ``body``: the robot's own footprint, unpadded, for the first)."""
+    ``body``: the robot's own footprint, unpadded, for the first and for what is in
+    the way of it; ``people``: how the robot waits for the way to clear)."""
     controller = LineUpController(dwa, planner, line_up_footprint, line_up,
                                   resolution=line_up_resolution, static_map=static_map)
     settings = getattr(localiser, "settings", None)
@@ -44,10 +46,17 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
                           max_planning_retries=max_planning_retries, timeout=timeout,
                           route=route, static_map=static_map,
                           footprint=body if body is not None else line_up_footprint)
+    people = people or WaitParams()
+    watch = None
+    fp = body if body is not None else line_up_footprint
+    if static_map is not None and fp is not None:
+        watch = UnmappedWatch(static_map, fp, near=people.near,
+                              map_tolerance=people.map_tolerance,
+                              min_points=people.min_points)
     follow = FollowPath(controller, controller_patience=controller_patience,
                         progress_distance=progress_distance, progress_time=progress_time,
                         refine_at_rest=bool(getattr(settings, "refine_at_rest", False)),
-                        settle_timeout=settle_timeout)
+                        settle_timeout=settle_timeout, watch=watch, people=people)
     return py_trees.composites.Parallel(
         name, policy=ParallelPolicy.SuccessOnSelected([follow], synchronise=False),
         children=[compute, follow])

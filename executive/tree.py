@@ -67,6 +67,7 @@ from nav_stack.controller.lineup import LineUpParams
 from nav_stack.localisation import scan_time_offset
 from nav_stack.recovery.params import RecoveryParams
 from nav_stack.route import RouteKeeper
+from nav_stack.unmapped import WaitParams
 
 
 @dataclass
@@ -133,6 +134,7 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
         route=RouteKeeper.from_section(tuning.route),
         static_map=_static_map(stack.global_costmap),
         body=p.footprint,
+        people=WaitParams.from_section(tuning.people),
     )
     checker = None
     if stack.local_costmap is not None:

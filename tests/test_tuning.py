@@ -29,6 +29,7 @@ from nav_stack.config.tuning import NAVEXEC
 from nav_stack.controller.lineup import LineUpController, LineUpParams
 from nav_stack.recovery import RecoveryParams
 from nav_stack.route import RouteKeeper
+from nav_stack.unmapped import WaitParams
 
 REFERENCE = missions.path("robots", "reference.yaml")
 ROUTE_FIELDS = {"patience": "patience", "detour_ratio": "ratio", "detour_margin": "margin"}
@@ -72,6 +73,8 @@ def _found(tree, group: str, key: str):
         return getattr(node(FollowPath).controller.params, key)
     if group == "goal":
         return getattr(node(FollowPath), key)
+    if group == "people":
+        return getattr(node(FollowPath).people, key)  # the watch: test_follow_path_waits
     if group == "route":
         return getattr(node(ComputePath).route, ROUTE_FIELDS[key])
     if group == "collision_monitor":
@@ -108,6 +111,7 @@ def test_the_modules_defaults_are_the_tables():
     assert defaults(LineUpParams) == table("line_up")
     assert defaults(RecoveryParams) == table("recovery")
     assert defaults(GuardLimits) == table("guards")
+    assert defaults(WaitParams) == table("people")
     route = defaults(RouteKeeper)
     assert {k: route[f] for k, f in ROUTE_FIELDS.items()} == table("route")
     sig = inspect.signature(CollisionRules.__init__).parameters

@@ -3,11 +3,12 @@
 Beside the ROS sections, these are the values navexec adds to ROS's navigation: the
 straight drive through tight passages and round tight corners (``line_up``), route
 keeping against detours (``route``), the collision monitor (``collision_monitor``),
-the recoveries' own thresholds (``recovery``), the safety guards (``guards``) and the
-goal check (``goal``). Every one has a unit and a meaning; where a threshold depends
-on the robot's size it is a margin beside the footprint (a passage is tight when the
-body has less than ``line_up.tight_margin`` to spare on either side), so a robot of
-another size gets thresholds of its own from the same values.
+the recoveries' own thresholds (``recovery``), the safety guards (``guards``), the
+goal check (``goal``) and waiting for people in the way (``people``). Every one has
+a unit and a meaning; where a threshold depends on the robot's size it is a margin
+beside the footprint (a passage is tight when the body has less than
+``line_up.tight_margin`` to spare on either side), so a robot of another size gets
+thresholds of its own from the same values.
 
 Each module that uses them has a parameter dataclass with the same names and
 defaults (``tests/test_tuning.py`` holds them equal), so it can be used on its own.
@@ -130,6 +131,21 @@ GOAL: Table = {
         "(s)", ge=0, le=60),
 }
 
+PEOPLE: Table = {
+    "wait": real(
+        45.0, "blocked (no valid command, or no progress) with something the map does not "
+        "have within people.near of the body, the robot holds still up to this long for "
+        "the way to clear before its controller_patience and progress check run on "
+        "(s; 0: never waits)", ge=0, le=3600),
+    "near": real(
+        0.5, "a scan point is in the way within this of the body (m)", ge=0, le=5),
+    "map_tolerance": real(
+        0.15, "a scan point within this of the map's walls or unknown space is the map's, "
+        "not in the way: the localisation's error and the lidar's noise (m)", ge=0, le=2),
+    "min_points": integer(
+        2, "scan points needed in the way (fewer are noise)", ge=1, le=100),
+}
+
 NAVEXEC: Table = {
     "line_up": Group(LINE_UP, "tight passages and corners driven straight"),
     "route": Group(ROUTE, "keeping the route against detours"),
@@ -137,4 +153,5 @@ NAVEXEC: Table = {
     "recovery": Group(RECOVERY, "the recoveries' own thresholds"),
     "guards": Group(GUARDS, "the safety guards' freshness limits"),
     "goal": Group(GOAL, "reaching a goal"),
+    "people": Group(PEOPLE, "waiting for people and what the map does not have"),
 }

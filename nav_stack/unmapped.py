@@ -1,0 +1,103 @@
+"""What the map does not have, near the body: who stands in the robot's way.
+
+A scan point on the map's free space, farther than ``map_tolerance`` from every
+cell the map calls occupied or unknown, is not the building's: a person, a trolley,
+a box. When at least ``min_points`` such points lie within ``near`` of the body, the
+robot's way may clear by itself, and a robot among people waits for it before it
+calls its controller failed (:class:`behaviours.follow_path.FollowPath`,
+``navexec.people.wait``). The map's own walls never count, so a robot wedged in a
+corner of the building recovers at once instead of waiting for the wall to leave.
+
+``map_tolerance`` covers the localisation's error and the lidar's noise: a wall
+point seen a little off the map's wall is still the wall's.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.ndimage import distance_transform_edt
+
+from nav_stack.costmap.grid import FREE_SPACE, Costmap2D
+from nav_stack.footprint import as_polygon, signed_distance
+from nav_stack.geometry import Pose2D
+
+
+@dataclass(frozen=True)
+class WaitParams:
+    """How the robot waits for its way to clear (``navexec.people``; metres, seconds)."""
+
+    wait: float = 45.0
+    near: float = 0.5
+    map_tolerance: float = 0.15
+    min_points: int = 2
+
+    @classmethod
+    def from_section(cls, section: Any) -> WaitParams:
+        """From the profile's ``navexec.people`` section (a mapping)."""
+        return cls(**{k: section[k] for k in cls.__dataclass_fields__})
+
+
+@dataclass(frozen=True)
+class InTheWay:
+    """The unmapped points near the body: how many, and the nearest's distance (m;
+    inf when none)."""
+
+    points: int
+    nearest: float
+
+    def __bool__(self) -> bool:
+        return self.points > 0
+
+
+class UnmappedWatch:
+    """Finds scan points the static map does not explain within ``near`` (m) of the
+    body (``footprint``, base_link), ``min_points`` or more (fewer are noise)."""
+
+    def __init__(self, static_map: Costmap2D, footprint: ArrayLike, *, near: float,
+                 map_tolerance: float, min_points: int = 2) -> None:
+        if not near >= 0.0 or not map_tolerance >= 0.0 or min_points < 1:
+            raise ValueError("near and map_tolerance must be >= 0 and min_points >= 1, got "
+                             f"{near}, {map_tolerance}, {min_points}")
+        self.map = static_map
+        self.footprint = as_polygon(footprint)
+        self.near = float(near)
+        self.map_tolerance = float(map_tolerance)
+        self.min_points = int(min_points)
+        free = static_map.data == FREE_SPACE
+        # distance from each free cell's centre to the nearest cell that is not free
+        self._room = distance_transform_edt(free).astype(np.float32) * static_map.resolution
+        reach = np.hypot(*self.footprint.T).max()
+        self._reach = float(reach + self.near)
+
+    def unmapped(self, points_map: ArrayLike) -> NDArray[np.bool_]:
+        """Which points (..., 2), in map, lie on free space farther than
+        ``map_tolerance`` from anything the map has (off the map: False)."""
+        p = np.asarray(points_map, dtype=float)
+        cells = self.map.world_to_cell(p)
+        h, w = self._room.shape
+        ok = (cells[..., 0] >= 0) & (cells[..., 0] < w) & (cells[..., 1] >= 0) & (cells[..., 1] < h)
+        out = np.zeros(p.shape[:-1], dtype=bool)
+        c = cells[ok]
+        # a cell's room is measured from its centre: a point may be half a cell nearer
+        out[ok] = self._room[c[:, 1], c[:, 0]] - 0.5 * self.map.resolution > self.map_tolerance
+        return out
+
+    def check(self, points_base: ArrayLike, pose: Pose2D) -> InTheWay:
+        """The unmapped points of a scan (``points_base``: (M, 2) in base_link) within
+        ``near`` of the body at ``pose`` (map)."""
+        p = np.asarray(points_base, dtype=float).reshape(-1, 2)
+        p = p[np.hypot(p[:, 0], p[:, 1]) <= self._reach]
+        if len(p) < self.min_points:
+            return InTheWay(0, float("inf"))
+        d = signed_distance(self.footprint, p)
+        p, d = p[d <= self.near], d[d <= self.near]
+        if len(p) < self.min_points:
+            return InTheWay(0, float("inf"))
+        keep = self.unmapped(pose.transform_points(p))
+        if int(keep.sum()) < self.min_points:
+            return InTheWay(0, float("inf"))
+        return InTheWay(int(keep.sum()), float(d[keep].min()))
