@@ -80,7 +80,11 @@ class LocaliserParams:
     heading's; ``min_ess_fraction`` (0.05) on the effective sample size of the last
     laser update over the particle count; ``min_beams_explained`` (0.5) on the share of
     the last scan's beams that end within ``explained_sigmas`` (3) × ``laser_sigma_hit``
-    of a wall when seen from the estimate.
+    of a wall when seen from the estimate, which fails only together with
+    ``max_beams_contradicting`` (0.15) on the share whose line of sight passes through a
+    wall of the map: people and boxes the map does not have shorten beams (a short
+    lidar in a hall full of crates may see them more than the walls), only a wrong
+    pose sees through walls.
 
     Measured in the lab world with the reference parameters (60 s drives): while
     tracking (pose error 3..4 cm RMS) the position std is 5..14 cm, the heading's
@@ -114,6 +118,7 @@ class LocaliserParams:
     max_theta_std: float = math.radians(10.0)
     min_ess_fraction: float = 0.05
     min_beams_explained: float = 0.5
+    max_beams_contradicting: float = 0.15
     explained_sigmas: float = 3.0
     max_odom_speed: float = 1.0
     max_odom_turn_rate: float = 4.0
@@ -141,7 +146,7 @@ class LocaliserParams:
             v = getattr(self, key)
             if not (isinstance(v, int | float) and math.isfinite(v) and v > 0.0):
                 problems.append(f"localiser.{key}: must be a finite number > 0, got {v!r}")
-        for key in ("min_ess_fraction", "min_beams_explained"):
+        for key in ("min_ess_fraction", "min_beams_explained", "max_beams_contradicting"):
             v = getattr(self, key)
             if not (isinstance(v, int | float) and 0.0 <= v <= 1.0):
                 problems.append(f"localiser.{key}: must be in [0, 1], got {v!r}")
@@ -187,7 +192,8 @@ class LocalisationQuality:
     ``cov_th_std`` (rad): the heading's standard deviation; ``ess_fraction``: effective
     sample size of the last laser update / particle count (None before one);
     ``beams_explained``: share of the last scan's beams explained by the map from the
-    estimate (None before a scan). ``ok`` when every available value is within its
+    estimate, ``beams_contradicting`` the share seen through its walls (None before a
+    scan). ``ok`` when every available value is within its
     threshold (:class:`LocaliserParams`) and the filter has seen a scan.
     """
 
@@ -197,6 +203,7 @@ class LocalisationQuality:
     beams_explained: float | None
     ok: bool
     reasons: list[str] = field(default_factory=list)
+    beams_contradicting: float | None = None
 
 
 @dataclass(frozen=True)
@@ -479,7 +486,8 @@ class Localiser:
         xy_std = float(math.sqrt(max(0.0, float(np.linalg.eigvalsh(cov[:2, :2]).max()))))
         th_std = float(math.sqrt(max(0.0, float(cov[2, 2]))))
         ess = f.last_ess_fraction
-        explained = f.beams_explained(None, s.explained_sigmas)  # the newest scan, from there
+        agreement = f.beam_agreement(None, s.explained_sigmas)  # the newest scan, from there
+        explained, contra = agreement if agreement is not None else (None, None)
         reasons: list[str] = []
         if not f.initialised or f.last_beams is None:
             reasons.append("no laser update yet")
@@ -494,11 +502,14 @@ class Localiser:
             reasons.append(
                 f"effective sample size {ess:.1%} of particles < {s.min_ess_fraction:.1%}"
             )
-        if explained is not None and explained < s.min_beams_explained:
+        if (explained is not None and explained < s.min_beams_explained
+                and contra > s.max_beams_contradicting):
             reasons.append(
                 f"{explained:.0%} of beams explained by the map < {s.min_beams_explained:.0%}"
+                f" and {contra:.0%} seen through its walls > {s.max_beams_contradicting:.0%}"
             )
-        return LocalisationQuality(xy_std, th_std, ess, explained, not reasons, reasons)
+        return LocalisationQuality(xy_std, th_std, ess, explained, not reasons, reasons,
+                                   contra)
 
 
 def _pose_error(a: Pose2D, b: Pose2D) -> NDArray[np.float64]:

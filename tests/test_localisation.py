@@ -428,16 +428,17 @@ def test_quality_signal_and_its_reasons():
     sim.loc.filter.force_update()
     sim.hold(0.2)
     q = sim.loc.quality()
-    assert q.beams_explained < 0.5
+    assert q.beams_explained < 0.5 and q.beams_contradicting > 0.25
     assert not q.ok and any("beams explained" in r for r in q.reasons)
 
 
 def test_the_map_agreement_of_a_robot_standing_still_follows_what_it_sees_now():
-    """Stopped (no filter update for want of motion), the robot is crowded by people
-    for a moment: the newest scans disagree with the map and the quality says so; once
-    they have gone it says all is well again, still without a filter update (it used
-    to judge the last update's scan for as long as the robot stood, and a safe stop
-    on it never ended)."""
+    """Stopped (no filter update for want of motion), the robot sees what the map
+    does not have: people crowding it only shorten the beams, so it stays sure of its
+    pose; a scan that sees through the map's walls (taken 1 m and 17 degrees off) says
+    the pose is wrong; once the scans fit again all is well, still without a filter
+    update (it used to judge the last update's scan for as long as the robot stood,
+    and a safe stop on it never ended)."""
     import dataclasses
 
     start = WORLD.robot_start
@@ -448,12 +449,15 @@ def test_the_map_agreement_of_a_robot_standing_still_follows_what_it_sees_now():
     sim.hold(3.0)  # stopped (and any refinement at rest done)
     assert sim.loc.quality().ok
     updates = sim.updates
-    scan = sim.lidar.scan_at(sim.plc.clock.now(), sim.twin.true_pose)
-    crowded = dataclasses.replace(scan, ranges=np.minimum(scan.ranges, 0.35))
-    sim.loc.on_scan(crowded)
+    now, here = sim.plc.clock.now(), sim.twin.true_pose
+    scan = sim.lidar.scan_at(now, here)
+    sim.loc.on_scan(dataclasses.replace(scan, ranges=np.minimum(scan.ranges, 0.35)))
     q = sim.loc.quality()
-    assert not q.ok and any("beams explained" in r for r in q.reasons)
-    sim.hold(0.3)  # the people have gone
+    assert q.beams_explained < 0.5 and q.beams_contradicting == 0.0 and q.ok  # crowded
+    sim.loc.on_scan(sim.lidar.scan_at(now, here.compose(Pose2D(0.0, 1.0, 0.3))))
+    q = sim.loc.quality()
+    assert not q.ok and any("seen through its walls" in r for r in q.reasons)
+    sim.hold(0.3)  # the scans fit the map again
     assert sim.loc.quality().ok and sim.updates == updates
 
 

@@ -61,12 +61,14 @@ class BeamSet:
     """The beams of one scan that the model uses, as end points in ``base_link``.
 
     ``points`` (M, 2) float64 metres; ``range_max`` the effective maximum range (for
-    the ``z_rand`` term); ``indices`` (M,) the rays of the scan they came from.
+    the ``z_rand`` term); ``indices`` (M,) the rays of the scan they came from;
+    ``origin`` where the rays start, in ``base_link``.
     """
 
     points: NDArray[np.float64]
     range_max: float
     indices: NDArray[np.intp]
+    origin: tuple[float, float] = (0.0, 0.0)
 
     def __len__(self) -> int:
         return int(self.points.shape[0])
@@ -119,7 +121,9 @@ def select_beams(
     np.subtract(cl[0], sl[1], out=points[:, 0])
     sl[0] += mount.y
     np.add(sl[0], cl[1], out=points[:, 1])
-    return BeamSet(points, float(range_max), idx)
+    ox, oy = scan.origin
+    origin = (mount.x + c * ox - s * oy, mount.y + s * ox + c * oy)
+    return BeamSet(points, float(range_max), idx, origin)
 
 
 class LikelihoodField:
