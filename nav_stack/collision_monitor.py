@@ -18,17 +18,19 @@ Unlike Nav2's, a stop lets through (slowed to ``slow_ratio``) a command that tak
 the body away from the points in the stop zone (``escape``: along the whole horizon
 none of them comes nearer the body than it is now, and some are out of the zone at
 its end), so a person or a wall that came close cannot pin the robot, and one that
-keeps its distance (``along``: along the whole horizon no point comes nearer the body
-than the nearest is now: driving on beside a wall, never closing on it or on
-anything ahead). Neither skips the time to collision: the points are grouped into
-obstacles (points closer than ``obstacle_gap`` to each other are one), and an
-excepted command is also scaled by the time to collision with each obstacle its arc
-brings nearer the body than that obstacle is now, counted from when its points enter
-the stop zone, as without the exception (``escape+approach``, ``along+approach``
-when that is the lower limit). A wall beside the robot slides through the zone
-without coming nearer, so driving along it is not slowed further; a wall the turn
-swings the body toward is, whatever else is in the zone. It only ever lowers a
-command.
+keeps its distance (``along``: along the whole horizon no point comes nearer the
+body than the nearest of the points around it is now, within the farthest the body
+moves plus ``obstacle_gap``: driving on beside a wall, never closing on it or on
+anything ahead; a near point on one side, or a noisy one, gives no licence to close
+on the other, as when the tail swings toward one jamb of a door). Neither skips the
+time to collision: the points are grouped into obstacles (points closer than
+``obstacle_gap`` to each other are one), and an excepted command is also scaled by
+the time to collision with each obstacle its arc brings nearer the body than that
+obstacle is now, counted from when its points enter the stop zone, as without the
+exception (``escape+approach``, ``along+approach`` when that is the lower limit). A
+wall beside the robot slides through the zone without coming nearer, so driving
+along it is not slowed further; a wall the turn swings the body toward is, whatever
+else is in the zone. It only ever lowers a command.
 
 The arc is sampled at ``steps`` times or more, so that no point of the stop polygon
 moves more than ``sample_spacing`` (by default ``stop_margin``) between two samples:
@@ -189,7 +191,7 @@ class CollisionRules:
                    and bool(np.all(d_arc[:, inside] >= d_now[inside] - tol)))
         if leaving:
             action = "escape"
-        elif d_arc.min() >= d_now.min() - tol:
+        elif self._keeps_distance(pts, d_now, d_arc, inside, v, w):
             action = "along"
         else:
             return (0.0, 0.0), "stop"
@@ -206,6 +208,21 @@ class CollisionRules:
             action += "+approach"
         scale = min(scale, self.slow_ratio)
         return (v * scale, w * scale), action
+
+    def _keeps_distance(self, pts: np.ndarray, d_now: np.ndarray, d_arc: np.ndarray,
+                        inside: np.ndarray, v: float, w: float) -> bool:
+        """Whether along the arc no point near the stop zone comes nearer the body than
+        the nearest of the points around it is now. Around: within the farthest any
+        point of the body moves along the horizon, plus ``obstacle_gap``; near the
+        zone: with a point in the zone around it (the rest is the time to collision's).
+        A wall sliding past comes no nearer than its nearest point is now; a point on
+        one side (or a noisy one) gives no licence to close on the other."""
+        r = (abs(v) + abs(w) * self._stop_reach) * self.time_horizon + self.obstacle_gap
+        diff = pts[:, None, :] - pts[None, :, :]
+        close = np.einsum("ijk,ijk->ij", diff, diff) <= r * r
+        near_zone = (close & inside[None, :]).any(axis=1)
+        floor = np.where(close[near_zone], d_now[None, :], np.inf).min(axis=1)
+        return bool(np.all(d_arc[:, near_zone].min(axis=0) >= floor - self.KEEP_TOL))
 
     def _distance(self, pts: np.ndarray) -> np.ndarray:
         """Signed distance (m, negative inside) from the footprint's outline of the

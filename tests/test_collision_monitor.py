@@ -196,3 +196,21 @@ def test_the_behaviour_sends_zero_without_a_scan_and_logs_it_once(caplog) -> Non
     py_trees.blackboard.Blackboard.set("/scan_base", wall_x(FRONT + 2.0))
     node.update()
     assert py_trees.blackboard.Blackboard.get("/cmd_out") == (0.2, 0.0)
+
+
+def test_a_noisy_point_on_one_side_gives_no_licence_to_swing_the_tail_into_a_jamb(
+        monitor) -> None:
+    # In a doorway: the left jamb 1 cm off the body's left rear, with one noisy
+    # return 5.5 cm inside the body there (kept: the self filter keeps points up to
+    # 6 cm inside); the right jamb 2 cm off the right rear. Turning left swings the
+    # tail into the right jamb: stopped, though no point comes nearer the body than
+    # the noisy one is (the rule once compared the nearest of all).
+    left = np.stack([np.linspace(-0.75, -0.45, 61), np.full(61, 0.32 + 0.01)], axis=1)
+    noisy = np.array([[-0.6, 0.32 - 0.055], [-0.605, 0.32 - 0.055]])
+    right = np.stack([np.linspace(-0.75, -0.45, 61), np.full(61, -0.3675 - 0.02)], axis=1)
+    turn = (0.02, 0.03)  # the body's right rear comes 2 cm nearer the right jamb
+    assert monitor.clamp(turn, np.vstack([left, noisy, right])) == ((0.0, 0.0), "stop")
+    assert monitor.clamp(turn, np.vstack([left, right])) == ((0.0, 0.0), "stop")
+    # straight on between the jambs closes on neither: let through slowly
+    cmd, action = monitor.clamp((0.1, 0.0), np.vstack([left, noisy, right]))
+    assert action in ("escape", "along") and cmd == pytest.approx((0.05, 0.0))
