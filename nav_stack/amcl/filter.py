@@ -607,22 +607,16 @@ class AmclFilter:
             return None
         return self.estimate().pose.compose(self._odom_ref.inverse())
 
-    def beams_explained(self, pose: Pose2D | None = None, multiple: float = 3.0) -> float | None:
-        """Share of the newest scan's used beams whose end point, seen from ``pose``
-        (default: the estimate, moved on by the odometry since the last update to
-        where that scan was taken), lies within ``multiple · laser_sigma_hit`` of an
-        occupied cell. None before any scan or when the scan had no usable beam."""
-        agreement = self.beam_agreement(pose, multiple)
-        return None if agreement is None else agreement[0]
-
     def beam_agreement(self, pose: Pose2D | None = None,
                        multiple: float = 3.0) -> tuple[float, float] | None:
-        """``(explained, contradicting)`` for the newest scan seen from ``pose`` (as
-        :meth:`beams_explained`): the share of beams ending within ``multiple ·
-        laser_sigma_hit`` of an occupied cell, and the share whose line of sight passes
-        through an occupied cell more than that before its end. Something the map does
-        not have (people, boxes) can only shorten beams: it lowers the first, never
-        raises the second; a wrong pose sees through the map's walls."""
+        """``(explained, contradicting)`` for the newest scan's used beams seen from
+        ``pose`` (default: the estimate, moved on by the odometry since the last update
+        to where that scan was taken): the share of beams ending within ``multiple ·
+        laser_sigma_hit`` of an occupied cell, and the share of the others whose line of
+        sight passes through an occupied cell more than that before its end. Something
+        the map does not have (people, boxes) can only shorten beams: it lowers the
+        first, never raises the second; a wrong pose sees through the map's walls. None
+        before any scan or when the scan had no usable beam."""
         if self.newest_beams is None:
             return None
         beams, at = self.newest_beams
@@ -635,13 +629,14 @@ class AmclFilter:
         tol = multiple * self.params.laser_sigma_hit
         ends = pose.transform_points(beams.points)
         near = self.field.distance_at(ends) < tol
-        through = self._crosses_wall(pose, beams, ends, tol)
-        return float(np.mean(near)), float(np.mean(through & ~near))
+        through = self._crosses_wall(pose, beams, ends[~near], tol)  # the others only
+        return float(np.mean(near)), float(np.count_nonzero(through)) / len(near)
 
     def _crosses_wall(self, pose: Pose2D, beams: BeamSet, ends: NDArray[np.float64],
                       tol: float) -> NDArray[np.bool_]:
-        """Which beams (seen from ``pose``) pass through an occupied cell of the map
-        before the last ``tol`` of their length, sampled every half cell."""
+        """Which beams ending at ``ends`` (map; rays from ``beams.origin`` seen from
+        ``pose``) pass through an occupied cell of the map before the last ``tol`` of
+        their length, sampled every half cell."""
         start = np.asarray(pose.transform_points(np.array([beams.origin])))[0]
         seg = ends - start
         length = np.hypot(seg[:, 0], seg[:, 1])
