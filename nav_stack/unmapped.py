@@ -78,8 +78,7 @@ class UnmappedWatch:
         ``map_tolerance`` from anything the map has (off the map: False)."""
         p = np.asarray(points_map, dtype=float)
         cells = self.map.world_to_cell(p)
-        h, w = self._room.shape
-        ok = (cells[..., 0] >= 0) & (cells[..., 0] < w) & (cells[..., 1] >= 0) & (cells[..., 1] < h)
+        ok = self.map.in_bounds(cells)
         out = np.zeros(p.shape[:-1], dtype=bool)
         c = cells[ok]
         # a cell's room is measured from its centre: a point may be half a cell nearer
