@@ -42,17 +42,18 @@ class _Controller:
         return ControlStep((0.3, 0.0), "dwa", "driving", SimpleNamespace(), moving=True)
 
 
-def _setup(ctl=None, **options):
+def _setup(ctl=None, here: Pose2D | None = None, **options):
     """FollowPath over ``ctl`` (default: :class:`_Controller`) on a fresh blackboard
-    with a pose, odometry, a goal 5 m ahead and a plan to it."""
+    with a pose (``here``, default the origin), odometry, a goal 5 m ahead and a plan
+    to it; ``scan_base`` and ``cmd_vel`` writable too."""
     py_trees.blackboard.Blackboard.clear()
     ctl = ctl or _Controller()
     node = FollowPath(ctl, **{"progress_time": 20.0, **options})
     bb = py_trees.blackboard.Client(name="test")
     for key in ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_plan",
-                "local_costmap", "global_costmap", "mission"):
+                "local_costmap", "global_costmap", "mission", "scan_base", "cmd_vel"):
         bb.register_key(key, access=py_trees.common.Access.WRITE)
-    here = Pose2D(0.0, 0.0, 0.0)
+    here = here or Pose2D(0.0, 0.0, 0.0)
     bb.pose = SimpleNamespace(pose=here, settled=True)
     bb.odometry = SimpleNamespace(pose=here, vx=0.0, vy=0.0, vth=0.0)
     bb.map_to_odom = Pose2D()

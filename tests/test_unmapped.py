@@ -7,12 +7,10 @@ from __future__ import annotations
 from types import SimpleNamespace
 
 import numpy as np
-import py_trees
 import pytest
 from py_trees.common import Status
+from test_follow_path import _setup
 
-from behaviours.blackboard import Goal, LegRecord, MissionState, PlanRecord
-from behaviours.follow_path import FollowPath
 from nav_stack.controller.lineup import ControlStep
 from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.geometry import Pose2D
@@ -62,7 +60,6 @@ def test_map_tolerance_and_near_act():
 
 # -- FollowPath holds still for the way to clear ----------------------------------
 
-GOAL = Goal(Pose2D(5.0, 0.0, 0.0), "test")
 PERSON = _line(0.6, -0.15, 0.15)  # 0.3 m ahead of the front, in free space
 
 
@@ -94,25 +91,10 @@ def _run(stuck: bool, scan, people: WaitParams, until: float, clear_at: float = 
          here: Pose2D | None = None):
     """Tick FollowPath at 10 Hz; the scan holds ``scan`` until ``clear_at``. Returns
     (status, when it ended, the commands given, the feedback seen)."""
-    py_trees.blackboard.Blackboard.clear()
     watch = UnmappedWatch(_map(), BOX, near=people.near, map_tolerance=people.map_tolerance,
                           min_points=people.min_points)
-    node = FollowPath(_Blocked(stuck), controller_patience=15.0, progress_time=20.0,
-                      watch=watch, people=people)
-    bb = py_trees.blackboard.Client(name="test")
-    for key in ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_plan",
-                "local_costmap", "global_costmap", "mission", "scan_base", "cmd_vel"):
-        bb.register_key(key, access=py_trees.common.Access.WRITE)
-    here = here or Pose2D(2.0, 0.0, 0.0)
-    bb.pose = SimpleNamespace(pose=here, settled=True)
-    bb.odometry = SimpleNamespace(pose=here, vx=0.0, vy=0.0, vth=0.0)
-    bb.map_to_odom = Pose2D()
-    bb.current_goal = GOAL
-    bb.local_costmap = bb.global_costmap = None
-    bb.global_plan = PlanRecord(np.zeros((2, 3)), GOAL.pose, 0.0, 5.0)
-    m = MissionState()
-    m.legs.append(LegRecord(0, GOAL.pose, "test", 0.0))
-    bb.mission = m
+    node, _, bb, _ = _setup(_Blocked(stuck), here=here or Pose2D(2.0, 0.0, 0.0),
+                            controller_patience=15.0, watch=watch, people=people)
     cmds, said = [], set()
     for t in np.arange(0.0, until, 0.1):
         bb.now = float(t)
