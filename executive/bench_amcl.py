@@ -1,4 +1,5 @@
-"""Bench entries for AMCL: one filter update with 5000 and with 500 particles × 30 beams.
+"""Bench entries for AMCL: one filter update with 5000 and with 500 particles × 30 beams,
+and the map agreement of a scan (the localisation quality's check).
 
 What is timed, per call: :meth:`nav_stack.amcl.filter.AmclFilter.update` with an odometry pose
 0.25 m (or, at the corners, 90°) on from the last one, so every call is a full update
@@ -37,6 +38,11 @@ def _loop(x0: float, y0: float, length: float, width: float):
 
 
 def _setup(n: int):
+    return _filter(n)[1]
+
+
+def _filter(n: int):
+    """The filter on the lab loop, and a call that runs its next update."""
     import missions
     from hardware.sim.lidar_twin import LidarTwin
     from hardware.sim.world import load_world
@@ -77,7 +83,7 @@ def _setup(n: int):
         est = amcl.estimate()
         return {"particles": est.particles, "beams": len(amcl.last_beams or ())}
 
-    return update
+    return amcl, update
 
 
 @entry(
@@ -102,3 +108,47 @@ def _amcl_5000():
 )
 def _amcl_500():
     return _setup(500)
+
+
+def _agreement_setup(off: Any):
+    """The map agreement of the newest scan (:meth:`AmclFilter.beam_agreement`, the
+    localisation quality's check on every tick) after a lap of updates, seen from the
+    estimate, composed with ``off`` when given."""
+    amcl, update = _filter(500)
+    for _ in range(len(_loop(1.5, 1.2, 4.0, 1.75))):
+        update()
+    pose = amcl.estimate().pose
+    if off is not None:
+        pose = pose.compose(off)
+
+    def agree() -> dict[str, Any]:
+        explained, through = amcl.beam_agreement(pose)
+        return {"explained": round(explained, 3), "through_walls": round(through, 3)}
+
+    return agree
+
+
+@entry(
+    "amcl.agreement",
+    repeats=400,
+    quick_repeats=60,
+    warmup=10,
+    description="map agreement of one scan (30 beams) seen from the estimate: the "
+    "unexplained beams' lines of sight traced through the map (the quality, per tick)",
+)
+def _agreement_tracking():
+    return _agreement_setup(None)
+
+
+@entry(
+    "amcl.agreement_lost",
+    repeats=400,
+    quick_repeats=60,
+    warmup=10,
+    description="the same seen from 1 m and 0.3 rad off the estimate: most beams "
+    "unexplained, so most lines of sight traced (a lost robot's tick)",
+)
+def _agreement_lost():
+    from nav_stack.geometry import Pose2D
+
+    return _agreement_setup(Pose2D(0.0, 1.0, 0.3))
