@@ -744,13 +744,17 @@ class RerunLogger:
             self.stream.log("world/dwa/chosen", rr.Clear(recursive=False))
 
     def _log_people(self, stack: Any) -> None:
+        from hardware.sim.world import GONE
+
         world = getattr(getattr(stack, "robot", None), "world", None)  # simulation only
         if world is None or not getattr(world, "people", None):
             return
         ppl = np.asarray(world.people_at(self._now), dtype=float).reshape(-1, 3)
+        here = np.abs(ppl[:, 0]) < 0.5 * GONE[0]  # who has left is not drawn
         self.stream.log("world/people", rr.Points3D(
-            _xyz(ppl[:, :2], 0.0), radii=ppl[:, 2], colors=[250, 210, 60],
-            labels=[p.name for p in world.people], show_labels=False))
+            _xyz(ppl[here, :2], 0.0), radii=ppl[here, 2], colors=[250, 210, 60],
+            labels=[p.name for p, h in zip(world.people, here, strict=True) if h],
+            show_labels=False))
 
     def _log_costmaps(self, stack: Any) -> None:
         if not self._due("costmaps", self.costmap_period):

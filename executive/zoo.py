@@ -7,7 +7,12 @@ reference robot and the TurtleBot3 Burger, each from its own profile) and two ki
 people: ``polite`` ones, who give way, and ``firm`` ones, who do not
 (:data:`hardware.sim.sim_robot.FIRM`; in generated buildings one of them also stands
 in a doorway near a goal until the robot comes, and for :data:`BLOCKER_HOLD` s more,
-then steps out of it and leaves along the hall beyond).
+then steps out of it and leaves along the hall beyond). A firm person walks only a
+lane where the robot can pass them (:func:`firm_people`); in a narrower one the
+person is polite. A pacer who never steps aside in a corridor too narrow to pass
+them, turning round inside it, shuts off whatever lies beyond their turning point
+for good, from any robot slower than they are: no navigation can pass that test,
+and no hallway poses it.
 
 World seeds come in two ranges: :data:`TUNE_SEEDS`, the worlds navexec may be looked
 at and tuned on, and :data:`REPORT_SEEDS`, the worlds the report is made on and
@@ -64,10 +69,14 @@ NARROW_FAIL_WITHIN = 60.0
 BLOCKER_HOLD = 20.0
 #: The blocker steps this far out of the doorway when they go (m) ...
 BLOCKER_OUT = 1.0
-#: ... and then walks this far along the hall there, at most, and stays (m).
+#: ... and then walks this far along the hall there, at most, and leaves (m).
 BLOCKER_WALK = 4.0
 #: Kept clear of walls along the blocker's way out (m): a person's radius and a little.
 BLOCKER_CLEARANCE = 0.3
+#: The gap a robot keeps to a wall and to a person as it passes them (m): a firm
+#: person walks only where the robot has its width and this on both sides of it to
+#: spare beside them (:func:`firm_people`).
+PASS_CLEARANCE = 0.1
 #: Rough wall time of a run on one core (s), to start long runs first.
 WALL_S = {"generated": 150.0, "building": 300.0, "narrow_door": 20.0}
 ZOO_DIR = "worlds/zoo"
@@ -241,7 +250,9 @@ def _blocker(world: Any, gw: Any, seed: int) -> Any:
     """One more person, standing in a door near a goal of the tour (seeded among those
     within 6 m of one), who when they go steps :data:`BLOCKER_OUT` m out of it and
     walks up to :data:`BLOCKER_WALK` m along the hall there (the longest way clear of
-    the walls, at least half of it), once; None when no door has such a way out.
+    the walls, at least half of it), once, and leaves (into another room: a person
+    who stood in a door for a while does not then stand in the hall for good); None
+    when no door has such a way out.
     Walked through the door the other way (the robot coming from that side), the way
     is mirrored through the door (:meth:`hardware.sim.sim_robot.SimRobot`'s release)."""
     from hardware.sim.world import Person
@@ -278,7 +289,40 @@ def _blocker(world: Any, gw: Any, seed: int) -> Any:
     if not options:
         return None
     path = options[int(np.random.default_rng([seed, 0xB10C]).integers(len(options)))]
-    return Person("doorway", 0.25, 0.6, path, mode="once")
+    return Person("doorway", 0.25, 0.6, path, mode="leave")
+
+
+def firm_people(world: Any, footprint: np.ndarray) -> frozenset[str]:
+    """The people of ``world`` who may be firm for a robot of ``footprint``: those
+    who beside every point of their walk (every 10 cm) leave the robot its width
+    (across base_link's y) and :data:`PASS_CLEARANCE` on both sides of it, on one
+    side or the other, between their disc and the map's walls and obstacles."""
+    from hardware.sim.raycast import WorldCaster
+
+    fp = np.asarray(footprint, dtype=float)
+    need = float(fp[:, 1].max() - fp[:, 1].min()) + 2.0 * PASS_CLEARANCE
+    caster = WorldCaster.of(world)
+    out = set()
+    for person in world.people:
+        path = np.asarray(person.path, dtype=float)
+        seg = np.diff(path, axis=0)
+        length = np.hypot(*seg.T)
+        pts, normals = [], []
+        for a, d, n in zip(path[:-1], seg, length, strict=True):
+            if n <= 0.0:
+                continue
+            k = np.linspace(0.0, 1.0, 2 + int(n / 0.1))[:, None]
+            pts.append(a + k * d)
+            normals.append(np.broadcast_to(math.atan2(d[1], d[0]) + math.pi / 2, len(k)))
+        if not pts:
+            continue
+        xy, ang = np.vstack(pts), np.concatenate(normals)
+        reach = need + person.radius + 0.5
+        left = caster.cast(xy, ang, reach, people=False)
+        right = caster.cast(xy, ang + math.pi, reach, people=False)
+        if (np.maximum(left, right) - person.radius >= need).all():
+            out.add(person.name)
+    return frozenset(out)
 
 
 # --------------------------------------------------------------------------- one run
@@ -291,7 +335,7 @@ def _record(case: ZooCase) -> dict[str, Any]:
         "feasible": case.feasible, "success": False, "reason": None, "collisions": 0,
         "sim_time_s": None, "wall_time_s": None, "recoveries": 0, "recovery_kinds": [],
         "legs": 0, "legs_reached": 0, "min_clearance_m": None, "blocker": False,
-        "error": None,
+        "firm": [], "error": None,
     }
 
 
@@ -341,7 +385,17 @@ def run_case(case: ZooCase, rrd: str | None = None) -> dict[str, Any]:
             else:
                 mission = missions.path(*ZOO_DIR.split("/"), case.world,
                                         f"{case.world}_mission.yaml")
-            dist = Disturbances(firm_people=firm, blockers=blockers)
+            names = None
+            if firm:
+                if world is None:
+                    from executive.mission import load_mission
+
+                    world = load_world(load_mission(mission).world)
+                fp = np.asarray(load_profile(robot).footprint, float)
+                names = firm_people(world, fp) | set(blockers)
+                rec["firm"] = sorted(names)
+            dist = Disturbances(firm_people=firm, firm_names=frozenset(names or ()),
+                                blockers=blockers)
             opts = RunOptions(mission=Path(mission), robot=robot, seed=case.seed,
                               progress=False, disturbances=dist, world_override=world,
                               rrd=Path(rrd) if rrd else None)

@@ -837,7 +837,7 @@ def test_a_person_the_robot_comes_up_to_while_they_step_aside_steps_aside_again(
     assert 0 not in robot._aside and np.array_equal(robot.world.people[0].path, walk.path)
 
 
-def _walk_at_robot(firm: bool, seconds: float, blockers=None, person=None):
+def _walk_at_robot(firm: bool, seconds: float, blockers=None, person=None, firm_names=None):
     """A person walking straight at the robot's nose, the robot standing still."""
     from hardware.sim.sim_robot import Disturbances, SimRobot
     from hardware.sim.world import Person, load_world
@@ -849,7 +849,8 @@ def _walk_at_robot(firm: bool, seconds: float, blockers=None, person=None):
         person = Person("ida", 0.25, 0.6, np.array([a, b]), mode="once")
     robot = SimRobot(world.with_changes(people=[person]),
                      load_profile(missions.path("robots", "reference.yaml")), seed=1,
-                     disturbances=Disturbances(firm_people=firm, blockers=blockers or {}))
+                     disturbances=Disturbances(firm_people=firm, blockers=blockers or {},
+                                               firm_names=firm_names))
     robot.start()
     seen = []
     for _ in range(round(seconds / 0.2)):
@@ -882,6 +883,11 @@ def test_firm_people_walk_up_to_the_robot_and_stand_there_instead_of_giving_way(
     assert gaps[-1] > 1.0  # tired of waiting: gone back
     polite, pstart, pseen = _walk_at_robot(False, 8.0)
     assert _gaps(polite, pstart, pseen).min() >= POLITE.gap - 0.05
+    # firm_names: only the people named are firm, the others keep polite manners
+    other, ostart, oseen = _walk_at_robot(True, 8.0, firm_names=frozenset({"someone"}))
+    assert _gaps(other, ostart, oseen).min() >= POLITE.gap - 0.05
+    named, nstart, nseen = _walk_at_robot(True, 12.0, firm_names=frozenset({"ida"}))
+    assert _gaps(named, nstart, nseen).min() < POLITE.gap
 
 
 def test_a_blocker_stands_until_the_robot_comes_near_then_holds_and_walks_on():
@@ -917,3 +923,20 @@ def test_a_person_walking_once_stays_at_the_end_and_turns_back_the_way_they_came
     assert np.allclose(back.path, [[2.0, 1.0], [2.0, 0.0], [0.0, 0.0]])
     assert np.allclose(back.position_at(4.0), (2.0, 0.0))
     assert p.turned_back(10.0) is None  # at the end: nothing to turn back along
+
+
+def test_a_person_who_leaves_is_gone_for_the_lidar_and_for_collisions() -> None:
+    from hardware.sim.raycast import WorldCaster
+
+    p = Person("ed", 0.25, 1.0, ((2.0, 5.0), (6.0, 5.0)), mode="leave", start_delay=1.0)
+    assert np.allclose(p.positions_at([0.0, 3.0, 5.0]), [[2.0, 5.0], [4.0, 5.0], [6.0, 5.0]])
+    world = empty_world(people=[p])
+    caster = WorldCaster(world)
+    seen = caster.cast(np.array([[5.0, 3.0]]), np.array([math.pi / 2]), 8.0, t=4.0)
+    gone = caster.cast(np.array([[5.0, 3.0]]), np.array([math.pi / 2]), 8.0, t=5.5)
+    assert seen[0] < 2.0 < 4.5 < gone[0]  # through the person to the wall beyond
+    square = [[5.6, 4.6], [6.4, 4.6], [6.4, 5.4], [5.6, 5.4]]  # where the walk ended
+    assert world.polygon_clearance(square, t=5.0) < 0.0 < world.polygon_clearance(square, t=5.5)
+    assert p.turned_back(5.5) is None  # gone: nobody to turn back
+    back = p.turned_back(3.0)  # turned back before the end: leaves where they came from
+    assert back.mode == "leave" and np.allclose(back.path[-1], (2.0, 5.0))

@@ -133,7 +133,7 @@ def test_the_doorway_blocker_steps_out_and_leaves_along_the_hall_clear_of_walls(
     gw = worldgen.generate("office", seed, tmp_path)
     world = load_world(gw.world)
     person = zoo._blocker(world, gw, seed)
-    assert person is not None and person.mode == "once"
+    assert person is not None and person.mode == "leave"
     c, out, end = person.path
     door = min(gw.doors, key=lambda d: np.hypot(0.5 * (d.rect[0] + d.rect[2]) - c[0],
                                                  0.5 * (d.rect[1] + d.rect[3]) - c[1]))
@@ -143,9 +143,41 @@ def test_the_doorway_blocker_steps_out_and_leaves_along_the_hall_clear_of_walls(
     walk = np.hypot(*(end - out))
     assert 0.5 * zoo.BLOCKER_WALK - 1e-9 <= walk <= zoo.BLOCKER_WALK + 1e-9
     assert abs(np.dot(out - c, end - out)) < 1e-9  # they turn along the hall
-    # they end up away from the door, and stay there
-    assert np.allclose(person.position_at(1e6), end)
-    t = np.linspace(0.0, person.length / person.speed, 200)
+    # they end up away from the door, and then leave the hall
+    done = person.length / person.speed
+    assert np.allclose(person.position_at(done - 1e-6), end, atol=1e-5)
+    assert not np.allclose(person.position_at(done + 0.1), end)
+    t = np.linspace(0.0, done - 1e-6, 200)
     cells = world.grid.world_to_cell(person.positions_at(t))
     room = world.room_for_key(0)
     assert (room[cells[:, 1], cells[:, 0]][1:] >= zoo.BLOCKER_CLEARANCE - 1e-9).all()
+
+
+def _corridor(width: float):
+    """A 12 m corridor ``width`` wide along x, a person pacing its centre line."""
+    from hardware.sim.world import Person, World
+    from nav_stack.maps import OCCUPIED, OccupancyGrid
+
+    res = 0.05
+    data = np.full((round((width + 0.2) / res), round(12.0 / res)), 0, dtype=np.int8)
+    data[:2, :] = data[-2:, :] = OCCUPIED
+    y = 0.5 * data.shape[0] * res
+    pacer = Person("pat", 0.25, 0.6, np.array([[3.0, y], [9.0, y]]))
+    return World(grid=OccupancyGrid(data, res), people=[pacer])
+
+
+@pytest.mark.parametrize("width", [1.85, 2.6])
+def test_a_person_is_firm_only_where_the_robot_has_room_to_pass_them(width):
+    """Beside a pacer on a corridor's centre line the robot needs its width and
+    PASS_CLEARANCE on both sides of it: 1.85 m is room for the Burger, not for the
+    reference robot (0.64 m wide); 2.6 m is room for both."""
+    world = _corridor(width)
+    firm = {}
+    for robot in zoo.ROBOTS:
+        fp = np.asarray(load_profile(missions.path(*zoo.ROBOTS[robot].split("/"))).footprint)
+        wide = fp[:, 1].max() - fp[:, 1].min()
+        side = 0.5 * (width - 0.5)  # free on either side of the person (0.5 m across)
+        assert (side >= wide + 2 * zoo.PASS_CLEARANCE) == bool(zoo.firm_people(world, fp))
+        firm[robot] = bool(zoo.firm_people(world, fp))
+    assert firm == ({"reference": False, "burger": True} if width < 2 else
+                    {"reference": True, "burger": True})

@@ -65,6 +65,9 @@ class Disturbances:
     # people do not give way: they keep walking and stop only short of touching the
     # robot (FIRM manners); False: POLITE manners (they wait, turn back, step aside)
     firm_people: bool = False
+    # with firm_people: only the people of these names are firm, the rest polite (None:
+    # everyone; a zoo keeps firm only those the robot has room to pass)
+    firm_names: frozenset[str] | None = None
     # people who stand at their path's first point until the robot's body has come
     # within BLOCKER_NEAR of them, then stand this many seconds more and walk on, away
     # from the robot (a person chatting in a doorway): name -> seconds
@@ -188,7 +191,7 @@ class SimRobot:
         self._waited: dict[int, float] = {}  # person index -> seconds kept waiting
         self._aside: dict[int, step_aside.Aside] = {}  # person index -> stepping aside
         self._wary: dict[int, float] = {}  # person index -> keeps the wider gap until
-        self.manners = FIRM if self.dist.firm_people else POLITE
+        self.manners = [FIRM if self._firm(p.name) else POLITE for p in self.world.people]
         self._blocking = self._blockers()  # person index -> hold (s), still standing
         self._estop_state = False
         self._shown_index = 0
@@ -327,6 +330,11 @@ class SimRobot:
     ROBOT_TOP_SPEED = 1.0  # m/s: more than base_link can go (0.5 m/s a wheel)
     TURN_BACK_AFTER = POLITE.turn_back_after  # s (the polite people's, for the tests)
 
+    def _firm(self, name: str) -> bool:
+        """Whether the person of ``name`` has FIRM manners (``Disturbances``)."""
+        names = self.dist.firm_names
+        return self.dist.firm_people and (names is None or name in names)
+
     def _blockers(self) -> dict[int, float]:
         """The blockers (``Disturbances.blockers``), standing at their first point."""
         names = {p.name: i for i, p in enumerate(self.world.people)}
@@ -390,15 +398,16 @@ class SimRobot:
         waiting while aside steps aside again from where they stand."""
         if self._k < self._yield_next:
             return  # nobody can be within reach yet (see below)
-        m = self.manners
+        ms = self.manners  # each person's
         people = self.world.people
-        ahead = np.array([p.position_at(t + m.lookahead) for p in people])
+        ahead = np.array([p.position_at(t + m.lookahead) for p, m in zip(people, ms,
+                                                                           strict=True)])
         now_xy = np.array([p.position_at(t) for p in people])
         radii = np.array([p.radius for p in people])
         # Nobody within reach (the body's farthest corner plus the widest gap): no one
         # waits, the exact test below would find the same; and nobody can be before
         # the gap closes at the people's and the robot's top speeds.
-        reach = self._body_reach + max(m.gap, m.wary_gap)
+        reach = self._body_reach + max(max(m.gap, m.wary_gap) for m in ms)
         near = np.minimum(np.hypot(ahead[:, 0] - pose.x, ahead[:, 1] - pose.y),
                           np.hypot(now_xy[:, 0] - pose.x, now_xy[:, 1] - pose.y)) - radii
         slack = float(near.min()) - reach
@@ -410,19 +419,19 @@ class SimRobot:
         local = pose.inverse().transform_points(ahead)
         gap = signed_distance_to_polygon(local, self.footprint) - radii
         keep = np.array([m.wary_gap if t < self._wary.get(i, -math.inf) else m.gap
-                         for i in range(len(people))])
+                         for i, m in enumerate(ms)])
         now_gap = (signed_distance_to_polygon(pose.inverse().transform_points(now_xy),
                                               self.footprint) - radii)
         # wait only when walking on would bring them nearer (never when walking away)
         waiting = set(np.flatnonzero((gap < keep) & (gap < now_gap)).tolist())
-        crowded = now_gap < m.gap  # the robot is closing in on them: step back
+        crowded = now_gap < np.array([m.gap for m in ms])  # closing in on them: step back
         if waiting:
             self._flush_lidar()  # the packets so far saw the people as they were
         for i in range(len(people)):
             if i not in waiting:
                 self._waited.pop(i, None)
                 continue
-            p = people[i]
+            p, m = people[i], ms[i]
             self._waited[i] = self._waited.get(i, 0.0) + self.PLC_DT
             tired = self._waited[i] >= m.turn_back_after
             aside = self._aside.get(i)  # while aside they never turn back
@@ -430,7 +439,7 @@ class SimRobot:
             backs_off = m.back_off and crowded[i] and fresh
             back = (p.turned_back(t) if aside is None and (tired or backs_off) else None)
             if tired and m.step_aside and (aside is not None or back is None
-                          or not self._walks_away(back, t, pose, now_gap[i])):
+                          or not self._walks_away(back, t + m.lookahead, pose, now_gap[i])):
                 spot = step_aside.find_spot(self.world, t, p.position_at(t), p.radius, pose,
                                             pose.transform_points(self.footprint), keep[i])
                 if spot is not None:  # aside already: again, from where they stand
@@ -445,11 +454,10 @@ class SimRobot:
             else:
                 people[i] = replace(p, start_delay=p.start_delay + self.PLC_DT)
 
-    def _walks_away(self, person: Person, t: float, pose: Pose2D, gap: float) -> bool:
-        """Whether ``person``, walking on from ``t``, is farther from the body than
-        ``gap`` in ``lookahead`` s."""
-        ahead = pose.inverse().transform_points(
-            np.array([person.position_at(t + self.manners.lookahead)]))
+    def _walks_away(self, person: Person, then: float, pose: Pose2D, gap: float) -> bool:
+        """Whether ``person``, walking on, is farther from the body than ``gap`` at
+        ``then`` (now plus their lookahead)."""
+        ahead = pose.inverse().transform_points(np.array([person.position_at(then)]))
         return float(signed_distance_to_polygon(ahead, self.footprint)[0]) - person.radius > gap
 
     def _aside_legs(self, t: float) -> None:

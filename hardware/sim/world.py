@@ -21,7 +21,8 @@ A world file is YAML; paths in it are relative to its folder::
       - name: alice
         radius: 0.25
         speed: 0.7                 # m/s along the path
-        mode: pingpong             # or loop (back to the first point, round again), or once
+        mode: pingpong             # or loop (back to the first point, round again), once
+                                   # (stays at the end), or leave (then leaves the map)
         start_delay: 2.0           # stands at the first point until then (s)
         path: [[4.0, 7.6], [4.0, 5.2]]
     points: {"1": [1.5, 1.5, 0.0]}  # named poses, for missions and tests
@@ -64,7 +65,9 @@ BLOCKING_VALUE = 50
 #: Side of the reference QR codes (m): about 74 px at 0.0008125 m/px.
 DEFAULT_CODE_SIZE = 0.06
 DEFAULT_PERSON_RADIUS = 0.25
-PERSON_MODES = ("loop", "pingpong", "once")
+PERSON_MODES = ("loop", "pingpong", "once", "leave")
+#: Where a person who has left (mode "leave") is: far off any map, seen by nothing.
+GONE = (1.0e6, 1.0e6)
 
 # --------------------------------------------------------------------------- polygons
 
@@ -207,7 +210,8 @@ class Person:
 
     ``mode`` "loop" walks back from the last point to the first and round again
     (``direction`` -1: the other way round); "pingpong" turns round at each end;
-    "once" walks the path once and stays at its end.
+    "once" walks the path once and stays at its end; "leave" walks it once and then
+    has left the building (into a room or a lift off the map: at :data:`GONE`).
     Before ``start_delay`` seconds the person stands at the first point. A disc of
     ``radius`` for the lidar and for collisions.
     """
@@ -259,17 +263,20 @@ class Person:
         """(..., 2) positions at times ``t`` (any shape), vectorised."""
         s = self.distance_walked(t)
         total = self._cum[-1]
+        gone = s > total if self.mode == "leave" else None
         if total <= 0.0:
             s = np.zeros_like(s)
         elif self.mode == "loop":
             s = np.mod(s * self.direction, total)
-        elif self.mode == "once":
+        elif self.mode in ("once", "leave"):
             s = np.minimum(s, total)
         else:
             u = np.mod(s, 2.0 * total)
             s = np.where(u <= total, u, 2.0 * total - u)
         x = np.interp(s, self._cum, self._walk[:, 0])
         y = np.interp(s, self._cum, self._walk[:, 1])
+        if gone is not None:
+            x, y = np.where(gone, GONE[0], x), np.where(gone, GONE[1], y)
         return np.stack([x, y], axis=-1)
 
     def turned_back(self, t: float) -> Person | None:
@@ -279,7 +286,7 @@ class Person:
         total = self.length
         if walked <= 0.0 or total <= 0.0 or self.speed <= 0.0:
             return None
-        if self.mode == "once":  # back the way they came, from where they are
+        if self.mode in ("once", "leave"):  # back the way they came, from where they are
             if walked >= total:
                 return None
             x, y = self.position_at(t)
