@@ -17,8 +17,10 @@ A robot among people waits for them: blocked (no valid command, or no progress) 
 something the map does not have within ``people.near`` of the body
 (:class:`nav_stack.unmapped.UnmappedWatch`: a person, a trolley), it holds still up to
 ``people.wait`` s for the way to clear, its patience and progress clocks stopped;
-the map's own walls never make it wait. Once the way is clear it drives on; when the
-wait runs out, the clocks run and recovery follows as before.
+the map's own walls never make it wait, nor does someone its plan goes round with
+room (:func:`nav_stack.unmapped.plan_goes_round`, ``people.pass_gap``) while the
+controller has a command. Once the way is clear it drives on; when the wait runs out,
+the clocks run and recovery follows as before.
 """
 
 from __future__ import annotations
@@ -30,7 +32,7 @@ from py_trees.common import Status
 
 from behaviours.base import NavBehaviour
 from behaviours.leg import LegResume, fail_leg, leg_tick
-from nav_stack.unmapped import UnmappedWatch, WaitParams
+from nav_stack.unmapped import UnmappedWatch, WaitParams, plan_goes_round
 
 
 class FollowPath(NavBehaviour):
@@ -61,6 +63,8 @@ class FollowPath(NavBehaviour):
         self.refine_at_rest = refine_at_rest
         self.settle_timeout = settle_timeout
         self.watch = watch  # what the map does not have near the body (None: never wait)
+        self._half_width = (float(abs(watch.footprint[:, 1]).max()) if watch is not None
+                            else 0.0)
         self.people = people or WaitParams()
         self.resume = LegResume()
         # since when something is in the way; kept through the recoveries of a leg, so
@@ -125,7 +129,8 @@ class FollowPath(NavBehaviour):
         if step.infeasible:  # the goal pose cannot be taken: no recovery would help
             leg.infeasible = True
             return self._fail(leg, step.reason or step.message)
-        if self._holding and self._hold(now, est.pose):
+        drives = step.reason is None and not step.reached and not step.lined_up
+        if self._holding and self._hold(now, est.pose, drives):
             return Status.RUNNING
         if step.mode == "axis" or (step.mode == "pose" and step.reason is None):
             if step.mode == "pose":  # searching or driving a manoeuvre to the goal pose
@@ -170,7 +175,7 @@ class FollowPath(NavBehaviour):
             self._way_since = None  # whatever was in the way is behind
         elif step.moving and (
                 self.progress_time > 0 and now - self._progress_at > self.progress_time):
-            if self._hold(now, est.pose):
+            if self._hold(now, est.pose, drives=True):
                 return Status.RUNNING
             return self._fail(leg, f"no progress ({self.progress_distance:.2f} m in "
                                    f"{self.progress_time:.0f} s)")
@@ -185,16 +190,22 @@ class FollowPath(NavBehaviour):
             return True
         return False
 
-    def _hold(self, now: float, pose: Any) -> bool:
+    def _hold(self, now: float, pose: Any, drives: bool = False) -> bool:
         """Blocked: hold still (True) while something the map does not have is within
         ``people.near`` of the body and ``people.wait`` has not run out since it came;
-        the patience and progress clocks start again from now meanwhile."""
+        the patience and progress clocks start again from now meanwhile. Not while the
+        controller ``drives`` (has a command) on a plan that goes round it."""
         way = None
         if self.watch is not None and self.people.wait > 0.0:
             pts = self.get("scan_base")
             way = self.watch.check(pts, pose) if pts is not None else None
         if not way:
             self._holding, self._way_since = False, None
+            return False
+        if drives and self._plan is not None and plan_goes_round(
+                self._plan.path, pose, way, self.watch.reach + self.people.pass_gap,
+                self._half_width, self.people.pass_gap):
+            self._holding = False  # room to pass: drive on (the wait's clock keeps running)
             return False
         if self._way_since is None:
             self._way_since = now

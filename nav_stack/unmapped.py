@@ -10,11 +10,15 @@ corner of the building recovers at once instead of waiting for the wall to leave
 
 ``map_tolerance`` covers the localisation's error and the lidar's noise: a wall
 point seen a little off the map's wall is still the wall's.
+
+A robot whose plan goes round what is in the way (:func:`plan_goes_round`: the plan
+near the body keeps its half width and ``pass_gap`` from every point of it) has room
+to pass and does not wait: a person it can pass is no reason to stand behind them.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field
 from typing import Any
 
 import numpy as np
@@ -34,6 +38,7 @@ class WaitParams:
     near: float = 0.5
     map_tolerance: float = 0.15
     min_points: int = 2
+    pass_gap: float = 0.1
 
     @classmethod
     def from_section(cls, section: Any) -> WaitParams:
@@ -43,11 +48,12 @@ class WaitParams:
 
 @dataclass(frozen=True)
 class InTheWay:
-    """The unmapped points near the body: how many, and the nearest's distance (m;
-    inf when none)."""
+    """The unmapped points near the body: how many, the nearest's distance (m; inf
+    when none), and where they are (``where``: (points, 2), map)."""
 
     points: int
     nearest: float
+    where: NDArray[np.float64] = field(default_factory=lambda: np.empty((0, 2)))
 
     def __bool__(self) -> bool:
         return self.points > 0
@@ -73,6 +79,12 @@ class UnmappedWatch:
         reach = np.hypot(*self.footprint.T).max()
         self._reach = float(reach + self.near)
 
+    @property
+    def reach(self) -> float:
+        """How far from base_link a point in the way can be (m): the body's reach plus
+        ``near``."""
+        return self._reach
+
     def unmapped(self, points_map: ArrayLike) -> NDArray[np.bool_]:
         """Which points (..., 2), in map, lie on free space farther than
         ``map_tolerance`` from anything the map has (off the map: False)."""
@@ -96,7 +108,30 @@ class UnmappedWatch:
         p, d = p[d <= self.near], d[d <= self.near]
         if len(p) < self.min_points:
             return InTheWay(0, float("inf"))
-        keep = self.unmapped(pose.transform_points(p))
+        xy = pose.transform_points(p)
+        keep = self.unmapped(xy)
         if int(keep.sum()) < self.min_points:
             return InTheWay(0, float("inf"))
-        return InTheWay(int(keep.sum()), float(d[keep].min()))
+        return InTheWay(int(keep.sum()), float(d[keep].min()), xy[keep])
+
+
+def plan_goes_round(path: ArrayLike, pose: Pose2D, way: InTheWay, window: float,
+                    half_width: float, gap: float) -> bool:
+    """Whether the plan (``path``: (N, 2+) map poses) passes what is in the way with
+    room: its stretch from the point nearest the robot onward, while within ``window``
+    (m) of base_link, reaches past the farthest point in the way and keeps
+    ``half_width`` + ``gap`` (m) from every one of them."""
+    pts = np.atleast_2d(np.asarray(path, dtype=float))
+    if len(pts) < 2 or not way:
+        return False
+    here = np.array([pose.x, pose.y])
+    d = np.hypot(*(pts[:, :2] - here).T)
+    i0 = int(np.argmin(d))
+    ahead = d[i0:] <= window
+    n = len(ahead) if ahead.all() else int(np.argmin(ahead))
+    stretch = pts[i0:i0 + n, :2]
+    if len(stretch) < 2 or d[i0:i0 + n].max() < np.hypot(*(way.where - here).T).max():
+        return False
+    off = np.hypot(stretch[:, None, 0] - way.where[None, :, 0],
+                   stretch[:, None, 1] - way.where[None, :, 1])
+    return bool(off.min() >= half_width + gap)

@@ -9,8 +9,9 @@ from types import SimpleNamespace
 import numpy as np
 import pytest
 from py_trees.common import Status
-from test_follow_path import _setup
+from test_follow_path import GOAL, _setup
 
+from behaviours.blackboard import PlanRecord
 from nav_stack.controller.lineup import ControlStep
 from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
 from nav_stack.geometry import Pose2D
@@ -88,13 +89,16 @@ class _Blocked:
 
 
 def _run(stuck: bool, scan, people: WaitParams, until: float, clear_at: float = 1e9,
-         here: Pose2D | None = None):
-    """Tick FollowPath at 10 Hz; the scan holds ``scan`` until ``clear_at``. Returns
-    (status, when it ended, the commands given, the feedback seen)."""
+         here: Pose2D | None = None, plan: np.ndarray | None = None):
+    """Tick FollowPath at 10 Hz; the scan holds ``scan`` until ``clear_at``; ``plan``
+    (N, 3) the global plan. Returns (status, when it ended, the commands given, the
+    feedback seen)."""
     watch = UnmappedWatch(_map(), BOX, near=people.near, map_tolerance=people.map_tolerance,
                           min_points=people.min_points)
     node, _, bb, _ = _setup(_Blocked(stuck), here=here or Pose2D(2.0, 0.0, 0.0),
                             controller_patience=15.0, watch=watch, people=people)
+    if plan is not None:
+        bb.global_plan = PlanRecord(plan, GOAL.pose, 0.0, 5.0)
     cmds, said = [], set()
     for t in np.arange(0.0, until, 0.1):
         bb.now = float(t)
@@ -139,3 +143,27 @@ def test_when_the_person_goes_the_robot_drives_on():
     assert cmds[300] == (0.0, 0.0) and cmds[360] == (0.2, 0.0)
     # the no-progress clock starts again when the way clears: 35 + 20 s
     assert status == Status.FAILURE and ended == pytest.approx(55.0, abs=0.25)
+
+
+def _plan(offset: float) -> np.ndarray:
+    """A plan from (1, 0) to the goal (5, 0) that swerves ``offset`` m to the left
+    between x = 2.4 and 3.4 (the person stands at x = 2.6-2.7, y = -0.15-0.15)."""
+    x = np.arange(1.0, 5.0, 0.05)
+    y = offset * np.clip(np.minimum(x - 2.0, 3.8 - x) / 0.4, 0.0, 1.0)
+    return np.column_stack([x, y, np.zeros_like(x)])
+
+
+def test_a_person_the_plan_goes_round_with_room_is_no_reason_to_wait():
+    """Driving without progress beside a person: a plan through them (or round them with
+    less than the half width and people.pass_gap to spare) waits; one round them
+    with room recovers as if nobody were there."""
+    people = WaitParams(wait=30.0, pass_gap=0.1)
+    half = float(abs(BOX[:, 1]).max())
+    for offset, waits in ((0.0, True), (0.15 + half + 0.05, True), (0.15 + half + 0.15, False)):
+        status, ended, _, said = _run(False, PERSON, people, 200.0, plan=_plan(offset))
+        assert status == Status.FAILURE
+        assert ("waiting for the way to clear" in said) == waits, offset
+        assert ended == pytest.approx(20.0 + 30.0 + 20.0 if waits else 20.0, abs=0.25)
+    # without a command (the controller stuck) the robot waits whatever the plan
+    _, _, _, said = _run(True, PERSON, people, 5.0, plan=_plan(1.5))
+    assert "waiting for the way to clear" in said

@@ -144,6 +144,10 @@ PEOPLE: Table = {
         "not in the way: the localisation's error and the lidar's noise (m)", ge=0, le=2),
     "min_points": integer(
         2, "scan points needed in the way (fewer are noise)", ge=1, le=100),
+    "pass_gap": real(
+        0.1, "the robot does not wait, and drives on, while its plan goes round what is in "
+        "the way, keeping the body's half width plus this from every point of it (m)",
+        ge=0, le=2),
 }
 
 NAVEXEC: Table = {
