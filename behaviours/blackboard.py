@@ -30,7 +30,7 @@ KEYS: dict[str, tuple[str, str, str, str]] = {
                  "gather, goals, localise, recovery, watch", "newest PLC odometry (odom frame)"),
     "scan": ("LaserScan | None", "gather", "costmaps, localise, watch, rerun",
              "newest complete lidar scan (lidar_frame)"),
-    "scan_base": ("(M, 2) array", "gather", "command, follow_path",
+    "scan_base": ("(M, 2) array", "gather", "command, compute_path, follow_path",
                   "valid scan points in base_link after self/blind filters and a "
                   "5-ray range median, moved by the odometry since the scan"),
     "detections": ("list[Sighting]", "gather", "goals, localise, rerun",

@@ -18,6 +18,11 @@ saw): when the map itself certainly leaves no way there (the goal inside a desk;
 passage wide enough for the largest disc inside the body,
 :mod:`nav_stack.reachability`: a door narrower than the robot), no recovery can help,
 and the leg fails at once with that reason instead of after its recoveries.
+
+With a ``watch`` (:class:`nav_stack.unmapped.UnmappedWatch`), plans are made round
+what the scan sees that the map does not have with ``people.pass_gap`` to spare
+(:func:`nav_stack.unmapped.keep_out`), so that the robot passes a person with room
+for both; when no such plan exists, the plan is made again on the costmap as it is.
 """
 
 from __future__ import annotations
@@ -32,10 +37,11 @@ from behaviours.base import NavBehaviour
 from behaviours.blackboard import PlanRecord
 from behaviours.leg import LegResume, fail_leg, leg_tick
 from nav_stack.costmap.grid import LETHAL_OBSTACLE
-from nav_stack.footprint import polygon_contains
+from nav_stack.footprint import inscribed_radius, polygon_contains
 from nav_stack.planner.server import as_server
 from nav_stack.reachability import DiscReach
 from nav_stack.route import RouteKeeper
+from nav_stack.unmapped import UnmappedWatch, keep_out, unmapped_in_scan
 
 
 def _failed_plan(reason: str) -> Any:
@@ -56,18 +62,20 @@ class ComputePath(NavBehaviour):
     controller fails.
 
     Blackboard Variables: reads ``now``, ``pose``, ``odometry``, ``map_to_odom``,
-    ``current_goal``, ``global_costmap``, ``replan_requested``; writes
-    ``global_plan``, ``replan_requested``, ``mission``.
+    ``current_goal``, ``global_costmap``, ``replan_requested``, ``scan_base`` (what
+    the map does not have, to plan round with room); writes ``global_plan``,
+    ``replan_requested``, ``mission``.
     """
 
     READS = ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_costmap",
-             "replan_requested")
+             "replan_requested", "scan_base")
     WRITES = ("global_plan", "replan_requested", "mission")
 
     def __init__(self, planner: Any, *, planner_frequency: float = 1.0,
                  planner_patience: float = 5.0, max_planning_retries: int = -1,
                  timeout: float = 300.0, route: RouteKeeper | None = None,
                  static_map: Any = None, footprint: Any = None,
+                 watch: UnmappedWatch | None = None, pass_gap: float = 0.0,
                  name: str = "ComputePath") -> None:
         super().__init__(name)
         self.planner = planner
@@ -82,6 +90,9 @@ class ComputePath(NavBehaviour):
         self._origin_inside = self.footprint is not None and bool(
             polygon_contains(self.footprint, np.zeros((1, 2)))[0])
         self._reach: DiscReach | None = None  # built at the first verdict (the map once)
+        self.watch = watch  # what the map does not have (None: plan on the costmap as is)
+        self.pass_gap = float(pass_gap)
+        self._inscribed = (inscribed_radius(watch.footprint) if watch is not None else 0.0)
         self.resume = LegResume()
         self._reset()
 
@@ -92,6 +103,7 @@ class ComputePath(NavBehaviour):
         self._plan_failures = 0  # failed plans in a row (max_planning_retries)
         self._plan_reason = ""
         self._map_judged = False  # the goal was judged on the map alone (once a goal)
+        self._plain_next = False  # the plan with room failed: the next one without
         as_server(self.planner).cancel()
         self.route.reset()
 
@@ -127,16 +139,21 @@ class ComputePath(NavBehaviour):
         if asked == "no valid command" and not math.isinf(self.planner_period):
             asked = None  # replanning runs at planner_frequency anyway
         due = now - self._planned_at >= self.planner_period or self._path is None
-        if (due or asked) and not server.busy:
-            server.request(now, self.get("global_costmap"), est.pose, goal.pose, tag=goal.pose)
+        if (due or asked or self._plain_next) and not server.busy:
+            costmap, room = self._costmap(est.pose)
+            server.request(now, costmap, est.pose, goal.pose, tag=(goal.pose, room))
             self._planned_at = now
             self.set("replan_requested", None)
         done = server.result(now)
-        if done is not None and done.tag == goal.pose:
+        if done is not None and done.tag[0] == goal.pose:
             res = done.value
             if done.error is not None:
                 res = _failed_plan(f"the planner failed: {type(done.error).__name__}: "
                                    f"{done.error}")
+            if done.tag[1] and (not res.found or getattr(res, "footprint_conflicts", None)):
+                # no way with room (or none the body fits on): plan as it is, at once
+                self._plain_next = True
+                return Status.RUNNING
             if not res.found or getattr(res, "footprint_conflicts", None):
                 # no plan, or none the body fits on: is it the map, or what the sensors saw?
                 why = self._closed_on_map(est.pose, goal.pose)
@@ -171,6 +188,20 @@ class ComputePath(NavBehaviour):
                                       f"{self.route.waited(now):.0f} of "
                                       f"{self.route.patience:.0f} s)")
         return Status.RUNNING
+
+    def _costmap(self, pose: Any) -> tuple[Any, bool]:
+        """The costmap to plan on, and whether it keeps room round what the map does
+        not have (not right after such a plan failed)."""
+        costmap = self.get("global_costmap")
+        plain, self._plain_next = self._plain_next, False
+        scan = self.get("scan_base")
+        if (plain or self.watch is None or self.pass_gap <= 0.0 or costmap is None
+                or scan is None):
+            return costmap, False
+        pts, gap = unmapped_in_scan(self.watch, scan, pose)
+        if len(pts) == 0:
+            return costmap, False
+        return keep_out(costmap, pts, self._inscribed, self.pass_gap, gap), True
 
     def _closed_on_map(self, start: Any, goal: Any) -> str | None:
         """Why the map alone leaves the body no way from ``start`` to ``goal`` (judged

@@ -41,11 +41,6 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
     controller = LineUpController(dwa, planner, line_up_footprint, line_up,
                                   resolution=line_up_resolution, static_map=static_map)
     settings = getattr(localiser, "settings", None)
-    compute = ComputePath(planner, planner_frequency=planner_frequency,
-                          planner_patience=planner_patience,
-                          max_planning_retries=max_planning_retries, timeout=timeout,
-                          route=route, static_map=static_map,
-                          footprint=body if body is not None else line_up_footprint)
     people = people or WaitParams()
     watch = None
     fp = body if body is not None else line_up_footprint
@@ -53,6 +48,11 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
         watch = UnmappedWatch(static_map, fp, near=people.near,
                               map_tolerance=people.map_tolerance,
                               min_points=people.min_points)
+    compute = ComputePath(planner, planner_frequency=planner_frequency,
+                          planner_patience=planner_patience,
+                          max_planning_retries=max_planning_retries, timeout=timeout,
+                          route=route, static_map=static_map, footprint=fp,
+                          watch=watch, pass_gap=people.pass_gap)
     follow = FollowPath(controller, controller_patience=controller_patience,
                         progress_distance=progress_distance, progress_time=progress_time,
                         refine_at_rest=bool(getattr(settings, "refine_at_rest", False)),

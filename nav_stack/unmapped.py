@@ -14,6 +14,10 @@ point seen a little off the map's wall is still the wall's.
 A robot whose plan goes round what is in the way (:func:`plan_goes_round`: the plan
 near the body keeps its half width and ``pass_gap`` from every point of it) has room
 to pass and does not wait: a person it can pass is no reason to stand behind them.
+Plans are made to leave it that room (:func:`keep_out`): global_planner's traversal
+cost is capped just below lethal (``lethal_cost − 1``), so within the inflation's
+steep part every cell costs the same and a plan passes a person at the inscribed
+radius, a centimetre off them, where a person walking their line cannot get by.
 """
 
 from __future__ import annotations
@@ -25,7 +29,12 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import distance_transform_edt
 
-from nav_stack.costmap.grid import FREE_SPACE, Costmap2D
+from nav_stack.costmap.grid import (
+    FREE_SPACE,
+    INSCRIBED_INFLATED_OBSTACLE,
+    LETHAL_OBSTACLE,
+    Costmap2D,
+)
 from nav_stack.footprint import as_polygon, signed_distance
 from nav_stack.geometry import Pose2D
 
@@ -115,6 +124,16 @@ class UnmappedWatch:
         return InTheWay(int(keep.sum()), float(d[keep].min()), xy[keep])
 
 
+def unmapped_in_scan(watch: UnmappedWatch, points_base: ArrayLike,
+                     pose: Pose2D) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Every point of a scan (``points_base``, (M, 2)) the map does not have, in map,
+    with its distance from the body (m)."""
+    p = np.asarray(points_base, dtype=float).reshape(-1, 2)
+    xy = pose.transform_points(p)
+    keep = watch.unmapped(xy)
+    return xy[keep], signed_distance(watch.footprint, p[keep])
+
+
 def plan_goes_round(path: ArrayLike, pose: Pose2D, way: InTheWay, window: float,
                     half_width: float, gap: float) -> bool:
     """Whether the plan (``path``: (N, 2+) map poses) passes what is in the way with
@@ -135,3 +154,39 @@ def plan_goes_round(path: ArrayLike, pose: Pose2D, way: InTheWay, window: float,
     off = np.hypot(stretch[:, None, 0] - way.where[None, :, 0],
                    stretch[:, None, 1] - way.where[None, :, 1])
     return bool(off.min() >= half_width + gap)
+
+
+def keep_out(costmap: Costmap2D, points: ArrayLike, inscribed: float, gap: float,
+             body_gap: ArrayLike | None = None) -> Costmap2D:
+    """A copy of ``costmap`` for planning round ``points`` (map, (K, 2): what the map
+    does not have) with ``gap`` (m) to spare: cells within ``gap`` of a point are
+    LETHAL (the body keeps it, for a planner that checks the footprint), within
+    ``inscribed + gap`` at least INSCRIBED (base_link keeps it, for one that checks
+    the inscribed circle). ``body_gap`` (K,): each point's distance from the body now;
+    points nearer than ``gap`` are left as they are (the start must stay free)."""
+    pts = np.asarray(points, dtype=float).reshape(-1, 2)
+    if body_gap is not None:
+        pts = pts[np.asarray(body_gap, dtype=float).reshape(-1) >= gap]
+    out = costmap.copy()
+    if len(pts) == 0 or gap <= 0.0:
+        return out
+    res = costmap.resolution
+    r = int(np.ceil((inscribed + gap) / res))
+    dc, dr = np.meshgrid(np.arange(-r, r + 1), np.arange(-r, r + 1))
+    cells = costmap.world_to_cell(pts)
+    centre = costmap.cell_to_world(cells)
+    # each point's distance to the cells round its own: offsets plus the point's place
+    # in its cell
+    off = (np.stack([dc, dr], -1)[None] * res
+           + (centre - pts)[:, None, None, :])
+    d = np.hypot(off[..., 0], off[..., 1])
+    col = cells[:, None, None, 0] + dc[None]
+    row = cells[:, None, None, 1] + dr[None]
+    ok = costmap.in_bounds(np.stack([col, row], -1)) & (d <= inscribed + gap)
+    data = out.data
+    flat = data.reshape(-1)
+    idx = row[ok] * costmap.width + col[ok]
+    lethal = d[ok] <= gap
+    np.maximum.at(flat, idx[~lethal], np.uint8(INSCRIBED_INFLATED_OBSTACLE))
+    flat[idx[lethal]] = LETHAL_OBSTACLE
+    return out

@@ -167,3 +167,102 @@ def test_a_person_the_plan_goes_round_with_room_is_no_reason_to_wait():
     # without a command (the controller stuck) the robot waits whatever the plan
     _, _, _, said = _run(True, PERSON, people, 5.0, plan=_plan(1.5))
     assert "waiting for the way to clear" in said
+
+
+# -- plans keep room round what the map does not have -------------------------------
+
+
+def test_keep_out_marks_the_gap_lethal_and_the_inscribed_ring_beyond():
+    from nav_stack.costmap.grid import FREE_SPACE, INSCRIBED_INFLATED_OBSTACLE
+    from nav_stack.unmapped import keep_out
+
+    cm = Costmap2D.empty(80, 80, 0.05)
+    pts = np.array([[2.0, 2.0], [1.0, 1.0]])
+    out = keep_out(cm, pts, inscribed=0.1, gap=0.1, body_gap=[0.5, 0.05])
+    at = lambda x, y: int(out.cost_at([x, y]))  # noqa: E731
+    assert at(2.07, 2.0) == LETHAL_OBSTACLE  # within the gap of the point
+    assert at(2.17, 2.0) == INSCRIBED_INFLATED_OBSTACLE  # within inscribed + gap
+    assert at(2.27, 2.0) == FREE_SPACE
+    assert at(1.0, 1.0) == FREE_SPACE  # nearer the body than the gap now: left alone
+    assert (cm.data == FREE_SPACE).all()  # the costmap itself is not changed
+
+
+def test_a_plan_made_round_a_person_keeps_the_gap_a_plain_one_does_not():
+    """global_planner's cost is capped below lethal, so on the inflated costmap the
+    plan passes a person's scan points at the inscribed radius; on keep_out's copy it
+    keeps pass_gap more (the Burger's inflation and planner defaults)."""
+    from nav_stack.costmap.layers import inflate
+    from nav_stack.planner.global_planner import GlobalPlanner, PlannerParams
+    from nav_stack.unmapped import keep_out
+
+    res, inscribed, gap = 0.05, 0.105, 0.1
+    data = np.zeros((40, 160), np.uint8)
+    data[:2], data[-2:] = LETHAL_OBSTACLE, LETHAL_OBSTACLE  # a 1.8 m wide corridor
+    # a person on the robot's line, their front from the wall up: 1 m to pass them in,
+    # every cell of it within the inflation's capped part
+    arc = np.column_stack([np.full(17, 4.0), np.linspace(0.1, 0.9, 17)])
+    cells = np.floor(arc / res).astype(int)
+    data[cells[:, 1], cells[:, 0]] = LETHAL_OBSTACLE
+    inflate(data, res, 1.0, inscribed, 3.0, out=data)
+    cm = Costmap2D(data, res)
+    planner = GlobalPlanner(PlannerParams())
+    start, goal = Pose2D(1.0, 0.7, 0.0), Pose2D(7.0, 0.7, 0.0)
+
+    def passes(costmap):
+        path = planner.make_plan(costmap, start, goal).path[:, :2]
+        return np.hypot(path[:, None, 0] - arc[None, :, 0],
+                        path[:, None, 1] - arc[None, :, 1]).min()
+
+    plain, room = passes(cm), passes(keep_out(cm, arc, inscribed, gap))
+    assert plain < inscribed + 2 * res  # hugging the person, to the cell
+    assert room >= inscribed + gap
+
+
+class _RoomPlanner:
+    """No way with room round the person: fails on a costmap with cells the given one
+    did not have LETHAL; finds a straight plan otherwise."""
+
+    def __init__(self, base: Costmap2D) -> None:
+        self.lethal = int((base.data == LETHAL_OBSTACLE).sum())
+        self.kept: list[bool] = []
+
+    def make_plan(self, costmap, start, goal):
+        kept = int((costmap.data == LETHAL_OBSTACLE).sum()) > self.lethal
+        self.kept.append(kept)
+        path = np.column_stack([np.linspace(start.x, goal.x, 20), np.zeros((20, 2))])
+        return SimpleNamespace(found=not kept, path=path, length_m=goal.x - start.x,
+                               reason="no path" if kept else "")
+
+
+def test_with_no_way_round_with_room_the_plan_is_made_as_it_is_at_once():
+    import py_trees
+
+    from behaviours.blackboard import Goal
+    from behaviours.compute_path import ComputePath
+
+    py_trees.blackboard.Blackboard.clear()
+    cm = _map()
+    planner = _RoomPlanner(cm)
+    watch = UnmappedWatch(cm, BOX, near=0.5, map_tolerance=0.15)
+    nav = ComputePath(planner, planner_frequency=1.0, watch=watch, pass_gap=0.1)
+    bb = py_trees.blackboard.Client(name="test")
+    for key in ("now", "pose", "odometry", "map_to_odom", "current_goal", "global_costmap",
+                "global_plan", "scan_base"):
+        bb.register_key(key, access=py_trees.common.Access.WRITE)
+    here = Pose2D(2.0, 0.0, 0.0)
+    bb.pose = SimpleNamespace(pose=here)
+    bb.odometry = SimpleNamespace(pose=here, vx=0.0, vy=0.0, vth=0.0)
+    bb.map_to_odom = Pose2D()
+    bb.current_goal = Goal(Pose2D(5.0, 0.0, 0.0), "test")
+    bb.global_costmap = cm
+    bb.scan_base = PERSON
+    nav.initialise()
+    for t in (0.0, 0.1):
+        bb.now = t
+        assert nav.update() == Status.RUNNING
+    assert planner.kept == [True, False]  # round the person with room, then as it is
+    assert bb.global_plan is not None and nav._plan_failures == 0
+    bb.scan_base = np.empty((0, 2))  # nobody there: as it is, from the first
+    bb.now = 1.2
+    nav.update()
+    assert planner.kept == [True, False, False]
