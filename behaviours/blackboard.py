@@ -23,8 +23,9 @@ from nav_stack.qr import QrReading
 #: checks them against every behaviour's READS and WRITES), and the executive's
 #: readers outside the tree: ``rerun`` (the Rerun log) and ``summary`` (the run's).
 KEYS: dict[str, tuple[str, str, str, str]] = {
-    "now": ("float", "gather", "compute_path, costmaps, follow_path, goals, "
-            "localise, recovery, recovery_round_robin, recovery_settle, watch, rerun",
+    "now": ("float", "gather", "command, compute_path, costmaps, follow_path, goals, "
+            "localise, recovery, recovery_round_robin, recovery_settle, watch, "
+            "rerun",
             "executive clock time of this tick (s)"),
     "odometry": ("OdometrySample | None", "gather", "compute_path, costmaps, follow_path, "
                  "gather, goals, localise, recovery, watch", "newest PLC odometry (odom frame)"),
@@ -38,8 +39,9 @@ KEYS: dict[str, tuple[str, str, str, str]] = {
     "health": ("dict[str, DeviceHealth]", "gather", "watch, rerun",
                "health of every device and of the PLC link"),
     "link_events": ("list[LinkEvent]", "gather", "", "PLC link events since the last tick"),
-    "pose": ("PoseEstimate | None", "localise", "compute_path, costmaps, follow_path, goals, "
-             "recovery, recovery_settle, rerun", "pose estimate in map with covariance"),
+    "pose": ("PoseEstimate | None", "localise", "command, compute_path, costmaps, "
+             "follow_path, goals, recovery, recovery_settle, rerun",
+             "pose estimate in map with covariance"),
     "localised": ("bool", "localise", "costmaps, watch",
                   "whether the robot has localised from a code"),
     "map_to_odom": ("Pose2D | None", "localise", "compute_path, follow_path",

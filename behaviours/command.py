@@ -25,35 +25,50 @@ log = logging.getLogger(__name__)
 
 class CollisionMonitor(NavBehaviour):
     """Clamp ``cmd_vel`` to ``cmd_out`` by the stop, slow-down and approach rules of
-    :class:`nav_stack.collision_monitor.CollisionRules` on the newest scan points.
+    :class:`nav_stack.collision_monitor.CollisionRules` on the newest scan points;
+    with a ``watch`` (:class:`nav_stack.unmapped.UnmappedWatch`), the points the map
+    does not have may walk toward the robot (``people_speed``).
 
-    Blackboard Variables: reads ``cmd_vel``, ``scan_base``, ``safety``; writes
-    ``cmd_out``, ``mission``.
+    Blackboard Variables: reads ``cmd_vel``, ``scan_base``, ``safety``, ``pose`` (which
+    points the map has), ``now`` (how long a stop holds); writes ``cmd_out``,
+    ``mission``.
     """
 
-    READS = ("cmd_vel", "scan_base", "safety")
+    READS = ("cmd_vel", "scan_base", "safety", "pose", "now")
     WRITES = ("cmd_out", "mission")
 
     def __init__(self, footprint, params: Mapping[str, Any] | None = None,
-                 name: str = "CollisionMonitor") -> None:
+                 watch: Any = None, name: str = "CollisionMonitor", **limits: float) -> None:
         super().__init__(name)
-        # params: the profile's navexec.collision_monitor (CollisionRules' keywords)
-        self.rules = CollisionRules(footprint, **dict(params or {}))
+        # params: the profile's navexec.collision_monitor (CollisionRules' keywords);
+        # limits: the robot's braking (m/s²) and latency (s)
+        self.rules = CollisionRules(footprint, **dict(params or {}), **limits)
+        self.watch = watch
         self.last_action = "none"
         self._warned = False  # logged the stop for want of scan points it still holds
 
     def clamp(
-        self, cmd: tuple[float, float], pts: np.ndarray | None
+        self, cmd: tuple[float, float], pts: np.ndarray | None, movable: Any = None,
+        now: float | None = None,
     ) -> tuple[tuple[float, float], str]:
         """The command allowed by the points, and which rule acted."""
-        return self.rules.clamp(cmd, pts)
+        return self.rules.clamp(cmd, pts, movable, now)
+
+    def _movable(self, pts: np.ndarray | None) -> np.ndarray | None:
+        """Which scan points the map does not have (None: not known)."""
+        est = self.get("pose") if self.watch is not None else None
+        if est is None or pts is None:
+            return None
+        p = np.asarray(pts, float).reshape(-1, 2)
+        return self.watch.unmapped(est.pose.transform_points(p))
 
     def update(self) -> Status:
         cmd = self.get("cmd_vel") or (0.0, 0.0)
         safety = self.get("safety")
         if safety is not None and safety.stopped:
             cmd = (0.0, 0.0)
-        out, action = self.clamp(cmd, self.get("scan_base"))
+        pts = self.get("scan_base")
+        out, action = self.clamp(cmd, pts, self._movable(pts), self.get("now"))
         # No scan points (or an invalid command): say so once while it holds a motion.
         stopping, moving = action.endswith(": stopping"), bool(cmd[0] or cmd[1])
         if stopping and moving and not self._warned:

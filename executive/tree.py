@@ -45,6 +45,7 @@ of more than 230 ms between commands, and the link zeroed one.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from typing import Any
 
 import py_trees
 from py_trees.common import ParallelPolicy
@@ -224,6 +225,28 @@ class _Once(py_trees.decorators.Decorator):
         return self.decorated.status
 
 
+def _monitor_inputs(stack: Stack) -> tuple[Any, dict[str, float]]:
+    """What the collision monitor needs to tell people from the building (a watch on
+    the map, or None) and the robot's braking: the body's deceleration, the least of
+    DWAPlannerROS.acc_lim_x and acc_lim_th at the body's farthest point (m/s²), and
+    the latency before it begins, one control period (s)."""
+    from nav_stack.footprint import circumscribed_radius
+    from nav_stack.unmapped import UnmappedWatch
+
+    p = stack.profile
+    dwa = p.nav.dwa
+    reach = circumscribed_radius(p.footprint)
+    limits = {"braking": float(min(dwa.acc_lim_x, dwa.acc_lim_th * reach)),
+              "latency": 1.0 / float(dwa.controller_frequency)}
+    static = _static_map(stack.global_costmap)
+    if static is None:
+        return None, limits
+    people = p.navexec.people
+    return UnmappedWatch(static, p.footprint, near=people["near"],
+                         map_tolerance=people["map_tolerance"],
+                         min_points=people["min_points"]), limits
+
+
 def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
     """The whole tree for ``mission`` over the modules in ``stack``; a mission the map
     or the robot cannot do (:func:`~executive.mission.check_use`) raises MissionError."""
@@ -235,16 +258,18 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
     safety = py_trees.composites.Selector("Safety", memory=False, children=[
         SafeStop(GuardLimits(**tuning.guards)), mission_seq,
     ])
+    watch, limits = _monitor_inputs(stack)
     output = py_trees.composites.Sequence("Output", memory=False, children=[
-        CollisionMonitor(stack.profile.footprint, tuning.collision_monitor), SendCommand(robot),
+        CollisionMonitor(stack.profile.footprint, tuning.collision_monitor, watch, **limits),
+        SendCommand(robot),
     ])
     run = py_trees.composites.Parallel(
         "Run", policy=ParallelPolicy.SuccessOnSelected([safety], synchronise=False),
         children=[safety, output],
     )
     refresh = py_trees.composites.Sequence("Refresh", memory=False, children=[
-        CollisionMonitor(stack.profile.footprint, tuning.collision_monitor,
-                         name="RefreshMonitor"),
+        CollisionMonitor(stack.profile.footprint, tuning.collision_monitor, watch,
+                         name="RefreshMonitor", **limits),
         SendCommand(robot, name="RefreshCommand"),
     ])
     return py_trees.composites.Sequence("Root", memory=False, children=[

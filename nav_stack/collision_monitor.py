@@ -37,6 +37,25 @@ moves more than ``sample_spacing`` (by default ``stop_margin``) between two samp
 a point the body would touch crosses the margin band first, which is no narrower
 than a step, so it cannot fall between samples, whatever the speed and the turn.
 
+A stop holds for ``stop_hold`` seconds against the same motion (one that reverses
+neither the speed nor the turn it stopped): the scan's noise moves points in and out
+of the zone from one scan to the next, and a rule that let the next tick's command
+through would let the body creep, a little each tick, onto what stopped it (a tail
+turning slowly into a door's jamb). Backing off or turning the other way is judged
+as ever.
+
+People walk toward the robot: the rules above take every point as standing still.
+For the points that may move (``movable``: what the map does not have, a person),
+a command whose arc brings the body nearer one of them is also held to the speed
+from which the body can still stop short of them (``braking``, m/s², the body's
+deceleration) while they walk on toward it at ``people_speed`` for the stop and
+the ``latency`` before it begins: the fastest point of the body, at ``u = |v| +
+|ω|·reach``, must satisfy ``u²/(2·braking) + people_speed·(u/braking + latency) <=
+d − stop_margin`` for the nearest such point's distance ``d`` (``+people``). It is
+never held below the creep from which the body stops within the stop margin,
+``u²/(2·braking) + u·latency = stop_margin``: someone standing close by is passed
+slowly, not waited behind for good; the stop rule still keeps the body off them.
+
 Only points within reach are carried along the arc: in ``time_horizon`` base_link
 moves at most ``|v|·time_horizon`` (an arc is never shorter than its chord) and the
 stop polygon reaches its farthest vertex from it, so a point farther than the two
@@ -91,8 +110,20 @@ class CollisionRules:
     def __init__(self, footprint: ArrayLike, stop_margin: float = 0.03,
                  slow_margin: float = 0.05, slow_ratio: float = 0.5,
                  time_horizon: float = 1.0, steps: int = 10, min_points: int = 2,
-                 sample_spacing: float | None = None, obstacle_gap: float = 0.05) -> None:
+                 sample_spacing: float | None = None, obstacle_gap: float = 0.05,
+                 people_speed: float = 0.5, stop_hold: float = 1.0,
+                 braking: float = 0.0, latency: float = 0.0) -> None:
         self.min_points = max(1, int(min_points))
+        if not (math.isfinite(stop_hold) and stop_hold >= 0.0):
+            raise ValueError(f"stop_hold: must be a number >= 0 (s), got {stop_hold}")
+        self.stop_hold = float(stop_hold)
+        self._stopped: tuple[float, float, float] | None = None  # when, sign v, sign w
+        for name, value in (("people_speed", people_speed), ("braking", braking),
+                            ("latency", latency)):
+            if not (math.isfinite(value) and value >= 0.0):
+                raise ValueError(f"{name}: must be a number >= 0, got {value}")
+        self.people_speed, self.braking = float(people_speed), float(braking)
+        self.latency = float(latency)
         fp = np.ascontiguousarray(as_polygon(footprint))
         self.footprint = fp
         self._edges = _edges(fp)
@@ -124,12 +155,86 @@ class CollisionRules:
         n = max(self.steps, math.ceil(travel / self.sample_spacing - 1e-9))
         return np.arange(1, n + 1) * (self.time_horizon / n)
 
-    def clamp(self, cmd: tuple[float, float], pts: ArrayLike | None
+    def clamp(self, cmd: tuple[float, float], pts: ArrayLike | None,
+              movable: ArrayLike | None = None, now: float | None = None
               ) -> tuple[tuple[float, float], str]:
         """The command allowed by the points ``(M, 2)`` in base_link, and which rule
         acted (``none``, ``stop``, ``escape``, ``along``, ``approach``, ``slow``,
-        ``escape+approach``, ``along+approach``) or why it stopped (:data:`NO_SCAN`,
-        :data:`NO_POINTS`, :data:`BAD_COMMAND`)."""
+        ``escape+approach``, ``along+approach``, any of them ``+people``, ``held``)
+        or why it stopped (:data:`NO_SCAN`, :data:`NO_POINTS`, :data:`BAD_COMMAND`).
+        ``movable`` (M,): which points may walk toward the robot; ``now`` (s): the
+        clock, for ``stop_hold`` (None: no hold) (see the module docstring)."""
+        out, action = self._clamp(cmd, pts)
+        if now is not None and self.stop_hold > 0.0:
+            out, action = self._hold(cmd, out, action, float(now))
+        if (movable is None or pts is None or not (out[0] or out[1])
+                or self.people_speed <= 0.0 or self.braking <= 0.0):
+            return out, action
+        p = np.asarray(pts, float).reshape(-1, 2)
+        mv = np.asarray(movable, bool).reshape(-1) & np.isfinite(p).all(axis=1)
+        scale = self._people_scale(out[0], out[1], p[mv])
+        if scale >= 1.0:
+            return out, action
+        return (out[0] * scale, out[1] * scale), (
+            "people" if action == "none" else action + "+people")
+
+    def _hold(self, cmd: tuple[float, float], out: tuple[float, float], action: str,
+              now: float) -> tuple[tuple[float, float], str]:
+        """Keep a stop for ``stop_hold`` s against a command that reverses neither
+        component of the one stopped."""
+        sv, sw = (math.copysign(1.0, c) if abs(c) > 1e-6 else 0.0 for c in cmd)
+        if action == "stop":
+            self._stopped = (now, sv, sw)
+            return out, action
+        if self._stopped is None or action.startswith("escape") or not (out[0] or out[1]):
+            return out, action
+        t, v0, w0 = self._stopped
+        if not 0.0 <= now - t < self.stop_hold:
+            self._stopped = None
+            return out, action
+        if sv * v0 < 0.0 or sw * w0 < 0.0:  # backing off or turning the other way
+            return out, action
+        return (0.0, 0.0), "held"
+
+    def stopping_speed(self, d: float) -> float:
+        """The fastest the body may move (m/s) with a person ``d`` m from it (the stop
+        margin off) walking toward it: see the module docstring."""
+        vp, b = self.people_speed, self.braking
+        disc = vp * vp + 2.0 * b * (d - vp * self.latency)
+        return max(0.0, -vp + math.sqrt(disc)) if disc > 0.0 else 0.0
+
+    def _people_scale(self, v: float, w: float, pts: np.ndarray) -> float:
+        """The factor (<= 1) on ``(v, w)`` that keeps the body able to stop short of the
+        movable points ``pts`` its arc brings it nearer (1 when there are none)."""
+        u = abs(v) + abs(w) * self._stop_reach
+        if len(pts) == 0 or u <= 0.0:
+            return 1.0
+        # farther than the body can cover while it stops from u, plus their walk, they
+        # cannot limit u
+        reach = self._reach0 + u * u / (2.0 * self.braking) + self.people_speed * (
+            u / self.braking + self.latency) + self.stop_margin
+        pts = pts[np.einsum("ij,ij->i", pts, pts) <= reach * reach]
+        if len(pts) == 0:
+            return 1.0
+        times = self.sample_times(v, w)
+        local = transform_points_arrays(inverse_arrays(arc_pose(v, w, times)), pts)
+        d_now = self._distance(pts)
+        nearer = self._distance(local).min(axis=0) < d_now - self.KEEP_TOL
+        if not nearer.any():
+            return 1.0
+        u_max = max(self.stopping_speed(float(d_now[nearer].min()) - self.stop_margin),
+                    self.creep_speed())
+        return min(1.0, u_max / u)
+
+    def creep_speed(self) -> float:
+        """The speed (m/s) from which the body stops within the stop margin, after the
+        latency."""
+        b, lat = self.braking, self.latency
+        return b * (-lat + math.sqrt(lat * lat + 2.0 * self.stop_margin / b))
+
+    def _clamp(self, cmd: tuple[float, float], pts: ArrayLike | None
+               ) -> tuple[tuple[float, float], str]:
+        """:meth:`clamp` on standing points alone."""
         v, w = float(cmd[0]), float(cmd[1])
         if not (math.isfinite(v) and math.isfinite(w)):
             return (0.0, 0.0), BAD_COMMAND

@@ -214,3 +214,104 @@ def test_a_noisy_point_on_one_side_gives_no_licence_to_swing_the_tail_into_a_jam
     # straight on between the jambs closes on neither: let through slowly
     cmd, action = monitor.clamp((0.1, 0.0), np.vstack([left, noisy, right]))
     assert action in ("escape", "along") and cmd == pytest.approx((0.05, 0.0))
+
+
+# -- people walk toward the robot -----------------------------------------------------
+
+
+def _person(x: float, y: float = 0.0) -> np.ndarray:
+    """A person's front seen by the lidar: an arc of points round (x + 0.25, y)."""
+    a = np.linspace(np.pi - 0.9, np.pi + 0.9, 12)
+    return np.column_stack([x + 0.25 + 0.25 * np.cos(a), y + 0.25 * np.sin(a)])
+
+
+def test_approaching_a_person_the_robot_keeps_to_a_speed_it_can_stop_from():
+    """0.6 m ahead of the nose a person may walk toward the robot: the command is held
+    to the speed the body stops from before they meet; a box there (the map's, or
+    standing) leaves it alone, and so does driving away from the person."""
+    from nav_stack.collision_monitor import CollisionRules
+
+    rules = CollisionRules(FOOTPRINT, people_speed=0.5, braking=0.3, latency=0.2)
+    pts = _person(0.1835 + 0.6)
+    person, box = np.ones(len(pts), bool), np.zeros(len(pts), bool)
+    (v, w), action = rules.clamp((0.3, 0.0), pts, person)
+    assert action == "people" and 0.0 < v < 0.3 and w == 0.0
+    d = 0.6 - rules.stop_margin
+    u, vp, b, lat = v, 0.5, 0.3, 0.2
+    assert u * u / (2 * b) + vp * (u / b + lat) == pytest.approx(d, abs=2e-3)
+    assert rules.clamp((0.3, 0.0), pts, box) == ((0.3, 0.0), "none")
+    assert rules.clamp((0.3, 0.0), pts, None) == ((0.3, 0.0), "none")
+    assert rules.clamp((-0.3, 0.0), pts, person) == ((-0.3, 0.0), "none")
+    # nearer, slower; near enough, a creep from which the body stops within the
+    # stop margin (the stop rule keeps it off them)
+    (v_near, _), _ = rules.clamp((0.3, 0.0), _person(0.1835 + 0.3), person)
+    assert 0.0 < v_near < v
+    close = _person(0.1835 + 0.15)
+    (v_creep, _), action = rules.clamp((0.3, 0.0), close, person)
+    assert action == "approach+people" or action == "people"
+    assert v_creep == pytest.approx(min(rules.creep_speed(), rules.clamp((0.3, 0.0), close,
+                                                                         box)[0][0]))
+    c = rules.creep_speed()
+    assert c ** 2 / (2 * b) + c * lat == pytest.approx(rules.stop_margin)
+    # a turn swinging the tail toward them (clockwise: the left side behind base_link
+    # moves left) is held too, though base_link stands
+    (v_t, w_t), _ = rules.clamp((0.0, -0.5), _person(-0.3, 0.32 + 0.35), person)
+    assert -0.5 < w_t < 0.0 and v_t == 0.0
+
+
+def test_a_person_beside_the_body_while_it_drives_past_does_not_slow_it():
+    from nav_stack.collision_monitor import CollisionRules
+
+    rules = CollisionRules(FOOTPRINT, people_speed=0.5, braking=0.3, latency=0.2)
+    side = np.column_stack([np.linspace(-0.5, 0.0, 8), np.full(8, 0.32 + 0.2)])
+    assert rules.clamp((0.2, 0.0), side, np.ones(8, bool)) == ((0.2, 0.0), "none")
+
+
+def test_a_stop_holds_against_the_same_motion_while_noise_empties_the_zone():
+    """Turning the tail toward a jamb 2 cm off: stopped. The next scans put the jamb's
+    points just outside the zone (noise): the same turn stays stopped for stop_hold,
+    turning the other way or backing off is judged as ever, and after stop_hold the
+    rules alone decide again."""
+    from nav_stack.collision_monitor import CollisionRules
+
+    rules = CollisionRules(FOOTPRINT, stop_hold=1.0)
+    jamb = np.stack([np.linspace(-0.75, -0.45, 31), np.full(31, 0.32 + 0.02)], axis=1)
+    seen_off = jamb + np.array([0.0, 0.02])  # the same jamb read 2 cm farther: outside the zone
+    turn = (0.02, -0.12)  # clockwise: the left rear swings toward the jamb
+    assert rules.clamp(turn, jamb, now=0.0) == ((0.0, 0.0), "stop")
+    free = CollisionRules(FOOTPRINT, stop_hold=0.0).clamp(turn, seen_off, now=0.2)
+    assert free[0] != (0.0, 0.0)  # without the hold the noise lets it creep on
+    assert rules.clamp(turn, seen_off, now=0.2) == ((0.0, 0.0), "held")
+    assert rules.clamp((0.0, -0.05), seen_off, now=0.4) == ((0.0, 0.0), "held")
+    assert rules.clamp((0.0, 0.12), seen_off, now=0.6)[0] != (0.0, 0.0)  # the other way
+    assert rules.clamp(turn, seen_off, now=1.2) == free
+
+
+def test_the_monitor_tells_people_from_the_building_by_the_map():
+    """The behaviour asks the map which points are the building's: the same points
+    ahead slow the robot as a person where the map is free and not where the map has
+    a wall (or with no pose yet)."""
+    from types import SimpleNamespace
+
+    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from nav_stack.geometry import Pose2D
+    from nav_stack.unmapped import UnmappedWatch
+
+    data = np.zeros((80, 160), np.uint8)
+    wall = data.copy()
+    wall[:, 55:62] = LETHAL_OBSTACLE  # a wall across x = 2.75-3.1 m, where the points are
+    here = SimpleNamespace(pose=Pose2D(2.0, 2.0, 0.0))
+    pts = _person(0.1835 + 0.6)  # 0.6 m off the nose: at x = 2.78-2.9 in map
+    seen = {}
+    for name, grid, pose in (("free", data, here), ("wall", wall, here), ("no pose", data, None)):
+        py_trees.blackboard.Blackboard.clear()
+        watch = UnmappedWatch(Costmap2D(grid, 0.05), FOOTPRINT, near=0.5, map_tolerance=0.15)
+        node = CollisionMonitor(FOOTPRINT, {"people_speed": 0.5}, watch, braking=0.3,
+                                latency=0.2)
+        for key, value in (("/cmd_vel", (0.3, 0.0)), ("/scan_base", pts), ("/pose", pose),
+                           ("/now", 0.0)):
+            py_trees.blackboard.Blackboard.set(key, value)
+        node.update()
+        seen[name] = (py_trees.blackboard.Blackboard.get("/cmd_out")[0], node.last_action)
+    assert seen["free"][1] == "people" and seen["free"][0] < 0.3
+    assert seen["wall"] == (0.3, "none") and seen["no pose"] == (0.3, "none")

@@ -80,6 +80,15 @@ COLLISION_MONITOR: Table = {
         le=100),
     "obstacle_gap": real(
         0.05, "points nearer each other than this are one obstacle (m)", gt=0, le=1),
+    "people_speed": real(
+        0.5, "how fast something the map does not have (a person) may come toward the "
+        "robot while it approaches them: the command is held to the speed the body can "
+        "stop from, at DWAPlannerROS.acc_lim_x and acc_lim_th, within one control period, "
+        "short of them (m/s; 0: off)", ge=0, le=5),
+    "stop_hold": real(
+        1.0, "a stop holds this long against the same motion (one reversing neither its "
+        "speed nor its turn), so that scan noise cannot let the body creep onto what "
+        "stopped it (s; 0: off)", ge=0, le=10),
 }
 
 RECOVERY: Table = {
