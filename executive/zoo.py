@@ -14,13 +14,14 @@ them, turning round inside it, shuts off whatever lies beyond their turning poin
 for good, from any robot slower than they are: no navigation can pass that test,
 and no hallway poses it.
 
-World seeds come in two ranges: :data:`TUNE_SEEDS`, the worlds navexec may be looked
+World seeds come in ranges: :data:`TUNE_SEEDS`, the worlds navexec may be looked
 at and tuned on, and :data:`REPORT_SEEDS`, the worlds the report is made on and
-nobody tunes on. A range's seeds are spread over the kinds, robots and people in
-turn (seed ``i`` of the range: kind ``i mod 3``, robot ``(i div 3) mod 2``, people
-``(i div 6) mod 2``), so 50 seeds give each combination four or five worlds;
-``full`` runs every seed with every robot and people instead. Every real building
-runs with every robot and people.
+nobody tunes on; :data:`VALIDATION_SEEDS` were the report range until two of its
+failures were looked at, and are kept to check changes on. A range's seeds are
+spread over the kinds, robots and people in turn (seed ``i`` of the range: kind
+``i mod 3``, robot ``(i div 3) mod 2``, people ``(i div 6) mod 2``), so 50 seeds
+give each combination four or five worlds; ``full`` runs every seed with every robot
+and people instead. Every real building runs with every robot and people.
 
 Infeasible by design: every :data:`NARROW_EVERY`-th seed also gives a
 ``narrow_door`` run: one door of the generated office on the map made narrower
@@ -57,8 +58,13 @@ PEOPLE: tuple[str, ...] = ("polite", "firm")
 #: World seeds navexec may be developed and tuned on.
 TUNE_SEEDS = range(0, 50)
 #: World seeds the report is made on: never used while tuning.
-REPORT_SEEDS = range(1000, 1050)
-SPLITS: dict[str, range] = {"tune": TUNE_SEEDS, "report": REPORT_SEEDS}
+REPORT_SEEDS = range(2000, 2050)
+#: The report range until two of its failures (seeds 1006 and 1007) were traced to
+#: make the collision monitor's people and stop-hold rules: seen, so no longer a
+#: report's; kept for checking changes.
+VALIDATION_SEEDS = range(1000, 1050)
+SPLITS: dict[str, range] = {"tune": TUNE_SEEDS, "validation": VALIDATION_SEEDS,
+                            "report": REPORT_SEEDS}
 #: Every this-many-th seed of a range also gives an infeasible narrow-door run.
 NARROW_EVERY = 5
 #: The narrowed door's width as a fraction of the largest disc inside the body.

@@ -20,7 +20,7 @@ def test_fifty_report_seeds_cover_every_kind_robot_and_people_and_never_the_tune
     cases = zoo.cases("report", with_buildings=False)
     gen = [c for c in cases if c.source == "generated"]
     assert len(gen) == 50 and {c.seed for c in gen} == set(zoo.REPORT_SEEDS)
-    assert not {c.seed for c in cases} & set(zoo.TUNE_SEEDS)
+    assert not {c.seed for c in cases} & (set(zoo.TUNE_SEEDS) | set(zoo.VALIDATION_SEEDS))
     combos = Counter((c.world, c.robot, c.people) for c in gen)
     every = set(itertools.product(worldgen.KINDS, zoo.ROBOTS, zoo.PEOPLE))
     assert set(combos) == every and min(combos.values()) >= 4

@@ -51,9 +51,10 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--suite", choices=("matrix", "zoo"), default="matrix",
                    help="matrix: the missions x disturbances (default); zoo: generated and "
                         "real buildings x both robots x polite and firm people")
-    p.add_argument("--split", choices=("report", "tune"), default="report",
-                   help="zoo: the world seeds to run: report (1000-1049, never tuned on; "
-                        "default) or tune (0-49)")
+    p.add_argument("--split", choices=("report", "tune", "validation"), default="report",
+                   help="zoo: the world seeds to run: report (2000-2049, never tuned on; "
+                        "default), tune (0-49) or validation (1000-1049, the report range "
+                        "until two of its runs were looked at)")
     p.add_argument("--full", action="store_true",
                    help="zoo: every seed with every robot and people (4x the runs)")
     p.add_argument("--no-buildings", action="store_true",
