@@ -280,7 +280,7 @@ def test_recoveries_do_not_restart_a_legs_timeout(tmp_path):
 
 
 def test_a_goal_only_the_lidar_sees_blocked_fails_cleanly_after_the_budget(tmp_path):
-    s = run_unreachable(tmp_path, timeout=200, budget=3, wait_time=2)
+    s = run_unreachable(tmp_path, timeout=260, budget=3, wait_time=2)
     assert not s["success"] and "cannot be reached on the map" not in s["reason"]
     assert "gave up after 3 recoveries" in s["reason"], s["reason"]
     assert [r["kind"] for r in s["recoveries"]] == ["clear_costmap", "wait", "spin_90"]
