@@ -411,7 +411,8 @@ def crash_fields(exc: Exception) -> dict[str, Any]:
 
 def progress_line(rec: dict[str, Any], done: int, total: int) -> None:
     """One finished run on standard error: its outcome and whether it met its cell's."""
-    state = "ok" if rec["met"] else f"NOT MET ({rec['why']})"
+    state = ("skipped" if rec.get("skipped") else
+             "ok" if rec["met"] else f"NOT MET ({rec['why']})")
     result = "success" if rec["success"] else f"failed: {rec['reason']}"
     sys.stderr.write(f"[{done}/{total}] {rec['cell']} seed {rec['seed']}: {result} "
                      f"({_fmt(rec['wall_time_s'])} s wall) {state}\n")

@@ -220,6 +220,11 @@ def _behind(before: Any, world: Any, door: Any, fp: np.ndarray, start: Any) -> A
     return None
 
 
+class NoNarrowDoorError(RuntimeError):
+    """A generated office with no door whose narrowing closes off a goal: its
+    narrow-door case cannot be made, and is skipped (not a navigation result)."""
+
+
 def _narrow_door_setup(case: ZooCase, folder: Path,
                        footprint: np.ndarray) -> tuple[Path, Any, Any, Any]:
     """The infeasible run's mission and world: a door narrowed below the robot's
@@ -238,7 +243,7 @@ def _narrow_door_setup(case: ZooCase, folder: Path,
         if goal is not None:
             break
     else:
-        raise RuntimeError(f"{gw.name}: no door closes off a goal (narrow_door)")
+        raise NoNarrowDoorError(f"{gw.name}: no door closes off a goal")
     text = (f"mission: {gw.name}-narrow-door\n"
             f"description: \"a goal behind a door narrowed to {gap:.2f} m, infeasible\"\n"
             f"world: {gw.world.name}\nmax_time: 300\n"
@@ -407,10 +412,12 @@ def run_case(case: ZooCase, rrd: str | None = None) -> dict[str, Any]:
                               rrd=Path(rrd) if rrd else None)
             s = run(opts).summary
         rec.update(summary_fields(s))
+    except NoNarrowDoorError as exc:  # no such case in this world: skipped, not counted
+        rec.update(skipped=str(exc), reason=f"skipped: {exc}")
     except Exception as exc:  # a crash is a result too: it is reported, not raised
         rec.update(crash_fields(exc))
     rec["wall_time_s"] = time.perf_counter() - wall0
-    rec["met"], rec["why"] = judge(case, rec)
+    rec["met"], rec["why"] = (None, rec["reason"]) if rec.get("skipped") else judge(case, rec)
     return rec
 
 
@@ -461,6 +468,8 @@ def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The report: per cell and per table entry (row x robot x people), and totals."""
     from executive.scenarios import _mean
 
+    skipped = [r for r in records if r.get("skipped")]
+    records = [r for r in records if not r.get("skipped")]
     cells: dict[str, list[dict[str, Any]]] = {}
     for r in records:
         cells.setdefault(r["cell"], []).append(r)
@@ -495,6 +504,8 @@ def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
             "feasible_rate": rate, "infeasible_runs": len(infeasible),
             "infeasible_met": sum(1 for r in infeasible if r["met"]),
             "collisions": collisions,
+            "skipped": [{"cell": r["cell"], "seed": r["seed"], "why": r["skipped"]}
+                        for r in skipped],
         },
     }
 
@@ -522,6 +533,9 @@ def format_table(report: dict[str, Any]) -> str:
     if notes:
         lines += ["", "not met:", *notes]
     t = report["totals"]
+    if t.get("skipped"):
+        lines += ["", "skipped (no such case in the world):",
+                  *(f"  {k['cell']} seed {k['seed']}: {k['why']}" for k in t["skipped"])]
     lines += ["", f"feasible {t['feasible_met']}/{t['feasible_runs']} "
                   f"({100 * t['feasible_rate']:.1f} %), infeasible failed cleanly "
                   f"{t['infeasible_met']}/{t['infeasible_runs']}, collisions "

@@ -181,3 +181,21 @@ def test_a_person_is_firm_only_where_the_robot_has_room_to_pass_them(width):
         firm[robot] = bool(zoo.firm_people(world, fp))
     assert firm == ({"reference": False, "burger": True} if width < 2 else
                     {"reference": True, "burger": True})
+
+
+def test_an_office_with_no_door_to_narrow_skips_its_narrow_door_case(monkeypatch):
+    """Office 2000 has no door whose narrowing closes off a goal: its narrow-door run
+    is skipped with the reason and left out of the counts, not a crash."""
+    def no_door(case, folder, footprint):
+        raise zoo.NoNarrowDoorError(f"office_{case.seed}: no door closes off a goal")
+
+    monkeypatch.setattr(zoo, "_narrow_door_setup", no_door)
+    case = zoo.ZooCase("narrow_door", "office", 2000, "reference", "polite", "report")
+    rec = zoo.run_case(case)
+    assert rec["skipped"] and rec["met"] is None and rec["error"] is None
+    ok = dict(zoo._record(zoo.ZooCase("generated", "office", 2001, "burger", "polite")),
+              success=True, met=True, why="")
+    report = zoo.summarise([rec, ok])
+    assert report["totals"]["runs"] == 1 and report["totals"]["infeasible_runs"] == 0
+    assert report["totals"]["skipped"][0]["seed"] == 2000
+    assert "skipped (no such case in the world)" in zoo.format_table(report)
