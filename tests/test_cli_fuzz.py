@@ -219,6 +219,13 @@ def scratch(tmp_path_factory) -> Path:
     return tmp_path_factory.mktemp("cli_fuzz")
 
 
+@pytest.fixture(scope="module")
+def edge_scratch(tmp_path_factory) -> Path:
+    """The edge cases' own staging: the random walk may write over its inputs (an
+    ``--out`` drawn from the staged files), and an edge case must read them intact."""
+    return tmp_path_factory.mktemp("cli_edges")
+
+
 def test_every_subcommand_has_a_fuzz_base():
     servers = {("sim", "all"), ("teleop",), ("lidar", "scan")}
     assert set(PARSERS) - set(BASES) == servers
@@ -245,6 +252,8 @@ EDGES = [
     (["sim", "plc", "--port", "70000"], "--port: must be in [1, 65535]"),
     (["sim", "all", "--profile-out", "/proc/1/nope/p.yaml", "--duration", "0.1"], "p.yaml"),
     (["validate", "p/\x00"], "not a usable file name"),
+    (["localise", "--map", "{map}", "--log", "{log}", "--robot", "\x00"],
+     "not a usable file name"),
     (["plc", "check", "--ip", "\x80"], "--ip: must be an IP address"),
     (["sim", "lidar", "--world", "{world}", "--duration", "0.1", "--link", "{tmp}/no/dir/x"],
      "--link"),
@@ -257,8 +266,8 @@ EDGES = [
 
 @pytest.mark.parametrize(("argv", "says"), EDGES, ids=lambda v: " ".join(v)[:40]
                          if isinstance(v, list) else None)
-def test_edge_values_are_refused_with_exit_2_naming_the_flag(scratch, argv, says):
-    code, err = run_cli(_fill(argv, stage_paths(scratch)), cwd=scratch)
+def test_edge_values_are_refused_with_exit_2_naming_the_flag(edge_scratch, argv, says):
+    code, err = run_cli(_fill(argv, stage_paths(edge_scratch)), cwd=edge_scratch)
     assert code == 2, (code, err)
     assert says in err
 

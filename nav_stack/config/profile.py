@@ -748,7 +748,11 @@ def _read_docs(files: Sequence[str], errors: list[tuple[str, str]],
     Files that cannot be read add (file, problem) to ``errors``."""
     docs: list[_Doc] = []
     for f in files:
-        key = str(Path(f).resolve())
+        try:
+            key = str(Path(f).resolve())
+        except (ValueError, OSError) as exc:  # a NUL byte, a loop of links
+            errors.append((repr(f), f"not a usable file name ({exc})"))
+            continue
         if key in chain:
             errors.append((f, f"{ROS_PARAMS_KEY}: the file names itself (through "
                               f"{' -> '.join(Path(c).name for c in chain)})"))
