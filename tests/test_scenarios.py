@@ -55,10 +55,10 @@ def check_success(s: dict, legs: int | None = None) -> None:
         assert ex <= TRUE_XY and eyaw <= TRUE_YAW, leg
 
 
-# Issue 7's acceptance was seeds 0-9; CI drives three of them (a full tour each, about
-# a minute), and the matrix's reference/people cell the rest
+# Issue 7's acceptance was seeds 0-9; CI drives two of them (a full tour each, a
+# minute of CPU on a loaded machine), and the matrix's reference/people cell the rest
 # (`navexec scenarios --only 'reference/people' --seeds 10`).
-@pytest.mark.parametrize("seed", range(3))
+@pytest.mark.parametrize("seed", range(2))
 def test_reference_mission_with_people(seed):
     res = run(RunOptions(seed=seed, progress=False))
     check_success(res.summary, legs=4)
