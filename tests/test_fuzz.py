@@ -290,7 +290,9 @@ def mutated(draw, base: Any, names: tuple[str, ...] = ()) -> Any:
         elif action == "twin" and isinstance(node, list) and node:
             node.insert(draw(st.integers(0, len(node))), draw(st.sampled_from(node)))
         elif action == "twin" and isinstance(node, float | int) and path:
-            big = node * 10**6 if isinstance(node, int) else node * 1e6
+            # (twinned again and again an int would outgrow what YAML can write out)
+            big = (node * 10**6 if abs(node) < 10**60 else node) if isinstance(node, int) \
+                else node * 1e6
             parent[path[-1]] = draw(st.sampled_from([0, -node, big, str(node)]))
     return doc
 
