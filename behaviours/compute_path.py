@@ -22,7 +22,10 @@ and the leg fails at once with that reason instead of after its recoveries.
 With a ``watch`` (:class:`nav_stack.unmapped.UnmappedWatch`), plans are made round
 what the scan sees that the map does not have with ``people.pass_gap`` to spare
 (:func:`nav_stack.unmapped.keep_out`), so that the robot passes a person with room
-for both; when no such plan exists, the plan is made again on the costmap as it is.
+for both, and round where the nearest of them is walking over the next
+``people.predict`` s (:meth:`nav_stack.give_way.WayTrack.lane`), so that the robot
+keeps out of the way of someone walking toward it in good time; when no such plan
+exists, the plan is made again on the costmap as it is.
 """
 
 from __future__ import annotations
@@ -37,7 +40,8 @@ from behaviours.base import NavBehaviour
 from behaviours.blackboard import PlanRecord
 from behaviours.leg import LegResume, fail_leg, leg_tick
 from nav_stack.costmap.grid import LETHAL_OBSTACLE
-from nav_stack.footprint import inscribed_radius, polygon_contains
+from nav_stack.footprint import inscribed_radius, polygon_contains, signed_distance
+from nav_stack.give_way import WayTrack
 from nav_stack.planner.server import as_server
 from nav_stack.reachability import DiscReach
 from nav_stack.route import RouteKeeper
@@ -76,6 +80,7 @@ class ComputePath(NavBehaviour):
                  timeout: float = 300.0, route: RouteKeeper | None = None,
                  static_map: Any = None, footprint: Any = None,
                  watch: UnmappedWatch | None = None, pass_gap: float = 0.0,
+                 track: WayTrack | None = None, predict: float = 0.0,
                  name: str = "ComputePath") -> None:
         super().__init__(name)
         self.planner = planner
@@ -92,6 +97,8 @@ class ComputePath(NavBehaviour):
         self._reach: DiscReach | None = None  # built at the first verdict (the map once)
         self.watch = watch  # what the map does not have (None: plan on the costmap as is)
         self.pass_gap = float(pass_gap)
+        self.track = track  # whoever is nearest in the way, walking (FollowPath adds scans)
+        self.predict = float(predict)  # s of their walk ahead planned round too
         self._inscribed = (inscribed_radius(watch.footprint) if watch is not None else 0.0)
         self.resume = LegResume()
         self._reset()
@@ -199,6 +206,12 @@ class ComputePath(NavBehaviour):
                 or scan is None):
             return costmap, False
         pts, gap = unmapped_in_scan(self.watch, scan, pose)
+        if self.track is not None and len(pts):
+            lane = self.track.lane(self.predict)
+            if len(lane):  # where they are walking: the plan leaves them their way
+                local = pose.inverse().transform_points(lane)
+                pts = np.vstack([pts, lane])
+                gap = np.concatenate([gap, signed_distance(self.watch.footprint, local)])
         if len(pts) == 0:
             return costmap, False
         return keep_out(costmap, pts, self._inscribed, self.pass_gap, gap), True

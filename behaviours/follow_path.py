@@ -19,8 +19,14 @@ something the map does not have within ``people.near`` of the body
 ``people.wait`` s for the way to clear, its patience and progress clocks stopped;
 the map's own walls never make it wait, nor does someone its plan goes round with
 room (:func:`nav_stack.unmapped.plan_goes_round`, ``people.pass_gap``) while the
-controller has a command. Once the way is clear it drives on; when the wait runs out,
-the clocks run and recovery follows as before.
+controller has a command. Held ``people.aside_after`` s, it steps aside once
+(:meth:`~nav_stack.controller.lineup.LineUpController.give_way`: a manoeuvre to a spot
+off the line of whoever is walking where it stands, within ``people.aside_reach``), as
+one person does for another in a hallway (for someone seen walking, never for a box),
+and waits there; a step aside they walk
+into is searched again from where it stopped, ``people.aside_tries`` in all. Once the
+way is clear it drives on; when the wait runs out, the clocks run and recovery
+follows as before.
 """
 
 from __future__ import annotations
@@ -28,11 +34,13 @@ from __future__ import annotations
 import math
 from typing import Any
 
+import numpy as np
 from py_trees.common import Status
 
 from behaviours.base import NavBehaviour
 from behaviours.leg import LegResume, fail_leg, leg_tick
-from nav_stack.unmapped import UnmappedWatch, WaitParams, plan_goes_round
+from nav_stack.give_way import WayTrack
+from nav_stack.unmapped import UnmappedWatch, WaitParams, plan_goes_round, unmapped_in_scan
 
 
 class FollowPath(NavBehaviour):
@@ -54,7 +62,7 @@ class FollowPath(NavBehaviour):
                  progress_distance: float = 0.2, progress_time: float = 20.0,
                  refine_at_rest: bool = False, settle_timeout: float = 4.0,
                  watch: UnmappedWatch | None = None, people: WaitParams | None = None,
-                 name: str = "FollowPath") -> None:
+                 track: WayTrack | None = None, name: str = "FollowPath") -> None:
         super().__init__(name)
         self.controller = controller
         self.controller_patience = controller_patience
@@ -71,6 +79,10 @@ class FollowPath(NavBehaviour):
         # the leg waits people.wait s for one obstacle, not that much per recovery
         self._way_since: float | None = None
         self._way_leg: Any = None
+        self._asides = 0  # steps aside started in this wait
+        self._track = track or WayTrack()  # the line of whoever is in the way
+        self._oncoming_since: float | None = None  # someone walking toward the robot
+        self._frames: tuple[Any, Any] | None = None  # this tick's odometry and map_to_odom
         self._reset()
 
     def _reset(self) -> None:
@@ -102,7 +114,7 @@ class FollowPath(NavBehaviour):
             return Status.SUCCESS
         goal, now, m, leg = tick
         if leg is not self._way_leg:
-            self._way_leg, self._way_since = leg, None
+            self._way_leg, self._way_since, self._asides = leg, None, 0
         est, odo, m2o = self.get("pose"), self.get("odometry"), self.get("map_to_odom")
         if est is None or odo is None or m2o is None:
             self.set("cmd_vel", (0.0, 0.0))
@@ -129,6 +141,15 @@ class FollowPath(NavBehaviour):
         if step.infeasible:  # the goal pose cannot be taken: no recovery would help
             leg.infeasible = True
             return self._fail(leg, step.reason or step.message)
+        if step.mode == "aside":  # stepping aside: a hold, the robot moving
+            self._valid_at, self._progress_pose, self._progress_at = now, est.pose, now
+            self.set("cmd_vel", step.cmd)
+            self.feedback_message = step.message
+            return Status.RUNNING
+        self._frames = (odo, m2o)
+        self._follow_track(now, est.pose)
+        if self._in_their_way(now, est.pose):
+            return Status.RUNNING
         drives = step.reason is None and not step.reached and not step.lined_up
         if self._holding and self._hold(now, est.pose, drives):
             return Status.RUNNING
@@ -200,7 +221,7 @@ class FollowPath(NavBehaviour):
             pts = self.get("scan_base")
             way = self.watch.check(pts, pose) if pts is not None else None
         if not way:
-            self._holding, self._way_since = False, None
+            self._holding, self._way_since, self._asides = False, None, 0
             return False
         if drives and self._plan is not None and plan_goes_round(
                 self._plan.path, pose, way, self.watch.reach + self.people.pass_gap,
@@ -216,10 +237,66 @@ class FollowPath(NavBehaviour):
         self._holding = True
         self._valid_at, self._progress_pose, self._progress_at = now, pose, now
         self.set("cmd_vel", (0.0, 0.0))
+        if (waited >= self.people.aside_after > 0.0 and self._asides < self.people.aside_tries
+                and not self.controller.giving_way):
+            self._asides += 1
+            self._step_aside(now, way)
         self.feedback_message = (f"waiting for the way to clear ({waited:.0f} of "
                                  f"{self.people.wait:.0f} s): {way.points} points the map "
                                  f"does not have within {way.nearest:.2f} m of the body")
         return True
+
+    def _follow_track(self, now: float, pose: Any) -> None:
+        """Add this scan to the track of what is in the way (shared with ComputePath,
+        which plans round where they walk)."""
+        pts = self.get("scan_base")
+        if self.watch is None or pts is None:
+            return
+        xy, gap = unmapped_in_scan(self.watch, pts, pose)
+        self._track.add(now, xy, gap)
+
+    def _in_their_way(self, now: float, pose: Any) -> bool:
+        """Someone walks toward the robot and will be where it stands within
+        ``people.predict`` s: hold still (True) and step aside for them (up to
+        ``people.wait`` s), as for a hold, and whatever the controller would do."""
+        p = self.people
+        if self.watch is None or p.predict <= 0.0:
+            return False
+        walker = self._track.oncoming(pose, self.watch.footprint, p.predict, p.pass_gap,
+                                      p.head_on)
+        if walker is None:
+            self._oncoming_since = None
+            return False
+        if self._oncoming_since is None:
+            self._oncoming_since = now
+        if now - self._oncoming_since > p.wait:
+            return False
+        self._valid_at, self._progress_pose, self._progress_at = now, pose, now
+        self.set("cmd_vel", (0.0, 0.0))
+        self.feedback_message = (f"giving way to someone walking toward the robot "
+                                 f"({np.hypot(*walker.velocity):.1f} m/s)")
+        if self._asides < p.aside_tries and not self.controller.giving_way:
+            self._asides += 1
+            odo, m2o = self._frames
+            self.controller.give_way(now, odo, m2o, walker.points, self.get("local_costmap"),
+                                     reach=p.aside_reach, room=p.aside_room, gap=p.pass_gap,
+                                     blocked=p.aside_blocked,
+                                     line=(walker.where, walker.heading))
+        return True
+
+    def _step_aside(self, now: float, way: Any) -> None:
+        """Start the controller's step aside for ``way`` (from the next cycle on)."""
+        if self._frames is None:
+            return
+        odo, m2o = self._frames
+        p = self.people
+        est = self.get("pose")
+        line = self._track.line((est.pose.x, est.pose.y), way.where) if est is not None else None
+        if line is None:  # nobody who has walked: a box, or a person standing all along
+            return
+        self.controller.give_way(now, odo, m2o, way.where, self.get("local_costmap"),
+                                 reach=p.aside_reach, room=p.aside_room, gap=p.pass_gap,
+                                 blocked=p.aside_blocked, line=line)
 
     def _must_settle(self, est: Any, now: float) -> bool:
         """True while a reached goal waits for the estimate refined at rest."""

@@ -19,6 +19,7 @@ from py_trees.common import ParallelPolicy
 from behaviours.compute_path import ComputePath
 from behaviours.follow_path import FollowPath
 from nav_stack.controller.lineup import LineUpController, LineUpParams
+from nav_stack.give_way import WayTrack
 from nav_stack.route import RouteKeeper
 from nav_stack.unmapped import UnmappedWatch, WaitParams
 
@@ -48,15 +49,18 @@ def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float
         watch = UnmappedWatch(static_map, fp, near=people.near,
                               map_tolerance=people.map_tolerance,
                               min_points=people.min_points)
+    track = WayTrack() if watch is not None else None  # FollowPath adds each scan
     compute = ComputePath(planner, planner_frequency=planner_frequency,
                           planner_patience=planner_patience,
                           max_planning_retries=max_planning_retries, timeout=timeout,
                           route=route, static_map=static_map, footprint=fp,
-                          watch=watch, pass_gap=people.pass_gap)
+                          watch=watch, pass_gap=people.pass_gap, track=track,
+                          predict=people.predict)
     follow = FollowPath(controller, controller_patience=controller_patience,
                         progress_distance=progress_distance, progress_time=progress_time,
                         refine_at_rest=bool(getattr(settings, "refine_at_rest", False)),
-                        settle_timeout=settle_timeout, watch=watch, people=people)
+                        settle_timeout=settle_timeout, watch=watch, people=people,
+                        track=track)
     return py_trees.composites.Parallel(
         name, policy=ParallelPolicy.SuccessOnSelected([follow], synchronise=False),
         children=[compute, follow])

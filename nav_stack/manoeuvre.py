@@ -20,7 +20,8 @@ cost-map cost along the way (clearance). Nodes are expanded in batches of the
 dozen vectorised steps. :meth:`ManoeuvrePlanner.step` runs a bounded part of it, so a
 caller can spread it over control cycles with the robot held still.
 
-With a ``goal`` pose instead of a path the search ends at that pose: within
+With a ``goal`` pose (or several, (K, 3): the nearest one reached) instead of a path
+the search ends at that pose: within
 ``lateral`` of its position, and within ``heading`` of its heading or where the turn
 in place to it is free (``turn_free``); the move set then adds fine moves (5 cm,
 0.1 rad) for the last few centimetres. :class:`ManoeuvreDrive` drives a manoeuvre
@@ -146,7 +147,7 @@ class ManoeuvrePlanner:
     def __post_init__(self) -> None:
         start = np.asarray(self.start, dtype=float).reshape(3)
         if self.goal is not None:
-            self._goals = np.asarray(self.goal, dtype=float).reshape(1, 3)
+            self._goals = np.asarray(self.goal, dtype=float).reshape(-1, 3)
             self.moves = (*self.moves, *fine_primitives())
         else:
             self._goals = self._goal_region(start, np.asarray(self.path, dtype=float))

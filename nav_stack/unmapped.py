@@ -48,6 +48,13 @@ class WaitParams:
     map_tolerance: float = 0.15
     min_points: int = 2
     pass_gap: float = 0.1
+    aside_after: float = 5.0
+    aside_reach: float = 1.0
+    aside_room: float = 0.5
+    aside_tries: int = 3
+    aside_blocked: float = 1.0
+    predict: float = 6.0
+    head_on: float = 0.7854
 
     @classmethod
     def from_section(cls, section: Any) -> WaitParams:

@@ -73,8 +73,14 @@ class _Blocked:
         self.dwa = SimpleNamespace(reset=lambda: None)
         self.events: list = []
         self.display_path = None
+        self.giving_way = False
+        self.asides: list = []  # give_way calls: (points, line)
 
     def reset(self) -> None: ...
+
+    def give_way(self, now, odo, m2o, points, local, **kw) -> bool:
+        self.asides.append((points, kw.get("line")))
+        return False
 
     def set_path(self, *args) -> None: ...
 
@@ -266,3 +272,41 @@ def test_with_no_way_round_with_room_the_plan_is_made_as_it_is_at_once():
     bb.now = 1.2
     nav.update()
     assert planner.kept == [True, False, False]
+
+
+# -- someone walking at the robot: it holds and steps aside --------------------------
+
+
+def _walker(velocity: float, until: float = 4.0):
+    """FollowPath ticked at 10 Hz with someone walking along the robot's line at
+    ``velocity`` m/s (negative: toward it), 2 m ahead of base_link at first. Returns
+    the controller, the commands and what was said."""
+    people = WaitParams(wait=30.0)
+    watch = UnmappedWatch(_map(), BOX, near=people.near, map_tolerance=people.map_tolerance,
+                          min_points=people.min_points)
+    ctl = _Blocked(False)
+    node, _, bb, _ = _setup(ctl, here=Pose2D(2.0, 0.0, 0.0), controller_patience=15.0,
+                            watch=watch, people=people)
+    cmds, said = [], set()
+    for t in np.arange(0.0, until, 0.1):
+        bb.now = float(t)
+        bb.scan_base = _line(2.0 + velocity * t, -0.2, 0.2, n=9)
+        node.tick_once()
+        cmds.append(bb.cmd_vel)
+        said.add(node.feedback_message.split(" (")[0])
+    return ctl, cmds, said
+
+
+def test_someone_walking_at_the_robot_has_it_hold_and_step_aside_off_their_line():
+    ctl, cmds, said = _walker(-0.5)
+    assert "giving way to someone walking toward the robot" in said
+    assert cmds[-1] == (0.0, 0.0) and cmds[0] == (0.2, 0.0)  # drove, then held
+    assert ctl.asides  # the step aside was asked for, along their way
+    _, line = ctl.asides[0]
+    assert line is not None and np.allclose(line[1], (-1.0, 0.0), atol=0.05)
+
+
+def test_someone_walking_ahead_the_same_way_is_followed_not_given_way_to():
+    ctl, cmds, said = _walker(+0.5)
+    assert "giving way to someone walking toward the robot" not in said
+    assert not ctl.asides and cmds[-1] == (0.2, 0.0)

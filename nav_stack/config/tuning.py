@@ -157,6 +157,27 @@ PEOPLE: Table = {
         0.1, "the robot does not wait, and drives on, while its plan goes round what is in "
         "the way, keeping the body's half width plus this from every point of it (m)",
         ge=0, le=2),
+    "predict": real(
+        6.0, "plans keep out of where the nearest person in the way walks over this long, "
+        "as they have been walking (s; 0: only where they are)", ge=0, le=60),
+    "head_on": real(
+        0.7854, "someone walking within this of straight at the robot (against its heading) "
+        "meets it head on, and it holds and steps aside for them when their walk over "
+        "people.predict comes to its body (rad)", ge=0, le=3.1416),
+    "aside_after": real(
+        5.0, "held this long for something in the way, the robot steps aside off its line "
+        "(someone walking where the robot stands) (s; 0: never)", ge=0, le=3600),
+    "aside_tries": integer(
+        3, "steps aside per wait: one blocked (they walked on into the room it was making) "
+        "is searched again from where the robot stands", ge=1, le=100),
+    "aside_blocked": real(
+        1.0, "a step aside whose next move has been blocked this long is given up (s)",
+        gt=0, le=60),
+    "aside_reach": real(
+        1.0, "the farthest from where it stands the robot steps aside to (m)", ge=0, le=5),
+    "aside_room": real(
+        0.5, "the room beside its line a person walking past needs: a spot aside with more "
+        "is no better (m)", ge=0, le=5),
 }
 
 NAVEXEC: Table = {

@@ -58,7 +58,7 @@ from nav_stack.controller.follow import dwa_step
 from nav_stack.dwa.planner import ROTATE_BLOCKED
 from nav_stack.geometry import Pose2D, angle_diff
 from nav_stack.kinematics import arc_pose
-from nav_stack.manoeuvre import ALREADY_THERE, ManoeuvreDrive, ManoeuvrePlanner
+from nav_stack.manoeuvre import ALREADY_THERE, ManoeuvreDrive, ManoeuvrePlanner, primitives
 
 #: Manoeuvres to the goal pose tried per leg before it is called impossible.
 POSE_TRIES = 2
@@ -98,8 +98,10 @@ class LineUpParams:
 class ControlStep:
     """One cycle's outcome: the command, and what the caller should know of it.
 
-    ``mode``: ``"dwa"``, ``"approach"`` (DWA toward an approach pose) or ``"axis"``
-    (the straight drive). ``dwa``: the DWA result (None on the axis). ``reached``:
+    ``mode``: ``"dwa"``, ``"approach"`` (DWA toward an approach pose), ``"axis"``
+    (the straight drive), ``"pose"`` (a manoeuvre to the goal pose) or ``"aside"``
+    (stepping aside for someone in the way: :meth:`LineUpController.give_way`).
+    ``dwa``: the DWA result (None on the axis). ``reached``:
     DWA calls the goal reached. ``reason``: why there was no valid command (None if
     there was one). ``replan``: the controller wants a fresh global plan now (a drive
     has ended). ``moving``: the command counts toward the progress check.
@@ -136,6 +138,9 @@ class LineUpState:
     pose_tries: int = 0  # manoeuvres to the goal pose started on this leg
     pose_verdict: ManoeuvrePlanner | None = None  # the same search on the map alone
     pose_verdict_why: str = ""  # why the search on the local costmap found none
+    aside_search: ManoeuvrePlanner | None = None  # to a spot out of someone's way
+    aside_drive: ManoeuvreDrive | None = None
+    aside_blocked: float = 1.0  # s the step aside may be blocked before it is given up
 
 
 class LineUpController:
@@ -217,6 +222,12 @@ class LineUpController:
         ``odo`` (``odom``) and the goal (``map``); a path must have been set."""
         s = self.state
         assert self.path is not None, "step() before set_path()"
+        if s.aside_search is not None or s.aside_drive is not None:
+            out = self._aside(now, odo, local_costmap)
+            if out is not None:
+                return out
+            self.dwa.reset()  # stood aside: a fresh plan from here
+            return ControlStep((0.0, 0.0), "aside", "stood aside", replan=True)
         if s.pose_search is not None or s.pose_drive is not None or s.pose_verdict is not None:
             out = self._pose_manoeuvre(now, odo, local_costmap)
             if out is not None:
@@ -261,6 +272,89 @@ class LineUpController:
         s.approach, s.approach_path = None, None
         self.dwa.reset()
         return True
+
+    # -- out of someone's way -----------------------------------------------------
+
+    def give_way(self, now: float, odo: Any, map_to_odom: Pose2D, points: NDArray[np.float64],
+                 local: Any, *, reach: float, room: float, gap: float, blocked: float,
+                 line: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None) -> bool:
+        """Start stepping aside for what is in the way (``points`` (M, 2), map; their
+        ``line``: origin and direction in map, or None): a manoeuvre (on the local
+        costmap, in ``odom``) to a spot within ``reach`` with more room beside their
+        line (:func:`nav_stack.give_way.aside_spots`), given up when its next move has
+        been blocked ``blocked`` s (someone walking on into the room it was making:
+        the caller may search again from there). False when there is no such spot, or
+        the robot is already stepping aside."""
+        s = self.state
+        if self.footprint is None or s.aside_search is not None or s.aside_drive is not None:
+            return False
+        from nav_stack.give_way import aside_spots
+
+        checker = self.dwa.checker
+        checker.prepare(local)
+        start = odo.pose.as_array()
+        to_odom = map_to_odom.inverse()
+        pts = to_odom.transform_points(np.asarray(points, dtype=float))
+        if line is not None:
+            c, sn = math.cos(to_odom.theta), math.sin(to_odom.theta)
+            d = np.asarray(line[1], dtype=float)
+            line = (to_odom.transform_points(np.asarray(line[0], dtype=float)[None])[0],
+                    np.array([c * d[0] - sn * d[1], sn * d[0] + c * d[1]]))
+        spots = aside_spots(start, pts, self.footprint, checker.costs, reach=reach,
+                            room=room, gap=gap, line=line)
+        if not len(spots):
+            return False
+        # at the robot's own speeds: someone is walking toward it
+        turn = min(1.0, float(getattr(self.dwa.params, "max_vel_theta", 1.0)))
+        search = ManoeuvrePlanner(start, np.zeros((0, 3)), checker.costs, lateral=0.05,
+                                  heading=math.pi, goal=spots,
+                                  moves=primitives(speed=self.speed, turn_speed=turn))
+        if search.done:
+            return False
+        s.aside_search, s.aside_blocked = search, blocked
+        self.events.append((now, f"stepping aside for what is in the way: {len(spots)} "
+                                 "spots with room beside its line"))
+        return True
+
+    def _aside(self, now: float, odo: Any, local: Any) -> ControlStep | None:
+        """One cycle of the search or the drive to the spot aside; None when over."""
+        s = self.state
+        if s.aside_search is not None:
+            search = s.aside_search
+            if not search.step(POSE_SEARCH_BATCHES):
+                return ControlStep((0.0, 0.0), "aside", "searching a way aside")
+            s.aside_search = None
+            if search.result is None:
+                self.events.append((now, f"no way aside: {search.reason}"))
+                return None
+            self.events.append((now, f"stepping aside: {search.result.describe()}"))
+            s.aside_drive = ManoeuvreDrive(search.result, odo.pose, now)
+        assert s.aside_drive is not None
+        state, cmd = self._drive(s.aside_drive, now, odo, local, s.aside_blocked)
+        if state == "over":
+            s.aside_drive = None
+            return None
+        if state == "blocked":
+            return ControlStep((0.0, 0.0), "aside", "stepping aside: blocked, waiting")
+        return ControlStep(cmd, "aside", f"stepping aside: v {cmd[0]:+.2f} w {cmd[1]:+.2f}")
+
+    def _drive(self, drive: ManoeuvreDrive, now: float, odo: Any, local: Any,
+               patience: float) -> tuple[str, tuple[float, float]]:
+        """One cycle of a manoeuvre's drive on the local costmap: its state and
+        command, ``"over"`` when done, overdue, or blocked ``patience`` s."""
+        checker = self.dwa.checker
+        checker.prepare(local)
+        state, cmd = drive.step(odo.pose, now, checker.costs)
+        overdue = now - drive.t0 > 2.0 * drive.duration + 10.0
+        if state == "done" or overdue or (
+                state == "blocked" and now - drive.blocked_since > patience):
+            return "over", (0.0, 0.0)
+        return state, cmd
+
+    @property
+    def giving_way(self) -> bool:
+        """Whether the robot is stepping aside (searching or driving)."""
+        return self.state.aside_search is not None or self.state.aside_drive is not None
 
     # -- the goal pose ------------------------------------------------------------
 
@@ -312,14 +406,9 @@ class LineUpController:
                 return self._no_pose_manoeuvre(now, search.reason or "none found")
             self.events.append((now, f"manoeuvre to the goal pose: {search.result.describe()}"))
             s.pose_drive = ManoeuvreDrive(search.result, odo.pose, now)
-        drive = s.pose_drive
-        assert drive is not None
-        checker = self.dwa.checker
-        checker.prepare(local)
-        state, cmd = drive.step(odo.pose, now, checker.costs)
-        overdue = now - drive.t0 > 2.0 * drive.duration + 10.0
-        if state == "done" or overdue or (
-                state == "blocked" and now - drive.blocked_since > self.params.blocked_patience):
+        assert s.pose_drive is not None
+        state, cmd = self._drive(s.pose_drive, now, odo, local, self.params.blocked_patience)
+        if state == "over":
             s.pose_drive = None
             self.dwa.reset()
             return None
