@@ -82,6 +82,7 @@ class FollowPath(NavBehaviour):
         self._asides = 0  # steps aside started in this wait
         self._track = track or WayTrack()  # the line of whoever is in the way
         self._oncoming_since: float | None = None  # someone walking toward the robot
+        self._aside_for_walker = False  # the robot stepped aside for them: it waits there
         self._frames: tuple[Any, Any] | None = None  # this tick's odometry and map_to_odom
         self._reset()
 
@@ -257,31 +258,37 @@ class FollowPath(NavBehaviour):
 
     def _in_their_way(self, now: float, pose: Any) -> bool:
         """Someone walks toward the robot and will be where it stands within
-        ``people.predict`` s: hold still (True) and step aside for them (up to
-        ``people.wait`` s), as for a hold, and whatever the controller would do."""
+        ``people.predict`` s: step aside for them and hold still there (True) until
+        they have passed (up to ``people.wait`` s), whatever the controller would do.
+        With nowhere to step aside to, the controller drives on as before (holding
+        would only let them walk up to the body)."""
         p = self.people
         if self.watch is None or p.predict <= 0.0:
             return False
         walker = self._track.oncoming(pose, self.watch.footprint, p.predict, p.pass_gap,
                                       p.head_on)
         if walker is None:
-            self._oncoming_since = None
+            self._oncoming_since, self._aside_for_walker = None, False
             return False
         if self._oncoming_since is None:
             self._oncoming_since = now
         if now - self._oncoming_since > p.wait:
             return False
+        if self._asides < p.aside_tries:
+            self._asides += 1
+            odo, m2o = self._frames
+            if self.controller.give_way(now, odo, m2o, walker.points,
+                                        self.get("local_costmap"), reach=p.aside_reach,
+                                        room=p.aside_room, gap=p.pass_gap,
+                                        blocked=p.aside_blocked,
+                                        line=(walker.where, walker.heading)):
+                self._aside_for_walker = True
+        if not self._aside_for_walker:
+            return False
         self._valid_at, self._progress_pose, self._progress_at = now, pose, now
         self.set("cmd_vel", (0.0, 0.0))
         self.feedback_message = (f"giving way to someone walking toward the robot "
                                  f"({np.hypot(*walker.velocity):.1f} m/s)")
-        if self._asides < p.aside_tries and not self.controller.giving_way:
-            self._asides += 1
-            odo, m2o = self._frames
-            self.controller.give_way(now, odo, m2o, walker.points, self.get("local_costmap"),
-                                     reach=p.aside_reach, room=p.aside_room, gap=p.pass_gap,
-                                     blocked=p.aside_blocked,
-                                     line=(walker.where, walker.heading))
         return True
 
     def _step_aside(self, now: float, way: Any) -> None:

@@ -75,12 +75,13 @@ class _Blocked:
         self.display_path = None
         self.giving_way = False
         self.asides: list = []  # give_way calls: (points, line)
+        self.aside_ok = False  # whether give_way finds a spot
 
     def reset(self) -> None: ...
 
     def give_way(self, now, odo, m2o, points, local, **kw) -> bool:
         self.asides.append((points, kw.get("line")))
-        return False
+        return self.aside_ok
 
     def set_path(self, *args) -> None: ...
 
@@ -277,14 +278,16 @@ def test_with_no_way_round_with_room_the_plan_is_made_as_it_is_at_once():
 # -- someone walking at the robot: it holds and steps aside --------------------------
 
 
-def _walker(velocity: float, until: float = 4.0):
+def _walker(velocity: float, until: float = 4.0, room: bool = True):
     """FollowPath ticked at 10 Hz with someone walking along the robot's line at
-    ``velocity`` m/s (negative: toward it), 2 m ahead of base_link at first. Returns
-    the controller, the commands and what was said."""
+    ``velocity`` m/s (negative: toward it), 2 m ahead of base_link at first, and
+    (``room``) a spot aside for the controller to find. Returns the controller, the
+    commands and what was said."""
     people = WaitParams(wait=30.0)
     watch = UnmappedWatch(_map(), BOX, near=people.near, map_tolerance=people.map_tolerance,
                           min_points=people.min_points)
     ctl = _Blocked(False)
+    ctl.aside_ok = room
     node, _, bb, _ = _setup(ctl, here=Pose2D(2.0, 0.0, 0.0), controller_patience=15.0,
                             watch=watch, people=people)
     cmds, said = [], set()
@@ -304,6 +307,14 @@ def test_someone_walking_at_the_robot_has_it_hold_and_step_aside_off_their_line(
     assert ctl.asides  # the step aside was asked for, along their way
     _, line = ctl.asides[0]
     assert line is not None and np.allclose(line[1], (-1.0, 0.0), atol=0.05)
+
+
+def test_with_nowhere_to_step_aside_the_robot_does_not_stand_in_their_way_waiting():
+    ctl, cmds, said = _walker(-0.5, room=False)
+    assert ctl.asides  # it looked for a spot (people.aside_tries times)
+    assert len(ctl.asides) == WaitParams().aside_tries
+    assert "giving way to someone walking toward the robot" not in said
+    assert cmds[-1] == (0.2, 0.0)  # the controller drives on (round them, or it waits)
 
 
 def test_someone_walking_ahead_the_same_way_is_followed_not_given_way_to():
