@@ -1,21 +1,24 @@
-"""Where to stand aside for someone who will not go round the robot.
+"""Getting out of the way of someone who will not go round the robot.
 
 In a hallway two people facing each other do not both wait: one steps to the side.
 A person who walks their line (a firm person, a trolley pushed straight) and finds
 the robot on it stops in front of it, and a robot that only waits for the way to
-clear waits with them. This module finds a spot off their line.
+clear waits with them. This module sees who is walking and where a robot can stand
+off their line.
 
-Their line is the way they came (:class:`WayTrack`: the track of the unmapped points
-nearest the body), or, before they have moved, the line from the point in the way
-nearest the body to base_link: they walk where the robot stands. A candidate pose, on
-a grid within ``reach`` of base_link at the robot's heading or along the line either
-way, is scored by its body's room beside that line (the least lateral distance of the
-footprint's corners from it, all on one side; 0 when the line crosses the body),
-capped at ``room`` (more is not needed), less ``travel_cost`` per metre from where the
-robot stands and a little for the cost map's cost there (away from walls). A spot
-must be free on the cost map, keep ``gap`` from every point in the way and lie on the
-robot's side of the line; only spots with at least ``gap`` more room than the robot
-has now are worth the drive.
+:class:`WayTrack` follows the clusters of unmapped scan points from scan to scan; a
+:class:`Walker` is one whose points move (a box seen from a moving robot only seems
+to). Its lane is where it will be if it walks on; :meth:`WayTrack.oncoming` is the
+walker coming head on whose lane reaches the body.
+
+:func:`aside_spots` scores candidate poses, on a grid within ``reach`` of base_link at
+the robot's heading or along the walker's line either way, by the body's room beside
+that line (the least lateral distance of the footprint's corners from it, all on one
+side; 0 when the line crosses the body), capped at ``room`` (more is not needed),
+less ``travel_cost`` per metre from where the robot stands and a little for the cost
+map's cost there (away from walls). A spot must be free on the cost map, keep ``gap``
+from every point in the way and lie on the robot's side of the line; only spots with
+at least ``gap`` more room than the robot has now are worth the drive.
 """
 
 from __future__ import annotations
@@ -51,7 +54,9 @@ def room_beside(poses: ArrayLike, footprint: ArrayLike, origin: ArrayLike,
 
 
 @dataclass
-class _Track:
+class Walker:
+    """One track of :class:`WayTrack` (map frame)."""
+
     seen: list[tuple[float, NDArray[np.float64]]]  # (time, centroid) over the span
     points: NDArray[np.float64]  # the last scan's points of it
     before: list[tuple[float, NDArray[np.float64]]]  # (time, points) over the span
@@ -60,7 +65,19 @@ class _Track:
 
     @property
     def where(self) -> NDArray[np.float64]:
+        """The last centroid."""
         return self.seen[-1][1]
+
+    def lane(self, horizon: float, step: float = 0.1) -> NDArray[np.float64]:
+        """Its last points moved along its velocity every ``step`` m over the next
+        ``horizon`` s (M, 2; none while it stands)."""
+        speed = float(np.hypot(*self.velocity))
+        n = int(speed * horizon / step)
+        if n < 1:
+            return np.empty((0, 2))
+        shifts = np.arange(1, n + 1) * step
+        d = self.velocity / speed
+        return (self.points[None, :, :] + shifts[:, None, None] * d).reshape(-1, 2)
 
 
 class WayTrack:
@@ -80,7 +97,7 @@ class WayTrack:
                  min_speed: float = 0.2, near: float = 4.0) -> None:
         self.span, self.split, self.jump = span, split, jump
         self.min_speed, self.near = min_speed, near
-        self.tracks: list[_Track] = []
+        self.tracks: list[Walker] = []
 
     def add(self, now: float, points: ArrayLike, body_gap: ArrayLike) -> None:
         """One scan's unmapped points (M, 2; in scan order) and their distances from
@@ -99,13 +116,13 @@ class WayTrack:
             c = cents[k]
             best = min(free, key=lambda i: np.hypot(*(self.tracks[i].where - c)), default=None)
             if best is None or np.hypot(*(self.tracks[best].where - c)) > self.jump:
-                self.tracks.append(_Track([(now, c)], clusters[k], [(now, clusters[k])],
+                self.tracks.append(Walker([(now, c)], clusters[k], [(now, clusters[k])],
                                           np.zeros(2)))
                 continue
             free.remove(best)
             self._update(self.tracks[best], now, c, clusters[k])
 
-    def _update(self, t: _Track, now: float, c: NDArray[np.float64],
+    def _update(self, t: Walker, now: float, c: NDArray[np.float64],
                 points: NDArray[np.float64]) -> None:
         t.seen.append((now, c))
         t.before.append((now, points))
@@ -129,26 +146,18 @@ class WayTrack:
         if speed >= self.min_speed:
             t.heading = t.velocity / speed
 
-    def walking(self) -> list[_Track]:
+    def walking(self) -> list[Walker]:
         """The tracks of those walking now."""
         return [t for t in self.tracks if np.hypot(*t.velocity) >= self.min_speed]
 
     def lane(self, horizon: float, step: float = 0.1) -> NDArray[np.float64]:
         """Where those walking will be (M, 2) over the next ``horizon`` s walking on
-        as they came: their last points moved along their velocity every ``step`` m."""
-        out = []
-        for t in self.walking():
-            speed = float(np.hypot(*t.velocity))
-            n = int(speed * horizon / step)
-            if n < 1:
-                continue
-            shifts = np.arange(1, n + 1) * step
-            d = t.velocity / speed
-            out.append((t.points[None, :, :] + shifts[:, None, None] * d).reshape(-1, 2))
+        as they came (:meth:`Walker.lane`)."""
+        out = [t.lane(horizon, step) for t in self.walking()]
         return np.concatenate(out) if out else np.empty((0, 2))
 
     def oncoming(self, pose: Any, footprint: ArrayLike, horizon: float, gap: float,
-                 head_on: float) -> _Track | None:
+                 head_on: float) -> Walker | None:
         """The nearest of those walking head on toward the robot (their way within
         ``head_on`` rad of the reverse of its heading: one crossing its way passes in
         front or behind it) whose walk over the next
@@ -161,9 +170,7 @@ class WayTrack:
             v = t.velocity / np.hypot(*t.velocity)
             if float(v @ ahead) > -math.cos(head_on) or float(v @ (here - t.where)) <= 0.0:
                 continue
-            one = WayTrack(self.span)
-            one.tracks = [t]
-            lane = np.vstack([t.points, one.lane(horizon)])
+            lane = np.vstack([t.points, t.lane(horizon)])
             d = float(signed_distance(footprint, pose.inverse().transform_points(lane)).min())
             if d <= gap and np.hypot(*(t.where - here)) < best_d:
                 best, best_d = t, float(np.hypot(*(t.where - here)))
