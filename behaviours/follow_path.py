@@ -19,14 +19,17 @@ something the map does not have within ``people.near`` of the body
 ``people.wait`` s for the way to clear, its patience and progress clocks stopped;
 the map's own walls never make it wait, nor does someone its plan goes round with
 room (:func:`nav_stack.unmapped.plan_goes_round`, ``people.pass_gap``) while the
-controller has a command. Held ``people.aside_after`` s, it steps aside once
-(:meth:`~nav_stack.controller.lineup.LineUpController.give_way`: a manoeuvre to a spot
-off the line of whoever is walking where it stands, within ``people.aside_reach``), as
-one person does for another in a hallway (for someone seen walking, never for a box),
-and waits there; a step aside they walk
-into is searched again from where it stopped, ``people.aside_tries`` in all. Once the
-way is clear it drives on; when the wait runs out, the clocks run and recovery
-follows as before.
+controller has a command. Once the way is clear it drives on; when the wait runs out,
+the clocks run and recovery follows as before.
+
+A robot gets out of the way of someone walking their line, as one person does for
+another in a hallway (:mod:`nav_stack.give_way`; for someone seen walking, never for a
+box): it steps aside (:meth:`~nav_stack.controller.lineup.LineUpController.give_way`:
+a manoeuvre to a spot off their line within ``people.aside_reach``) when a walker
+comes head on and will reach the body within ``people.predict`` s, and holds there
+until they have passed; and when it has been held ``people.aside_after`` s by someone
+who walked and now stands. A step aside they walk into is searched again from where
+it stopped, ``people.aside_tries`` in all; with nowhere to step aside to it drives on.
 """
 
 from __future__ import annotations
