@@ -53,7 +53,7 @@ class WaitParams:
     aside_room: float = 0.5
     aside_tries: int = 3
     aside_blocked: float = 1.0
-    predict: float = 6.0
+    predict: float = 0.0
     head_on: float = 0.7854
 
     @classmethod

@@ -283,7 +283,7 @@ def _walker(velocity: float, until: float = 4.0, room: bool = True):
     ``velocity`` m/s (negative: toward it), 2 m ahead of base_link at first, and
     (``room``) a spot aside for the controller to find. Returns the controller, the
     commands and what was said."""
-    people = WaitParams(wait=30.0)
+    people = WaitParams(wait=30.0, predict=6.0)  # (off by default: see README)
     watch = UnmappedWatch(_map(), BOX, near=people.near, map_tolerance=people.map_tolerance,
                           min_points=people.min_points)
     ctl = _Blocked(False)

@@ -158,8 +158,11 @@ PEOPLE: Table = {
         "the way, keeping the body's half width plus this from every point of it (m)",
         ge=0, le=2),
     "predict": real(
-        6.0, "plans keep out of where the nearest person in the way walks over this long, "
-        "as they have been walking (s; 0: only where they are)", ge=0, le=60),
+        0.0, "plans keep out of where the nearest person in the way walks over this long, "
+        "as they have been walking, and it steps aside for one coming head on whose walk "
+        "over this long reaches its body (s; 0, the default: neither; 6 s helped a small "
+        "robot among walkers and hurt a long one in generated and real buildings)",
+        ge=0, le=60),
     "head_on": real(
         0.7854, "someone walking within this of straight at the robot (against its heading) "
         "meets it head on, and it holds and steps aside for them when their walk over "
