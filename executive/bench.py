@@ -34,6 +34,7 @@ ENTRY_MODULES: tuple[str, ...] = (
     "executive.bench_amcl",
     "executive.bench_dwa",
     "executive.bench_slam",
+    "executive.bench_people",
 )
 
 Setup = Callable[[], "Callable[[], Any] | tuple[Callable[[], Any], Callable[[], None]]"]

@@ -46,3 +46,18 @@ def test_the_manoeuvre_entries_find_their_way_out_or_exhaust_the_budget(capsys) 
     for name in ("manoeuvre.corridor", "manoeuvre.dead_end"):
         line = next(x for x in out if x.startswith(name))
         assert float(line.split()[1]) > 0.0
+
+
+def test_the_people_entries_time_a_scene_with_walkers(monkeypatch) -> None:
+    """people.track tracks walkers that move; monitor.people's command is slowed by the
+    people rule (not by a stop): each entry times the work its name says."""
+    monkeypatch.setattr(bench, "ENTRY_MODULES", ("executive.bench_people",))
+    reg = bench.registry()
+    track = reg["people.track"].setup()
+    for _ in range(30):  # 3 s of scans: the tracks span their 2 s
+        out = track()
+    assert out["tracks"] >= 2 and out["unmapped_points"] > 20
+    monitor = reg["monitor.people"].setup()()
+    assert monitor["action"] == "people" and 0.0 < monitor["v"] < 0.3
+    row = bench.run_entry(reg["people.track"], quick=True).as_dict()
+    assert 0.0 < row["median_ms"] <= row["p99_ms"]
