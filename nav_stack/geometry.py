@@ -146,6 +146,11 @@ class Pose2D:
         out[..., 1] = self.y + s * p[..., 0] + c * p[..., 1]
         return out
 
+    def rotate_vectors(self, vecs: ArrayLike) -> NDArray[np.float64]:
+        """Map ``(..., 2)`` directions (velocities, headings) from this pose's frame
+        into its parent's: rotated by ``theta``, not moved."""
+        return Pose2D(0.0, 0.0, self.theta).transform_points(vecs)
+
     def distance_to(self, other: Pose2D) -> float:
         """Euclidean distance between the two positions."""
         return math.hypot(other.x - self.x, other.y - self.y)

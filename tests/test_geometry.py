@@ -105,3 +105,10 @@ def test_interpolate_takes_short_way_round():
     m = interpolate(a, b, 0.5)
     assert m.x == pytest.approx(1.0)
     assert abs(angle_diff(m.theta, math.pi)) < 1e-9
+
+
+def test_rotate_vectors_turns_directions_without_moving_them():
+    p = Pose2D(5.0, -2.0, math.pi / 2)
+    assert np.allclose(p.rotate_vectors([1.0, 0.0]), [0.0, 1.0])
+    v = np.array([[0.3, -0.4], [1.0, 2.0]])
+    assert np.allclose(p.rotate_vectors(v), p.transform_points(v) - p.transform_points([0.0, 0.0]))

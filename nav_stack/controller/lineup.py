@@ -296,10 +296,8 @@ class LineUpController:
         to_odom = map_to_odom.inverse()
         pts = to_odom.transform_points(np.asarray(points, dtype=float))
         if line is not None:
-            c, sn = math.cos(to_odom.theta), math.sin(to_odom.theta)
-            d = np.asarray(line[1], dtype=float)
-            line = (to_odom.transform_points(np.asarray(line[0], dtype=float)[None])[0],
-                    np.array([c * d[0] - sn * d[1], sn * d[0] + c * d[1]]))
+            line = (to_odom.transform_points(np.asarray(line[0], dtype=float)),
+                    to_odom.rotate_vectors(np.asarray(line[1], dtype=float)))
         spots = aside_spots(start, pts, self.footprint, checker.costs, reach=reach,
                             room=room, gap=gap, line=line)
         if not len(spots):
