@@ -38,10 +38,10 @@ class CollisionMonitor(NavBehaviour):
     WRITES = ("cmd_out", "mission")
 
     def __init__(self, footprint, params: Mapping[str, Any] | None = None,
-                 watch: Any = None, name: str = "CollisionMonitor", **limits: Any) -> None:
+                 watch: Any = None, name: str = "CollisionMonitor", **limits: float) -> None:
         super().__init__(name)
         # params: the profile's navexec.collision_monitor (CollisionRules' keywords);
-        # limits: the robot's braking (m/s²) and latency (s), the lidar's place and noise
+        # limits: the robot's braking (m/s²) and latency (s)
         self.rules = CollisionRules(footprint, **dict(params or {}), **limits)
         self.watch = watch
         self.last_action = "none"

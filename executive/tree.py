@@ -229,20 +229,15 @@ def _monitor_inputs(stack: Stack) -> tuple[Any, dict[str, float]]:
     """What the collision monitor needs to tell people from the building (a watch on
     the map, or None) and the robot's braking: the body's deceleration, the least of
     DWAPlannerROS.acc_lim_x and acc_lim_th at the body's farthest point (m/s²), and
-    the latency before it begins, one control period (s); and where its scan points
-    may really be: the lidar's place in base_link and its range noise (lidar.mount,
-    lidar.range_noise)."""
+    the latency before it begins, one control period (s)."""
     from nav_stack.footprint import circumscribed_radius
     from nav_stack.unmapped import UnmappedWatch
 
     p = stack.profile
     dwa = p.nav.dwa
     reach = circumscribed_radius(p.footprint)
-    mount = p.lidar["mount"]["translation"]
     limits = {"braking": float(min(dwa.acc_lim_x, dwa.acc_lim_th * reach)),
-              "latency": 1.0 / float(dwa.controller_frequency),
-              "sensor": (float(mount[0]), float(mount[1])),
-              "range_noise": float(p.lidar["range_noise"])}
+              "latency": 1.0 / float(dwa.controller_frequency)}
     static = _static_map(stack.global_costmap)
     if static is None:
         return None, limits

@@ -22,11 +22,7 @@ keeps its distance (``along``: along the whole horizon no point comes nearer the
 body than the nearest of the points around it is now, within the farthest the body
 moves plus ``obstacle_gap``: driving on beside a wall, never closing on it or on
 anything ahead; a near point on one side, or a noisy one, gives no licence to close
-on the other, as when the tail swings toward one jamb of a door). Both are judged
-on each point and on where it may really be: ``range_noise`` (the lidar's, one
-standard deviation) nearer the sensor (``sensor``, base_link) or farther along its
-beam; beside a corner of the body that decides which edge a point faces, and a turn
-the noise may hide a wall from is no exception. Neither skips the
+on the other, as when the tail swings toward one jamb of a door). Neither skips the
 time to collision: the points are grouped into obstacles (points closer than
 ``obstacle_gap`` to each other are one), and an excepted command is also scaled by
 the time to collision with each obstacle its arc brings nearer the body than that
@@ -116,13 +112,8 @@ class CollisionRules:
                  time_horizon: float = 1.0, steps: int = 10, min_points: int = 2,
                  sample_spacing: float | None = None, obstacle_gap: float = 0.05,
                  people_speed: float = 0.5, stop_hold: float = 1.0,
-                 braking: float = 0.0, latency: float = 0.0,
-                 sensor: tuple[float, float] = (0.0, 0.0), range_noise: float = 0.0) -> None:
+                 braking: float = 0.0, latency: float = 0.0) -> None:
         self.min_points = max(1, int(min_points))
-        if not (math.isfinite(range_noise) and range_noise >= 0.0):
-            raise ValueError(f"range_noise: must be a number >= 0 (m), got {range_noise}")
-        self.sensor = np.asarray(sensor, dtype=float).reshape(2)
-        self.range_noise = float(range_noise)
         if not (math.isfinite(stop_hold) and stop_hold >= 0.0):
             raise ValueError(f"stop_hold: must be a number >= 0 (s), got {stop_hold}")
         self.stop_hold = float(stop_hold)
@@ -300,14 +291,12 @@ class CollisionRules:
         tol = self.KEEP_TOL
         d_now = self._distance(pts)
         d_arc = self._distance(local)  # (T, m)
-        # Judged on each point and on where it may really be along its beam.
-        a_pts, a_now, a_arc, a_in = self._with_noise(pts, d_now, d_arc, inside, v, w, times)
         # Leaving: no point in the zone comes nearer than it is now, some go out.
         leaving = (np.count_nonzero(hit[-1, inside]) < np.count_nonzero(inside)
-                   and bool(np.all(a_arc[:, a_in] >= a_now[a_in] - tol)))
+                   and bool(np.all(d_arc[:, inside] >= d_now[inside] - tol)))
         if leaving:
             action = "escape"
-        elif self._keeps_distance(a_pts, a_now, a_arc, a_in, v, w):
+        elif self._keeps_distance(pts, d_now, d_arc, inside, v, w):
             action = "along"
         else:
             return (0.0, 0.0), "stop"
@@ -324,24 +313,6 @@ class CollisionRules:
             action += "+approach"
         scale = min(scale, self.slow_ratio)
         return (v * scale, w * scale), action
-
-    def _with_noise(self, pts: np.ndarray, d_now: np.ndarray, d_arc: np.ndarray,
-                    inside: np.ndarray, v: float, w: float, times: np.ndarray
-                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-        """The points (m, 2), their distances now (m,) and along the arc (T, m) and
-        whether in the zone (m,), with each point also ``range_noise`` nearer the
-        sensor and farther along its beam (as in the zone as the point itself). Near a
-        corner of the body that decides which edge a point faces: one read behind the
-        corner may be beside the edge a turn swings into it."""
-        if self.range_noise <= 0.0 or len(pts) == 0:
-            return pts, d_now, d_arc, inside
-        ray = pts - self.sensor
-        n = np.hypot(ray[:, 0], ray[:, 1])
-        u = np.divide(ray, n[:, None], out=np.zeros_like(ray), where=n[:, None] > 0.0)
-        shifted = np.vstack([pts + self.range_noise * u, pts - self.range_noise * u])
-        local = transform_points_arrays(inverse_arrays(arc_pose(v, w, times)), shifted)
-        return (np.vstack([pts, shifted]), np.concatenate([d_now, self._distance(shifted)]),
-                np.hstack([d_arc, self._distance(local)]), np.tile(inside, 3))
 
     def _keeps_distance(self, pts: np.ndarray, d_now: np.ndarray, d_arc: np.ndarray,
                         inside: np.ndarray, v: float, w: float) -> bool:

@@ -315,22 +315,3 @@ def test_the_monitor_tells_people_from_the_building_by_the_map():
         seen[name] = (py_trees.blackboard.Blackboard.get("/cmd_out")[0], node.last_action)
     assert seen["free"][1] == "people" and seen["free"][0] < 0.3
     assert seen["wall"] == (0.3, "none") and seen["no pose"] == (0.3, "none")
-
-
-def test_no_escape_that_the_lidars_noise_may_make_a_turn_into_a_corner() -> None:
-    """Zoo corridors 1032 (reference robot): a wall's end read 2 cm behind the body's
-    left rear corner, truly 1.5 mm beside its left edge. Turning clockwise takes the
-    corner away from where the points were read, and swings the edge into where the
-    wall was: with the lidar's range noise (4.5 cm along each beam, from the lidar at
-    the front) the turn is no escape and stops; backing straight off still is one."""
-    from nav_stack.collision_monitor import CollisionRules
-
-    read = np.array([[-0.676, 0.331], [-0.672, 0.342], [-0.667, 0.352], [-0.665, 0.365],
-                     [-0.666, 0.378], [-0.602, 0.409], [-0.698, 0.408], [-0.596, 0.419]])
-    noiseless = CollisionRules(FOOTPRINT)
-    noisy = CollisionRules(FOOTPRINT, sensor=(0.0958, 0.0), range_noise=0.045)
-    turn = (0.06, -0.14)
-    assert noiseless.clamp(turn, read)[1] == "escape"  # as the zoo run went: a collision
-    assert noisy.clamp(turn, read) == ((0.0, 0.0), "stop")
-    out, action = noisy.clamp((0.0, 0.2), read)  # turning the tail away from the wall
-    assert action.startswith("escape") and out[1] > 0.0
