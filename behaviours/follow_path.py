@@ -279,12 +279,7 @@ class FollowPath(NavBehaviour):
             return False
         if self._asides < p.aside_tries:
             self._asides += 1
-            odo, m2o = self._frames
-            if self.controller.give_way(now, odo, m2o, walker.points,
-                                        self.get("local_costmap"), reach=p.aside_reach,
-                                        room=p.aside_room, gap=p.pass_gap,
-                                        blocked=p.aside_blocked,
-                                        line=(walker.where, walker.heading)):
+            if self._give_way(now, walker.points, (walker.where, walker.heading)):
                 self._aside_for_walker = True
         if not self._aside_for_walker:
             return False
@@ -298,15 +293,21 @@ class FollowPath(NavBehaviour):
         """Start the controller's step aside for ``way`` (from the next cycle on)."""
         if self._frames is None:
             return
-        odo, m2o = self._frames
-        p = self.people
         est = self.get("pose")
         line = self._track.line((est.pose.x, est.pose.y), way.where) if est is not None else None
         if line is None:  # nobody who has walked: a box, or a person standing all along
             return
-        self.controller.give_way(now, odo, m2o, way.where, self.get("local_costmap"),
-                                 reach=p.aside_reach, room=p.aside_room, gap=p.pass_gap,
-                                 blocked=p.aside_blocked, line=line)
+        self._give_way(now, way.where, line)
+
+    def _give_way(self, now: float, points: Any, line: Any) -> bool:
+        """The controller's step aside from ``points`` (map) off ``line`` (origin,
+        direction), with the people parameters; whether it found a spot."""
+        odo, m2o = self._frames
+        p = self.people
+        return bool(self.controller.give_way(now, odo, m2o, points, self.get("local_costmap"),
+                                             reach=p.aside_reach, room=p.aside_room,
+                                             gap=p.pass_gap, blocked=p.aside_blocked,
+                                             line=line))
 
     def _must_settle(self, est: Any, now: float) -> bool:
         """True while a reached goal waits for the estimate refined at rest."""
