@@ -151,16 +151,12 @@ def _people_keep_out():
     description="one collision monitor check with the people rule (people walking toward it)",
 )
 def _monitor_people():
+    from executive.tree import monitor_limits
     from nav_stack.collision_monitor import CollisionRules
-    from nav_stack.footprint import circumscribed_radius
 
     profile, watch, scans, pose = _scene()
-    dwa = profile.nav.dwa
-    limits = {"braking": float(min(dwa.acc_lim_x,
-                                   dwa.acc_lim_th * circumscribed_radius(profile.footprint))),
-              "latency": 1.0 / float(dwa.controller_frequency)}
     rules = CollisionRules(profile.footprint, **dict(profile.navexec.collision_monitor),
-                           **limits)
+                           **monitor_limits(profile))
     scan = scans[25]  # the nearer walker 1.9 m ahead
     state = {"now": 0.0}
 

@@ -225,19 +225,25 @@ class _Once(py_trees.decorators.Decorator):
         return self.decorated.status
 
 
+def monitor_limits(profile: Any) -> dict[str, float]:
+    """The robot's braking for the collision monitor: the body's deceleration, the
+    least of DWAPlannerROS.acc_lim_x and acc_lim_th at the body's farthest point
+    (m/s²), and the latency before it begins, one control period (s)."""
+    from nav_stack.footprint import circumscribed_radius
+
+    dwa = profile.nav.dwa
+    reach = circumscribed_radius(profile.footprint)
+    return {"braking": float(min(dwa.acc_lim_x, dwa.acc_lim_th * reach)),
+            "latency": 1.0 / float(dwa.controller_frequency)}
+
+
 def _monitor_inputs(stack: Stack) -> tuple[Any, dict[str, float]]:
     """What the collision monitor needs to tell people from the building (a watch on
-    the map, or None) and the robot's braking: the body's deceleration, the least of
-    DWAPlannerROS.acc_lim_x and acc_lim_th at the body's farthest point (m/s²), and
-    the latency before it begins, one control period (s)."""
-    from nav_stack.footprint import circumscribed_radius
+    the map, or None) and the robot's braking (:func:`monitor_limits`)."""
     from nav_stack.unmapped import UnmappedWatch
 
     p = stack.profile
-    dwa = p.nav.dwa
-    reach = circumscribed_radius(p.footprint)
-    limits = {"braking": float(min(dwa.acc_lim_x, dwa.acc_lim_th * reach)),
-              "latency": 1.0 / float(dwa.controller_frequency)}
+    limits = monitor_limits(p)
     static = _static_map(stack.global_costmap)
     if static is None:
         return None, limits
