@@ -6,6 +6,11 @@ localisation replay, trajectory evaluation). It is per scan because all of those
 work scan by scan: ``odom[k]`` is ``odom_T_base_link`` and ``truth[k]`` is
 ``map_T_base_link`` at ``stamps[k]``, the stamp of ``scans[k]``; the scans are in the
 lidar's own frame, which sits at ``mount`` (``base_link_T_lidar``) on the robot.
+
+The scans' stamps always increase (a reader numbers them when the log's do not);
+``log_stamps`` are the stamps as the log wrote them, the ones files of poses are
+written with so that other tools (a benchmark's relations) can name the scans, and
+they may go backwards.
 """
 
 from __future__ import annotations
@@ -35,8 +40,12 @@ class DriveLog:
 
     ``truth`` is None when the log has no true or corrected pose. ``extras`` keeps
     other streams by name (for example ``"cmd_vel"``: ``(times, (v, w))``,
-    ``"qr"``: a list of ``(stamp, text)``) for tools that list or replay them.
+    ``"qr"``: a list of ``(stamp, text)``) for tools that list or replay them; the
+    keys in :attr:`PER_SCAN` hold one value per scan and are cut by :meth:`subset`.
+    ``log_stamps`` (module docstring) default to the scans' stamps.
     """
+
+    PER_SCAN = ("lines", "logger_stamps")
 
     scans: list[LaserScan]
     odom: NDArray[np.float64]
@@ -44,9 +53,15 @@ class DriveLog:
     mount: Pose2D = field(default_factory=Pose2D)
     source: str = "<memory>"
     extras: dict[str, Any] = field(default_factory=dict)
+    log_stamps: NDArray[np.float64] | None = None
 
     def __post_init__(self) -> None:
         n = len(self.scans)
+        if self.log_stamps is None:
+            self.log_stamps = self.stamps
+        self.log_stamps = np.asarray(self.log_stamps, dtype=float).reshape(-1)
+        if len(self.log_stamps) != n or not np.all(np.isfinite(self.log_stamps)):
+            raise ValueError(f"DriveLog.log_stamps must be {n} finite stamps")
         self.odom = _poses(self.odom, n, "odom")
         if self.truth is not None:
             self.truth = _poses(self.truth, n, "truth")
@@ -65,16 +80,21 @@ class DriveLog:
     def subset(self, index: Any) -> DriveLog:
         """The log restricted to the scans ``index`` picks (a slice or an index array)."""
         idx = np.arange(len(self))[index]
+        extras = dict(self.extras)
+        for key in self.PER_SCAN:
+            if key in extras:
+                extras[key] = np.asarray(extras[key])[idx]
         return DriveLog(
             [self.scans[i] for i in idx],
             self.odom[idx],
             None if self.truth is None else self.truth[idx],
             self.mount,
             self.source,
-            dict(self.extras),
+            extras,
+            self.log_stamps[idx],
         )
 
     def with_odometry(self, odom: Any) -> DriveLog:
         """The same log with other odometry (for example made noisy on purpose)."""
         return DriveLog(list(self.scans), odom, self.truth, self.mount, self.source,
-                        dict(self.extras))
+                        dict(self.extras), self.log_stamps)

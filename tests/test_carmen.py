@@ -17,6 +17,7 @@ RADISH = Path(__file__).parent / "data" / "radish"
 INTEL = RADISH / "intel-corrected-first150.log.gz"
 CSAIL = RADISH / "csail-corrected-first40.log.gz"
 FR079 = RADISH / "freiburg-079-corrected-first300.log.gz"
+FR079_RAW = Path(__file__).parent / "data" / "freiburg" / "fr079-raw-first300.log.gz"
 
 
 def raw_lines(path: Path) -> list[str]:
@@ -107,7 +108,10 @@ def test_robotlaser_line_has_its_own_angles_and_mount(tmp_path):
     log = read_carmen(p)
     np.testing.assert_allclose(log.scans[0].angles, [-1.0, -0.5, 0.0, 0.5, 1.0])
     assert log.scans[0].range_max == 20.0
-    np.testing.assert_allclose(log.truth[0], [1.0, 2.0, 0.5])
+    # No ODOM lines re-anchor it: a raw log, whose robot poses are odometry.
+    assert log.truth is None
+    np.testing.assert_allclose(log.odom[0], [1.0, 2.0, 0.5])
+    np.testing.assert_allclose(read_carmen(p, kind="corrected").truth[0], [1.0, 2.0, 0.5])
     # The laser pose is 0.2 m ahead of the robot pose along its heading: mount (0.2, 0, 0).
     assert log.mount.x == pytest.approx(0.2, abs=1e-6)
     assert log.mount.y == pytest.approx(0.0, abs=1e-6)
@@ -186,4 +190,90 @@ def test_max_scans_and_info():
     assert info["messages"]["FLASER"] == 300
     assert info["beams"] == {"360": 300}
     assert info["stamps_monotonic"] is True
-    assert 25.0 < info["path_length"] < 40.0
+    assert 25.0 < info["truth_path_m"] < 40.0
+    assert info["kind"] == "corrected" and info["odometry"].startswith("rebuilt")
+    raw = log_info(FR079_RAW)
+    assert raw["kind"] == "raw" and "truth_path_m" not in raw
+    assert raw["timestamp_first_s"] == pytest.approx(1211.520329)
+
+
+# --------------------------------------------------------------------------- log kinds
+
+def test_a_corrected_log_is_found_and_its_raw_odometry_rebuilt():
+    corrected = read_log(FR079)
+    assert corrected.extras["kind"] == "corrected"
+    assert corrected.extras["odometry"].startswith("rebuilt from the ODOM lines")
+    np.testing.assert_array_equal(corrected.truth[:, :2], np.array(
+        [[float(v) for v in f[2 + int(f[1]):4 + int(f[1])]] for f in flaser_fields(FR079)]))
+    assert not np.allclose(corrected.odom, corrected.truth, atol=0.01)
+    # The same scans in the raw log (the corrected log's stamps are the raw logger ones):
+    # their odometry steps equal the rebuilt ones.
+    raw = read_log(FR079_RAW)
+    t_raw, t_cor = raw.extras["logger_stamps"], corrected.extras["logger_stamps"]
+    near = np.abs(t_cor[:, None] - t_raw[None, :])
+    j = np.flatnonzero(near.min(axis=1) < 1e-5 * np.maximum(1.0, t_cor))
+    k = near[j].argmin(axis=1)
+    assert len(j) >= 280  # the raw excerpt ends a few scans sooner
+    from nav_stack.slam.noise import relative_motions
+
+    rebuilt = relative_motions(corrected.odom[j])
+    logged = relative_motions(raw.odom[k])
+    assert np.abs(rebuilt - logged).max() < 1e-3
+
+
+def test_a_raw_log_has_no_truth_and_keeps_its_ipc_stamps():
+    raw = read_log(FR079_RAW)
+    rows = flaser_fields(FR079_RAW)
+    assert raw.extras["kind"] == "raw" and raw.truth is None
+    n = int(rows[0][1])
+    # Odometry: the laser's pose fields (the laser sits 4 cm behind the robot's centre).
+    np.testing.assert_allclose(raw.odom[0], [float(v) for v in rows[0][2 + n:5 + n]])
+    np.testing.assert_allclose(raw.log_stamps[:3], [float(r[-3]) for r in rows[:3]])
+    np.testing.assert_allclose(raw.extras["logger_stamps"][:3], [float(r[-1]) for r in rows[:3]])
+    part = raw.subset(slice(10, 20))
+    np.testing.assert_array_equal(part.log_stamps, raw.log_stamps[10:20])
+    assert len(part.extras["logger_stamps"]) == 10
+    robot = read_carmen(FR079_RAW, mount_from_params=True)
+    np.testing.assert_allclose(robot.odom[0], [float(v) for v in rows[0][5 + n:8 + n]])
+    assert robot.mount.x == pytest.approx(-0.04)
+
+
+def test_declared_kinds_and_odometry_sources():
+    assert read_carmen(FR079, kind="raw").truth is None
+    circular = read_carmen(FR079, odometry="fields")
+    np.testing.assert_array_equal(circular.odom, circular.truth)
+    assert "circular" in circular.extras["odometry"]
+    assert read_carmen(FR079_RAW, kind="corrected").truth is not None
+    with pytest.raises(LogError, match="kind must be one of"):
+        read_carmen(FR079, kind="gmapping")
+    with pytest.raises(LogError, match="cannot be rebuilt"):
+        read_carmen(FR079_RAW, odometry="rebuilt")
+
+
+def test_corrected_log_without_odom_between_scans_falls_back_and_says_so(tmp_path):
+    # As orebro: every scan re-anchored, but no ODOM line between the anchors.
+    scan = "FLASER 3 1 2 3 {x} 0 0 {x} 0 0 {t} host {t}"
+    lines = []
+    for k in range(5):
+        lines += [scan.format(x=0.1 * k, t=k), f"ODOM {0.1 * k} 0 0 0 0 0 0 host 0"]
+    log = read_carmen(write_plain(tmp_path, lines))
+    assert log.extras["kind"] == "corrected"
+    assert "cannot rebuild the raw odometry" in log.extras["odometry"]
+    assert "0 of 4 steps have an ODOM line" in log.extras["kind_evidence"]
+    # With one ODOM line per step it is rebuilt: here the raw odometry drove 0.2 m a step.
+    lines = []
+    for k in range(5):
+        lines += [f"ODOM {0.1 * (k - 1) + 0.2} 0 0 0 0 0 {k} host {k}" if k else "",
+                  scan.format(x=0.1 * k, t=k), f"ODOM {0.1 * k} 0 0 0 0 0 0 host 0"]
+    log = read_carmen(write_plain(tmp_path, [x for x in lines if x], "b.log"))
+    assert log.extras["odometry"].startswith("rebuilt")
+    np.testing.assert_allclose(log.odom[:, 0], [0.0, 0.2, 0.4, 0.6, 0.8], atol=1e-9)
+    np.testing.assert_allclose(log.truth[:, 0], [0.0, 0.1, 0.2, 0.3, 0.4])
+
+
+def test_log_stamps_that_go_backwards_are_kept_as_written(tmp_path):
+    base = "FLASER 3 1 2 3 0 0 0 0 0 0 {t} host {t}"
+    p = write_plain(tmp_path, [base.format(t=5), base.format(t=4), base.format(t=6)])
+    log = read_carmen(p)
+    assert log.stamps.tolist() == [0.0, 1.0, 2.0]
+    assert log.log_stamps.tolist() == [5.0, 4.0, 6.0]

@@ -166,9 +166,46 @@ def _table(rows: list[dict[str, Any]], columns: list[str]) -> list[str]:
     return lines
 
 
+def format_carmen_info(info: dict[str, Any]) -> str:
+    """A CARMEN log's info (:func:`hardware.logs.carmen.carmen_info`) for the terminal,
+    with units."""
+    counts = ", ".join(f"{k} {v}" for k, v in info["messages"].items())
+    lines = [f"{info['path']}: CARMEN log, {info['lines']} lines ({counts or 'no messages'}"
+             f"; {info['params']} PARAMs, {info['comments']} comment lines)"]
+    if not info.get("scans"):
+        lines.append("no laser scans")
+        return "\n".join(lines)
+    beams = ", ".join(f"{v} x {k} beams" for k, v in info["beams"].items())
+    span = info["timestamp_last_s"] - info["timestamp_first_s"]
+    x, y, th = info["mount_m_rad"]
+    rows = [
+        ("kind", f"{info['kind']} ({info['kind_evidence']})"),
+        ("odometry", info["odometry"]),
+        ("true poses", info["truth"]),
+        ("scans", f"{info['scans']} ({beams}; {', '.join(info['laser_message'])})"),
+        ("laser", f"{info['fov_deg']:g}° field of view, returns to {info['range_max_m']:g} m "
+                  f"(largest reading {info['largest_range_m']:g} m), mounted at x {x:g} m, "
+                  f"y {y:g} m, yaw {th:g} rad"),
+        ("timestamps", f"{info['timestamp_first_s']:.6f} .. {info['timestamp_last_s']:.6f} s "
+                       f"({span:.1f} s; " + ("increasing" if info["stamps_monotonic"]
+                                             else "they go backwards") + ")"),
+        ("logger", f"{info['logger_timestamp_first_s']:.6f} .. "
+                   f"{info['logger_timestamp_last_s']:.6f} s"),
+        ("scan stamps", info["scan_stamps"]),
+        ("drive", f"{info['odometry_path_m']:.1f} m of odometry"
+                  + (f", {info['truth_path_m']:.1f} m of true poses" if "truth_path_m" in info
+                     else "")
+                  + f", over {info['extent_m'][0]:.1f} x {info['extent_m'][1]:.1f} m"),
+    ]
+    lines += [f"{name:<12} {value}" for name, value in rows]
+    return "\n".join(lines)
+
+
 def format_info(info: dict[str, Any]) -> str:
     """A recording's info dict for the terminal: scalars as ``key: value``, lists of
     records as tables, mappings on one line."""
+    if info.get("format") == "carmen":
+        return format_carmen_info(info)
     lines: list[str] = []
     if "start_s" in info and "duration_s" in info:
         lines.append(f"{info.get('path', '')}: {info.get('format', '')} "

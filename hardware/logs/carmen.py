@@ -41,16 +41,40 @@ What :func:`read_carmen` makes of it:
   centimetres below it. By default (``range_max=None``) readings within 1 % of the
   largest reading of the whole log are no returns: ``range_max`` is 0.99 × that value
   (for ``ROBOTLASER1``: its own ``max_range``).
-* **Poses.** ``truth`` = the laser lines' ``x y theta`` (``truth=False`` for a log whose
-  poses are not corrected), ``odom`` = their ``odom_*`` fields. In the Radish
-  "corrected" logs both are the corrected poses; the ODOM lines there come from the
-  original logs, in another frame and order, so they are only kept in
-  ``extras["odom_lines"]`` as ``(stamps, poses)``.
+* **What kind of log.** A *corrected* log is the output of a SLAM run (the Radish
+  "corrected" logs are GMapping's): its laser lines' ``x y theta`` are the corrected
+  trajectory, their ``odom_*`` fields repeat them, and after every scan an ODOM line
+  re-anchors the odometry at that scan's corrected pose. A *raw* log is what the robot
+  wrote: the laser lines' poses are its wheel odometry. ``kind="auto"`` calls a log
+  corrected when at least :data:`CORRECTED_FRACTION` of its scans have odometry fields
+  equal to their poses and an ODOM line right after them re-anchored there; anything
+  else is raw. ``kind="corrected"`` / ``"raw"`` say it explicitly.
+* **Poses.** ``truth`` = the laser lines' ``x y theta`` in a corrected log, None in a
+  raw one (odometry is not ground truth). ``odom``:
+
+  - ``odometry="rebuilt"`` (the default for a corrected log): the raw odometry between
+    scans taken from the ODOM lines. The last ODOM line before scan k, seen from the
+    anchor after scan k−1, is the raw motion from k−1 to k; chained from the first
+    corrected pose. Measured on freiburg-079 against its raw log, the rebuilt
+    increments match the raw laser-pose increments to 0.1 mm. When fewer than
+    :data:`CORRECTED_FRACTION` of the steps have such an ODOM line (orebro) the
+    odometry cannot be rebuilt: the reader falls back to the fields and says so.
+  - ``odometry="fields"``: the laser lines' own pose fields (the default for a raw log:
+    ``x y theta``, the laser's odometry pose, since the mount is the identity; with
+    ``mount_from_params`` the robot's ``odom_*`` fields). In a corrected log this is the
+    corrected trajectory itself, so anything scored against ``truth`` is circular;
+    ``extras["odometry"]`` says so.
+
+  ``extras["kind"]``, ``extras["odometry"]`` and ``extras["kind_evidence"]`` tell what
+  was found; all ODOM lines are kept in ``extras["odom_lines"]`` as ``(stamps, poses)``.
 * **Stamps.** The logger timestamp of each scan. ``stamps="auto"`` keeps them unless
   they go backwards or more than half of them repeat the one before (several Radish
   logs print them with 6 digits, as 0 or counting down); then it numbers the scans 0,
   1, 2, ... seconds, noting why in ``extras["stamps"]``. ``"log"`` insists on the
-  logged ones, ``"index"`` always numbers.
+  logged ones, ``"index"`` always numbers. Whatever the scans' stamps, the DriveLog's
+  ``log_stamps`` are the lines' ipc timestamps as written (the ones the SLAM
+  benchmark's relations name, which may go backwards) and ``extras["logger_stamps"]``
+  the logger timestamps.
 
 Every problem raises :class:`~hardware.logs.errors.LogError` with the file and line.
 
@@ -76,9 +100,10 @@ import numpy as np
 from hardware.logs.errors import LogError
 from nav_stack.drivelog import DriveLog
 from nav_stack.errors import finite_floats
-from nav_stack.geometry import Pose2D
+from nav_stack.geometry import Pose2D, angle_diff, compose_arrays, inverse_arrays
 from nav_stack.inputs import InputLimitError, open_decompressed, read_line
 from nav_stack.scan import LaserScan
+from nav_stack.slam.noise import chain
 
 #: Laser messages per laser: the old and the new format.
 LASER_MESSAGES: dict[str, tuple[str, ...]] = {
@@ -86,6 +111,12 @@ LASER_MESSAGES: dict[str, tuple[str, ...]] = {
     "rear": ("RLASER", "ROBOTLASER2"),
 }
 STAMP_MODES: tuple[str, ...] = ("auto", "log", "index")
+#: What a log may be declared as (``kind``) and where its odometry comes from.
+KINDS: tuple[str, ...] = ("auto", "corrected", "raw")
+ODOMETRY_SOURCES: tuple[str, ...] = ("auto", "rebuilt", "fields")
+#: Fraction of scans that must show a corrected log's signs (module docstring), and of
+#: steps that must have an ODOM line, for the odometry to be rebuilt.
+CORRECTED_FRACTION = 0.9
 #: Readings within this fraction of the log's largest reading count as no return.
 NO_RETURN_FRACTION = 0.01
 
@@ -99,6 +130,8 @@ class _LaserLine:
     pose: tuple[float, float, float]
     odom: tuple[float, float, float]
     stamp: float
+    ipc: float = 0.0
+    odom_before: int = -1  # index of the last ODOM line before this scan
     start_angle: float | None = None  # ROBOTLASER1 only
     resolution: float | None = None
     max_range: float | None = None
@@ -176,7 +209,8 @@ def _parse_old_laser(tok: list[str], where: str) -> _LaserLine:
     ranges = np.array(_floats(tok[2 : 2 + n], where, "ranges"))
     p = _floats(tok[2 + n : 2 + n + 6], where, "poses")
     stamp = _floats([tok[2 + n + 8]], where, "logger timestamp")[0]
-    return _LaserLine(0, ranges, (p[0], p[1], p[2]), (p[3], p[4], p[5]), stamp)
+    ipc = _floats([tok[2 + n + 6]], where, "timestamp")[0]
+    return _LaserLine(0, ranges, (p[0], p[1], p[2]), (p[3], p[4], p[5]), stamp, ipc)
 
 
 def _parse_robotlaser(tok: list[str], where: str) -> _LaserLine:
@@ -196,12 +230,14 @@ def _parse_robotlaser(tok: list[str], where: str) -> _LaserLine:
     ranges = np.array(_floats(tok[9 : 9 + n], where, "ranges"))
     p = _floats(tok[k : k + 6], where, "poses")
     stamp = _floats([tok[need - 1]], where, "logger timestamp")[0]
+    ipc = _floats([tok[need - 3]], where, "timestamp")[0]
     return _LaserLine(
         0,
         ranges,
         (p[3], p[4], p[5]),
         (p[3], p[4], p[5]),
         stamp,
+        ipc,
         start_angle=start,
         resolution=res,
         max_range=max_range,
@@ -228,6 +264,7 @@ def _parse(path: Path, messages: tuple[str, ...], max_scans: int | None) -> _Par
             parse = _parse_robotlaser if kind.startswith("ROBOTLASER") else _parse_old_laser
             laser = parse(tok, where)
             laser.line = n
+            laser.odom_before = len(out.odom_poses) - 1
             out.lasers.append(laser)
         elif kind == "ODOM":
             if len(tok) < 10:
@@ -291,13 +328,68 @@ def _stamps(lasers: list[_LaserLine], mode: str, path: Path) -> tuple[np.ndarray
     return logged, "log"
 
 
+def _same_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Per row: do poses ``a`` and ``b`` (N, 3) agree to the digits a log prints?"""
+    tol = 1e-4 + 1e-5 * np.abs(a)
+    d = np.abs(a - b)
+    d[:, 2] = np.abs(np.asarray(angle_diff(a[:, 2], b[:, 2])))
+    return np.all(d <= tol, axis=1)
+
+
+@dataclass
+class _Odometry:
+    """What the lines say about the log's kind, and the odometry rebuilt if it can be."""
+
+    fields_equal: int
+    anchored: int
+    covered: int
+    steps: int
+    rebuilt: np.ndarray | None
+
+    def corrected(self, scans: int) -> bool:
+        return min(self.fields_equal, self.anchored) >= CORRECTED_FRACTION * scans
+
+    def evidence(self, scans: int) -> str:
+        return (f"{self.fields_equal} of {scans} scans have odometry fields equal to their "
+                f"poses, {self.anchored} are re-anchored by the ODOM line after them, "
+                f"{self.covered} of {self.steps} steps have an ODOM line")
+
+
+def _odometry(lasers: list[_LaserLine], odom_poses: list[tuple[float, float, float]]
+              ) -> _Odometry:
+    """Corrected-log evidence and the raw odometry rebuilt from the ODOM lines (module
+    docstring)."""
+    n = len(lasers)
+    pose = np.array([las.pose for las in lasers], dtype=float)
+    fields = np.array([las.odom for las in lasers], dtype=float)
+    op = np.array(odom_poses, dtype=float).reshape(-1, 3)
+    before = np.array([las.odom_before for las in lasers], dtype=np.intp)
+    after = before + 1  # the ODOM line right after each scan: its anchor, if re-anchored
+    limit = np.append(before[1:], len(op) - 1)  # it must come before the next scan
+    has = after <= limit
+    anchored = np.zeros(n, dtype=bool)
+    anchored[has] = _same_pose(op[after[has]], pose[has])
+    # Step k-1 -> k: a re-anchored k-1 and an ODOM line after its anchor, before scan k.
+    covered = anchored[:-1] & (before[1:] > after[:-1])
+    equal = int(_same_pose(fields, pose).sum())
+    steps = max(0, n - 1)
+    rebuilt = None
+    if n and covered.sum() >= CORRECTED_FRACTION * steps:
+        u = np.zeros((steps, 3))
+        k = np.flatnonzero(covered)
+        u[k] = compose_arrays(inverse_arrays(op[after[k]]), op[before[k + 1]])
+        rebuilt = chain(pose[0], u)
+    return _Odometry(equal, int(anchored.sum()), int(covered.sum()), steps, rebuilt)
+
+
 def read_carmen(
     path: str | os.PathLike[str],
     *,
     laser: str = "front",
     range_max: float | None = None,
     stamps: str = "auto",
-    truth: bool = True,
+    kind: str = "auto",
+    odometry: str = "auto",
     max_scans: int | None = None,
     mount_from_params: bool = False,
 ) -> DriveLog:
@@ -305,8 +397,9 @@ def read_carmen(
 
     ``laser`` ``"front"`` (FLASER / ROBOTLASER1) or ``"rear"`` (RLASER / ROBOTLASER2);
     ``range_max`` (m) overrides the no-return detection; ``stamps`` one of
-    :data:`STAMP_MODES`; ``truth`` whether the laser lines' poses are a reference
-    trajectory; ``max_scans`` stops after that many scans (the rest is still checked);
+    :data:`STAMP_MODES`; ``kind`` one of :data:`KINDS` (is the log corrected or raw?)
+    and ``odometry`` one of :data:`ODOMETRY_SOURCES` (module docstring); ``max_scans``
+    stops after that many scans (the rest is still checked);
     ``mount_from_params`` places the laser by the log's PARAMs (module docstring).
     """
     p = Path(path)
@@ -314,9 +407,19 @@ def read_carmen(
         raise LogError(f"{p}: laser must be one of {sorted(LASER_MESSAGES)}, got {laser!r}")
     if stamps not in STAMP_MODES:
         raise LogError(f"{p}: stamps must be one of {STAMP_MODES}, got {stamps!r}")
+    if kind not in KINDS:
+        raise LogError(f"{p}: kind must be one of {KINDS}, got {kind!r}")
+    if odometry not in ODOMETRY_SOURCES:
+        raise LogError(f"{p}: odometry must be one of {ODOMETRY_SOURCES}, got {odometry!r}")
     if range_max is not None and not (math.isfinite(range_max) and range_max > 0):
         raise LogError(f"{p}: range_max must be a positive number of metres, got {range_max}")
     parsed = _parse(p, LASER_MESSAGES[laser], max_scans)
+    return _drivelog(p, parsed, laser, range_max, stamps, kind, odometry, mount_from_params)
+
+
+def _drivelog(p: Path, parsed: _Parsed, laser: str, range_max: float | None, stamps: str,
+              kind: str, odometry: str, mount_from_params: bool) -> DriveLog:
+    """The DriveLog of a parsed file (:func:`read_carmen`'s arguments, checked)."""
     lasers = parsed.lasers
     if any(las.start_angle is not None for las in lasers):
         # New logs write each scan twice (ROBOTLASER and the old format): keep the one
@@ -357,17 +460,44 @@ def read_carmen(
             )
         )
     poses = np.array([las.pose for las in lasers])
-    odom = np.array([las.odom for las in lasers])
+    found = _odometry(lasers, parsed.odom_poses)
+    is_corrected = found.corrected(len(lasers)) if kind == "auto" else kind == "corrected"
+    source = odometry if odometry != "auto" else "rebuilt" if is_corrected else "fields"
+    if source == "rebuilt" and found.rebuilt is None:
+        if odometry == "rebuilt":
+            raise LogError(f"{p}: the raw odometry cannot be rebuilt from the ODOM lines "
+                           f"({found.evidence(len(lasers))})")
+        source = "fields"
+    use_robot_fields = mount_from_params and first.laser_pose is None
+    if source == "rebuilt":
+        odom = found.rebuilt
+        said = (f"rebuilt from the ODOM lines between scans ({found.covered} of "
+                f"{found.steps} steps)")
+    else:
+        odom = np.array([las.odom for las in lasers]) if use_robot_fields else poses
+        said = "the laser lines' " + ("odom_x odom_y odom_theta" if use_robot_fields
+                                      else "x y theta") + " fields"
+        if is_corrected:
+            said += (" (they are the corrected poses: anything scored against the truth is "
+                     "circular" + ("; the ODOM lines cannot rebuild the raw odometry"
+                                   if found.rebuilt is None else "") + ")")
+    truth = poses if is_corrected else None
     extras: dict[str, Any] = {
         "format": "carmen",
         "laser_message": sorted({_kind_of(las) for las in lasers}),
         "stamps": stamp_source,
+        "kind": "corrected" if is_corrected else "raw",
+        "kind_evidence": ("declared" if kind != "auto" else "detected") + ": "
+        + found.evidence(len(lasers)),
+        "odometry": said,
         "lines": [las.line for las in lasers],
+        "logger_stamps": np.array([las.stamp for las in lasers]),
         "params": dict(parsed.params),
         "odom_lines": (np.array(parsed.odom_stamps), np.array(parsed.odom_poses).reshape(-1, 3)),
     }
     try:
-        return DriveLog(scans, odom, poses if truth else None, mount, str(p), extras)
+        return DriveLog(scans, odom, truth, mount, str(p), extras,
+                        log_stamps=np.array([las.ipc for las in lasers]))
     except ValueError as exc:
         raise LogError(f"{p}: {exc}") from None
 
@@ -377,10 +507,11 @@ def _kind_of(las: _LaserLine) -> str:
 
 
 def carmen_info(path: str | os.PathLike[str]) -> dict[str, Any]:
-    """What a CARMEN log holds: message counts, lasers (beams, ranges), time span, PARAMs."""
+    """What a CARMEN log holds, with units in the keys: message counts, what kind of log
+    it is and where its odometry and true poses come from, the laser, the time span of
+    both timestamps and the length of the drive."""
     p = Path(path)
     parsed = _parse(p, LASER_MESSAGES["front"], None)
-    lasers = parsed.lasers
     info: dict[str, Any] = {
         "path": str(p),
         "format": "carmen",
@@ -388,24 +519,40 @@ def carmen_info(path: str | os.PathLike[str]) -> dict[str, Any]:
         "messages": dict(sorted(parsed.counts.items())),
         "comments": len(parsed.comments),
         "params": len(parsed.params),
+        "scans": len(parsed.lasers),
     }
-    if lasers:
-        beams = Counter(int(las.ranges.size) for las in lasers)
-        stamps = np.array([las.stamp for las in lasers])
-        poses = np.array([las.pose for las in lasers])
-        step = np.hypot(*np.diff(poses[:, :2], axis=0).T) if len(poses) > 1 else np.zeros(0)
-        info.update(
-            {
-                "scans": len(lasers),
-                "beams": {str(k): v for k, v in sorted(beams.items())},
-                "largest_range": float(max(las.ranges.max() for las in lasers)),
-                "first_stamp": float(stamps[0]),
-                "last_stamp": float(stamps[-1]),
-                "stamps_monotonic": bool(np.all(np.diff(stamps) >= 0)),
-                "path_length": float(step.sum()),
-                "extent": [float(v) for v in np.ptp(poses[:, :2], axis=0)],
-            }
-        )
-    else:
-        info["scans"] = 0
+    if not parsed.lasers:
+        return info
+    log = _drivelog(p, parsed, "front", None, "auto", "auto", "auto", False)
+    lasers = parsed.lasers
+    beams = Counter(len(s) for s in log.scans)
+    angles = log.scans[0].angles
+    ipc, logger = log.log_stamps, log.extras["logger_stamps"]
+
+    def length(poses: np.ndarray) -> float:
+        return float(np.hypot(*np.diff(poses[:, :2], axis=0).T).sum()) if len(poses) > 1 else 0.0
+
+    info.update({
+        "kind": log.extras["kind"],
+        "kind_evidence": log.extras["kind_evidence"],
+        "odometry": log.extras["odometry"],
+        "truth": ("the laser lines' x y theta (the corrected trajectory)"
+                  if log.truth is not None else "none (a raw log's poses are odometry)"),
+        "laser_message": log.extras["laser_message"],
+        "beams": {str(k): v for k, v in sorted(beams.items())},
+        "fov_deg": round(math.degrees(float(angles[-1] - angles[0])), 3) if len(angles) else 0.0,
+        "range_max_m": round(float(log.scans[0].range_max), 3),
+        "largest_range_m": float(max(las.ranges.max() for las in lasers if las.ranges.size)),
+        "mount_m_rad": [round(v, 6) for v in log.mount.as_array().tolist()],
+        "timestamp_first_s": float(ipc[0]),
+        "timestamp_last_s": float(ipc[-1]),
+        "logger_timestamp_first_s": float(logger[0]),
+        "logger_timestamp_last_s": float(logger[-1]),
+        "stamps_monotonic": bool(np.all(np.diff(ipc) >= 0)),
+        "scan_stamps": log.extras["stamps"],
+        "odometry_path_m": round(length(log.odom), 3),
+        "extent_m": [round(float(v), 3) for v in np.ptp(log.odom[:, :2], axis=0)],
+    })
+    if log.truth is not None:
+        info["truth_path_m"] = round(length(log.truth), 3)
     return info
