@@ -40,6 +40,8 @@ kind               limit                      why
                                               a real FLASER line is 1-4 KB
 ``trajectory``     64 MiB                     ~40 B per pose: 1.6 million poses,
                                               46 h at 10 Hz (one pose per scan)
+``relations``      64 MiB                     ~80 B per relation: 800 000; the
+                                              freiburg-079 file has 1685 (133 KB)
 ``qr_image``       64 MiB; 64 Mpx decoded     a floor-camera frame (PNG/JPEG) is
                    (:data:`QR_MAX_PIXELS`)    0.1-10 MB; an 8K frame is 33 Mpx
 ``lidar_capture``  1 GiB (read as a stream)   the LD06 sends 17.6 KB/s (375 packets
@@ -106,6 +108,7 @@ LIMITS: dict[str, InputKind] = _kinds(
     InputKind("carmen_log", "CARMEN log", 1 * GiB),
     InputKind("carmen_line", "CARMEN log line", 4 * MiB),
     InputKind("trajectory", "trajectory file", 64 * MiB),
+    InputKind("relations", "relations file (SLAM benchmark)", 64 * MiB),
     InputKind("qr_image", "QR camera image", 64 * MiB),
     InputKind("lidar_capture", "lidar capture (LD06 serial bytes)", 1 * GiB),
     InputKind("bag", "ROS bag file (ROS 1 .bag, MCAP or sqlite3)", 64 * GiB),

@@ -296,8 +296,8 @@ def test_the_limits_are_one_documented_table() -> None:
     import nav_stack.maps as maps
 
     assert set(inputs.LIMITS) == {"yaml", "map_yaml", "map_image", "carmen_log",
-                                  "carmen_line", "trajectory", "qr_image", "lidar_capture",
-                                  "bag"}
+                                  "carmen_line", "trajectory", "relations", "qr_image",
+                                  "lidar_capture", "bag"}
     for key, kind in inputs.LIMITS.items():
         assert f"``{key}``" in inputs.__doc__ and kind.key == key and kind.limit > 0
     assert inputs.LIMITS["yaml"].limit == 4 * 2**20

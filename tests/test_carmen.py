@@ -12,6 +12,7 @@ import pytest
 from hardware.logs import is_carmen, log_info, read_log
 from hardware.logs.carmen import read_carmen
 from hardware.logs.errors import LogError
+from nav_stack.geometry import Pose2D
 
 RADISH = Path(__file__).parent / "data" / "radish"
 INTEL = RADISH / "intel-corrected-first150.log.gz"
@@ -207,7 +208,8 @@ def test_a_corrected_log_is_found_and_its_raw_odometry_rebuilt():
         [[float(v) for v in f[2 + int(f[1]):4 + int(f[1])]] for f in flaser_fields(FR079)]))
     assert not np.allclose(corrected.odom, corrected.truth, atol=0.01)
     # The same scans in the raw log (the corrected log's stamps are the raw logger ones):
-    # their odometry steps equal the rebuilt ones.
+    # the odometry steps of its laser equal the rebuilt ones (the corrected poses are the
+    # laser's).
     raw = read_log(FR079_RAW)
     t_raw, t_cor = raw.extras["logger_stamps"], corrected.extras["logger_stamps"]
     near = np.abs(t_cor[:, None] - t_raw[None, :])
@@ -217,7 +219,9 @@ def test_a_corrected_log_is_found_and_its_raw_odometry_rebuilt():
     from nav_stack.slam.noise import relative_motions
 
     rebuilt = relative_motions(corrected.odom[j])
-    logged = relative_motions(raw.odom[k])
+    from nav_stack.geometry import compose_arrays
+
+    logged = relative_motions(compose_arrays(raw.odom[k], raw.mount.as_array()))
     assert np.abs(rebuilt - logged).max() < 1e-3
 
 
@@ -226,8 +230,13 @@ def test_a_raw_log_has_no_truth_and_keeps_its_ipc_stamps():
     rows = flaser_fields(FR079_RAW)
     assert raw.extras["kind"] == "raw" and raw.truth is None
     n = int(rows[0][1])
-    # Odometry: the laser's pose fields (the laser sits 4 cm behind the robot's centre).
-    np.testing.assert_allclose(raw.odom[0], [float(v) for v in rows[0][2 + n:5 + n]])
+    # Odometry: the robot's fields; the laser sits where the lines put it, 4 cm behind
+    # the robot's centre (the log's robot_frontlaser_offset).
+    np.testing.assert_allclose(raw.odom[0], [float(v) for v in rows[0][5 + n:8 + n]])
+    assert (raw.mount.x, raw.mount.y, raw.mount.theta) == (-0.04, 0.0, 0.0)
+    laser = [Pose2D(*o).compose(raw.mount).as_array() for o in raw.odom[:20]]
+    np.testing.assert_allclose(laser, [[float(v) for v in r[2 + n:5 + n]] for r in rows[:20]],
+                               atol=2e-6)
     np.testing.assert_allclose(raw.log_stamps[:3], [float(r[-3]) for r in rows[:3]])
     np.testing.assert_allclose(raw.extras["logger_stamps"][:3], [float(r[-1]) for r in rows[:3]])
     part = raw.subset(slice(10, 20))

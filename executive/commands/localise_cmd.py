@@ -30,7 +30,12 @@ from typing import Any
 
 import numpy as np
 
-from executive.commands.map_cmd import noisy_from_truth, read_recording, write_trajectory_atomic
+from executive.commands.map_cmd import (
+    add_log_arguments,
+    noisy_from_truth,
+    read_recording,
+    write_log_trajectory,
+)
 from executive.profile_args import add_robot_argument, load_robot
 from nav_stack.errors import InputError
 from nav_stack.outputs import check_output_path
@@ -97,7 +102,7 @@ def _run(args: argparse.Namespace) -> int:
         check_output_path(args.trajectory, "--trajectory")
     profile = load_robot(args)
     grid = load_map(args.map)
-    log = read_recording(args.log)
+    log = read_recording(args.log, args)
     if len(log) == 0:
         raise InputError(f"{args.log}: no scans")
     odom = log.odom
@@ -126,7 +131,7 @@ def _run(args: argparse.Namespace) -> int:
         "initial": list(initial),
         "converged_std": args.converged_std,
         "converged_at_scan": converged,
-        "converged_at_stamp": None if converged is None else float(log.stamps[converged]),
+        "converged_at_stamp": None if converged is None else float(log.log_stamps[converged]),
         "final_std": float(std[-1]),
         "seconds": round(seconds, 3),
     }
@@ -137,10 +142,10 @@ def _run(args: argparse.Namespace) -> int:
             after[converged:] = True
         report["error_after_convergence"] = _errors(poses, log.truth, after)
     if args.trajectory:
-        write_trajectory_atomic(args.trajectory, log.stamps, poses,
-                                f"navexec localise: {args.log} on {args.map}")
+        write_log_trajectory(args.trajectory, log, poses,
+                             f"navexec localise: {args.log} on {args.map}")
     if args.json:
-        report["trajectory"] = np.column_stack([log.stamps, poses]).round(6).tolist()
+        report["trajectory"] = np.column_stack([log.log_stamps, poses]).round(6).tolist()
         print(json.dumps(report, indent=2))
     else:
         print(f"{args.log}: {len(log)} scans, {report['updates']} filter updates "
@@ -183,6 +188,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--converged-std", type=float, default=0.15,
                    help="position std of the particle set that counts as converged, m")
     p.add_argument("--trajectory", metavar="PATH", help="write the poses (t x y theta)")
+    add_log_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run)
 

@@ -17,7 +17,11 @@ Sub-commands (``navexec map <sub>``), each added by one function in
   relative pose error (Kümmerle et al. 2009) of one trajectory against another. Each is
   a trajectory file (``t x y theta`` per line, :mod:`nav_stack.slam.trajectory`) or a
   recording: as the estimate its odometry (``--noisy-odometry SEED``: made noisy from
-  its true poses first), as the reference its true poses.
+  its true poses first), as the reference its true poses. An estimate equal to the
+  reference pose for pose is reported as circular.
+* ``eval ESTIMATE --relations FILE [--json]``: the same metric over a benchmark's
+  ground-truth relations (:mod:`nav_stack.slam.relations`), matched to the estimate's
+  stamps exactly (a recording's: the stamps its log wrote).
 """
 
 from __future__ import annotations
@@ -127,23 +131,50 @@ def _is_recording(path: str) -> bool:
     return is_carmen(p) or p.is_dir() or p.suffix.lower() in (".bag", ".mcap", ".db3")
 
 
-def read_recording(path: str) -> Any:
-    """:func:`hardware.logs.read_log` with its errors as :class:`InputError` (exit 2)."""
-    from hardware.logs import read_log
+def add_log_arguments(p: argparse.ArgumentParser) -> None:
+    """``--log-kind`` and ``--log-odometry``: how a CARMEN log is read
+    (:mod:`hardware.logs.carmen`); ignored for bags."""
+    from hardware.logs.carmen import KINDS, ODOMETRY_SOURCES
+
+    p.add_argument("--log-kind", choices=KINDS, default="auto",
+                   help="CARMEN logs: corrected (its poses are a SLAM result, the truth) or "
+                   "raw (its poses are odometry); auto detects it (default)")
+    p.add_argument("--log-odometry", choices=ODOMETRY_SOURCES, default="auto",
+                   help="CARMEN logs: odometry rebuilt from the ODOM lines (the default for "
+                   "a corrected log) or the laser lines' pose fields (a raw log's)")
+
+
+def read_recording(path: str, args: argparse.Namespace | None = None) -> Any:
+    """:func:`hardware.logs.read_log` with its errors as :class:`InputError` (exit 2);
+    ``args`` with :func:`add_log_arguments`' options says how to read a CARMEN log."""
+    from hardware.logs import is_carmen, read_log
     from hardware.logs.errors import LogError
 
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file or folder")
+    options: dict[str, Any] = {}
+    if args is not None and is_carmen(path):
+        options = {"kind": getattr(args, "log_kind", "auto"),
+                   "odometry": getattr(args, "log_odometry", "auto")}
     try:
-        return read_log(path)
+        return read_log(path, **options)
     except LogError as exc:
         raise InputError(str(exc)) from None
     except ImportError as exc:  # a reader that is not installed
         raise InputError(f"{path}: cannot read this kind of recording here ({exc})") from None
 
 
+def write_log_trajectory(path: str | os.PathLike[str], log: Any, poses: Any,
+                         comment: str = "") -> Path:
+    """A trajectory of one pose per scan of ``log``, stamped as the log wrote its scans
+    (for CARMEN logs: the ipc timestamp, then the logger's as a fifth column)."""
+    return write_trajectory_atomic(path, log.log_stamps, poses, comment,
+                                   second_stamps=log.extras.get("logger_stamps"))
+
+
 def write_trajectory_atomic(path: str | os.PathLike[str], stamps: Any, poses: Any,
-                            comment: str = "", what: str = "--trajectory") -> Path:
+                            comment: str = "", what: str = "--trajectory",
+                            second_stamps: Any = None) -> Path:
     """:func:`nav_stack.slam.trajectory.write_trajectory`, but through a temporary file
     and a rename (:func:`nav_stack.outputs.write_atomic`): a crash leaves the old file
     or the new one, never half of one. An :class:`OSError` becomes an
@@ -151,7 +182,8 @@ def write_trajectory_atomic(path: str | os.PathLike[str], stamps: Any, poses: An
     from nav_stack.slam.trajectory import write_trajectory
 
     with tempfile.TemporaryDirectory(prefix="navexec-trajectory-") as scratch:
-        draft = write_trajectory(Path(scratch) / "trajectory.txt", stamps, poses, comment)
+        draft = write_trajectory(Path(scratch) / "trajectory.txt", stamps, poses, comment,
+                                 second_stamps)
         try:
             return write_atomic(path, draft.read_bytes())
         except OSError as exc:
@@ -374,7 +406,7 @@ def _run_build(args: argparse.Namespace) -> int:  # --resolution, --max-range: c
         check_output_path(args.trajectory, "--trajectory")
     if args.rrd:
         check_output_path(args.rrd, "--rrd")
-    log = read_recording(args.input)
+    log = read_recording(args.input, args)
     if args.limit is not None:
         if args.limit < 2:
             raise InputError(f"--limit must be at least 2 scans, got {args.limit}")
@@ -389,6 +421,9 @@ def _run_build(args: argparse.Namespace) -> int:  # --resolution, --max-range: c
     recorder = _BuildRecorder(args.rrd) if args.rrd else None
 
     say(f"{args.input}: {len(log)} scans; poses from {args.poses}")
+    if log.extras.get("kind"):
+        say(f"{log.extras['kind']} log; odometry: {log.extras['odometry']}; true poses: "
+            + ("the corrected trajectory" if log.truth is not None else "none"))
     try:
         built = build_map_from_log(log, args.poses, args.resolution, odom, args.max_range,
                                    say, recorder, anchor=args.anchor)
@@ -397,16 +432,17 @@ def _run_build(args: argparse.Namespace) -> int:  # --resolution, --max-range: c
     except ValueError as exc:
         raise InputError(str(exc)) from None
     poses = built["poses"]
-    stamps = log.stamps
     if args.trajectory:
-        write_trajectory_atomic(args.trajectory, stamps, poses,
-                                f"poses: {args.poses}; from {args.input}")
+        write_log_trajectory(args.trajectory, log, poses,
+                             f"poses: {args.poses}; from {args.input}")
     counts = grid.counts()
     report: dict[str, Any] = {
         "input": args.input,
         "scans": len(log),
         "poses": args.poses,
         "noisy_odometry_seed": args.noisy_odometry,
+        "log_kind": log.extras.get("kind"),
+        "odometry": log.extras.get("odometry"),
         "map": str(out),
         "image": str(out.parent / image_name),
         "width": grid.width,
@@ -487,7 +523,9 @@ def _register_build(sub: Any) -> None:
                    help="estimate: express the map in the frame of the recording's pose "
                    "estimate (/amcl_pose; the frame the QR codes define) instead of where the "
                    "first scan was taken")
-    p.add_argument("--trajectory", metavar="PATH", help="also write the poses (t x y theta)")
+    p.add_argument("--trajectory", metavar="PATH", help="also write the poses (t x y theta; "
+                   "t the log's own stamps, for CARMEN logs then the logger's)")
+    add_log_arguments(p)
     p.add_argument("--rrd", metavar="PATH", help="write a Rerun recording of the build")
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_build)
@@ -552,38 +590,96 @@ def _register_clean(sub: Any) -> None:
 # --------------------------------------------------------------------------- eval
 
 
-def _trajectory_of(path: str, role: str, seed: int | None) -> tuple[np.ndarray, np.ndarray, str]:
-    """(stamps, poses, what) of a trajectory file or a recording (module docstring)."""
+def _trajectory_of(path: str, role: str, seed: int | None, args: argparse.Namespace,
+                   stamps: str = "scan") -> tuple[np.ndarray, np.ndarray, str]:
+    """(stamps, poses, what) of a trajectory file or a recording (module docstring);
+    a recording's stamps are its scans' (``"scan"``, always increasing) or the ones the
+    log wrote (``"log"``: the ipc timestamps of a CARMEN log)."""
     from nav_stack.slam.trajectory import read_trajectory
 
     if _is_recording(path):
-        log = read_recording(path)
+        log = read_recording(path, args)
+        t = log.log_stamps if stamps == "log" else log.stamps
         if role == "reference":
             if log.truth is None:
-                raise InputError(f"{path}: the reference recording has no true poses")
-            return log.stamps, log.truth, "recorded true poses"
+                raise InputError(f"{path}: the reference recording has no true poses"
+                                 + _raw_hint(log))
+            return t, log.truth, "recorded true poses"
         if seed is not None:
-            return log.stamps, noisy_from_truth(log, seed, path), f"noisy odometry (seed {seed})"
-        return log.stamps, log.odom, "recorded odometry"
+            return t, noisy_from_truth(log, seed, path), f"noisy odometry (seed {seed})"
+        what = "recorded odometry"
+        if log.extras.get("odometry"):
+            what += f": {log.extras['odometry']}"
+        return t, log.odom, what
     if role == "estimate" and seed is not None:
         raise InputError("--noisy-odometry applies to a recording as the estimate only")
     t, p = read_trajectory(path)
     return t, p, "trajectory file"
 
 
+def _raw_hint(log: Any) -> str:
+    if log.extras.get("kind") == "raw":
+        return " (a raw CARMEN log: its poses are odometry; score it with --relations)"
+    return ""
+
+
+def _format_relations(score: dict[str, Any]) -> str:
+    return "\n".join([
+        f"relations: {score['relations_used']} of {score['relations_total']} matched by stamp",
+        f"translational error {score['trans_mean_m']:.4f} ± {score['trans_std_m']:.4f} m "
+        f"(max {score['trans_max_m']:.4f} m); squared {score['trans_sq_mean_m2']:.4f} ± "
+        f"{score['trans_sq_std_m2']:.4f} m²",
+        f"rotational error    {score['rot_mean_deg']:.3f} ± {score['rot_std_deg']:.3f} ° "
+        f"(max {score['rot_max_deg']:.3f} °); squared {score['rot_sq_mean_deg2']:.3f} ± "
+        f"{score['rot_sq_std_deg2']:.3f} deg²",
+    ])
+
+
+def _run_relations(args: argparse.Namespace) -> int:
+    from nav_stack.slam.relations import read_relations, score_relations
+
+    if args.reference is not None:
+        raise InputError("give a REFERENCE or --relations, not both")
+    relations = read_relations(args.relations)
+    et, ep, ewhat = _trajectory_of(args.estimate, "estimate", args.noisy_odometry, args, "log")
+    score = score_relations(et, ep, relations).as_dict()
+    if score["relations_used"] == 0:
+        raise InputError(
+            f"{args.relations}: none of its {len(relations)} relations has both times among "
+            f"the stamps of {args.estimate} (relations {relations.t1.min():.6f} .. "
+            f"{relations.t2.max():.6f} s, poses {et.min():.6f} .. {et.max():.6f} s): the "
+            "trajectory must carry the log's own (ipc) timestamps")
+    report = {"estimate": args.estimate, "estimate_is": ewhat, "relations": args.relations,
+              **score}
+    if args.json:
+        print(json.dumps(report, indent=2))
+    else:
+        print(f"estimate  {args.estimate} ({ewhat}); relations {args.relations}")
+        print(_format_relations(score))
+    return EXIT_OK
+
+
 def _run_eval(args: argparse.Namespace) -> int:
     from nav_stack.slam.trajectory import associate
 
-    et, ep, ewhat = _trajectory_of(args.estimate, "estimate", args.noisy_odometry)
-    rt, rp, rwhat = _trajectory_of(args.reference, "reference", None)
+    if args.relations is not None:
+        return _run_relations(args)
+    if args.reference is None:
+        raise InputError("give a REFERENCE (trajectory file or recording) or --relations FILE")
+    et, ep, ewhat = _trajectory_of(args.estimate, "estimate", args.noisy_odometry, args)
+    rt, rp, rwhat = _trajectory_of(args.reference, "reference", None, args)
     est, ref, how = associate(et, ep, rt, rp, args.max_dt)
     try:
         rows = _rpe_rows(est, ref, args.separations, args.by)
     except ValueError as exc:
         raise InputError(str(exc)) from None
+    circular = bool(len(est) and np.abs(est - ref).max() < 1e-9)
     report = {"estimate": args.estimate, "estimate_is": ewhat, "reference": args.reference,
               "reference_is": rwhat, "pairing": how, "poses": len(est), "by": args.by,
-              "relative_error": rows}
+              "circular": circular, "relative_error": rows}
+    if circular:
+        print(f"warning: the estimate is the reference itself, pose for pose ({ewhat}): a "
+              "zero error here measures nothing", file=sys.stderr)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
@@ -598,16 +694,21 @@ def _run_eval(args: argparse.Namespace) -> int:
 def _register_eval(sub: Any) -> None:
     p = sub.add_parser(
         "eval",
-        help="relative pose error of a trajectory against a reference",
+        help="relative pose error of a trajectory against a reference or relations",
         description="Relative pose error (Kümmerle et al., 'On measuring the accuracy of "
         "SLAM algorithms', 2009): translation and rotation errors of the relative "
-        "motions over pose pairs at fixed separations, mean and standard deviation. "
-        "ESTIMATE and REFERENCE are trajectory files (t x y theta per line; or TUM "
-        "t x y z qx qy qz qw) or recordings (the estimate's odometry, the reference's "
-        "true poses).",
+        "motions over pose pairs, mean and standard deviation. The pairs are a "
+        "benchmark's ground-truth relations (--relations FILE: t1 t2 x y z roll pitch "
+        "yaw per line, matched to the trajectory's stamps exactly), or pairs at fixed "
+        "separations of a REFERENCE. ESTIMATE and REFERENCE are trajectory files "
+        "(t x y theta [t2] per line; or TUM t x y z qx qy qz qw) or recordings (the "
+        "estimate's odometry, the reference's true poses).",
     )
     p.add_argument("estimate", metavar="ESTIMATE", help="trajectory file or recording")
-    p.add_argument("reference", metavar="REFERENCE", help="trajectory file or recording")
+    p.add_argument("reference", metavar="REFERENCE", nargs="?",
+                   help="trajectory file or recording (not with --relations)")
+    p.add_argument("--relations", metavar="FILE",
+                   help="score against a benchmark's relations (t1 t2 x y z roll pitch yaw)")
     p.add_argument("--separations", type=float, nargs="+", default=[1, 10, 100],
                    metavar="K", help="pair separations (scans, or m with --by distance)")
     p.add_argument("--by", choices=("index", "distance"), default="index",
@@ -616,6 +717,7 @@ def _register_eval(sub: Any) -> None:
                    help="with a recording as ESTIMATE: use its true poses made noisy")
     p.add_argument("--max-dt", type=float, default=0.02,
                    help="largest stamp difference when pairing by time, s (0.02)")
+    add_log_arguments(p)
     p.add_argument("--json", action="store_true", help="print one JSON object")
     p.set_defaults(func=_run_eval)
 

@@ -26,16 +26,22 @@ What :func:`read_carmen` makes of it:
   15.0 mm on intel against 15.9 mm for 180 steps over the full 180°; a ±0.5° turn of
   all beams is worse for every data set tried). A PARAM ``laser_front_laser_fov``
   overrides the 180°.
-* **Mount.** The poses on old-format laser lines are taken as the laser's own pose,
-  so ``mount`` is the identity: measured with the corrected poses, moving the laser by
-  the logged ``robot_frontlaser_offset`` makes the maps worse (freiburg-101, offset
-  −0.04 m: median point distance 15.9 mm against 14.2 mm without). With
-  ``mount_from_params=True`` the mount is ``robot_frontlaser_offset`` (forward, m),
-  ``robot_frontlaser_side_offset`` and ``robot_frontlaser_angular_offset`` (the rear
-  laser's ``robot_rearlaser_*``, looking backwards). ``ROBOTLASER`` lines carry both
-  poses, so their mount is ``robot_pose⁻¹ ∘ laser_pose`` of the first line. When a
-  PARAM appears more than once the first value counts (the corrected logs put their
-  own header in front of the original one).
+* **Mount.** In a corrected log the poses on old-format laser lines are the laser's
+  own pose, so ``mount`` is the identity: measured with the corrected poses, moving the
+  laser by the logged ``robot_frontlaser_offset`` makes the maps worse (freiburg-101,
+  offset −0.04 m: median point distance 15.9 mm against 14.2 mm without). In a raw log
+  the laser line carries both the laser's pose and the robot's odometry, so the mount is
+  what lies between them, ``odom⁻¹ ∘ laser pose``, when it is the same on every line
+  (freiburg-079: 0.04 m behind the robot's centre, its ``robot_frontlaser_offset``).
+  The SLAM benchmark's relations are motions of the robot, not of the laser: the
+  freiburg-079 SLAM trajectory scores 0.050 m as the laser's poses and 0.037 m moved
+  to the robot's centre. With ``mount_from_params=True`` the mount is
+  ``robot_frontlaser_offset`` (forward, m), ``robot_frontlaser_side_offset`` and
+  ``robot_frontlaser_angular_offset`` (the rear laser's ``robot_rearlaser_*``, looking
+  backwards). ``ROBOTLASER`` lines carry both poses, so their mount is
+  ``robot_pose⁻¹ ∘ laser_pose`` of the first line. When a PARAM appears more than once
+  the first value counts (the corrected logs put their own header in front of the
+  original one).
 * **No returns.** A SICK reports "nothing" as its largest value (81.83/81.91 m, about
   50–51.25 m or 32.767 m, depending on the unit and its mode), sometimes a few
   centimetres below it. By default (``range_max=None``) readings within 1 % of the
@@ -59,11 +65,11 @@ What :func:`read_carmen` makes of it:
     increments match the raw laser-pose increments to 0.1 mm. When fewer than
     :data:`CORRECTED_FRACTION` of the steps have such an ODOM line (orebro) the
     odometry cannot be rebuilt: the reader falls back to the fields and says so.
-  - ``odometry="fields"``: the laser lines' own pose fields (the default for a raw log:
-    ``x y theta``, the laser's odometry pose, since the mount is the identity; with
-    ``mount_from_params`` the robot's ``odom_*`` fields). In a corrected log this is the
-    corrected trajectory itself, so anything scored against ``truth`` is circular;
-    ``extras["odometry"]`` says so.
+  - ``odometry="fields"``: the laser lines' own pose fields: in a raw log (its default)
+    the robot's ``odom_*`` fields, the laser placed by the mount above (where the
+    lines give no single mount, the laser's ``x y theta`` with the identity mount); in
+    a corrected log ``x y theta``, the corrected trajectory itself, so anything scored
+    against ``truth`` is circular; ``extras["odometry"]`` says so.
 
   ``extras["kind"]``, ``extras["odometry"]`` and ``extras["kind_evidence"]`` tell what
   was found; all ODOM lines are kept in ``extras["odom_lines"]`` as ``(stamps, poses)``.
@@ -328,6 +334,18 @@ def _stamps(lasers: list[_LaserLine], mode: str, path: Path) -> tuple[np.ndarray
     return logged, "log"
 
 
+def _measured_mount(fields: np.ndarray, poses: np.ndarray) -> Pose2D | None:
+    """The laser's mount on the robot as a raw log's lines give it, ``odom⁻¹ ∘ laser
+    pose`` (the same on every line to 1 mm and 1 mrad), or None where it is not one."""
+    m = compose_arrays(inverse_arrays(fields), poses)
+    spread = np.abs(m - m[0])
+    spread[:, 2] = np.abs(np.asarray(angle_diff(m[:, 2], m[0, 2])))
+    if np.any(spread[:, :2] > 1e-3) or np.any(spread[:, 2] > 1e-3):
+        return None
+    x, y = np.median(m[:, :2], axis=0).round(6)
+    return Pose2D(float(x), float(y), round(float(np.median(m[:, 2])), 6))
+
+
 def _same_pose(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """Per row: do poses ``a`` and ``b`` (N, 3) agree to the digits a log prints?"""
     tol = 1e-4 + 1e-5 * np.abs(a)
@@ -431,10 +449,27 @@ def _drivelog(p: Path, parsed: _Parsed, laser: str, range_max: float | None, sta
         )
     fov = _param(parsed.params, "laser_front_laser_fov", math.pi, p)
     first = lasers[0]
+    poses = np.array([las.pose for las in lasers])
+    fields = np.array([las.odom for las in lasers])
+    found = _odometry(lasers, parsed.odom_poses)
+    is_corrected = found.corrected(len(lasers)) if kind == "auto" else kind == "corrected"
+    source = odometry if odometry != "auto" else "rebuilt" if is_corrected else "fields"
+    if source == "rebuilt" and found.rebuilt is None:
+        if odometry == "rebuilt":
+            raise LogError(f"{p}: the raw odometry cannot be rebuilt from the ODOM lines "
+                           f"({found.evidence(len(lasers))})")
+        source = "fields"
+    # The robot's own odometry fields and the laser's mount, where the lines give both.
+    robot_fields = first.laser_pose is None and source == "fields" and (
+        mount_from_params or not is_corrected)
     if first.laser_pose is not None:
         mount = Pose2D(*first.pose).between(Pose2D(*first.laser_pose)).normalized()
     elif mount_from_params:
         mount = _mount(parsed.params, laser, p)
+    elif robot_fields:
+        measured = _measured_mount(fields, poses)
+        robot_fields = measured is not None
+        mount = measured if measured is not None else Pose2D()
     else:
         mount = Pose2D()
     largest = max(float(las.ranges.max()) for las in lasers if las.ranges.size)
@@ -459,23 +494,13 @@ def _drivelog(p: Path, parsed: _Parsed, laser: str, range_max: float | None, sta
                 float(t), angles, las.ranges, None, "lidar_frame", 0.0, float(rmax)
             )
         )
-    poses = np.array([las.pose for las in lasers])
-    found = _odometry(lasers, parsed.odom_poses)
-    is_corrected = found.corrected(len(lasers)) if kind == "auto" else kind == "corrected"
-    source = odometry if odometry != "auto" else "rebuilt" if is_corrected else "fields"
-    if source == "rebuilt" and found.rebuilt is None:
-        if odometry == "rebuilt":
-            raise LogError(f"{p}: the raw odometry cannot be rebuilt from the ODOM lines "
-                           f"({found.evidence(len(lasers))})")
-        source = "fields"
-    use_robot_fields = mount_from_params and first.laser_pose is None
     if source == "rebuilt":
         odom = found.rebuilt
         said = (f"rebuilt from the ODOM lines between scans ({found.covered} of "
                 f"{found.steps} steps)")
     else:
-        odom = np.array([las.odom for las in lasers]) if use_robot_fields else poses
-        said = "the laser lines' " + ("odom_x odom_y odom_theta" if use_robot_fields
+        odom = fields if robot_fields else poses
+        said = "the laser lines' " + ("odom_x odom_y odom_theta (the robot's)" if robot_fields
                                       else "x y theta") + " fields"
         if is_corrected:
             said += (" (they are the corrected poses: anything scored against the truth is "

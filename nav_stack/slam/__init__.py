@@ -15,6 +15,8 @@ Pure numpy/scipy, like the rest of :mod:`nav_stack`. The parts:
 * :mod:`~nav_stack.slam.clean` — specks and hand-drawn polygons out of a map.
 * :mod:`~nav_stack.slam.noise` — seeded noisy odometry made from a reference trajectory.
 * :mod:`~nav_stack.slam.evaluate` — relative pose error (Kümmerle et al. 2009).
+* :mod:`~nav_stack.slam.relations` — the same metric over a benchmark's ground-truth
+  relations.
 * :mod:`~nav_stack.slam.trajectory` — trajectory files (``t x y theta``).
 
 Why scipy and not gtsam for the optimisation: the issue asks for a well-kept library

@@ -7,7 +7,10 @@ Format (what :func:`write_trajectory` writes and :func:`read_trajectory` reads):
     1.000000 2.240000 -0.310000 0.021000
 
 * one pose per line: stamp (s), x, y (m), heading (rad), separated by white space or
-  commas; ``#`` starts a comment, blank lines are skipped;
+  commas; ``#`` starts a comment, blank lines are skipped; a fifth number is a second
+  stamp (s), read and ignored: for CARMEN logs ``t`` is the scan's ipc timestamp (the
+  one the SLAM benchmark's relations name) and the fifth the logger's;
+* stamps are kept as written, also when they go backwards;
 * a line of exactly 8 numbers is read as TUM's 3-D ``t x y z qx qy qz qw``, so
   trajectories from other tools can be compared too (z ignored, the heading from the
   quaternion, which must be a turn about z).
@@ -31,26 +34,51 @@ from nav_stack.geometry import quaternion_to_yaw
 from nav_stack.inputs import read_input_text
 
 HEADER = "# navexec trajectory: t x y theta (s, m, m, rad), map_T_base_link"
+HEADER_5 = ("# navexec trajectory: t x y theta logger_t (s, m, m, rad, s), map_T_base_link; "
+            "t the log's (ipc) timestamp")
 
 
 def write_trajectory(
-    path: str | os.PathLike[str], stamps: ArrayLike, poses: ArrayLike, comment: str = ""
+    path: str | os.PathLike[str], stamps: ArrayLike, poses: ArrayLike, comment: str = "",
+    second_stamps: ArrayLike | None = None,
 ) -> Path:
-    """Write ``(N,)`` stamps and ``(N, 3)`` poses; returns the path."""
+    """Write ``(N,)`` stamps and ``(N, 3)`` poses (and, given, a fifth column of
+    ``second_stamps``); returns the path."""
     t = np.asarray(stamps, dtype=float).reshape(-1)
     p = np.asarray(poses, dtype=float).reshape(-1, 3)
     if len(t) != len(p):
         raise ValueError(f"write_trajectory: {len(t)} stamps but {len(p)} poses")
+    columns = [t[:, None], p]
+    header = HEADER
+    if second_stamps is not None:
+        t2 = np.asarray(second_stamps, dtype=float).reshape(-1)
+        if len(t2) != len(p):
+            raise ValueError(f"write_trajectory: {len(t2)} second stamps but {len(p)} poses")
+        columns.append(t2[:, None])
+        header = HEADER_5
     out = Path(path)
-    lines = [HEADER]
+    lines = [header]
     lines += [f"# {c}" for c in comment.splitlines() if c.strip()]
-    body = np.column_stack([t, p])
-    lines += [f"{a:.6f} {b:.6f} {c:.6f} {d:.6f}" for a, b, c, d in body]
+    body = np.hstack(columns)
+    lines += [" ".join(f"{v:.6f}" for v in row) for row in body]
     try:
         out.write_text("\n".join(lines) + "\n", encoding="utf-8")
     except OSError as exc:
         raise InputError(f"{out}: cannot write: {exc.strerror or exc}") from None
     return out
+
+
+def read_text(src: Path, kind: str) -> str:
+    """The text of a bounded input file (:mod:`nav_stack.inputs` ``kind``); every
+    problem an InputError naming the file."""
+    try:
+        return read_input_text(src, kind)
+    except FileNotFoundError:
+        raise InputError(f"{src}: file not found") from None
+    except UnicodeDecodeError as exc:
+        raise InputError(f"{src}: not a text file (bad byte at offset {exc.start})") from None
+    except OSError as exc:
+        raise InputError(f"{src}: cannot read: {exc.strerror or exc}") from None
 
 
 def read_trajectory(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64],
@@ -61,21 +89,14 @@ def read_trajectory(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64],
     ``trajectory``); a breach is an InputError naming the file, the kind and the limit.
     """
     src = Path(path)
-    try:
-        text = read_input_text(src, "trajectory")
-    except FileNotFoundError:
-        raise InputError(f"{src}: file not found") from None
-    except UnicodeDecodeError as exc:
-        raise InputError(f"{src}: not a text file (bad byte at offset {exc.start})") from None
-    except OSError as exc:
-        raise InputError(f"{src}: cannot read: {exc.strerror or exc}") from None
+    text = read_text(src, "trajectory")
     stamps, poses = [], []
     for n, line in enumerate(text.splitlines(), start=1):
         body = line.split("#", 1)[0].replace(",", " ").split()
         if not body:
             continue
         v = finite_floats(body, f"{src}: line {n}")
-        if len(v) == 4:
+        if len(v) in (4, 5):
             stamps.append(v[0])
             poses.append(v[1:4])
         elif len(v) == 8:
@@ -87,8 +108,8 @@ def read_trajectory(path: str | os.PathLike[str]) -> tuple[NDArray[np.float64],
             poses.append([v[1], v[2], yaw])
         else:
             raise InputError(
-                f"{src}: line {n}: expected 4 numbers (t x y theta) or 8 (TUM t x y z qx qy "
-                f"qz qw), got {len(v)}"
+                f"{src}: line {n}: expected 4 numbers (t x y theta), 5 (and a second stamp) "
+                f"or 8 (TUM t x y z qx qy qz qw), got {len(v)}"
             )
     if not poses:
         raise InputError(f"{src}: no poses")
