@@ -16,20 +16,22 @@ from nav_stack.bounds import outside_map
 
 
 class UpdateLocalisation(NavBehaviour):
-    """Feed odometry and new scans to the localiser; publish the estimate.
+    """Feed odometry and new scans to the localiser; publish the estimate; report the
+    localiser's nearby relocalisations as mission events.
 
     Blackboard Variables: reads ``now``, ``odometry``, ``scan``; writes ``pose``,
-    ``map_to_odom``, ``loc_quality``.
+    ``map_to_odom``, ``loc_quality``, ``mission`` (``events``).
     """
 
     READS = ("now", "odometry", "scan")
-    WRITES = ("pose", "map_to_odom", "loc_quality")
+    WRITES = ("pose", "map_to_odom", "loc_quality", "mission")
 
     def __init__(self, localiser, name: str = "UpdateLocalisation") -> None:
         super().__init__(name)
         self.localiser = localiser
         self._last_scan = None
         self._last_odom_stamp = None
+        self._reported = 0
 
     def update(self) -> Status:
         odo = self.get("odometry")
@@ -40,6 +42,7 @@ class UpdateLocalisation(NavBehaviour):
         if scan is not None and scan is not self._last_scan:
             self.localiser.on_scan(scan)
             self._last_scan = scan
+            self._report_relocalisations()
         if self.localiser.filter.initialised:
             est = self.localiser.estimate()
             self.set("pose", PoseEstimate(est.pose, est.cov, self.get("now", 0.0),
@@ -51,6 +54,16 @@ class UpdateLocalisation(NavBehaviour):
             self.set("map_to_odom", None)
             self.set("loc_quality", None)
         return Status.SUCCESS
+
+    def _report_relocalisations(self) -> None:
+        jumps = getattr(self.localiser, "relocalisations", [])
+        if len(jumps) == self._reported:
+            return
+        m = mission_state(self)
+        for jump in jumps[self._reported:]:
+            m.events.append((self.get("now", 0.0), f"relocalised nearby: pose jump "
+                             f"{jump.distance:.3f} m, {math.degrees(jump.rotation):.1f} deg"))
+        self._reported = len(jumps)
 
 
 class LocaliseFromQR(NavBehaviour):

@@ -9,8 +9,11 @@ FAILURE and the selector resumes the mission where it was (the mission's state i
 on the blackboard, not in the tree).
 
 Localisation confidence only holds the robot while it is poor for longer than
-``loc_grace`` seconds and only once localised; a filter that never recovers ends in
-the mission's timeout rather than a silent drift.
+``loc_grace`` seconds and only once localised. Held, the localiser keeps judging the
+scans and relocalises nearby when it can (:mod:`nav_stack.localisation`); when it has
+not recovered ``lost_timeout`` seconds later :class:`LostTimeout` ends the mission
+with that reason, instead of the robot standing in its safe stop until the mission's
+time limit.
 """
 
 from __future__ import annotations
@@ -35,6 +38,60 @@ class GuardLimits:
     camera_max_age: float = 1.0
     loc_grace: float = 3.0
     resume_after: float = 0.5
+    lost_timeout: float = 30.0
+
+
+class UnsureTimer:
+    """How long the localisation has been unsure (not confident, once localised)."""
+
+    def __init__(self) -> None:
+        self.since: float | None = None
+
+    def update(self, now: float, localised: bool, quality) -> float:
+        """Seconds unsure up to ``now`` (0 while confident or not yet localised)."""
+        if localised and quality is not None and not quality.ok:
+            self.since = self.since if self.since is not None else now
+            return now - self.since
+        self.since = None
+        return 0.0
+
+
+class LostTimeout(NavBehaviour):
+    """FAILURE, ending the mission, once the localisation has been unsure for
+    ``loc_grace + lost_timeout`` seconds (the safe stop held the robot after the first
+    ``loc_grace``); SUCCESS otherwise.
+
+    Blackboard Variables: reads ``now``, ``loc_quality``, ``localised``, ``mission``;
+    writes ``mission`` (``reason``, ``events``).
+    """
+
+    READS = ("now", "loc_quality", "localised", "mission")
+    WRITES = ("mission",)
+
+    def __init__(self, limits: GuardLimits | None = None, name: str = "LostTimeout") -> None:
+        super().__init__(name)
+        self.limits = limits or GuardLimits()
+        self._timer = UnsureTimer()
+
+    def update(self) -> Status:
+        now = self.get("now", 0.0)
+        q = self.get("loc_quality")
+        unsure = self._timer.update(now, self.get("localised", False), q)
+        lim = self.limits
+        if unsure <= lim.loc_grace + lim.lost_timeout:
+            self.feedback_message = "localised" if not unsure else f"unsure for {unsure:.1f} s"
+            return Status.SUCCESS
+        m = self.get("mission")
+        why = "; ".join(q.reasons) if q is not None else "no estimate"
+        reason = (f"lost: the localisation was not confident for {unsure:.0f} s ({why}) "
+                  "and no pose near the estimate fits the scans (a robot moved further "
+                  "than the localiser's relocalise window needs an initial_pos code)")
+        if m is not None and m.reason is None:
+            m.reason = reason
+            m.events.append((now, reason))
+        log.error("%s", reason)
+        self.feedback_message = reason
+        return Status.FAILURE
 
 
 class SafeStop(NavBehaviour):
@@ -59,7 +116,7 @@ class SafeStop(NavBehaviour):
         self.camera_needed = camera_needed or (lambda: False)
         self._state = SafetyState()
         self._healthy_since: float | None = 0.0
-        self._loc_bad_since: float | None = None
+        self._unsure = UnsureTimer()
         self._last_now: float | None = None
 
     def guards(self, now: float) -> list[str]:
@@ -90,12 +147,8 @@ class SafeStop(NavBehaviour):
             ):
                 out.append(f"camera not delivering frames ({cam.state if cam else 'absent'})")
         q = self.get("loc_quality")
-        if self.get("localised", False) and q is not None and not q.ok:
-            self._loc_bad_since = self._loc_bad_since if self._loc_bad_since is not None else now
-            if now - self._loc_bad_since > lim.loc_grace:
-                out.append("localisation not confident: " + "; ".join(q.reasons))
-        else:
-            self._loc_bad_since = None
+        if self._unsure.update(now, self.get("localised", False), q) > lim.loc_grace:
+            out.append("localisation not confident: " + "; ".join(q.reasons))
         return out
 
     def update(self) -> Status:

@@ -10,9 +10,11 @@ Every tick runs, in order::
     ├── UpdateLocalisation     AMCL
     ├── UpdateCostmaps         local (odom) and global (map)
     └── Run (parallel)
-        ├── Safety (selector)
-        │   ├── SafeStop       RUNNING while a guard trips: hold at zero
-        │   └── Mission        the mission's steps (sequence with memory)
+        ├── Watch (sequence)
+        │   ├── LostTimeout    FAILURE (the mission ends) when lost past lost_timeout
+        │   └── Safety (selector)
+        │       ├── SafeStop   RUNNING while a guard trips: hold at zero
+        │       └── Mission    the mission's steps (sequence with memory)
         └── Output (sequence)
             ├── CollisionMonitor
             └── SendCommand
@@ -61,7 +63,7 @@ from behaviours.localise import LocaliseFromQR, UpdateLocalisation
 from behaviours.navigate import navigate
 from behaviours.recovery_round_robin import RecoveryRoundRobin
 from behaviours.recovery_settle import SettleAfterMove
-from behaviours.watch import GuardLimits, SafeStop
+from behaviours.watch import GuardLimits, LostTimeout, SafeStop
 from executive.mission import Mission, Step, check_use
 from executive.recoveries import effective_policy
 from nav_stack.controller.lineup import LineUpParams
@@ -261,8 +263,12 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
     tuning = stack.profile.navexec
     steps = [_Once(build_step(s, stack, mission)) for s in mission.steps]
     mission_seq = py_trees.composites.Sequence("Mission", memory=True, children=steps)
+    guards = GuardLimits(**tuning.guards)
     safety = py_trees.composites.Selector("Safety", memory=False, children=[
-        SafeStop(GuardLimits(**tuning.guards)), mission_seq,
+        SafeStop(guards), mission_seq,
+    ])
+    watch_all = py_trees.composites.Sequence("Watch", memory=False, children=[
+        LostTimeout(guards), safety,
     ])
     watch, limits = _monitor_inputs(stack)
     output = py_trees.composites.Sequence("Output", memory=False, children=[
@@ -270,8 +276,8 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
         SendCommand(robot),
     ])
     run = py_trees.composites.Parallel(
-        "Run", policy=ParallelPolicy.SuccessOnSelected([safety], synchronise=False),
-        children=[safety, output],
+        "Run", policy=ParallelPolicy.SuccessOnSelected([watch_all], synchronise=False),
+        children=[watch_all, output],
     )
     refresh = py_trees.composites.Sequence("Refresh", memory=False, children=[
         CollisionMonitor(stack.profile.footprint, tuning.collision_monitor, watch,

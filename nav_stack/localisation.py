@@ -32,6 +32,17 @@ needs around it:
   is resampled. Either way the pose jump is logged and returned (:class:`PoseJump`).
 * **Confidence** (:meth:`Localiser.quality`, for the watchdog): see
   :class:`LocalisationQuality` and the thresholds in :class:`LocaliserParams`.
+* **Relocalising nearby.** While the quality is not ok but the particles are tight (a
+  filter sure of a wrong pose, not one searching), every scan is also judged by
+  :class:`~nav_stack.amcl.fit.FitJudge`: when a pose within ``relocalise_window_xy``
+  and ``relocalise_window_theta`` of the estimate explains far more of the scan than
+  the estimate does, and most of it (the judge's ``found_above``), the filter is
+  re-initialised there (σ ``relocalise_sigma_xy``, ``relocalise_sigma_theta``; sensor
+  resetting) and the jump logged (:attr:`Localiser.relocalisations`), at most
+  :data:`RELOCALISE_PER_SPELL` times until the quality is ok again. Slipping wheels and
+  a bumped robot are recovered this way, standing still too; a robot carried further
+  than the window needs a floor code or global localisation. A filter whose quality
+  is ok is never touched.
 
 All poses are :class:`~nav_stack.geometry.Pose2D`; all covariances 3×3 over
 ``[x, y, θ]`` (m², rad²).
@@ -56,6 +67,11 @@ from nav_stack.maps import OccupancyGrid
 from nav_stack.scan import LaserScan
 
 log = logging.getLogger(__name__)
+
+
+#: Nearby relocalisations tried while the quality stays bad; more would hold a filter
+#: that global localisation or augmented MCL is recovering to one wrong place.
+RELOCALISE_PER_SPELL = 3
 
 
 def scan_time_offset(profile: Any) -> float:
@@ -128,6 +144,11 @@ class LocaliserParams:
     refine_at_rest: bool = True
     refine_scans: int = 5
     refine_max_jump: float = 0.2
+    relocalise: bool = True
+    relocalise_window_xy: float = 0.5
+    relocalise_window_theta: float = math.radians(15.0)
+    relocalise_sigma_xy: float = 0.1
+    relocalise_sigma_theta: float = math.radians(3.0)
 
     def __post_init__(self) -> None:
         problems = []
@@ -138,6 +159,10 @@ class LocaliserParams:
             "max_xy_std",
             "max_theta_std",
             "explained_sigmas",
+            "relocalise_window_xy",
+            "relocalise_window_theta",
+            "relocalise_sigma_xy",
+            "relocalise_sigma_theta",
             "max_odom_speed",
             "max_odom_turn_rate",
             "odom_history",
@@ -210,7 +235,7 @@ class LocalisationQuality:
 class PoseJump:
     """How much a QR code moved the estimate: ``before`` → ``after`` (map poses)."""
 
-    mode: str  # "reinit" or "measurement"
+    mode: str  # "reinit" or "measurement" (codes), "relocalise" (a better fit nearby)
     before: Pose2D | None
     after: Pose2D
     code_pose: Pose2D
@@ -263,6 +288,9 @@ class Localiser:
         self._rest_points: list[NDArray[np.float64]] = []
         self.settled = False
         self.refinements: list[Any] = []  # RefineResult of every fit tried
+        self.relocalisations: list[PoseJump] = []
+        self._judge: Any = None
+        self._relocalised_in_spell = 0
 
     @classmethod
     def from_profile(
@@ -362,7 +390,45 @@ class Localiser:
         self.scans_used += 1
         if self.settings.refine_at_rest and self.filter.initialised:
             self._at_rest(scan, odom)
+        if self.settings.relocalise and self.filter.initialised:
+            q = self.quality()
+            tight = (q.cov_xy_max_std <= self.settings.max_xy_std
+                     and q.cov_th_std <= self.settings.max_theta_std)
+            if q.ok:
+                self._relocalised_in_spell = 0
+            elif tight and self._relocalised_in_spell < RELOCALISE_PER_SPELL:
+                self._relocalise(scan, odom, scan.stamp if stamp is None else stamp)
         return updated
+
+    def _relocalise(self, scan: LaserScan, odom: Pose2D, stamp: float) -> None:
+        """Re-initialise at a nearby pose that fits ``scan`` far better (module doc)."""
+        from nav_stack.amcl.fit import FitJudge, FitParams
+
+        s = self.settings
+        if self._judge is None:
+            fit = FitParams(window_xy=s.relocalise_window_xy,
+                            window_theta=s.relocalise_window_theta,
+                            tolerance_sigmas=s.explained_sigmas)
+            self._judge = FitJudge(self.grid, self.filter.field,
+                                   self.filter.params.laser_sigma_hit, self.mount, fit)
+        m2o = self.filter.map_to_odom()
+        if m2o is None:
+            return
+        before = m2o.compose(odom)
+        self._judge.judge(scan, before)
+        better = self._judge.better
+        if better is None or (self._judge.better_explained or 0.0) < self._judge.params.found_above:
+            return
+        self._relocalised_in_spell += 1
+        cov = np.diag([s.relocalise_sigma_xy**2, s.relocalise_sigma_xy**2,
+                       s.relocalise_sigma_theta**2])
+        self.filter.initialise(better, cov, odom_pose=odom)
+        jump = PoseJump("relocalise", before, better, better, stamp)
+        self.relocalisations.append(jump)
+        log.warning("relocalised nearby: the scan fits %.0f %% of its beams at a pose "
+                    "%.2f m, %.1f deg from the estimate (%.0f %% there)",
+                    100 * (self._judge.better_explained or 0.0), jump.distance,
+                    math.degrees(jump.rotation), 100 * (self._judge.explained or 0.0))
 
     def _at_rest(self, scan: LaserScan, odom: Pose2D) -> None:
         """Collect the scans taken standing still; fit them to the map once enough."""

@@ -423,7 +423,7 @@ def test_quality_signal_and_its_reasons():
     assert not q.ok and any("position std" in r for r in q.reasons)
     # Confidently wrong: a tight cloud 1 m off; the scans do not fit the map there.
     wrong = sim.twin.true_pose.compose(Pose2D(0.0, 1.0, 0.3))
-    sim.loc.settings = LocaliserParams(qr_mode="reinit")
+    sim.loc.settings = LocaliserParams(qr_mode="reinit", relocalise=False)
     sim.loc.on_initial_pos(wrong)
     sim.loc.filter.force_update()
     sim.hold(0.2)
@@ -553,3 +553,37 @@ def test_standing_still_refines_the_estimate_to_millimetres():
     for _ in range(30):
         sim.step((0.2, 0.0))
     assert not sim.loc.settled  # moving again
+
+
+def test_a_filter_sure_of_a_pose_a_little_off_relocalises_nearby(caplog):
+    """Wheels that slipped or a bump: the filter is tight round a pose 0.3 m and 8
+    degrees off, where the scans do not fit the map. A pose nearby that the scans do fit
+    takes over, standing still; 1.5 m off is beyond the search, and left to the codes
+    and global localisation."""
+    start = WORLD.robot_start
+    sim = Sim(start, seed=6, params=amcl(initial_pose_x=start.x, initial_pose_y=start.y,
+                                         initial_pose_a=start.theta))
+    drive(sim, Route([(3.5, 1.8)]), 8.0)
+    assert sim.loc.quality().ok and sim.error()[0] < 0.1
+    settings = sim.loc.settings
+    sim.loc.settings = LocaliserParams(qr_mode="reinit")
+    sim.loc.on_initial_pos(sim.twin.true_pose.compose(Pose2D(0.25, -0.15, 0.14)))
+    sim.loc.settings = settings
+    assert sim.error()[0] > 0.25
+    with caplog.at_level(logging.WARNING, logger="nav_stack.localisation"):
+        sim.hold(1.0)
+    assert len(sim.loc.relocalisations) >= 1
+    assert sim.loc.relocalisations[0].mode == "relocalise"
+    assert any("relocalised nearby" in r.message for r in caplog.records)
+    d, a = sim.error()
+    assert d < 0.06 and math.degrees(a) < 2.0
+    sim.hold(1.0)
+    assert sim.loc.quality().ok
+    # Far off: nothing nearby fits, nothing is moved.
+    sim.loc.settings = LocaliserParams(qr_mode="reinit")
+    sim.loc.on_initial_pos(sim.twin.true_pose.compose(Pose2D(0.0, 1.5, 0.4)))
+    sim.loc.settings = settings
+    before = len(sim.loc.relocalisations)
+    sim.hold(1.0)
+    assert sim.error()[0] > 1.0 and not sim.loc.quality().ok
+    assert len(sim.loc.relocalisations) - before <= 3

@@ -95,6 +95,37 @@ def test_lidar_silent_safe_stop_then_resume(tmp_path):
     assert any("lidar silent" in e for e in events)
 
 
+def test_a_robot_pushed_aside_relocalises_nearby_and_completes(tmp_path):
+    """Pushed 0.3 m sideways and turned 6 degrees mid-leg (the odometry sees none of it):
+    the scans no longer fit the map from the estimate, a pose nearby fits them, the
+    localiser takes it, and the leg ends within tolerance."""
+    res = run(RunOptions(mission=write_mission(tmp_path, GOTO_3), progress=False,
+                         disturbances=Disturbances(carried=[(8.0, (0.0, 0.3, 0.1))])))
+    check_success(res.summary)
+    events = [e["event"] for e in res.summary["events"]]
+    assert any(e.startswith("relocalised nearby: pose jump 0.3") for e in events), events
+
+
+def test_a_robot_carried_off_stops_and_the_mission_fails_as_lost(tmp_path):
+    """Carried 1.5 m back along its way: once the localisation has been unsure for
+    loc_grace (3 s) the robot holds still, and lost_timeout (here 10 s) later the
+    mission ends as lost instead of standing until its time limit."""
+    params = tmp_path / "lost.yaml"
+    params.write_text("navigation:\n  navexec:\n    guards: {lost_timeout: 10.0}\n")
+    carried = 8.0
+    res = run(RunOptions(mission=write_mission(tmp_path, GOTO_3), progress=False,
+                         params=(params,),
+                         disturbances=Disturbances(carried=[(carried, (-1.5, 0.0, 0.0))])))
+    s = res.summary
+    assert not s["success"] and s["reason"].startswith("lost: the localisation was not "
+                                                       "confident")
+    assert s["collisions"] == 0
+    ended = res.robot.truth.poses[-1][0]
+    assert ended - carried <= 3.0 + 10.0 + 1.5
+    # Held from the safe stop (loc_grace and the braking after it) to the end.
+    assert _held_still(res, carried + 3.0 + 1.5, ended)
+
+
 def _held_still(res, t0: float, t1: float) -> bool:
     held = [p for t, p in res.robot.truth.poses if t0 <= t <= t1]
     return len(held) > 10 and max(a.distance_to(b) for a, b in itertools.pairwise(held)) < 1e-9

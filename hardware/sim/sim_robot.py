@@ -58,6 +58,9 @@ class Disturbances:
     resets: list[float] = field(default_factory=list)
     reset_button: list[Window] = field(default_factory=list)
     wheel_errors: WheelErrors | None = None
+    # the robot lifted and set down (a bump, a push, wheels that slipped): at each time
+    # (s) it is moved by (dx, dy m, dθ rad) in its own frame; the odometry sees nothing
+    carried: list[tuple[float, tuple[float, float, float]]] = field(default_factory=list)
     lidar_dropout: float = 0.0
     lidar_noise: float | None = None  # None: the profile's range noise
     show_codes: bool = True  # a person shows the world's shown_codes
@@ -306,6 +309,9 @@ class SimRobot:
             self.twin.set_reset_button(_active(self.dist.reset_button, t))
         if any(t <= r < t + self.PLC_DT for r in self.dist.resets):
             self.link.request_reset()
+        for when, move in self.dist.carried:
+            if when <= t < when + self.PLC_DT:
+                self.twin.set_true_pose(self.twin.true_pose.compose(Pose2D(*move)))
         if _active(self.dist.camera_fail, t):
             self.camera.fail("camera unplugged (simulated)")
         elif self.camera.health is CameraHealth.DISCONNECTED:

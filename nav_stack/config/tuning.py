@@ -132,6 +132,10 @@ GUARDS: Table = {
         le=600),
     "resume_after": real(
         0.5, "every guard healthy this long before the mission resumes (s)", ge=0, le=60),
+    "lost_timeout": real(
+        30.0, "held for an unsure localisation, the robot waits this long for the floor "
+        "codes or a nearby relocalisation to restore it before the mission fails as lost "
+        "(s)", gt=0, le=3600),
 }
 
 GOAL: Table = {
