@@ -15,7 +15,8 @@
    followed down greedily to get a score to beat, then every level keeps only the blocks
    whose bound beats it, and their children are scored together. With at most
    ``max_candidates`` blocks kept per level the result is exact (that cap only bites on
-   featureless grids).
+   featureless grids). The scoring of a level's blocks is one compiled loop over
+   candidates and points (:func:`nav_stack.slam.kernels.score_blocks`).
 2. **Refinement** (sub-cell). Gauss–Newton from the lattice optimum on the distances
    of the points within ``refine_max_distance`` of the map to the map's surfaces
    (point to line along the local normal, point to point where the surface has no
@@ -38,8 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.geometry import Pose2D, wrap_angle
 from nav_stack.slam.field import MatchGrid
-
-_CHUNK = 4096  # candidates scored at once (memory: chunk x points x 2 int32)
+from nav_stack.slam.kernels import score_blocks
 
 
 @dataclass(frozen=True)
@@ -142,16 +142,10 @@ class _Search:
 
     def score(self, cand: NDArray[np.int64], level: int) -> NDArray[np.float64]:
         """Bound (level > 0) or exact score (level 0) of candidates ``[a, ox, oy]``."""
-        table = self.grid.pyramid[level]
         out = np.empty(len(cand))
         size = 1 << level
-        for k in range(0, len(cand), _CHUNK):
-            c = cand[k : k + _CHUNK]
-            ix = self.cx[c[:, 0]] + c[:, 1:2].astype(np.int32)
-            iy = self.cy[c[:, 0]] + c[:, 2:3].astype(np.int32)
-            np.clip(ix, 0, self.wd - 1, out=ix)
-            np.clip(iy, 0, self.h - 1, out=iy)
-            out[k : k + _CHUNK] = table[iy, ix].mean(axis=1)
+        score_blocks(self.grid.pyramid[level], self.cx, self.cy,
+                     np.ascontiguousarray(cand, dtype=np.int64), out)
         mx = self._min_abs(cand[:, 1], size)
         my = self._min_abs(cand[:, 2], size)
         out -= self.prior_th[cand[:, 0]] + self.prior_xy * (mx * mx + my * my)
