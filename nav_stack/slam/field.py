@@ -9,13 +9,20 @@ holds, at level ``ℓ``, the maximum of the likelihood over the ``2^ℓ × 2^ℓ
 which makes it an upper bound for the branch-and-bound search in
 :mod:`nav_stack.slam.matcher` (as in Olson 2009 and Hess et al. 2016).
 
+The distance is capped at a few σ (beyond it the likelihood is nil), so it is computed
+by stamping the disc of that radius around each occupied cell
+(:func:`~nav_stack.slam.kernels.capped_distance`, compiled): the same values as a
+Euclidean distance transform clipped at the cap, without transforming the whole grid.
+
 For the sub-cell refinement the grid also knows the **surfaces** (:meth:`MatchGrid.
 surface_at`): per occupied cell the centroid of its map points and the normal of the
 points in its 3 × 3 neighbourhood (the eigenvector of their covariance with the smaller
-eigenvalue; zero where fewer than three points or no clear direction), found for a
-query point by a k-d tree over the centroids (built on first use). A scan point is then
-compared with the surface itself rather than with a cell centre, which would put every
-wall up to half a cell off (the bias of a distance transform between cell centres).
+eigenvalue; zero where fewer than three points or no clear direction), built on first
+use. The surface nearest to a query point within a radius (the refinement ignores
+points farther than that from the map) is found on the lattice of surface cells, by
+looking at the cells within that radius. A scan point is then compared with the surface
+itself rather than with a cell centre, which would put every wall up to half a cell off
+(the bias of a distance transform between cell centres).
 
 Every array has a border of one zero cell all round: a look-up clipped into that border
 scores 0, so points off the grid need no mask.
@@ -28,8 +35,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy import ndimage
-from scipy.spatial import cKDTree
+
+from nav_stack.slam.kernels import capped_distance, surface_cells, surfaces_near
 
 #: Largest grid built (cells), to fail clearly instead of exhausting memory.
 MAX_CELLS = 40_000_000
@@ -55,19 +62,42 @@ class MatchGrid:
 
     def __post_init__(self) -> None:
         self._surfaces: NDArray[np.float64] | None = None
-        self._tree: cKDTree | None = None
+        self._surface_index: NDArray[np.int32] | None = None
 
-    def surface_at(self, xy: NDArray[np.float64]) -> NDArray[np.float64]:
+    def surfaces(self) -> tuple[NDArray[np.float64], NDArray[np.int32]]:
+        """(K, 4) centroid (x, y) and unit normal (nx, ny; zero if none) per surface cell
+        (module docstring), and the lattice of surface cells (rows, cols; from
+        :attr:`origin`) holding each one's row in it (−1: none). Built on first use."""
+        if self._surfaces is None:
+            res = self.surface_resolution or self.resolution
+            h, w = self.shape
+            sh = max(1, math.ceil(h * self.resolution / res))
+            sw = max(1, math.ceil(w * self.resolution / res))
+            pts = self.points if self.points is not None else np.zeros((0, 2))
+            rel = np.ascontiguousarray(pts - np.asarray(self.origin), dtype=float)
+            surf, idx = surface_cells(rel, float(res), sh, sw)
+            surf[:, 0] += self.origin[0]
+            surf[:, 1] += self.origin[1]
+            self._surfaces, self._surface_index = surf, idx
+        assert self._surface_index is not None
+        return self._surfaces, self._surface_index
+
+    def surface_at(self, xy: ArrayLike, radius: float = 0.2) -> NDArray[np.float64]:
         """(M, 4): centroid (x, y) and unit normal (nx, ny; zero if none) of the surface
-        cell nearest to each point (module docstring); NaN where the grid has none."""
-        if self._tree is None:
-            if self.points is None or len(self.points) == 0:
-                return np.full((len(xy), 4), np.nan)
-            self._surfaces = _surfaces(self.points, self.origin,
-                                       self.surface_resolution or self.resolution)
-            self._tree = cKDTree(self._surfaces[:, :2])
-        _, k = self._tree.query(xy)
-        return self._surfaces[k]
+        cell nearest to each point within ``radius`` (m); NaN rows where none is."""
+        q = self.surface_index_at(xy, radius)
+        surf, _ = self.surfaces()
+        out = np.full((len(q), 4), np.nan)
+        out[q >= 0] = surf[q[q >= 0]]
+        return out
+
+    def surface_index_at(self, xy: ArrayLike, radius: float = 0.2) -> NDArray[np.int64]:
+        """Row in :meth:`surfaces` of the surface nearest to each point within ``radius``
+        (−1 where none is)."""
+        pts = np.ascontiguousarray(np.asarray(xy, dtype=float).reshape(-1, 2))
+        surf, idx = self.surfaces()
+        return surfaces_near(pts, surf, idx, self.origin[0], self.origin[1],
+                             float(self.surface_resolution or self.resolution), float(radius))
 
     @property
     def likelihood(self) -> NDArray[np.float32]:
@@ -175,11 +205,9 @@ def build_match_grid(
         occ[ij[keep, 1], ij[keep, 0]] = True
         pts = pts[keep]
     cap = max_distance if max_distance is not None else 4.0 * sigma + resolution
-    if occ.any():
-        dist = ndimage.distance_transform_edt(~occ) * resolution
-        dist = np.minimum(dist, cap).astype(np.float32)
-    else:
-        dist = np.full(occ.shape, cap, dtype=np.float32)
+    rows, cols = np.nonzero(occ)
+    dist = capped_distance(cols.astype(np.int64), rows.astype(np.int64), h + 2, w + 2,
+                           float(resolution), float(cap))
     like = np.exp(-(dist.astype(np.float32) ** 2) / np.float32(2.0 * sigma * sigma))
     like[0, :] = like[-1, :] = 0.0
     like[:, 0] = like[:, -1] = 0.0
@@ -188,40 +216,3 @@ def build_match_grid(
         pyramid.append(_shift_max(pyramid[-1], 1 << (lev - 1)))
     return MatchGrid((float(lo[0]), float(lo[1])), float(resolution), float(sigma), dist, pyramid,
                      pts, surface_resolution)
-
-
-def _surfaces(pts: NDArray[np.float64], origin: tuple[float, float],
-              resolution: float) -> NDArray[np.float64]:
-    """(K, 4) per occupied cell: centroid of its points, normal of its 3 × 3 neighbourhood."""
-    rel = pts - np.asarray(origin)  # relative coordinates keep the sums well conditioned
-    ij = np.floor(rel / resolution).astype(np.int64)
-    key = ij[:, 0] * 4_000_037 + ij[:, 1]
-    cells, inv = np.unique(key, return_inverse=True)
-    K = len(cells)
-    x, y = rel[:, 0], rel[:, 1]
-    sums = np.stack([np.bincount(inv, weights=v, minlength=K)
-                     for v in (np.ones_like(x), x, y, x * x, x * y, y * y)], axis=1)
-    # Neighbourhood sums: look each of the 9 neighbour keys up among the cells.
-    nb = np.zeros_like(sums)
-    for di in (-1, 0, 1):
-        for dj in (-1, 0, 1):
-            k2 = cells + di * 4_000_037 + dj
-            pos = np.clip(np.searchsorted(cells, k2), 0, K - 1)
-            hit = cells[pos] == k2
-            nb[hit] += sums[pos[hit]]
-    n = sums[:, 0]
-    N = nb[:, 0]
-    bx, by = nb[:, 1] / N, nb[:, 2] / N
-    cxx = nb[:, 3] / N - bx * bx
-    cxy = nb[:, 4] / N - bx * by
-    cyy = nb[:, 5] / N - by * by
-    phi = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)  # direction of the surface
-    tr = cxx + cyy
-    gap = np.sqrt(np.maximum((cxx - cyy) ** 2 + 4.0 * cxy * cxy, 0.0))
-    line = (N >= 3) & (gap > 0.5 * np.maximum(tr, 1e-12))  # clearly elongated
-    out = np.empty((K, 4))
-    out[:, 0] = sums[:, 1] / n + origin[0]
-    out[:, 1] = sums[:, 2] / n + origin[1]
-    out[:, 2] = np.where(line, -np.sin(phi), 0.0)
-    out[:, 3] = np.where(line, np.cos(phi), 0.0)
-    return out

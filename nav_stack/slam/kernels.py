@@ -4,6 +4,14 @@
   (:mod:`nav_stack.slam.matcher`): for each candidate ``(heading, ox, oy)`` the mean of
   one pyramid level over the scan's points at that heading, shifted by the offset, the
   look-ups clipped into the zero border, summed in float64.
+* :func:`capped_distance` — the match grid's distance field
+  (:mod:`nav_stack.slam.field`): the distance is capped a few cells out, so stamping a
+  disc around each occupied cell is cheaper than a whole-grid distance transform.
+* :func:`surface_cells`, :func:`nearest_surface`, :func:`surfaces_near` — the
+  surfaces (centroid and normal per cell) and the nearest one to a point within a
+  radius, found on a lattice of cells instead of a k-d tree.
+* :func:`refine_system` — one Gauss–Newton linearisation of the point-to-surface
+  refinement (:func:`nav_stack.slam.matcher._refine`).
 
 They are compiled (or loaded from numba's disk cache) on first use, with
 :class:`nav_stack.planner.search.jit`; :func:`warm_up` does that ahead.
@@ -49,6 +57,204 @@ def score_blocks(table: F32, cx: I32, cy: I32, cand: I64, out: F64) -> None:
         out[k] = acc * inv
 
 
+@jit
+def capped_distance(ci: I64, cj: I64, h: int, w: int, resolution: float, cap: float) -> F32:
+    """(h, w) float32: the distance (m, between cell centres) from each cell to the
+    nearest of the cells ``(cj[k], ci[k])`` (row, column), capped at ``cap``.
+
+    Each listed cell stamps the disc of radius ``cap`` around it; the values are
+    ``sqrt(di² + dj²) · resolution`` as a Euclidean distance transform gives them, so
+    the field equals ``min(EDT · resolution, cap)``.
+    """
+    out = np.full((h, w), np.float32(cap))
+    best = np.full((h, w), cap)
+    rad = int(np.ceil(cap / resolution))
+    for k in range(ci.shape[0]):
+        c0 = ci[k]
+        r0 = cj[k]
+        for dr in range(-rad, rad + 1):
+            r = r0 + dr
+            if r < 0 or r >= h:
+                continue
+            for dc in range(-rad, rad + 1):
+                c = c0 + dc
+                if c < 0 or c >= w:
+                    continue
+                d = np.sqrt(float(dr * dr + dc * dc)) * resolution
+                if d < best[r, c]:
+                    best[r, c] = d
+    for r in range(h):
+        for c in range(w):
+            out[r, c] = np.float32(best[r, c])
+    return out
+
+
+@jit
+def surface_cells(rel: F64, resolution: float, h: int, w: int) -> tuple[F64, I32]:
+    """Surfaces of points ``rel`` (M, 2), relative to the lower-left corner of an
+    (h, w) lattice of ``resolution`` cells (every point inside it).
+
+    Returns ``(K, 4)``: per occupied cell (in the order the points first reach them) the
+    centroid of its points (relative, like ``rel``) and the unit normal of the points
+    of its 3 × 3 neighbourhood (zero where fewer than three or no clear direction), and
+    the (h, w) index of each cell's row in it (−1: no points).
+    """
+    idx = np.full((h, w), -1, np.int32)
+    m = rel.shape[0]
+    sums = np.zeros((m, 6))
+    ci = np.empty(m, np.int64)
+    cj = np.empty(m, np.int64)
+    k = 0
+    for p in range(m):
+        x = rel[p, 0]
+        y = rel[p, 1]
+        i = int(np.floor(x / resolution))
+        j = int(np.floor(y / resolution))
+        i = min(max(i, 0), w - 1)
+        j = min(max(j, 0), h - 1)
+        c = idx[j, i]
+        if c < 0:
+            c = k
+            idx[j, i] = k
+            ci[k] = i
+            cj[k] = j
+            k += 1
+        sums[c, 0] += 1.0
+        sums[c, 1] += x
+        sums[c, 2] += y
+        sums[c, 3] += x * x
+        sums[c, 4] += x * y
+        sums[c, 5] += y * y
+    out = np.empty((k, 4))
+    nb = np.empty(6)
+    for c in range(k):
+        nb[:] = 0.0
+        for dj in range(-1, 2):
+            jj = cj[c] + dj
+            if jj < 0 or jj >= h:
+                continue
+            for di in range(-1, 2):
+                ii = ci[c] + di
+                if ii < 0 or ii >= w:
+                    continue
+                q = idx[jj, ii]
+                if q >= 0:
+                    for t in range(6):
+                        nb[t] += sums[q, t]
+        n = nb[0]
+        bx = nb[1] / n
+        by = nb[2] / n
+        cxx = nb[3] / n - bx * bx
+        cxy = nb[4] / n - bx * by
+        cyy = nb[5] / n - by * by
+        phi = 0.5 * np.arctan2(2.0 * cxy, cxx - cyy)
+        tr = cxx + cyy
+        gap = np.sqrt(max((cxx - cyy) ** 2 + 4.0 * cxy * cxy, 0.0))
+        out[c, 0] = sums[c, 1] / sums[c, 0]
+        out[c, 1] = sums[c, 2] / sums[c, 0]
+        if n >= 3 and gap > 0.5 * max(tr, 1e-12):
+            out[c, 2] = -np.sin(phi)
+            out[c, 3] = np.cos(phi)
+        else:
+            out[c, 2] = 0.0
+            out[c, 3] = 0.0
+    return out, idx
+
+
+@jit
+def nearest_surface(x: float, y: float, surf: F64, idx: I32, ox: float, oy: float,
+                    resolution: float, radius: float) -> int:
+    """Row of ``surf`` whose centroid (same frame as (x, y)) is nearest to (x, y) and
+    nearer than ``radius``; −1 if none. ``idx`` is the lattice of :func:`surface_cells`
+    with its lower-left corner at ``(ox, oy)``: only its cells within ``radius`` of the
+    point's cell are looked at, which holds every centroid that near."""
+    h, w = idx.shape
+    u = x - ox
+    v = y - oy
+    i0 = int(np.floor(u / resolution))
+    j0 = int(np.floor(v / resolution))
+    m = int(np.ceil(radius / resolution))
+    best = radius * radius
+    found = -1
+    for j in range(max(j0 - m, 0), min(j0 + m + 1, h)):
+        for i in range(max(i0 - m, 0), min(i0 + m + 1, w)):
+            q = idx[j, i]
+            if q < 0:
+                continue
+            ex = x - surf[q, 0]
+            ey = y - surf[q, 1]
+            d2 = ex * ex + ey * ey
+            if d2 < best:
+                best = d2
+                found = q
+    return found
+
+
+@jit
+def surfaces_near(xy: F64, surf: F64, idx: I32, ox: float, oy: float, resolution: float,
+                  radius: float) -> I64:
+    """:func:`nearest_surface` of every point of ``xy`` (M, 2)."""
+    out = np.empty(xy.shape[0], np.int64)
+    for p in range(xy.shape[0]):
+        out[p] = nearest_surface(xy[p, 0], xy[p, 1], surf, idx, ox, oy, resolution, radius)
+    return out
+
+
+@jit
+def refine_system(points: F64, x: float, y: float, th: float, surf: F64, idx: I32, ox: float,
+                  oy: float, resolution: float, radius: float, huber: float,
+                  H: F64, g: F64) -> int:
+    """One Gauss–Newton linearisation of the point-to-surface refinement
+    (:func:`nav_stack.slam.matcher._refine`) at pose (x, y, θ): fills ``H`` (3, 3) =
+    JᵀWJ and ``g`` (3,) = JᵀWr over the points (base_link) whose nearest surface lies
+    within ``radius``; returns how many there are."""
+    c = np.cos(th)
+    s = np.sin(th)
+    H[:, :] = 0.0
+    g[:] = 0.0
+    used = 0
+    J = np.empty(3)
+    for p in range(points.shape[0]):
+        px = points[p, 0]
+        py = points[p, 1]
+        wx = x + c * px - s * py
+        wy = y + s * px + c * py
+        q = nearest_surface(wx, wy, surf, idx, ox, oy, resolution, radius)
+        if q < 0:
+            continue
+        used += 1
+        ex = wx - surf[q, 0]
+        ey = wy - surf[q, 1]
+        tx = -s * px - c * py
+        ty = c * px - s * py
+        nx = surf[q, 2]
+        ny = surf[q, 3]
+        line = nx != 0.0 or ny != 0.0
+        for t in range(1 if line else 2):
+            if line:
+                r = nx * ex + ny * ey
+                J[0] = nx
+                J[1] = ny
+                J[2] = nx * tx + ny * ty
+            elif t == 0:
+                r = ex
+                J[0] = 1.0
+                J[1] = 0.0
+                J[2] = tx
+            else:
+                r = ey
+                J[0] = 0.0
+                J[1] = 1.0
+                J[2] = ty
+            a = abs(r)
+            wgt = 1.0 if a <= huber else huber / max(a, 1e-12)
+            for u in range(3):
+                g[u] += wgt * J[u] * r
+                for v in range(3):
+                    H[u, v] += wgt * J[u] * J[v]
+    return used
+
+
 @once
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel on tiny inputs, once per process."""
@@ -56,3 +262,10 @@ def warm_up() -> None:
     cx = np.zeros((1, 2), np.int32)
     cand = np.zeros((1, 3), np.int64)
     score_blocks(table, cx, cx, cand, np.zeros(1))
+    ij = np.zeros(1, np.int64)
+    capped_distance(ij, ij, 3, 3, 0.1, 0.25)
+    pts = np.array([[0.05, 0.05], [0.12, 0.07], [0.15, 0.18]])
+    surf, idx = surface_cells(pts, 0.1, 3, 3)
+    surfaces_near(pts, surf, idx, 0.0, 0.0, 0.1, 0.2)
+    refine_system(pts, 0.0, 0.0, 0.0, surf, idx, 0.0, 0.0, 0.1, 0.2, 0.06, np.zeros((3, 3)),
+                  np.zeros(3))

@@ -39,7 +39,7 @@ from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.geometry import Pose2D, wrap_angle
 from nav_stack.slam.field import MatchGrid
-from nav_stack.slam.kernels import score_blocks
+from nav_stack.slam.kernels import refine_system, score_blocks
 
 
 @dataclass(frozen=True)
@@ -202,41 +202,27 @@ def _refine(
     """Gauss–Newton, point to surface; returns the pose and JᵀWJ (unscaled).
 
     Each point within ``refine_max_distance`` of its nearest surface (the grid's
-    :attr:`~nav_stack.slam.field.MatchGrid.nearest`) contributes its distance along the
+    :meth:`~nav_stack.slam.field.MatchGrid.surfaces`) contributes its distance along the
     surface's normal (point to line) or, where the surface has no clear direction, its
-    offset to the centroid (point to point), Huber-weighted beyond 2 σ_r.
+    offset to the centroid (point to point), Huber-weighted beyond 2 σ_r. Each
+    linearisation is one compiled pass over the points
+    (:func:`~nav_stack.slam.kernels.refine_system`).
     """
     x = start.as_array().astype(float)
     H = np.zeros((3, 3))
+    g = np.zeros(3)
+    Hk = np.zeros((3, 3))
     huber = 2.0 * p.point_sigma
+    surf, idx = grid.surfaces()
+    res = float(grid.surface_resolution or grid.resolution)
+    pts = np.ascontiguousarray(points, dtype=float)
+    ox, oy = grid.origin
     for _ in range(max(1, p.refine_iterations)):
-        c, s = math.cos(x[2]), math.sin(x[2])
-        wx = x[0] + c * points[:, 0] - s * points[:, 1]
-        wy = x[1] + s * points[:, 0] + c * points[:, 1]
-        surf = grid.surface_at(np.stack([wx, wy], axis=1)).astype(float)
-        ex, ey = wx - surf[:, 0], wy - surf[:, 1]
-        near = np.hypot(ex, ey) < p.refine_max_distance
-        if np.count_nonzero(near) < 3:
+        used = refine_system(pts, x[0], x[1], x[2], surf, idx, ox, oy, res,
+                             float(p.refine_max_distance), huber, Hk, g)
+        if used < 3:
             break
-        # ∂(world point)/∂θ = R'(θ) p
-        tx = -s * points[:, 0] - c * points[:, 1]
-        ty = c * points[:, 0] - s * points[:, 1]
-        nx, ny = surf[:, 2], surf[:, 3]
-        line = near & ((nx != 0) | (ny != 0))
-        pt = near & ~line
-        r_line = nx[line] * ex[line] + ny[line] * ey[line]
-        J_line = np.stack([nx[line], ny[line], nx[line] * tx[line] + ny[line] * ty[line]], 1)
-        r_pt = np.concatenate([ex[pt], ey[pt]])
-        J_pt = np.concatenate([
-            np.stack([np.ones(pt.sum()), np.zeros(pt.sum()), tx[pt]], 1),
-            np.stack([np.zeros(pt.sum()), np.ones(pt.sum()), ty[pt]], 1),
-        ])
-        r = np.concatenate([r_line, r_pt])
-        J = np.concatenate([J_line, J_pt])
-        w = np.where(np.abs(r) <= huber, 1.0, huber / np.maximum(np.abs(r), 1e-12))
-        Jw = J * w[:, None]
-        H = Jw.T @ J
-        g = Jw.T @ r
+        H = Hk.copy()
         try:
             delta = -np.linalg.solve(H + 1e-9 * np.eye(3), g)
         except np.linalg.LinAlgError:
