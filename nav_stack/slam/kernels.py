@@ -12,6 +12,8 @@
   radius, found on a lattice of cells instead of a k-d tree.
 * :func:`refine_system` — one Gauss–Newton linearisation of the point-to-surface
   refinement (:func:`nav_stack.slam.matcher._refine`).
+* :func:`edge_errors`, :func:`graph_system` — the pose graph's edge errors and its
+  normal equations as 3 × 3 blocks (:mod:`nav_stack.slam.posegraph`).
 
 They are compiled (or loaded from numba's disk cache) on first use, with
 :class:`nav_stack.planner.search.jit`; :func:`warm_up` does that ahead.
@@ -255,6 +257,137 @@ def refine_system(points: F64, x: float, y: float, th: float, surf: F64, idx: I3
     return used
 
 
+@jit
+def _wrap(a: float) -> float:
+    """Wrap to [−π, π) as :func:`nav_stack.geometry.wrap_angle` does."""
+    return np.mod(a + np.pi, 2.0 * np.pi) - np.pi
+
+
+@jit
+def edge_errors(x: F64, i: I64, j: I64, z: F64, info: F64, e: F64, m2: F64) -> None:
+    """Errors ``e`` (E, 3) of the pose graph's edges at nodes ``x`` and their squared
+    Mahalanobis distances ``m2`` (E,) (:mod:`nav_stack.slam.posegraph`)."""
+    for k in range(i.shape[0]):
+        a = i[k]
+        b = j[k]
+        ci = np.cos(x[a, 2])
+        si = np.sin(x[a, 2])
+        cz = np.cos(z[k, 2])
+        sz = np.sin(z[k, 2])
+        dx = x[b, 0] - x[a, 0]
+        dy = x[b, 1] - x[a, 1]
+        ux = ci * dx + si * dy - z[k, 0]
+        uy = -si * dx + ci * dy - z[k, 1]
+        e0 = cz * ux + sz * uy
+        e1 = -sz * ux + cz * uy
+        e2 = _wrap(x[b, 2] - x[a, 2] - z[k, 2])
+        e[k, 0] = e0
+        e[k, 1] = e1
+        e[k, 2] = e2
+        acc = 0.0
+        for r in range(3):
+            er = e0 if r == 0 else (e1 if r == 1 else e2)
+            acc += er * (info[k, r, 0] * e0 + info[k, r, 1] * e1 + info[k, r, 2] * e2)
+        m2[k] = acc
+
+
+@jit
+def graph_system(x: F64, i: I64, j: I64, z: F64, info: F64, w: F64, col: I64, slot: I64,
+                 D: F64, Off: F64, rhs: F64) -> None:
+    """The normal equations of the pose graph at ``x``: ``D`` (F, 3, 3) the diagonal
+    blocks of the free nodes, ``Off`` (P, 3, 3) the off-diagonal blocks (row block <
+    column block; ``slot[k]`` the one of edge k, −1 if a node is fixed) and ``rhs``
+    (3F,) = Σ JᵀΩe, with each edge's information times its weight ``w``."""
+    D[:] = 0.0
+    Off[:] = 0.0
+    rhs[:] = 0.0
+    A = np.zeros((3, 3))
+    B = np.zeros((3, 3))
+    Wk = np.empty((3, 3))
+    AtW = np.empty((3, 3))
+    BtW = np.empty((3, 3))
+    e = np.empty(3)
+    for k in range(i.shape[0]):
+        a = i[k]
+        b = j[k]
+        ci = np.cos(x[a, 2])
+        si = np.sin(x[a, 2])
+        cz = np.cos(z[k, 2])
+        sz = np.sin(z[k, 2])
+        dx = x[b, 0] - x[a, 0]
+        dy = x[b, 1] - x[a, 1]
+        ux = ci * dx + si * dy - z[k, 0]
+        uy = -si * dx + ci * dy - z[k, 1]
+        e[0] = cz * ux + sz * uy
+        e[1] = -sz * ux + cz * uy
+        e[2] = _wrap(x[b, 2] - x[a, 2] - z[k, 2])
+        # M = R_zᵀ R_iᵀ = R(−(θ_i + θ_z)); B = [[M, 0], [0, 1]], A = −B but column 2.
+        cm = np.cos(x[a, 2] + z[k, 2])
+        sm = np.sin(x[a, 2] + z[k, 2])
+        B[0, 0] = cm
+        B[0, 1] = sm
+        B[1, 0] = -sm
+        B[1, 1] = cm
+        B[2, 2] = 1.0
+        A[0, 0] = -cm
+        A[0, 1] = -sm
+        A[1, 0] = sm
+        A[1, 1] = -cm
+        gx = -si * dx + ci * dy
+        gy = -ci * dx - si * dy
+        A[0, 2] = cz * gx + sz * gy
+        A[1, 2] = -sz * gx + cz * gy
+        A[2, 2] = -1.0
+        for r in range(3):
+            for c in range(3):
+                Wk[r, c] = info[k, r, c] * w[k]
+        for r in range(3):
+            for c in range(3):
+                sa = 0.0
+                sb = 0.0
+                for t in range(3):
+                    sa += A[t, r] * Wk[t, c]
+                    sb += B[t, r] * Wk[t, c]
+                AtW[r, c] = sa
+                BtW[r, c] = sb
+        pa = col[a]
+        pb = col[b]
+        if pa >= 0:
+            for r in range(3):
+                acc = 0.0
+                for t in range(3):
+                    acc += AtW[r, t] * e[t]
+                rhs[3 * pa + r] += acc
+                for c in range(3):
+                    acc = 0.0
+                    for t in range(3):
+                        acc += AtW[r, t] * A[t, c]
+                    D[pa, r, c] += acc
+        if pb >= 0:
+            for r in range(3):
+                acc = 0.0
+                for t in range(3):
+                    acc += BtW[r, t] * e[t]
+                rhs[3 * pb + r] += acc
+                for c in range(3):
+                    acc = 0.0
+                    for t in range(3):
+                        acc += BtW[r, t] * B[t, c]
+                    D[pb, r, c] += acc
+        q = slot[k]
+        if q >= 0:
+            for r in range(3):
+                for c in range(3):
+                    acc = 0.0
+                    if pa < pb:  # block (a, b) = AᵀΩB
+                        for t in range(3):
+                            acc += AtW[r, t] * B[t, c]
+                    else:  # block (b, a) = BᵀΩA
+                        for t in range(3):
+                            acc += BtW[r, t] * A[t, c]
+                    Off[q, r, c] += acc
+
+
 @once
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel on tiny inputs, once per process."""
@@ -269,3 +402,11 @@ def warm_up() -> None:
     surfaces_near(pts, surf, idx, 0.0, 0.0, 0.1, 0.2)
     refine_system(pts, 0.0, 0.0, 0.0, surf, idx, 0.0, 0.0, 0.1, 0.2, 0.06, np.zeros((3, 3)),
                   np.zeros(3))
+    x = np.zeros((2, 3))
+    i = np.zeros(1, np.int64)
+    j = np.ones(1, np.int64)
+    z = np.zeros((1, 3))
+    info = np.eye(3)[None]
+    edge_errors(x, i, j, z, info, np.zeros((1, 3)), np.zeros(1))
+    graph_system(x, i, j, z, info, np.ones(1), np.array([-1, 0]), np.array([-1]),
+                 np.zeros((1, 3, 3)), np.zeros((0, 3, 3)), np.zeros(3))

@@ -13,9 +13,11 @@ applied by iteratively re-weighting: ``huber`` (weight 1 for m ≤ k, else k/m),
 ``cauchy`` (1 / (1 + m²/k²)) or ``dcs`` (dynamic covariance scaling, Agarwal et al.
 2013: min(1, 2k² / (k² + m²)), k² being their Φ).
 
-Each iteration builds the Jacobians of all edges at once (numpy), assembles the
-normal equations ``H Δ = −b`` as a ``scipy.sparse`` CSC matrix (3×3 blocks summed by
-COO) and solves them with SuperLU (``scipy.sparse.linalg.splu``, minimum-degree
+Each iteration builds the Jacobians of all edges and sums their 3×3 blocks of the
+normal equations ``H Δ = −b`` in one compiled pass
+(:func:`~nav_stack.slam.kernels.graph_system`); the blocks go into a ``scipy.sparse``
+CSC matrix whose layout (which blocks can be non-zero) is worked out once per
+optimisation, and it is solved with SuperLU (``scipy.sparse.linalg.splu``, minimum-degree
 ordering on ``H + Hᵀ``, no pivoting: H is symmetric positive definite); the damping λ is
 raised when a step increases the cost and lowered when it decreases it. scipy is the
 well-kept library this uses: measured against gtsam 4.3 (see the README of the slam
@@ -34,6 +36,7 @@ from scipy import sparse
 from scipy.sparse.linalg import splu
 
 from nav_stack.geometry import wrap_angle
+from nav_stack.slam.kernels import edge_errors, graph_system
 
 KERNELS: tuple[str, ...] = ("none", "huber", "cauchy", "dcs")
 
@@ -57,17 +60,19 @@ class PoseGraph:
 
     nodes: NDArray[np.float64] = field(default_factory=lambda: np.zeros((0, 3)))
     fixed: set[int] = field(default_factory=lambda: {0})
-    _i: list[int] = field(default_factory=list)
-    _j: list[int] = field(default_factory=list)
-    _z: list[NDArray[np.float64]] = field(default_factory=list)
-    _info: list[NDArray[np.float64]] = field(default_factory=list)
-    _robust: list[bool] = field(default_factory=list)
-    _kind: list[str] = field(default_factory=list)
 
     def __post_init__(self) -> None:
         self.nodes = np.asarray(self.nodes, dtype=float).reshape(-1, 3).copy()
         self._nodes_buf = self.nodes
         self._n = len(self.nodes)
+        # Edges in arrays that grow by doubling (optimise reads them without copying).
+        self._ne = 0
+        self._ei = np.zeros(0, np.int64)
+        self._ej = np.zeros(0, np.int64)
+        self._ez = np.zeros((0, 3))
+        self._einfo = np.zeros((0, 3, 3))
+        self._erobust = np.zeros(0, bool)
+        self._kind: list[str] = []
 
     # -- building -----------------------------------------------------------------------
     def add_node(self, pose: ArrayLike) -> int:
@@ -100,26 +105,34 @@ class PoseGraph:
         zz = np.asarray(z, dtype=float).reshape(3)
         if not np.all(np.isfinite(zz)):
             raise ValueError(f"PoseGraph.add_edge({i}, {j}): measurement must be finite")
-        self._i.append(int(i))
-        self._j.append(int(j))
-        self._z.append(zz)
-        self._info.append(0.5 * (info + info.T))
-        self._robust.append(bool(robust))
+        if self._ne == len(self._ei):
+            cap = max(16, 2 * self._ne)
+            for name in ("_ei", "_ej", "_ez", "_einfo", "_erobust"):
+                old = getattr(self, name)
+                grown = np.zeros((cap, *old.shape[1:]), old.dtype)
+                grown[: self._ne] = old[: self._ne]
+                setattr(self, name, grown)
+        e = self._ne
+        self._ei[e] = int(i)
+        self._ej[e] = int(j)
+        self._ez[e] = zz
+        self._einfo[e] = 0.5 * (info + info.T)
+        self._erobust[e] = bool(robust)
         self._kind.append(kind)
-        return len(self._i) - 1
+        self._ne += 1
+        return e
 
     @property
     def edge_count(self) -> int:
-        return len(self._i)
+        return self._ne
 
-    def edges(self) -> tuple[NDArray[np.intp], NDArray[np.intp], NDArray[np.float64],
+    def edges(self) -> tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.float64],
                              NDArray[np.float64], NDArray[np.bool_]]:
-        """(i, j, z (E, 3), information (E, 3, 3), robust (E,)) as arrays."""
-        if not self._i:
-            return (np.zeros(0, np.intp), np.zeros(0, np.intp), np.zeros((0, 3)),
-                    np.zeros((0, 3, 3)), np.zeros(0, bool))
-        return (np.array(self._i, np.intp), np.array(self._j, np.intp), np.array(self._z),
-                np.array(self._info), np.array(self._robust, bool))
+        """(i, j, z (E, 3), information (E, 3, 3), robust (E,)) as arrays (views: do not
+        write to them)."""
+        n = self._ne
+        return (self._ei[:n], self._ej[:n], self._ez[:n], self._einfo[:n],
+                self._erobust[:n])
 
     def edge_kinds(self) -> list[str]:
         return list(self._kind)
@@ -161,21 +174,26 @@ class PoseGraph:
         for f in self.fixed:
             if 0 <= f < n:
                 free[f] = False
-        col = np.full(n, -1, np.intp)
+        col = np.full(n, -1, np.int64)
         col[free] = np.arange(int(free.sum()))
-        e, A, B = _errors(x, i, j, z, jacobians=True)
-        m2 = np.einsum("ei,eij,ej->e", e, info, e)
+        system = _System(i, j, col)
+        e = np.empty((len(i), 3))
+        m2 = np.empty(len(i))
+        edge_errors(x, i, j, z, info, e, m2)
         cost = float(_rho(m2, robust, kernel, k).sum())
         initial = cost
         converged = False
         it = 0
         w = _weights(m2, robust, kernel, k)
+        en = np.empty_like(e)
+        m2n = np.empty_like(m2)
         for it in range(1, iterations + 1):  # noqa: B007 - reported below
-            H, b = _normal_equations(A, B, e, info * w[:, None, None], i, j, col)
-            diag = H.diagonal()
+            H, b = system.build(x, z, info, w)
+            diag = H.data[system.diag_pos].copy()
             step = None
             while lam < 1e10:
-                damped = H + sparse.diags(lam * (diag + 1e-9), format="csc")
+                damped = H.copy()
+                damped.data[system.diag_pos] += lam * (diag + 1e-9)
                 try:  # H is symmetric positive definite: no pivoting, symmetric ordering
                     delta = -splu(damped, permc_spec="MMD_AT_PLUS_A", diag_pivot_thresh=0.0,
                                   options={"SymmetricMode": True}).solve(b)
@@ -185,8 +203,7 @@ class PoseGraph:
                 xn = x.copy()
                 xn[free] += delta.reshape(-1, 3)
                 xn[:, 2] = wrap_angle(xn[:, 2])
-                en = _errors(xn, i, j, z)[0]
-                m2n = np.einsum("ei,eij,ej->e", en, info, en)
+                edge_errors(xn, i, j, z, info, en, m2n)
                 cost_n = float(_rho(m2n, robust, kernel, k).sum())
                 if cost_n <= cost:
                     step = (xn, cost_n)
@@ -199,14 +216,69 @@ class PoseGraph:
             x, new_cost = step
             rel = (cost - new_cost) / max(cost, 1e-12)
             cost = new_cost
-            e, A, B = _errors(x, i, j, z, jacobians=True)
-            m2 = np.einsum("ei,eij,ej->e", e, info, e)
+            m2 = m2n.copy()
             w = _weights(m2, robust, kernel, k)
             if rel < tolerance:
                 converged = True
                 break
         self.nodes[:] = x
         return OptimiseResult(it, initial, cost, lam, w, converged)
+
+
+class _System:
+    """The normal equations' sparsity of one graph (module docstring): the blocks that
+    can be non-zero, laid out once as a CSC matrix, filled per iteration from the 3 × 3
+    blocks :func:`~nav_stack.slam.kernels.graph_system` sums."""
+
+    def __init__(self, i: NDArray[np.int64], j: NDArray[np.int64],
+                 col: NDArray[np.int64]) -> None:
+        nf = int((col >= 0).sum())
+        ci, cj = col[i], col[j]
+        both = (ci >= 0) & (cj >= 0)
+        lo, hi = np.minimum(ci, cj), np.maximum(ci, cj)
+        pairs, inv = np.unique(lo[both] * max(nf, 1) + hi[both], return_inverse=True)
+        self.slot = np.full(len(i), -1, np.int64)
+        self.slot[both] = inv
+        p, q = pairs // max(nf, 1), pairs % max(nf, 1)
+        self.nf, self.npairs = nf, len(pairs)
+        r3 = np.arange(3)
+        # Scalar entries: every diagonal block, every pair's block and its transpose;
+        # each refers to its value in concat(D.ravel(), O.ravel()).
+        dr = (3 * np.arange(nf))[:, None, None] + r3[None, :, None]
+        dc = (3 * np.arange(nf))[:, None, None] + r3[None, None, :]
+        pr = (3 * p)[:, None, None] + r3[None, :, None]
+        pc = (3 * q)[:, None, None] + r3[None, None, :]
+        shape9 = (-1, 3, 3)
+        src_d = np.arange(9 * nf).reshape(shape9)
+        src_o = 9 * nf + np.arange(9 * len(pairs)).reshape(shape9)
+        rows = np.concatenate([np.broadcast_to(dr, src_d.shape).ravel(),
+                               np.broadcast_to(pr, src_o.shape).ravel(),
+                               np.broadcast_to(pc, src_o.shape).ravel()])
+        cols = np.concatenate([np.broadcast_to(dc, src_d.shape).ravel(),
+                               np.broadcast_to(pc, src_o.shape).ravel(),
+                               np.broadcast_to(pr, src_o.shape).ravel()])
+        src = np.concatenate([src_d.ravel(), src_o.ravel(), src_o.ravel()])
+        m = sparse.csc_matrix((src.astype(float) + 1.0, (rows, cols)), shape=(3 * nf, 3 * nf))
+        m.sort_indices()
+        self.perm = m.data.astype(np.int64) - 1
+        self.indices, self.indptr = m.indices, m.indptr
+        rows_of = m.indices
+        cols_of = np.repeat(np.arange(3 * nf), np.diff(m.indptr))
+        self.diag_pos = np.flatnonzero(rows_of == cols_of)
+        self.D = np.zeros((nf, 3, 3))
+        self.O = np.zeros((len(pairs), 3, 3))
+        self.b = np.zeros(3 * nf)
+        self.i, self.j, self.col = i, j, col
+
+    def build(self, x: NDArray[np.float64], z: NDArray[np.float64], info: NDArray[np.float64],
+              w: NDArray[np.float64]) -> tuple[sparse.csc_matrix, NDArray[np.float64]]:
+        """``H = Σ JᵀΩJ`` (CSC) and ``b = Σ JᵀΩe`` over the free nodes at ``x``."""
+        graph_system(x, self.i, self.j, z, info, w, self.col, self.slot, self.D, self.O,
+                     self.b)
+        vals = np.concatenate([self.D.ravel(), self.O.ravel()])
+        n = 3 * self.nf
+        H = sparse.csc_matrix((vals[self.perm], self.indices, self.indptr), shape=(n, n))
+        return H, self.b.copy()
 
 
 def _errors(
@@ -284,51 +356,6 @@ def _rho(m2: NDArray[np.float64], robust: NDArray[np.bool_], kernel: str,
         r = s * s * m2r + phi * (s - 1.0) ** 2
     out[robust] = r
     return out
-
-
-def _normal_equations(
-    A: NDArray[np.float64],
-    B: NDArray[np.float64],
-    e: NDArray[np.float64],
-    info: NDArray[np.float64],
-    i: NDArray[np.intp],
-    j: NDArray[np.intp],
-    col: NDArray[np.intp],
-) -> tuple[sparse.csc_matrix, NDArray[np.float64]]:
-    """``H = Σ JᵀΩJ``, ``b = Σ JᵀΩe`` over the free nodes (fixed ones dropped)."""
-    nf = int((col >= 0).sum())
-    AtO = np.einsum("eki,ekl->eil", A, info)
-    BtO = np.einsum("eki,ekl->eil", B, info)
-    blocks = {
-        (0, 0): np.einsum("eil,elj->eij", AtO, A),
-        (0, 1): np.einsum("eil,elj->eij", AtO, B),
-        (1, 0): np.einsum("eil,elj->eij", BtO, A),
-        (1, 1): np.einsum("eil,elj->eij", BtO, B),
-    }
-    node = (i, j)
-    rows, cols, vals = [], [], []
-    r3 = np.arange(3)
-    for (a, c), blk in blocks.items():
-        ca, cc = col[node[a]], col[node[c]]
-        ok = (ca >= 0) & (cc >= 0)
-        if not ok.any():
-            continue
-        rr = (3 * ca[ok])[:, None, None] + r3[None, :, None]
-        cc3 = (3 * cc[ok])[:, None, None] + r3[None, None, :]
-        rows.append(np.broadcast_to(rr, blk[ok].shape).ravel())
-        cols.append(np.broadcast_to(cc3, blk[ok].shape).ravel())
-        vals.append(blk[ok].ravel())
-    H = sparse.coo_matrix(
-        (np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-        shape=(3 * nf, 3 * nf),
-    ).tocsc()
-    b = np.zeros(3 * nf)
-    ba = np.einsum("eil,el->ei", AtO, e)
-    bb = np.einsum("eil,el->ei", BtO, e)
-    for cidx, vec in ((col[i], ba), (col[j], bb)):
-        ok = cidx >= 0
-        np.add.at(b, (3 * cidx[ok])[:, None] + r3[None, :], vec[ok])
-    return H, b
 
 
 def relative_pose(a: ArrayLike, b: ArrayLike) -> NDArray[np.float64]:
