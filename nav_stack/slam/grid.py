@@ -5,7 +5,9 @@ Each scan adds evidence to the cells its rays cross (free) and end in (occupied)
 point, ``L += l_free`` for a cell a ray passed through, at most once per scan per cell
 (a cell that a scan both hit and crossed counts as hit). With these fixed increments the
 order of the scans does not matter, so ``L = hits · l_occ + passes · l_free`` is
-computed from counts for all scans at once (vectorised, in chunks of scans). The
+computed from counts, in one compiled pass over the scans
+(:func:`~nav_stack.slam.kernels.log_odds_counts`: a per-cell mark of the last scan that
+counted the cell keeps it to once per scan). The
 probability is ``p = 1 − 1 / (1 + exp L)``; the map is written as map_saver does:
 occupied if ``p > occupied_thresh`` (0.65), free if ``p < free_thresh`` (0.196),
 unknown otherwise or if never seen.
@@ -29,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from nav_stack.geometry import Pose2D
 from nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 from nav_stack.scan import LaserScan
+from nav_stack.slam.kernels import log_odds_counts
 
 #: Largest map built (cells).
 MAX_CELLS = 100_000_000
@@ -47,7 +50,6 @@ class GridParams:
     margin: float = 1.0
     ray_step: float = 0.5
     clear_no_return: float = 0.0
-    chunk_scans: int = 64
 
     def __post_init__(self) -> None:
         problems = []
@@ -117,15 +119,6 @@ def _rays(
     return origin, sensor.transform_points(local), hit[keep]
 
 
-def _unique(keys: NDArray[np.int64]) -> NDArray[np.int64]:
-    """Sorted distinct keys by sorting (numpy 2.4's hash-based ``np.unique`` is ~50 times
-    slower on millions of int64 keys)."""
-    k = np.sort(keys)
-    if len(k) < 2:
-        return k
-    return k[np.concatenate([[True], k[1:] != k[:-1]])]
-
-
 def build_log_odds(
     scans: Sequence[LaserScan],
     poses: ArrayLike,
@@ -155,45 +148,13 @@ def build_log_odds(
     ncell = w * h
     hits = np.zeros(ncell, dtype=np.int64)
     passes = np.zeros(ncell, dtype=np.int64)
-    step = p.ray_step * res
-    for k0 in range(0, len(rays), p.chunk_scans):
-        chunk = rays[k0 : k0 + p.chunk_scans]
-        origins = np.array([o for o, _, _ in chunk])
-        ends = [e for _, e, _ in chunk]
-        counts = np.array([len(e) for e in ends])
-        if counts.sum() == 0:
-            continue
-        scan_of_ray = np.repeat(np.arange(len(chunk)), counts)
-        E = np.vstack(ends)
-        src = origins[scan_of_ray]
-        is_hit = np.concatenate([hh for _, _, hh in chunk])
-        # Hits: the end cells of the rays that returned within max_range.
-        hc = np.floor((E[is_hit] - lo) / res).astype(np.int64)
-        hit_keys = _unique(scan_of_ray[is_hit] * ncell + hc[:, 1] * w + hc[:, 0])
-        # Passes: samples along each ray up to (not into) its end cell, in cell units
-        # (every coordinate on the grid is >= 0, so truncation is the floor).
-        vec = E - src
-        length = np.hypot(vec[:, 0], vec[:, 1])
-        n = np.maximum(0, np.ceil((length - 0.5 * res) / step).astype(np.int64))
-        total = int(n.sum())
-        start = np.cumsum(n) - n
-        inv = step / np.maximum(length, 1e-12)  # fraction of the ray per sample
-        ray = np.repeat(np.arange(len(E), dtype=np.int32), n)
-        k = (np.arange(total, dtype=np.float32) - np.repeat(start, n).astype(np.float32))
-        frac = k * inv.astype(np.float32)[ray]
-        ox = ((src[:, 0] - lo[0]) / res).astype(np.float32)
-        oy = ((src[:, 1] - lo[1]) / res).astype(np.float32)
-        vx = (vec[:, 0] / res).astype(np.float32)
-        vy = (vec[:, 1] / res).astype(np.float32)
-        cx = (ox[ray] + frac * vx[ray]).astype(np.int64)
-        cy = (oy[ray] + frac * vy[ray]).astype(np.int64)
-        keys = scan_of_ray[ray] * ncell + cy * w + cx
-        if len(keys) > 1:  # consecutive samples of a ray mostly share a cell: drop those
-            keys = keys[np.concatenate([[True], keys[1:] != keys[:-1]])]
-        pass_keys = _unique(keys)
-        pass_keys = pass_keys[~np.isin(pass_keys, hit_keys, assume_unique=True)]
-        hits += np.bincount(hit_keys % ncell, minlength=ncell)
-        passes += np.bincount(pass_keys % ncell, minlength=ncell)
+    origins = np.array([o for o, _, _ in rays]).reshape(-1, 2)
+    counts = np.array([len(e) for _, e, _ in rays], dtype=np.int64)
+    start = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+    ends = np.ascontiguousarray(np.vstack([e.reshape(-1, 2) for _, e, _ in rays]))
+    is_hit = np.concatenate([hh for _, _, hh in rays]).astype(np.bool_)
+    log_odds_counts(ends, is_hit, np.ascontiguousarray(origins), start, float(lo[0]),
+                    float(lo[1]), float(res), float(p.ray_step * res), h, w, hits, passes)
     return LogOddsGrid(
         (float(lo[0]), float(lo[1])),
         res,

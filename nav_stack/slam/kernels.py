@@ -14,6 +14,9 @@
   refinement (:func:`nav_stack.slam.matcher._refine`).
 * :func:`edge_errors`, :func:`graph_system` — the pose graph's edge errors and its
   normal equations as 3 × 3 blocks (:mod:`nav_stack.slam.posegraph`).
+* :func:`log_odds_counts` — the hit and pass counts of the log-odds map
+  (:mod:`nav_stack.slam.grid`), scan by scan, with a per-cell mark of the last scan
+  that counted it instead of sorting cell keys.
 
 They are compiled (or loaded from numba's disk cache) on first use, with
 :class:`nav_stack.planner.search.jit`; :func:`warm_up` does that ahead.
@@ -388,6 +391,55 @@ def graph_system(x: F64, i: I64, j: I64, z: F64, info: F64, w: F64, col: I64, sl
                     Off[q, r, c] += acc
 
 
+@jit
+def log_odds_counts(ends: F64, is_hit: NDArray[np.bool_], origins: F64, start: I64,
+                    lo_x: float, lo_y: float, res: float, step: float, h: int, w: int,
+                    hits: I64, passes: I64) -> None:
+    """Hit and pass counts of scans (:func:`nav_stack.slam.grid.build_log_odds`).
+
+    Scan ``s`` has the rays ``start[s]:start[s + 1]`` of ``ends`` (R, 2) from its sensor
+    origin ``origins[s]``; ``hits`` and ``passes`` (h·w,) are added to. A cell counts
+    at most once per scan, as a hit if a returned ray ends in it, else as a pass if a
+    ray's samples (every ``step`` up to, not into, its end cell) visit it.
+    """
+    ncell = h * w
+    hit_mark = np.full(ncell, -1, np.int64)
+    pass_mark = np.full(ncell, -1, np.int64)
+    for s in range(start.shape[0] - 1):
+        for r in range(start[s], start[s + 1]):
+            if is_hit[r]:
+                cx = int(np.floor((ends[r, 0] - lo_x) / res))
+                cy = int(np.floor((ends[r, 1] - lo_y) / res))
+                cell = cy * w + cx
+                if hit_mark[cell] != s:
+                    hit_mark[cell] = s
+                    hits[cell] += 1
+        sx = origins[s, 0]
+        sy = origins[s, 1]
+        ox = np.float32((sx - lo_x) / res)
+        oy = np.float32((sy - lo_y) / res)
+        for r in range(start[s], start[s + 1]):
+            vx64 = ends[r, 0] - sx
+            vy64 = ends[r, 1] - sy
+            length = np.hypot(vx64, vy64)
+            n = int(np.ceil((length - 0.5 * res) / step))
+            inv = np.float32(step / max(length, 1e-12))
+            vx = np.float32(vx64 / res)
+            vy = np.float32(vy64 / res)
+            last = -1
+            for k in range(n):
+                frac = np.float32(k) * inv
+                cx = int(ox + frac * vx)
+                cy = int(oy + frac * vy)
+                cell = cy * w + cx
+                if cell == last:
+                    continue
+                last = cell
+                if hit_mark[cell] != s and pass_mark[cell] != s:
+                    pass_mark[cell] = s
+                    passes[cell] += 1
+
+
 @once
 def warm_up() -> None:
     """Compile (or load from numba's cache) every kernel on tiny inputs, once per process."""
@@ -410,3 +462,6 @@ def warm_up() -> None:
     edge_errors(x, i, j, z, info, np.zeros((1, 3)), np.zeros(1))
     graph_system(x, i, j, z, info, np.ones(1), np.array([-1, 0]), np.array([-1]),
                  np.zeros((1, 3, 3)), np.zeros((0, 3, 3)), np.zeros(3))
+    counts = np.zeros(16, np.int64)
+    log_odds_counts(np.array([[0.3, 0.3]]), np.ones(1, np.bool_), np.array([[0.05, 0.05]]),
+                    np.array([0, 1]), 0.0, 0.0, 0.1, 0.05, 4, 4, counts, counts.copy())
