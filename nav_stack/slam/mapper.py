@@ -7,7 +7,8 @@
 2. **Scan-to-map matching.** The scan's points (within ``match_range``, one per
    ``voxel`` square) are matched (:func:`~nav_stack.slam.matcher.match_scan`) against a
    local map: the points of the last ``submap_scans`` keyframes at their current
-   estimates, as a likelihood field. A node is a keyframe when it lies at least
+   estimates, as a likelihood field (kept from scan to scan until a keyframe is added
+   or the graph is optimised). A node is a keyframe when it lies at least
    ``keyframe_distance`` or ``keyframe_angle`` from the last keyframe (so a robot
    scanning at 10 Hz matches against scans spread over metres, not the last second).
    If the score reaches ``min_match_score`` the node goes where the match put it and
@@ -219,6 +220,8 @@ class GraphSlam:
         self._pending = False
         self._path_at_loop = 0.0
         self.keyframes: list[int] = []
+        self._version = 0  # bumped when the optimisation moves the nodes
+        self._grids: dict[tuple, Any] = {}  # recent submaps by (ids, settings, version)
 
     # -- helpers ------------------------------------------------------------------------
     def _points(self, scan: LaserScan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -232,6 +235,20 @@ class GraphSlam:
 
     def _submap(self, ids: list[int], margin: float, levels: int, resolution: float,
                 sigma: float):
+        # The grid of the same keyframes at the same estimates is the same grid: the
+        # front end matches scan after scan against one until a keyframe is added or the
+        # graph is optimised (which bumps the version), so it is kept.
+        key = (tuple(ids), margin, levels, resolution, sigma, self._version)
+        if key in self._grids:
+            return self._grids[key]
+        grid = self._build_submap(ids, margin, levels, resolution, sigma)
+        self._grids[key] = grid
+        while len(self._grids) > 4:
+            del self._grids[next(iter(self._grids))]
+        return grid
+
+    def _build_submap(self, ids: list[int], margin: float, levels: int, resolution: float,
+                      sigma: float):
         poses = self.graph.nodes[ids]
         world = [Pose2D(*poses[n]).transform_points(self.nodes[i].map_points)
                  for n, i in enumerate(ids) if len(self.nodes[i].map_points)]
@@ -356,6 +373,8 @@ class GraphSlam:
         r = self.graph.optimise(iterations or p.optimise_iterations, kernel=p.kernel,
                                 k=p.kernel_k)
         self.stats.optimise_time += time.perf_counter() - t0
+        self._version += 1
+        self._grids.clear()
         self.stats.optimisations += 1
         self._pending = False
         self._last_opt = len(self.nodes) - 1
