@@ -12,8 +12,13 @@
    ``keyframe_distance`` or ``keyframe_angle`` from the last keyframe (so a robot
    scanning at 10 Hz matches against scans spread over metres, not the last second).
    If the score reaches ``min_match_score`` the node goes where the match put it and
-   gets a "match" edge from node k−1 with the matcher's information (eigenvalues
-   clamped to ``info_min``..``info_max``); otherwise it stays at the guess. Every
+   gets a "match" edge from the newest keyframe of that submap with the matcher's
+   information (eigenvalues clamped to ``info_min``..``info_max``); otherwise it stays
+   at the guess. The scans matched against one submap are so tied to it, not to each
+   other in a chain: as k−1 → k edges their small errors added up like a random walk
+   over the seconds between keyframes, which on fr079 made the optimised poses worse
+   than the front end's over 1–5 s (rotation error 0.78° against 0.52°; anchored: 0.58°,
+   and the whole benchmark 0.0373 m / 0.543° → 0.0330 m / 0.477°). Every
    node also gets an odometry edge from k−1 with σ_t = ``odom_trans_sigma`` · d +
    ``odom_trans_floor``, σ_θ = ``odom_rot_sigma`` · |dθ| + ``odom_rot_per_m`` · d +
    ``odom_rot_floor``, which keeps directions the scans cannot fix (a long corridor)
@@ -306,9 +311,10 @@ class GraphSlam:
         self.odom.append(o)
         self.graph.add_edge(k - 1, k, u, self._odom_information(u), kind="odometry")
         if ok:
-            z = relative_pose(prev.as_array(), pose.as_array())
+            a = self.keyframes[-1]  # the newest keyframe of the submap (docstring)
+            z = relative_pose(self.graph.nodes[a], pose.as_array())
             info = _clamp_information(result.information, p.info_min, p.info_max)
-            self.graph.add_edge(k - 1, k, z, info, kind="match")
+            self.graph.add_edge(a, k, z, info, kind="match")
         self.frontend.append(pose.as_array())
         last = Pose2D(*self.graph.nodes[self.keyframes[-1]])
         if (last.distance_to(pose) >= p.keyframe_distance
