@@ -14,12 +14,23 @@ kernel, k = 3, at most 20 Levenberg–Marquardt iterations) from the odometry po
 a 1000-pose graph: five laps of a 200-pose circle (0.5 m, 1.8° steps) with noisy
 odometry edges (5 cm, 0.01 rad), a loop edge every third pose to the same place one
 and two laps earlier, and 20 false loop edges; the nodes are reset before each call.
+
+``slam.fr079`` times the whole SLAM (:func:`nav_stack.slam.mapper.run_slam` with the
+settings ``map build --poses slam`` uses) over the Freiburg 079 raw log: with
+``--quick``, or where the shared data sets are not found, over its first 500 scans
+(107 s of driving, 107 of the benchmark's relations; shipped in ``missions/logs``),
+otherwise over the whole log (4934 scans, 1061 s), extracted from the shared archive
+(or named by ``NAVEXEC_FR079_LOG``) when the entry is set up. Reading the log and
+compiling the kernels are not timed. ``cpu_median_ms`` is the SLAM's CPU time; the
+report adds the log's length, its CPU real-time factor (``value``), the loop closures
+and the relations score (Kümmerle et al. 2009) of the poses.
 """
 
 from __future__ import annotations
 
 import math
 import time
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -135,3 +146,95 @@ def _graph_setup(n: int = 1000, lap: int = 200):
 )
 def _optimise():
     return _graph_setup()
+
+
+#: The whole fr079 raw log, where the shared data sets are (``slam.fr079`` without
+#: ``--quick``); ``NAVEXEC_FR079_LOG`` names an extracted ``fr079-complete.log`` instead.
+FR079_ARCHIVES = ("/work/shared/datasets/freiburg/fr079.log.tar.xz",
+                  "../shared/datasets/freiburg/fr079.log.tar.xz")
+
+
+def _fr079_whole(scratch: str) -> str | None:
+    """Path of the whole fr079 raw log (extracted into ``scratch`` from the shared
+    archive), or None where neither it nor ``NAVEXEC_FR079_LOG`` is found."""
+    import os
+    import tarfile
+
+    named = os.environ.get("NAVEXEC_FR079_LOG")
+    if named and os.path.isfile(named):
+        return named
+    for archive in FR079_ARCHIVES:
+        if os.path.isfile(archive):
+            with tarfile.open(archive) as tar:
+                member = next((m for m in tar.getmembers()
+                               if m.name.endswith("fr079-complete.log")), None)
+                if member is None:
+                    continue
+                tar.extract(member, scratch, filter="data")
+            return os.path.join(scratch, member.name)
+    return None
+
+
+def _fr079_setup(quick: bool = False):
+    import shutil
+    import tempfile
+
+    import missions
+    from hardware.logs import read_log
+    from nav_stack.slam import kernels
+    from nav_stack.slam.mapper import SlamParams, run_slam
+    from nav_stack.slam.relations import read_relations, score_relations
+
+    excerpt = missions.path("logs", "fr079-raw-first500.log.gz")
+    scratch = tempfile.mkdtemp(prefix="navexec-bench-fr079-")
+    try:
+        path = None if quick else _fr079_whole(scratch)
+        if path is None:
+            path, rel_path = str(excerpt), missions.path("logs", "fr079-first500.relations")
+        else:
+            rel_path = None
+            for archive in FR079_ARCHIVES:
+                cand = archive.replace("fr079.log.tar.xz", "fr079.relations")
+                if Path(cand).is_file():
+                    rel_path = Path(cand)
+                    break
+        log = read_log(path)
+    finally:
+        shutil.rmtree(scratch, ignore_errors=True)
+    relations = read_relations(rel_path) if rel_path is not None else None
+    params = SlamParams(match_range=20.0)  # as map build runs it (30 m max range)
+    kernels.warm_up()  # compiling (or loading) the kernels is not the SLAM's time
+    duration = float(log.stamps[-1] - log.stamps[0])
+
+    def run() -> dict[str, Any]:
+        t, c = time.perf_counter(), time.thread_time()
+        res = run_slam(log, params)
+        elapsed, cpu = time.perf_counter() - t, time.thread_time() - c
+        out: dict[str, Any] = {
+            "elapsed_s": elapsed, "cpu_s": cpu, "log": Path(path).name, "scans": len(log),
+            "log_seconds": round(duration, 3), "value": duration / max(cpu, 1e-9),
+            "loops": len(res.loops), "matches_failed": res.stats.matches_failed}
+        if relations is not None:
+            s = score_relations(log.log_stamps, res.poses, relations)
+            out.update(relations_used=s.relations_used,
+                       trans_mean_m=round(s.trans_mean_m, 4),
+                       trans_std_m=round(s.trans_std_m, 4),
+                       rot_mean_deg=round(s.rot_mean_deg, 3),
+                       rot_std_deg=round(s.rot_std_deg, 3))
+        return out
+
+    return run
+
+
+@entry(
+    "slam.fr079",
+    repeats=3,
+    quick_repeats=1,
+    warmup=0,
+    description="graph SLAM (run_slam, map build's settings) over the Freiburg 079 raw log: "
+    "the whole log (4934 scans, 1061 s) where the shared data sets are, quick or without "
+    "them its first 500 scans (107 s, shipped); value = log seconds per CPU second, with "
+    "the benchmark's relations score",
+)
+def _fr079(quick: bool = False):
+    return _fr079_setup(quick)

@@ -11,7 +11,7 @@ from executive import bench, cli
 REQUIRED = ("link.cycle", "ld06.parse", "sim.raycast", "qr.detect", "costmap.local_update",
             "costmap.inflate_warehouse", "plan.warehouse", "dwa.heavy", "amcl.5000x30",
             "amcl.500x30", "tick.full", "sim.rtf", "slam.scan_match", "slam.optimise",
-            "approach.passage")
+            "slam.fr079", "approach.passage")
 
 
 def test_every_named_entry_is_registered() -> None:
@@ -61,3 +61,22 @@ def test_the_people_entries_time_a_scene_with_walkers(monkeypatch) -> None:
     assert monitor["action"] == "people" and 0.0 < monitor["v"] < 0.3
     row = bench.run_entry(reg["people.track"], quick=True).as_dict()
     assert 0.0 < row["median_ms"] <= row["p99_ms"]
+
+
+def test_the_fr079_entry_runs_the_slam_on_the_shipped_excerpt(monkeypatch, tmp_path) -> None:
+    """slam.fr079 --quick: the SLAM over the shipped first 500 scans (no shared data
+    needed), timed in CPU, scored on the excerpt's relations; without --quick and
+    without the shared archive it falls back to the same excerpt."""
+    from executive import bench_slam
+
+    monkeypatch.setattr(bench, "ENTRY_MODULES", ("executive.bench_slam",))
+    row = bench.run_entry(bench.registry()["slam.fr079"], quick=True).as_dict()
+    assert row["log"] == "fr079-raw-first500.log.gz" and row["scans"] == 500
+    assert row["cpu_median_ms"] > 0.0 and row["median_ms"] > 0.0
+    assert row["value"] == pytest.approx(row["log_seconds"] / (row["cpu_median_ms"] / 1e3),
+                                         rel=1e-3)
+    assert row["relations_used"] == 107 and row["matches_failed"] == 0
+    assert row["trans_mean_m"] < 0.05 and row["rot_mean_deg"] < 0.5
+    monkeypatch.setattr(bench_slam, "FR079_ARCHIVES", (str(tmp_path / "missing.tar.xz"),))
+    monkeypatch.delenv("NAVEXEC_FR079_LOG", raising=False)
+    assert bench_slam._fr079_whole(str(tmp_path)) is None
