@@ -1,6 +1,7 @@
 """2-D map building: graph SLAM from scans and odometry, log-odds maps, cleaning, accuracy.
 
-Pure numpy/scipy, like the rest of :mod:`nav_stack`. The parts:
+numpy/scipy, with the hot loops compiled by numba (:mod:`~nav_stack.slam.kernels`), like
+the rest of :mod:`nav_stack`. The parts:
 
 * :mod:`~nav_stack.slam.field` — the grids a scan is matched against (likelihood field
   and its max-pyramid for branch and bound, distance field, surfaces with normals).
@@ -12,6 +13,9 @@ Pure numpy/scipy, like the rest of :mod:`nav_stack`. The parts:
   odometry, matching against the last scans, loop closure against old submaps,
   optimisation.
 * :mod:`~nav_stack.slam.grid` — log-odds occupancy from scans at known poses.
+* :mod:`~nav_stack.slam.kernels` — the compiled kernels: block scores of the search,
+  capped distance field, surfaces and the refinement's linearisation, the pose graph's
+  normal equations, the log-odds counts.
 * :mod:`~nav_stack.slam.clean` — specks and hand-drawn polygons out of a map.
 * :mod:`~nav_stack.slam.noise` — seeded noisy odometry made from a reference trajectory.
 * :mod:`~nav_stack.slam.evaluate` — relative pose error (Kümmerle et al. 2009).
@@ -24,8 +28,9 @@ unless a measured reason says otherwise. gtsam 4.3 (pip wheel) was measured agai
 :meth:`PoseGraph.optimise` on the ``slam.optimise`` bench graph (1000 poses, 1486 edges,
 20 false loops, Cauchy k = 3, from odometry): both reach the same solution (poses within
 14 mm of each other, every false loop weighted 0); gtsam's Levenberg–Marquardt takes
-about 70 ms, this one about 95 ms on the bench machine. The difference is small against
-the SLAM's own costs (about 8 ms of matching per scan), gtsam is a compiled dependency
+about 70 ms, this one about 95 ms on the bench machine (since its normal equations are
+summed by a compiled kernel, 67 ms against 161 ms before, in one session on a slower
+machine). The difference is small against the SLAM's own costs, gtsam is a compiled dependency
 of ~30 MB that the navigation layer may not import (numpy/scipy/OpenCV/PyYAML only),
 and scipy — the library used here — is as well kept. So gtsam is not a dependency.
 """
