@@ -7,12 +7,18 @@
 2. **Scan-to-map matching.** The scan's points (within ``match_range``, one per
    ``voxel`` square) are matched (:func:`~nav_stack.slam.matcher.match_scan`) against a
    local map: the points of the last ``submap_scans`` keyframes at their current
-   estimates, as a likelihood field. A node is a keyframe when it lies at least
+   estimates, as a likelihood field (kept from scan to scan until a keyframe is added
+   or the graph is optimised). A node is a keyframe when it lies at least
    ``keyframe_distance`` or ``keyframe_angle`` from the last keyframe (so a robot
    scanning at 10 Hz matches against scans spread over metres, not the last second).
    If the score reaches ``min_match_score`` the node goes where the match put it and
-   gets a "match" edge from node k−1 with the matcher's information (eigenvalues
-   clamped to ``info_min``..``info_max``); otherwise it stays at the guess. Every
+   gets a "match" edge from the newest keyframe of that submap with the matcher's
+   information (eigenvalues clamped to ``info_min``..``info_max``); otherwise it stays
+   at the guess. The scans matched against one submap are so tied to it, not to each
+   other in a chain: as k−1 → k edges their small errors added up like a random walk
+   over the seconds between keyframes, which on fr079 made the optimised poses worse
+   than the front end's over 1–5 s (rotation error 0.78° against 0.52°; anchored: 0.58°,
+   and the whole benchmark 0.0373 m / 0.543° → 0.0330 m / 0.477°). Every
    node also gets an odometry edge from k−1 with σ_t = ``odom_trans_sigma`` · d +
    ``odom_trans_floor``, σ_θ = ``odom_rot_sigma`` · |dθ| + ``odom_rot_per_m`` · d +
    ``odom_rot_floor``, which keeps directions the scans cannot fix (a long corridor)
@@ -219,6 +225,8 @@ class GraphSlam:
         self._pending = False
         self._path_at_loop = 0.0
         self.keyframes: list[int] = []
+        self._version = 0  # bumped when the optimisation moves the nodes
+        self._grids: dict[tuple, Any] = {}  # recent submaps by (ids, settings, version)
 
     # -- helpers ------------------------------------------------------------------------
     def _points(self, scan: LaserScan) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
@@ -232,6 +240,20 @@ class GraphSlam:
 
     def _submap(self, ids: list[int], margin: float, levels: int, resolution: float,
                 sigma: float):
+        # The grid of the same keyframes at the same estimates is the same grid: the
+        # front end matches scan after scan against one until a keyframe is added or the
+        # graph is optimised (which bumps the version), so it is kept.
+        key = (tuple(ids), margin, levels, resolution, sigma, self._version)
+        if key in self._grids:
+            return self._grids[key]
+        grid = self._build_submap(ids, margin, levels, resolution, sigma)
+        self._grids[key] = grid
+        while len(self._grids) > 4:
+            del self._grids[next(iter(self._grids))]
+        return grid
+
+    def _build_submap(self, ids: list[int], margin: float, levels: int, resolution: float,
+                      sigma: float):
         poses = self.graph.nodes[ids]
         world = [Pose2D(*poses[n]).transform_points(self.nodes[i].map_points)
                  for n, i in enumerate(ids) if len(self.nodes[i].map_points)]
@@ -289,9 +311,10 @@ class GraphSlam:
         self.odom.append(o)
         self.graph.add_edge(k - 1, k, u, self._odom_information(u), kind="odometry")
         if ok:
-            z = relative_pose(prev.as_array(), pose.as_array())
+            a = self.keyframes[-1]  # the newest keyframe of the submap (docstring)
+            z = relative_pose(self.graph.nodes[a], pose.as_array())
             info = _clamp_information(result.information, p.info_min, p.info_max)
-            self.graph.add_edge(k - 1, k, z, info, kind="match")
+            self.graph.add_edge(a, k, z, info, kind="match")
         self.frontend.append(pose.as_array())
         last = Pose2D(*self.graph.nodes[self.keyframes[-1]])
         if (last.distance_to(pose) >= p.keyframe_distance
@@ -356,6 +379,8 @@ class GraphSlam:
         r = self.graph.optimise(iterations or p.optimise_iterations, kernel=p.kernel,
                                 k=p.kernel_k)
         self.stats.optimise_time += time.perf_counter() - t0
+        self._version += 1
+        self._grids.clear()
         self.stats.optimisations += 1
         self._pending = False
         self._last_opt = len(self.nodes) - 1
