@@ -54,6 +54,7 @@ FLAG_RANGES: dict[str, tuple[float, float, bool]] = {
     "seed": (0, 2**32 - 1, False),  # numpy seeds are unsigned 32-bit words
     "first_seed": (0, 2**32 - 1, False),
     "noisy_odometry": (0, 2**32 - 1, False),  # a seed
+    "worse_odometry": (0, 2**32 - 1, False),  # a seed
     "seeds": (1, 100_000, False),
     "jobs": (1, 1024, False),
     "count": (0, 10_000_000, False),

@@ -138,3 +138,19 @@ def test_localise_tracks_says_lost_or_recovers(tmp_path, fr079_map, capsys, monk
     rep = json.loads(out)
     assert rc == 0 and rep["status"] == "converged" and rep["recoveries"] >= 1
     assert rep["error_all"]["trans_rms"] < 0.15
+
+
+def test_worse_odometry_tracks_or_says_lost_never_far_off_while_tracking(
+        tmp_path, fr079_map, capsys):
+    traj = reference_file(tmp_path)
+    for seed in (1, 2):
+        rc, out, err = run(["localise", "--map", fr079_map, "--log", FR079, "--reference",
+                            traj, "--worse-odometry", seed, "--json"], capsys)
+        rep = json.loads(out)
+        assert rep["worse_odometry_seed"] == seed
+        assert (rc, rep["status"]) in ((0, "converged"), (1, "lost")), err
+        tracking = rep["error_while_tracking"]
+        assert tracking["scans"] > 0 and tracking["trans_max"] < 0.5
+    rc, _, err = run(["localise", "--map", fr079_map, "--log", FR079, "--reference", traj,
+                      "--worse-odometry", 1, "--noisy-odometry", 1], capsys)
+    assert rc == 2 and "not both" in err

@@ -65,8 +65,10 @@ def replay(
     recover: bool = False,
 ) -> dict[str, Any]:
     """Run the filter over the log: per scan the pose, the set's position std, whether
-    the filter updated, the scan's explained fraction and whether the fit monitor
-    called it lost (:mod:`nav_stack.amcl.fit`)."""
+    the filter updated, the scan's explained fraction, whether the judge called it
+    lost (:mod:`nav_stack.amcl.fit`), and ``doubted``: the scans that are not
+    tracking (lost, or ones a nearby pose fitted far better, each with the run of
+    poorly fitting scans that led up to it: the estimate was already going wrong)."""
     from nav_stack.amcl.filter import AmclFilter
     from nav_stack.amcl.fit import FitJudge
     from nav_stack.geometry import Pose2D
@@ -81,6 +83,7 @@ def replay(
     std = np.full(n, np.nan)
     explained = np.full(n, np.nan)
     lost = np.zeros(n, dtype=bool)
+    doubted = np.zeros(n, dtype=bool)
     updated = np.zeros(n, dtype=bool)
     particles = np.zeros(n, dtype=int)
     for k, scan in enumerate(log.scans):
@@ -96,11 +99,19 @@ def replay(
         if lost[k] and k and not lost[k - 1]:  # lost since its first bad scan
             lost[max(0, k - judge.bad_run + 1):k] = True
         explained[k] = np.nan if judge.explained is None else judge.explained
-        if recover and judge.better is not None:
+        if lost[k] or judge.better is not None:
+            first = k
+            while (first > 0 and k - first < judge.params.lost_window
+                   and explained[first - 1] < judge.params.found_above):
+                first -= 1
+            doubted[first:k + 1] = True
+        if recover and judge.better is not None and (
+                judge.better_explained or 0.0) >= judge.params.found_above:
             amcl.initialise(judge.better, np.diag(RECOVER_SIGMAS) ** 2, odom_pose=o)
             recoveries += 1
     return {"poses": poses, "std": std, "updated": updated, "particles": particles,
-            "explained": explained, "lost": lost, "recoveries": recoveries,
+            "explained": explained, "lost": lost, "doubted": doubted | lost,
+            "recoveries": recoveries,
             "searches": judge.searches}
 
 
@@ -163,6 +174,12 @@ def _run(args: argparse.Namespace) -> int:
         truth, matched = _reference(args.reference, log)
         truth_is = f"{args.reference} ({int(matched.sum())} of {len(log)} scans matched)"
     odom = log.odom
+    if args.worse_odometry is not None:
+        if args.noisy_odometry is not None:
+            raise InputError("give --noisy-odometry or --worse-odometry, not both")
+        from nav_stack.slam.noise import noisy_odometry
+
+        odom = noisy_odometry(log.odom, args.worse_odometry)
     if args.noisy_odometry is not None:
         if truth is None:
             raise InputError(f"{args.log}: --noisy-odometry needs true poses or --reference")
@@ -195,6 +212,7 @@ def _run(args: argparse.Namespace) -> int:
         "updates": int(updated.sum()),
         "seed": args.seed,
         "noisy_odometry_seed": args.noisy_odometry,
+        "worse_odometry_seed": args.worse_odometry,
         "initial": list(initial),
         "converged_std": args.converged_std,
         "converged_at_scan": converged,
@@ -204,6 +222,7 @@ def _run(args: argparse.Namespace) -> int:
         "lost": bool(lost_spells),
         "lost_spells": lost_spells,
         "lost_scans": int((lost & after).sum()),
+        "doubted_scans": int((run["doubted"] & after).sum()),
         "final_std": float(std[-1]),
         "final_explained": float(run["explained"][-1]),
         "recoveries": run["recoveries"],
@@ -215,7 +234,7 @@ def _run(args: argparse.Namespace) -> int:
         report["errors_against"] = truth_is
         report["error_all"] = _errors(poses, truth, have)
         report["error_after_convergence"] = _errors(poses, truth, have & after)
-        report["error_while_tracking"] = _errors(poses, truth, have & after & ~lost)
+        report["error_while_tracking"] = _errors(poses, truth, have & after & ~run["doubted"])
     if args.trajectory:
         write_log_trajectory(args.trajectory, log, poses,
                              f"navexec localise: {args.log} on {args.map}")
@@ -255,7 +274,7 @@ def _print(report: dict[str, Any], args: argparse.Namespace, seconds: float) -> 
         print(f"errors against {report['errors_against']}:")
     for key, title in (("error_all", "all scans"),
                        ("error_after_convergence", "after convergence"),
-                       ("error_while_tracking", "while tracking")):
+                       ("error_while_tracking", "while tracking (not lost or doubted)")):
         e = report.get(key)
         if e and e.get("scans"):
             print(f"error, {title} ({e['scans']} scans): position RMS {e['trans_rms']:.3f} m"
@@ -289,6 +308,9 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="initial pose (default: the first true or reference pose)")
     p.add_argument("--converged-std", type=float, default=0.15,
                    help="position std of the particle set that counts as converged, m")
+    p.add_argument("--worse-odometry", type=int, metavar="SEED",
+                   help="the log's own odometry with seeded drift and noise added on top "
+                   "(nav_stack.slam.noise: 2 %% scale, 0.01 rad/m drift, 2 %% noise...)")
     p.add_argument("--recover", action=argparse.BooleanOptionalAction, default=True,
                    help="when a pose near the estimate fits the scan much better, draw the "
                    "particles again round it (sensor resetting; default on)")

@@ -13,8 +13,10 @@ was made) lower the fraction from the right pose as much as a wrong pose does, s
 fraction alone is not evidence: a scan counts against the estimate only when a pose
 near it (within ``window_xy`` and ``window_theta``, found by the correlative matcher of
 :mod:`nav_stack.slam.matcher` over the map) explains at least ``margin`` more of its
-beams. ``lost`` after ``lost_scans`` such scans in a row, ``tracking`` again after
-``found_scans`` scans in a row explaining at least ``found_above``. The better pose is
+beams. ``lost`` once ``lost_scans`` of the last ``lost_window`` scans were such scans
+(not necessarily in a row: a localiser that keeps needing to be moved to a better pose
+is not tracking either), ``tracking`` again after ``found_scans`` scans in a row
+explaining at least ``found_above``. The better pose is
 kept (:attr:`FitJudge.better`): a localiser may re-initialise there.
 
 Measured on the Freiburg 079 raw log replayed on navexec's own SLAM map (4934 scans,
@@ -29,6 +31,7 @@ scans. The comparison with the poses nearby is what tells the two apart.
 
 from __future__ import annotations
 
+from collections import deque
 from dataclasses import dataclass, fields
 from typing import Any
 
@@ -50,7 +53,7 @@ class FitParams:
     scan's own limit); ``tolerance_sigmas`` multiples of ``laser_sigma_hit``;
     ``lost_below`` / ``found_above`` / ``margin`` shares of beams (0..1);
     ``window_xy`` (m) and ``window_theta`` (rad) the search round the estimate;
-    ``lost_scans`` / ``found_scans`` scans in a row."""
+    ``lost_scans`` of the last ``lost_window`` scans; ``found_scans`` in a row."""
 
     beams: int = 120
     max_range: float = 20.0
@@ -61,6 +64,7 @@ class FitParams:
     window_xy: float = 0.5
     window_theta: float = 0.26
     lost_scans: int = 3
+    lost_window: int = 20
     found_scans: int = 10
 
     def __post_init__(self) -> None:
@@ -75,9 +79,9 @@ class FitParams:
         if not (self.window_xy > 0 and self.window_theta > 0 and 0 < self.margin <= 1):
             problems.append(f"window_xy, window_theta must be > 0 and margin in (0, 1], got "
                             f"{self.window_xy}, {self.window_theta}, {self.margin}")
-        if self.lost_scans < 1 or self.found_scans < 1:
-            problems.append(f"lost_scans and found_scans must be >= 1, got "
-                            f"{self.lost_scans}, {self.found_scans}")
+        if not 1 <= self.lost_scans <= self.lost_window or self.found_scans < 1:
+            problems.append(f"need 1 <= lost_scans <= lost_window and found_scans >= 1, got "
+                            f"{self.lost_scans}, {self.lost_window}, {self.found_scans}")
         if problems:
             raise ConfigError([f"fit: {m}" for m in problems])
 
@@ -111,8 +115,8 @@ def _explained(field: LikelihoodField, sigma_hit: float, points: np.ndarray, pos
 class FitJudge:
     """``tracking`` / ``lost`` of a localiser from its scans and estimates (module
     docstring); starts tracking. ``lost_count`` counts the times it got lost,
-    ``bad_run`` the bad scans in a row up to the last one (when it just got lost: the
-    scans since the estimate went wrong);
+    ``bad_run`` how many scans back the first of the last ``lost_scans`` bad ones was
+    (when it just got lost: the scans since the estimate went wrong);
     ``explained`` and ``better`` (a pose explaining ``better_explained``, or None) are
     those of the last scan judged."""
 
@@ -132,6 +136,7 @@ class FitJudge:
         self.better_explained: float | None = None
         self._bad = 0
         self._good = 0
+        self._recent: deque[bool] = deque()
         self._match_grid: Any = None
 
     def _nearby_best(self, points: np.ndarray, pose: Pose2D) -> Pose2D:
@@ -168,12 +173,18 @@ class FitJudge:
             if e_best - e >= p.margin:
                 bad = True
                 self.better, self.better_explained = best, e_best
-        self._bad = self._bad + 1 if bad else 0
-        self.bad_run = self._bad
-        self._good = self._good + 1 if e >= p.found_above else 0
+        self._recent.append(bad)
+        if len(self._recent) > p.lost_window:
+            self._recent.popleft()
+        flags = list(self._recent)
+        bad_at = [i for i, b in enumerate(flags) if b]
+        self._bad = len(bad_at)
+        self.bad_run = (len(flags) - bad_at[-p.lost_scans]) if self._bad >= p.lost_scans else 0
+        self._good = self._good + 1 if e >= p.found_above and not bad else 0
         if self.state == "tracking" and self._bad >= p.lost_scans:
             self.state = "lost"
             self.lost_count += 1
         elif self.state == "lost" and self._good >= p.found_scans:
             self.state = "tracking"
+            self._recent.clear()
         return self.state
