@@ -13,7 +13,10 @@ was made) lower the fraction from the right pose as much as a wrong pose does, s
 fraction alone is not evidence: a scan counts against the estimate only when a pose
 near it (within ``window_xy`` and ``window_theta``, found by the correlative matcher of
 :mod:`nav_stack.slam.matcher` over the map) explains at least ``margin`` more of its
-beams. ``lost`` once ``lost_scans`` of the last ``lost_window`` scans were such scans
+beams and lies at least ``min_jump_xy`` or ``min_jump_theta`` away (closer, it is a
+correction of a filter a little off, which the sparse keyframes of the Radish logs
+need often: on intel and aces the better poses were a median 0.17 and 0.10 m away).
+``lost`` once ``lost_scans`` of the last ``lost_window`` scans were such scans
 (not necessarily in a row: a localiser that keeps needing to be moved to a better pose
 is not tracking either), ``tracking`` again after ``found_scans`` scans in a row
 explaining at least ``found_above``. The better pose is
@@ -26,11 +29,17 @@ percentile) to 0.97 (median) of their beams, scans more than 0.5 m off 0.23 (med
 and at most 0.51 (95th percentile). But from the SLAM trajectory itself the scans of
 one stretch (scans 1375-1450) explain only 0.31-0.39, and 7-20 % of their beams pass
 through the map's walls: the fraction alone called a filter 5 cm off lost there for 77
-scans. The comparison with the poses nearby is what tells the two apart.
+scans. The comparison with the poses nearby is what tells the two apart. Replayed
+with these defaults (reference AMCL settings, with and without the odometry made worse
+by ``nav_stack.slam.noise`` seed 1), no scan called tracking was more than 0.42 m off on
+freiburg-079 (raw log, on navexec's SLAM map), intel, aces and fhw (corrected logs, on
+maps of their corrected poses); a found threshold of 0.65 instead of 0.8 let a
+filter 4 m off on freiburg-079 be called tracking.
 """
 
 from __future__ import annotations
 
+import math
 from collections import deque
 from dataclasses import dataclass, fields
 from typing import Any
@@ -52,6 +61,8 @@ class FitParams:
     """The fit judgement (module docstring). ``beams`` count; ``max_range`` m (≤ 0: the
     scan's own limit); ``tolerance_sigmas`` multiples of ``laser_sigma_hit``;
     ``lost_below`` / ``found_above`` / ``margin`` shares of beams (0..1);
+    ``min_jump_xy`` (m) / ``min_jump_theta`` (rad): a better pose nearer than both is
+    a correction (kept as :attr:`FitJudge.better`), not evidence of being lost;
     ``window_xy`` (m) and ``window_theta`` (rad) the search round the estimate;
     ``lost_scans`` of the last ``lost_window`` scans; ``found_scans`` in a row."""
 
@@ -61,6 +72,8 @@ class FitParams:
     lost_below: float = 0.5
     found_above: float = 0.8
     margin: float = 0.2
+    min_jump_xy: float = 0.25
+    min_jump_theta: float = 0.17
     window_xy: float = 0.5
     window_theta: float = 0.26
     lost_scans: int = 3
@@ -171,8 +184,10 @@ class FitJudge:
             best = self._nearby_best(beams.points, pose)
             e_best = _explained(self.field, self.sigma_hit, beams.points, best, p)
             if e_best - e >= p.margin:
-                bad = True
                 self.better, self.better_explained = best, e_best
+                d = pose.between(best)
+                bad = (math.hypot(d.x, d.y) >= p.min_jump_xy
+                       or abs(d.theta) >= p.min_jump_theta)
         self._recent.append(bad)
         if len(self._recent) > p.lost_window:
             self._recent.popleft()
