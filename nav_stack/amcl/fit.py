@@ -26,12 +26,14 @@ Measured on the Freiburg 079 raw log replayed on navexec's own SLAM map (4934 sc
 SICK 180°, reference AMCL settings, errors against the SLAM trajectory): with 120 beams
 up to 20 m and 3 σ = 0.135 m, scans within 0.2 m of the truth explain 0.67 (5th
 percentile) to 0.97 (median) of their beams, scans more than 0.5 m off 0.23 (median)
-and at most 0.51 (95th percentile). But from the SLAM trajectory itself the scans of
-one stretch (scans 1375-1450) explain only 0.31-0.39, and 7-20 % of their beams pass
-through the map's walls: the fraction alone called a filter 5 cm off lost there for 77
-scans. The comparison with the poses nearby is what tells the two apart. Replayed
-with these defaults (reference AMCL settings, with and without the odometry made worse
-by ``nav_stack.slam.noise`` seed 1), no scan called tracking was more than 0.42 m off on
+and at most 0.51 (95th percentile). But on the map of an earlier SLAM run, seen from
+that run's own trajectory, the scans of one stretch (scans 1375-1450) explained only
+0.31-0.39, and 7-20 % of their beams passed through the map's walls: the fraction
+alone called a filter 5 cm off that trajectory lost there for 77 scans (a pose 0.4 m
+away fitted 0.85: the trajectory was off there). The comparison with the poses nearby
+is what tells the two apart. Replayed with these defaults (reference AMCL settings,
+with and without the odometry made worse by ``nav_stack.slam.noise`` seed 1), no scan
+called tracking was more than 0.42 m off on
 freiburg-079 (raw log, on navexec's SLAM map), intel, aces and fhw (corrected logs, on
 maps of their corrected poses); a found threshold of 0.65 instead of 0.8 let a
 filter 4 m off on freiburg-079 be called tracking.
