@@ -124,6 +124,11 @@ class LocaliserParams:
     number in radians) of the estimate: a few millimetres instead of AMCL's few centimetres,
     which is what a 5 cm goal tolerance needs. :attr:`Localiser.settled` says the
     estimate was refined since the robot last moved.
+
+    Relocalising nearby (module docstring; the profile's ``navexec.localiser``):
+    ``relocalise`` on or off, ``relocalise_window_xy`` (m) / ``_theta`` (rad) how far
+    from the estimate a better pose is looked for, ``relocalise_sigma_xy`` (m) /
+    ``_theta`` (rad) the spread of the particles re-drawn round it.
     """
 
     qr_sigma_xy: float = 0.01
@@ -146,9 +151,9 @@ class LocaliserParams:
     refine_max_jump: float = 0.2
     relocalise: bool = True
     relocalise_window_xy: float = 0.5
-    relocalise_window_theta: float = math.radians(15.0)
+    relocalise_window_theta: float = 0.2618  # 15°
     relocalise_sigma_xy: float = 0.1
-    relocalise_sigma_theta: float = math.radians(3.0)
+    relocalise_sigma_theta: float = 0.05236  # 3°
 
     def __post_init__(self) -> None:
         problems = []
@@ -296,9 +301,13 @@ class Localiser:
     def from_profile(
         cls, grid: OccupancyGrid, profile: Any, seed: int | None = 0, **settings: Any
     ) -> Localiser:
-        """From a robot profile: its amcl section, its lidar mount and scan rate."""
+        """From a robot profile: its amcl section, its lidar mount and scan rate, and its
+        ``navexec.localiser`` section."""
         mount = profile_mount(profile)
         kw: dict[str, Any] = {"scan_time_offset": scan_time_offset(profile)}
+        navexec = getattr(profile, "navexec", None)
+        if navexec is not None and "localiser" in navexec:
+            kw.update(dict(navexec["localiser"]))
         kw.update(settings)
         return cls(
             grid, AmclParams.from_section(profile.nav.amcl), mount, seed, LocaliserParams(**kw)

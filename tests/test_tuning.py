@@ -35,8 +35,12 @@ REFERENCE = missions.path("robots", "reference.yaml")
 ROUTE_FIELDS = {"patience": "patience", "detour_ratio": "ratio", "detour_margin": "margin"}
 
 
-def _cases():
+def _cases(where: str = "tree"):
+    """Every navexec parameter that acts in the tree (or, ``"localiser"``, in the
+    Localiser, which the tree only holds on a real robot)."""
     for group, spec in NAVEXEC.items():
+        if (group == "localiser") != (where == "localiser"):
+            continue
         for key, param in spec.table.items():
             yield group, key, param
 
@@ -101,6 +105,27 @@ def test_each_parameter_reaches_the_tree(tmp_path, group, key, param):
     assert _found(tree, group, key) == value
 
 
+@pytest.mark.parametrize("group, key, param", list(_cases("localiser")),
+                         ids=lambda v: v if isinstance(v, str) else "")
+def test_each_localiser_parameter_reaches_the_localiser(tmp_path, group, key, param):
+    import numpy as np
+
+    from nav_stack.localisation import Localiser
+    from nav_stack.maps import OccupancyGrid
+
+    grid = OccupancyGrid(np.zeros((20, 20), np.int8), 0.1)
+
+    def settings(text: str = "{}\n"):
+        robot = tmp_path / "robot.yaml"
+        robot.write_text(text)
+        return Localiser.from_profile(grid, load_config([REFERENCE, robot])).settings
+
+    assert getattr(settings(), key) == param.default
+    value = (not param.default) if param.kind == "bool" else _other(param)
+    over = f"navigation:\n  navexec:\n    {group}: {{{key}: {str(value).lower()}}}\n"
+    assert getattr(settings(over), key) == value
+
+
 def test_the_modules_defaults_are_the_tables():
     def defaults(cls):
         return {f.name: f.default for f in dataclasses.fields(cls)}
@@ -111,6 +136,10 @@ def test_the_modules_defaults_are_the_tables():
     assert defaults(LineUpParams) == table("line_up")
     assert defaults(RecoveryParams) == table("recovery")
     assert defaults(GuardLimits) == table("guards")
+    from nav_stack.localisation import LocaliserParams
+
+    loc = defaults(LocaliserParams)
+    assert {k: loc[k] for k in table("localiser")} == table("localiser")
     assert defaults(WaitParams) == table("people")
     route = defaults(RouteKeeper)
     assert {k: route[f] for k, f in ROUTE_FIELDS.items()} == table("route")

@@ -4,7 +4,8 @@ Beside the ROS sections, these are the values navexec adds to ROS's navigation: 
 straight drive through tight passages and round tight corners (``line_up``), route
 keeping against detours (``route``), the collision monitor (``collision_monitor``),
 the recoveries' own thresholds (``recovery``), the safety guards (``guards``), the
-goal check (``goal``) and waiting for people in the way (``people``). Every one has
+goal check (``goal``), waiting for people in the way (``people``) and relocalising
+nearby (``localiser``). Every one has
 a unit and a meaning; where a threshold depends on the robot's size it is a margin
 beside the footprint (a passage is tight when the body has less than
 ``line_up.tight_margin`` to spare on either side), so a robot of another size gets
@@ -16,7 +17,7 @@ defaults (``tests/test_tuning.py`` holds them equal), so it can be used on its o
 
 from __future__ import annotations
 
-from nav_stack.config.schema import Group, Table, integer, real
+from nav_stack.config.schema import Group, Table, boolean, integer, real
 
 LINE_UP: Table = {
     "tight_margin": real(
@@ -187,6 +188,23 @@ PEOPLE: Table = {
         "is no better (m)", ge=0, le=5),
 }
 
+LOCALISER: Table = {
+    "relocalise": boolean(
+        True, "while the localisation is unsure but its particles are tight, re-draw them "
+        "round a pose nearby that fits the scan far better (nav_stack.localisation)"),
+    "relocalise_window_xy": real(
+        0.5, "how far from the estimate a better-fitting pose is looked for (m)", gt=0,
+        le=5),
+    "relocalise_window_theta": real(
+        0.2618, "how far in heading from the estimate it is looked for (rad; 15°)", gt=0,
+        le=3.1416),
+    "relocalise_sigma_xy": real(
+        0.1, "position spread of the particles re-drawn round it (m)", gt=0, le=2),
+    "relocalise_sigma_theta": real(
+        0.05236, "heading spread of the particles re-drawn round it (rad; 3°)", gt=0,
+        le=1),
+}
+
 NAVEXEC: Table = {
     "line_up": Group(LINE_UP, "tight passages and corners driven straight"),
     "route": Group(ROUTE, "keeping the route against detours"),
@@ -195,4 +213,5 @@ NAVEXEC: Table = {
     "guards": Group(GUARDS, "the safety guards' freshness limits"),
     "goal": Group(GOAL, "reaching a goal"),
     "people": Group(PEOPLE, "waiting for people and what the map does not have"),
+    "localiser": Group(LOCALISER, "relocalising nearby when the localisation is unsure"),
 }
