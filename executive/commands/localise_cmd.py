@@ -25,6 +25,10 @@ is at most ``--converged-std`` (0.15 m) and the scan fits (tracking, explained a
 reported (scans, stamps). A run that never converges, or that was lost at any time,
 exits 1 and says so.
 
+**Odometry.** The log's (or ``--noisy-odometry`` / ``--worse-odometry``), checked
+against consecutive scans by default (:mod:`nav_stack.scan_odometry`: where they
+disagree, the scans' motion; ``--no-scan-odometry`` feeds the wheels' as they are).
+
 **Errors** against a reference: the log's true poses (a corrected log), or
 ``--reference TRAJ``, a trajectory file whose stamps are the log's own (a SLAM run's
 ``--trajectory``), matched pose by pose by equal stamps. Reported: RMS, mean and max of
@@ -193,6 +197,11 @@ def _run(args: argparse.Namespace) -> int:
                          "or --reference TRAJ")
     params = AmclParams.from_section(profile.nav.amcl)
     t0 = time.perf_counter()
+    checked = None
+    if args.scan_odometry:
+        from nav_stack.scan_odometry import checked_odometry
+
+        odom, checked = checked_odometry(log.scans, odom, log.mount)
     run = replay(grid, log, params, odom, args.seed, initial,  # type: ignore[arg-type]
                  recover=args.recover)
     seconds = time.perf_counter() - t0
@@ -226,6 +235,8 @@ def _run(args: argparse.Namespace) -> int:
         "final_std": float(std[-1]),
         "final_explained": float(run["explained"][-1]),
         "recoveries": run["recoveries"],
+        "scan_odometry": None if checked is None else {
+            "steps": checked.steps, "replaced": checked.replaced},
         "fit_searches": run["searches"],
         "seconds": round(seconds, 3),
     }
@@ -257,6 +268,10 @@ def _noisy(truth: np.ndarray, seed: int, where: str) -> np.ndarray:
 def _print(report: dict[str, Any], args: argparse.Namespace, seconds: float) -> None:
     print(f"{args.log}: {report['scans']} scans, {report['updates']} filter updates "
           f"({seconds:.1f} s) on {args.map}")
+    so = report["scan_odometry"]
+    if so is not None:
+        print(f"odometry checked against the scans: {so['replaced']} of {so['steps']} steps "
+              "taken from the scans")
     converged = report["converged_at_scan"]
     if converged is None:
         print(f"never converged (particle set std never <= {args.converged_std} m with the "
@@ -311,6 +326,9 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--worse-odometry", type=int, metavar="SEED",
                    help="the log's own odometry with seeded drift and noise added on top "
                    "(nav_stack.slam.noise: 2 %% scale, 0.01 rad/m drift, 2 %% noise...)")
+    p.add_argument("--scan-odometry", action=argparse.BooleanOptionalAction, default=True,
+                   help="check the wheel odometry against consecutive scans and take the "
+                   "scans' motion where they disagree (nav_stack.scan_odometry; default on)")
     p.add_argument("--recover", action=argparse.BooleanOptionalAction, default=True,
                    help="when a pose near the estimate fits the scan much better, draw the "
                    "particles again round it (sensor resetting; default on)")
