@@ -42,11 +42,11 @@ KEYS: dict[str, tuple[str, str, str, str]] = {
     "pose": ("PoseEstimate | None", "localise", "command, compute_path, costmaps, "
              "follow_path, goals, recovery, recovery_settle, rerun",
              "pose estimate in map with covariance"),
-    "localised": ("bool", "localise", "costmaps, watch",
+    "localised": ("bool", "localise", "costmaps, localise, watch",
                   "whether the robot has localised from a code"),
     "map_to_odom": ("Pose2D | None", "localise", "compute_path, follow_path",
                     "the localiser's map -> odom transform (REP-105), None until localised"),
-    "loc_quality": ("LocalisationQuality | None", "localise", "watch, rerun",
+    "loc_quality": ("LocalisationQuality | None", "localise", "localise, watch, rerun",
                     "localisation quality signal"),
     "local_costmap": ("Costmap2D", "costmaps", "follow_path, recovery, rerun",
                       "rolling local costmap (odom)"),

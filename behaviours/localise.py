@@ -1,4 +1,5 @@
-"""Localisation: keep AMCL fed every tick, and localise from an ``initial_pos`` code.
+"""Localisation: keep AMCL fed every tick, localise from an ``initial_pos`` code, and
+re-anchor an unsure localisation on a code in view.
 
 The work is done by :class:`nav_stack.localisation.Localiser`; these behaviours only
 move data between it and the blackboard.
@@ -66,6 +67,77 @@ class UpdateLocalisation(NavBehaviour):
         self._reported = len(jumps)
 
 
+def whole_codes(b: NavBehaviour, m, now: float, warned: set[str] | None) -> list:
+    """The detections on the blackboard that are whole ``initial_pos`` codes putting the
+    robot on the map; the others are ignored, and reported once (per text) unless
+    ``warned`` is None (the mission's own localise step reports them)."""
+    seen = b.get("detections", []) or []
+    for s in seen:
+        if s.reading.value is None and warned is not None:
+            report_once(warned, m, now, s.reading.text,
+                        f"ignored QR text {s.reading.text!r}: {s.reading.error}")
+    grid = getattr(getattr(b, "localiser", None), "grid", None)
+    out = []
+    for s in seen:
+        r = s.reading
+        if r.kind != "initial_pos" or not r.ok or r.robot_in_map is None:
+            continue
+        off = None if grid is None else outside_map(
+            r.robot_in_map.x, r.robot_in_map.y, grid, "the robot's pose")
+        if off is not None:
+            if warned is not None:
+                report_once(warned, m, now, r.text,
+                            f"ignored initial_pos code {r.text!r}: {off}")
+            continue
+        out.append(s)
+    return out
+
+
+def standing_still(odo) -> bool:
+    """Odometry says the robot is not moving (a code is read with the robot still)."""
+    return odo is not None and odo.speed < 1e-3 and abs(odo.vth) < 1e-3
+
+
+class RelocaliseFromCode(NavBehaviour):
+    """While the localisation is unsure (once localised), re-anchor it on a whole
+    ``initial_pos`` code in view, read with the robot still (the safe stop holds it
+    after ``guards.loc_grace``). Always SUCCESS: it never holds the tree up.
+
+    Blackboard Variables: reads ``now``, ``detections``, ``odometry``, ``loc_quality``,
+    ``localised``; writes ``map_to_odom``, ``mission`` (``events``).
+    """
+
+    READS = ("now", "detections", "odometry", "loc_quality", "localised")
+    WRITES = ("map_to_odom", "mission")
+
+    def __init__(self, localiser, name: str = "RelocaliseFromCode") -> None:
+        super().__init__(name)
+        self.localiser = localiser
+        self._used: set[float] = set()  # sighting stamps already localised from
+
+    def update(self) -> Status:
+        q = self.get("loc_quality")
+        if not self.get("localised", False) or q is None or q.ok:
+            self.feedback_message = "localisation confident"
+            return Status.SUCCESS
+        now = self.get("now", 0.0)
+        m = mission_state(self)
+        codes = [c for c in whole_codes(self, m, now, None) if c.stamp not in self._used]
+        if not codes or not standing_still(self.get("odometry")):
+            self.feedback_message = "unsure; no initial_pos code in view with the robot still"
+            return Status.SUCCESS
+        s = codes[0]
+        self._used.add(s.stamp)
+        jump = self.localiser.on_initial_pos(s.reading.robot_in_map,
+                                             s.reading.robot_in_map_cov, s.stamp)
+        self.set("map_to_odom", self.localiser.map_to_odom())
+        msg = (f"relocalised from '{s.reading.text}': pose jump {jump.distance:.3f} m, "
+               f"{math.degrees(jump.rotation):.1f} deg")
+        m.events.append((now, msg))
+        self.feedback_message = msg
+        return Status.SUCCESS
+
+
 class LocaliseFromQR(NavBehaviour):
     """Wait for a whole ``initial_pos`` code, then localise from it.
 
@@ -106,16 +178,8 @@ class LocaliseFromQR(NavBehaviour):
         m = mission_state(self)
         elapsed = self._timer.elapsed(m, now)
         m.phase = "localising"
-        seen = self.get("detections", []) or []
-        for s in seen:
-            if s.reading.value is None:
-                report_once(self._warned, m, now, s.reading.text,
-                           f"ignored QR text {s.reading.text!r}: {s.reading.error}")
-        whole = [s for s in seen
-                 if s.reading.kind == "initial_pos" and s.reading.ok
-                 and s.reading.robot_in_map is not None and self._on_map(m, now, s.reading)]
-        odo = self.get("odometry")
-        still = odo is not None and odo.speed < 1e-3 and abs(odo.vth) < 1e-3
+        whole = whole_codes(self, m, now, self._warned)
+        still = standing_still(self.get("odometry"))
         if whole and still:
             s = whole[0]
             jump = self.localiser.on_initial_pos(
@@ -141,17 +205,6 @@ class LocaliseFromQR(NavBehaviour):
         self.set("cmd_vel", self._search_command(elapsed))
         self.feedback_message = "searching for an initial_pos code"
         return Status.RUNNING
-
-    def _on_map(self, m, now: float, reading) -> bool:
-        """Whether the code's pose lies on the map; a code that puts the robot off it is
-        reported (once per text) and ignored, never localised from."""
-        grid = getattr(self.localiser, "grid", None)
-        off = None if grid is None else outside_map(
-            reading.robot_in_map.x, reading.robot_in_map.y, grid, "the robot's pose")
-        if off is not None:
-            report_once(self._warned, m, now, reading.text,
-                        f"ignored initial_pos code {reading.text!r}: {off}")
-        return off is None
 
     def _search_command(self, t: float) -> tuple[float, float]:
         if self.search == "none" or t < 1.0:

@@ -11,6 +11,7 @@ Every tick runs, in order::
     ├── UpdateCostmaps         local (odom) and global (map)
     └── Run (parallel)
         ├── Watch (sequence)
+        │   ├── RelocaliseFromCode  an unsure localisation re-anchored on a code in view
         │   ├── LostTimeout    FAILURE (the mission ends) when lost past lost_timeout
         │   └── Safety (selector)
         │       ├── SafeStop   RUNNING while a guard trips: hold at zero
@@ -59,7 +60,7 @@ from behaviours.costmaps import UpdateCostmaps
 from behaviours.gather import gather
 from behaviours.goals import CompleteLeg, FetchGoal, RepeatUntilTourDone, SetGoal
 from behaviours.leg import RetryLeg
-from behaviours.localise import LocaliseFromQR, UpdateLocalisation
+from behaviours.localise import LocaliseFromQR, RelocaliseFromCode, UpdateLocalisation
 from behaviours.navigate import navigate
 from behaviours.recovery_round_robin import RecoveryRoundRobin
 from behaviours.recovery_settle import SettleAfterMove
@@ -268,7 +269,7 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
         SafeStop(guards), mission_seq,
     ])
     watch_all = py_trees.composites.Sequence("Watch", memory=False, children=[
-        LostTimeout(guards), safety,
+        RelocaliseFromCode(stack.localiser), LostTimeout(guards), safety,
     ])
     watch, limits = _monitor_inputs(stack)
     output = py_trees.composites.Sequence("Output", memory=False, children=[

@@ -587,3 +587,49 @@ def test_a_filter_sure_of_a_pose_a_little_off_relocalises_nearby(caplog):
     sim.hold(1.0)
     assert sim.error()[0] > 1.0 and not sim.loc.quality().ok
     assert len(sim.loc.relocalisations) - before <= 3
+
+
+def test_an_unsure_localisation_is_re_anchored_on_a_code_in_view():
+    """The tree's RelocaliseFromCode: unsure, a whole initial_pos code in view and the
+    robot still: the Localiser takes the code's pose, once per sighting; confident, or
+    moving, it is left alone."""
+    import py_trees
+
+    from behaviours.blackboard import Sighting
+    from behaviours.localise import RelocaliseFromCode
+    from hardware.plc.link import OdometrySample
+    from nav_stack.qr import QrReading, parse_qr_text
+
+    start = WORLD.robot_start
+    sim = Sim(start, seed=6, params=amcl(initial_pose_x=start.x, initial_pose_y=start.y,
+                                         initial_pose_a=start.theta))
+    sim.hold(1.0)
+    sim.loc.settings = LocaliserParams(qr_mode="reinit", relocalise=False)
+    sim.loc.on_initial_pos(sim.twin.true_pose.compose(Pose2D(0.0, 1.5, 0.4)))
+    sim.hold(0.3)
+    assert not sim.loc.quality().ok and sim.error()[0] > 1.0
+    truth = sim.twin.true_pose
+    text = WORLD.codes[0].text
+    reading = QrReading(text, parse_qr_text(text), robot_in_map=code_reading(truth),
+                        robot_in_map_cov=np.diag([1e-6, 1e-6, 1e-5]))
+    py_trees.blackboard.Blackboard.clear()
+    node = RelocaliseFromCode(sim.loc)
+    bb = py_trees.blackboard.Client(name="test")
+    for key in ("now", "detections", "odometry", "loc_quality", "localised", "mission"):
+        bb.register_key(key, access=py_trees.common.Access.WRITE)
+    od = sim.plc.link.odometry
+    bb.now, bb.localised, bb.loc_quality = 20.0, True, sim.loc.quality()
+    bb.detections = [Sighting(reading, 19.9)]
+    moving = OdometrySample(od.stamp, od.pose, 0.2, 0.0, 0.0, od.epoch)
+    bb.odometry = moving
+    node.tick_once()
+    assert sim.error()[0] > 1.0  # not read while moving
+    bb.odometry = OdometrySample(od.stamp, od.pose, 0.0, 0.0, 0.0, od.epoch)
+    node.tick_once()
+    assert node.status == py_trees.common.Status.SUCCESS
+    assert sim.error()[0] < 0.02
+    events = [e for _, e in bb.mission.events]
+    assert any(e.startswith(f"relocalised from '{text}'") for e in events)
+    node.tick_once()  # the same sighting is not used twice
+    assert len([e for _, e in bb.mission.events if e.startswith("relocalised")]) == 1
+    py_trees.blackboard.Blackboard.clear()
