@@ -296,6 +296,7 @@ class Localiser:
         self.relocalisations: list[PoseJump] = []
         self._judge: Any = None
         self._relocalised_in_spell = 0
+        self._quality: tuple[Any, LocalisationQuality] | None = None
 
     @classmethod
     def from_profile(
@@ -553,7 +554,19 @@ class Localiser:
         return PoseEstimate(m2o.compose(odom), est.cov)
 
     def quality(self) -> LocalisationQuality:
-        """Covariance, effective sample size and map agreement, against the thresholds."""
+        """Covariance, effective sample size and map agreement, against the thresholds.
+
+        Kept until the particles, their weights, the newest scan or the settings
+        change: the scan's relocalisation check and the tree's tick both ask for it."""
+        f = self.filter
+        key = (f.version, self.settings)
+        if self._quality is not None and self._quality[0] == key:
+            return self._quality[1]
+        q = self._judge_quality()
+        self._quality = (key, q)
+        return q
+
+    def _judge_quality(self) -> LocalisationQuality:
         s = self.settings
         f = self.filter
         est = f.estimate()

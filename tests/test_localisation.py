@@ -633,3 +633,19 @@ def test_an_unsure_localisation_is_re_anchored_on_a_code_in_view():
     node.tick_once()  # the same sighting is not used twice
     assert len([e for _, e in bb.mission.events if e.startswith("relocalised")]) == 1
     py_trees.blackboard.Blackboard.clear()
+
+
+def test_the_quality_is_kept_until_the_filter_or_the_scan_changes():
+    start = WORLD.robot_start
+    sim = Sim(start, seed=6, params=amcl(initial_pose_x=start.x, initial_pose_y=start.y,
+                                         initial_pose_a=start.theta))
+    sim.hold(0.5)
+    q = sim.loc.quality()
+    assert sim.loc.quality() is q  # asked twice in a tick: judged once
+    sim.hold(0.1)  # a new scan
+    q2 = sim.loc.quality()
+    assert q2 is not q
+    sim.loc.filter.reanchor_odom(Pose2D(0.0, 0.0, 0.1))
+    assert sim.loc.quality() is not q2
+    sim.loc.settings = LocaliserParams(min_beams_explained=0.9)
+    assert sim.loc.quality() is not q2

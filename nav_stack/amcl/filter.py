@@ -344,6 +344,9 @@ class AmclFilter:
         self.newest_beams: tuple[BeamSet, Pose2D] | None = None  # and its odometry pose
         self.last_injected = 0.0
         self._stats: ClusterStats | None = None
+        #: Counts every change of the particles, their weights or the newest scan, so
+        #: what is computed from them can be kept until it moves on.
+        self.version = 0
         # cos θ, sin θ of the headings of the array in _trig_of (see _heading_trig)
         self._trig: HeadingTrig | None = None
         self._trig_of: NDArray[np.float64] | None = None
@@ -403,6 +406,7 @@ class AmclFilter:
 
     # -- (re)initialisation -----------------------------------------------------------
     def _set(self, poses: NDArray[np.float64], odom_pose: Pose2D | None) -> None:
+        self.version += 1
         self._poses = poses
         self._weights = np.full(len(poses), 1.0 / len(poses))
         self.w_slow = self.w_fast = 0.0
@@ -462,6 +466,7 @@ class AmclFilter:
         """
         if self._odom_ref is not None:
             self._odom_ref = new_T_old.compose(self._odom_ref)
+            self.version += 1
 
     # -- the update -------------------------------------------------------------------
     def beams_of(self, scan: LaserScan) -> BeamSet:
@@ -489,6 +494,7 @@ class AmclFilter:
         # the newest scan, update or not: the map agreement of a robot standing still
         # must follow what it sees now (a person who stood in front has gone)
         self.newest_beams = (beams, odom_pose)
+        self.version += 1
         if ref is None:
             self._resample_count = 0
         else:
@@ -541,6 +547,7 @@ class AmclFilter:
         laser, e.g. a floor code); stable for very negative values. The running averages
         w_slow / w_fast are not touched."""
         ll = np.asarray(log_likelihood, dtype=float)
+        self.version += 1
         if ll.shape != self._weights.shape:
             raise ValueError(f"reweight: need {self._weights.shape} values, got {ll.shape}")
         logw = np.log(np.maximum(self._weights, 1e-300)) + ll
@@ -564,6 +571,7 @@ class AmclFilter:
         n = self.particle_count
         if selective and self.effective_sample_size() > 0.5 * n:
             return False
+        self.version += 1
         p = self.params
         w_diff = self.random_fraction()
         trig = self._trig if self._trig_of is self._poses else None
