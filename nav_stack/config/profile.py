@@ -606,10 +606,15 @@ def _command_deadline_check(plc: Section, nav: ros.NavParams, given: Mapping[str
     need = 1.0 / f + 1.0 / plc["cycle_hz"]
     if plc["command_deadline"] < need - 1e-9:
         g = plc_given.get("command_deadline")
+        # where the rate came from: DWAPlannerROS's own, else move_base's (dwa_planner
+        # searches the parameter upward)
+        source = ("move_base" if "controller_frequency" not in given.get("DWAPlannerROS", {})
+                  and "controller_frequency" in given.get("move_base", {})
+                  else "DWAPlannerROS")
         rep.error_for(
             ref("plc", "command_deadline", plc_given),
             f"{show(plc['command_deadline'])} s is shorter than a control period "
-            f"(controller_frequency {show(f)} Hz) plus an exchange cycle (cycle_hz "
+            f"({source}.controller_frequency {show(f)} Hz) plus an exchange cycle (cycle_hz "
             f"{show(plc['cycle_hz'])}): every command would be zeroed before the next; "
             f"at least {need:.3f} s",
             g,
