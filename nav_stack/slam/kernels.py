@@ -267,23 +267,30 @@ def _wrap(a: float) -> float:
 
 
 @jit
+def _edge_error(x: F64, z: F64, a: int, b: int, k: int) -> tuple:
+    """Edge ``k`` from node ``a`` to ``b``: its error ``(e0, e1, e2)`` and the terms its
+    Jacobian needs: cos and sin of θ_a and of the measured turn, and the nodes'
+    offset (dx, dy)."""
+    ci = np.cos(x[a, 2])
+    si = np.sin(x[a, 2])
+    cz = np.cos(z[k, 2])
+    sz = np.sin(z[k, 2])
+    dx = x[b, 0] - x[a, 0]
+    dy = x[b, 1] - x[a, 1]
+    ux = ci * dx + si * dy - z[k, 0]
+    uy = -si * dx + ci * dy - z[k, 1]
+    e0 = cz * ux + sz * uy
+    e1 = -sz * ux + cz * uy
+    e2 = _wrap(x[b, 2] - x[a, 2] - z[k, 2])
+    return e0, e1, e2, ci, si, cz, sz, dx, dy
+
+
+@jit
 def edge_errors(x: F64, i: I64, j: I64, z: F64, info: F64, e: F64, m2: F64) -> None:
     """Errors ``e`` (E, 3) of the pose graph's edges at nodes ``x`` and their squared
     Mahalanobis distances ``m2`` (E,) (:mod:`nav_stack.slam.posegraph`)."""
     for k in range(i.shape[0]):
-        a = i[k]
-        b = j[k]
-        ci = np.cos(x[a, 2])
-        si = np.sin(x[a, 2])
-        cz = np.cos(z[k, 2])
-        sz = np.sin(z[k, 2])
-        dx = x[b, 0] - x[a, 0]
-        dy = x[b, 1] - x[a, 1]
-        ux = ci * dx + si * dy - z[k, 0]
-        uy = -si * dx + ci * dy - z[k, 1]
-        e0 = cz * ux + sz * uy
-        e1 = -sz * ux + cz * uy
-        e2 = _wrap(x[b, 2] - x[a, 2] - z[k, 2])
+        e0, e1, e2 = _edge_error(x, z, i[k], j[k], k)[:3]
         e[k, 0] = e0
         e[k, 1] = e1
         e[k, 2] = e2
@@ -313,17 +320,7 @@ def graph_system(x: F64, i: I64, j: I64, z: F64, info: F64, w: F64, col: I64, sl
     for k in range(i.shape[0]):
         a = i[k]
         b = j[k]
-        ci = np.cos(x[a, 2])
-        si = np.sin(x[a, 2])
-        cz = np.cos(z[k, 2])
-        sz = np.sin(z[k, 2])
-        dx = x[b, 0] - x[a, 0]
-        dy = x[b, 1] - x[a, 1]
-        ux = ci * dx + si * dy - z[k, 0]
-        uy = -si * dx + ci * dy - z[k, 1]
-        e[0] = cz * ux + sz * uy
-        e[1] = -sz * ux + cz * uy
-        e[2] = _wrap(x[b, 2] - x[a, 2] - z[k, 2])
+        e[0], e[1], e[2], ci, si, cz, sz, dx, dy = _edge_error(x, z, a, b, k)
         # M = R_zᵀ R_iᵀ = R(−(θ_i + θ_z)); B = [[M, 0], [0, 1]], A = −B but column 2.
         cm = np.cos(x[a, 2] + z[k, 2])
         sm = np.sin(x[a, 2] + z[k, 2])
