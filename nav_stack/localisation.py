@@ -426,8 +426,8 @@ class Localiser:
             return
         before = m2o.compose(odom)
         self._judge.judge(scan, before)
-        better = self._judge.better
-        if better is None or (self._judge.better_explained or 0.0) < self._judge.params.found_above:
+        better = self._judge.recovery
+        if better is None:
             return
         self._relocalised_in_spell += 1
         cov = np.diag([s.relocalise_sigma_xy**2, s.relocalise_sigma_xy**2,

@@ -46,7 +46,12 @@ from typing import Any
 
 import numpy as np
 
-from executive.commands.map_cmd import add_log_arguments, read_recording, write_log_trajectory
+from executive.commands.map_cmd import (
+    add_log_arguments,
+    noisy_from_truth,
+    read_recording,
+    write_log_trajectory,
+)
 from executive.profile_args import add_robot_argument, load_robot
 from nav_stack.errors import InputError
 from nav_stack.outputs import check_output_path
@@ -109,9 +114,8 @@ def replay(
                    and explained[first - 1] < judge.params.found_above):
                 first -= 1
             doubted[first:k + 1] = True
-        if recover and judge.better is not None and (
-                judge.better_explained or 0.0) >= judge.params.found_above:
-            amcl.initialise(judge.better, np.diag(RECOVER_SIGMAS) ** 2, odom_pose=o)
+        if recover and judge.recovery is not None:
+            amcl.initialise(judge.recovery, np.diag(RECOVER_SIGMAS) ** 2, odom_pose=o)
             recoveries += 1
     return {"poses": poses, "std": std, "updated": updated, "particles": particles,
             "explained": explained, "lost": lost, "doubted": doubted | lost,
@@ -185,9 +189,8 @@ def _run(args: argparse.Namespace) -> int:
 
         odom = noisy_odometry(log.odom, args.worse_odometry)
     if args.noisy_odometry is not None:
-        if truth is None:
-            raise InputError(f"{args.log}: --noisy-odometry needs true poses or --reference")
-        odom = _noisy(truth, args.noisy_odometry, args.log)
+        odom = noisy_from_truth(truth, args.noisy_odometry, args.log,
+                                "true poses or --reference")
     if args.initial is not None:
         initial = tuple(args.initial)
     elif truth is not None and np.isfinite(truth).all(axis=1).any():
@@ -255,14 +258,6 @@ def _run(args: argparse.Namespace) -> int:
     else:
         _print(report, args, seconds)
     return EXIT_OK if report["status"] == "converged" else EXIT_FAILED
-
-
-def _noisy(truth: np.ndarray, seed: int, where: str) -> np.ndarray:
-    from nav_stack.slam.noise import noisy_odometry
-
-    if not np.isfinite(truth).all():
-        raise InputError(f"{where}: --noisy-odometry needs a reference pose at every scan")
-    return noisy_odometry(truth, seed)
 
 
 def _print(report: dict[str, Any], args: argparse.Namespace, seconds: float) -> None:

@@ -190,13 +190,18 @@ def write_trajectory_atomic(path: str | os.PathLike[str], stamps: Any, poses: An
             raise InputError(f"{what} {path}: cannot write: {exc.strerror or exc}") from None
 
 
-def noisy_from_truth(log: Any, seed: int, where: str) -> np.ndarray:
-    """The log's true poses made into noisy odometry (:mod:`nav_stack.slam.noise`)."""
+def noisy_from_truth(truth: np.ndarray | None, seed: int, where: str,
+                     needs: str = "true or corrected poses in the log") -> np.ndarray:
+    """True poses (one per scan) made into noisy odometry (:mod:`nav_stack.slam.noise`);
+    InputError naming ``where`` and what was ``needs``-ed when there are none, or when
+    some scans have none (NaN rows of a reference matched by stamp)."""
     from nav_stack.slam.noise import noisy_odometry
 
-    if log.truth is None:
-        raise InputError(f"{where}: --noisy-odometry needs true or corrected poses in the log")
-    return noisy_odometry(log.truth, seed)
+    if truth is None:
+        raise InputError(f"{where}: --noisy-odometry needs {needs}")
+    if not np.isfinite(truth).all():
+        raise InputError(f"{where}: --noisy-odometry needs a reference pose at every scan")
+    return noisy_odometry(truth, seed)
 
 
 def _rpe_rows(est: np.ndarray, ref: np.ndarray, separations: list[float],
@@ -413,7 +418,7 @@ def _run_build(args: argparse.Namespace) -> int:  # --resolution, --max-range: c
         log = log.subset(slice(0, args.limit))
     odom = None
     if args.noisy_odometry is not None:
-        odom = noisy_from_truth(log, args.noisy_odometry, args.input)
+        odom = noisy_from_truth(log.truth, args.noisy_odometry, args.input)
 
     def say(msg: str) -> None:
         print(msg, file=sys.stderr, flush=True)
@@ -606,7 +611,7 @@ def _trajectory_of(path: str, role: str, seed: int | None, args: argparse.Namesp
                                  + _raw_hint(log))
             return t, log.truth, "recorded true poses"
         if seed is not None:
-            return t, noisy_from_truth(log, seed, path), f"noisy odometry (seed {seed})"
+            return t, noisy_from_truth(log.truth, seed, path), f"noisy odometry (seed {seed})"
         what = "recorded odometry"
         if log.extras.get("odometry"):
             what += f": {log.extras['odometry']}"

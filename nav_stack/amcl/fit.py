@@ -54,9 +54,6 @@ from nav_stack.geometry import Pose2D
 from nav_stack.maps import OCCUPIED, OccupancyGrid
 from nav_stack.scan import LaserScan
 
-#: The states :class:`FitJudge` reports.
-STATES: tuple[str, ...] = ("tracking", "lost")
-
 
 @dataclass(frozen=True)
 class FitParams:
@@ -153,6 +150,14 @@ class FitJudge:
         self._good = 0
         self._recent: deque[bool] = deque()
         self._match_grid: Any = None
+
+    @property
+    def recovery(self) -> Pose2D | None:
+        """The better pose of the last scan when it explains at least ``found_above``
+        of it, the one a localiser may re-draw its particles round; else None."""
+        if self.better is None or (self.better_explained or 0.0) < self.params.found_above:
+            return None
+        return self.better
 
     def _nearby_best(self, points: np.ndarray, pose: Pose2D) -> Pose2D:
         """The pose near ``pose`` whose view of ``points`` best fits the map."""
