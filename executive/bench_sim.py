@@ -113,7 +113,8 @@ def _reference_session(seed: int = 0):
     warmup=0,
     description="one control tick of the whole tree (gather, AMCL, costmaps, DWA, guards, "
     "monitor) in the reference mission, from 12 s in; the planner and the QR decode on "
-    "their threads, the simulator's step and camera render untimed",
+    "their threads, the simulator's step, its wait for the server jobs due and the camera "
+    "render untimed",
 )
 def _tick_full():
     import time
@@ -124,8 +125,11 @@ def _tick_full():
         ses.robot.advance(ses.period)
         ses.bt.tick()
 
+    from nav_stack.worker import settle_due
+
     def run() -> dict:
         ses.robot.advance(ses.period)
+        settle_due(ses.robot.clock.now())  # lockstep: due server jobs finish (simulator)
         ses.robot.latest_frame()  # the camera twin renders this period's frame (simulator)
         t, c = time.perf_counter(), time.thread_time()
         ses.bt.tick()

@@ -410,13 +410,27 @@ def run(opts: RunOptions) -> RunResult:
 def _advance(robot, opts: RunOptions, period: float):
     """How the loop lets time pass: the robot's own ``advance`` (the simulator steps
     its world in lockstep; the real robot sleeps on the wall clock), and with
-    ``--realtime`` in simulation a wall-clock wait for the rest of the period too."""
-    if not opts.realtime or opts.hardware:
+    ``--realtime`` in simulation a wall-clock wait for the rest of the period too.
+
+    In simulation the step ends by waiting for the servers' jobs that the modelled
+    latency says are done by now (:func:`nav_stack.worker.settle_due`): that wait is
+    the simulator's, so the tick's polls hand results over without blocking, as on
+    the robot."""
+    if opts.hardware:
         return robot.advance
+    from nav_stack.worker import settle_due
+
+    if not opts.realtime:
+        def step(dt: float) -> None:
+            robot.advance(dt)
+            settle_due(robot.clock.now())
+
+        return step
     pace = {"next": None}
 
     def advance(dt: float) -> None:
         robot.advance(dt)
+        settle_due(robot.clock.now())
         now = time.perf_counter()
         due = now if pace["next"] is None else pace["next"]
         if due > now:

@@ -12,7 +12,9 @@ the tick's clock time:
   clock, and that poll waits for the thread if it has not finished yet. The job runs
   on its thread meanwhile, so the control thread still does not pay for it, yet the
   run is deterministic for a seed: the hand-over time depends on the clock only, never
-  on how fast this machine happens to be.
+  on how fast this machine happens to be. The lockstep simulator calls
+  :func:`settle_due` as it steps the clock, so that wait is the simulator's (as the
+  modelled latency says the job is done by then) and not inside the control tick.
 
 A job must work on its own inputs (copies of anything the control thread goes on
 changing) and not touch state the control thread uses. The worker's thread runs
@@ -25,6 +27,7 @@ from __future__ import annotations
 import math
 import os
 import time
+import weakref
 from collections.abc import Callable
 from concurrent.futures import Future, ThreadPoolExecutor
 from dataclasses import dataclass
@@ -54,6 +57,22 @@ def _lower_priority(levels: int) -> None:
         pass
 
 
+#: Every live worker with a modelled latency (what :func:`settle_due` waits for).
+_MODELLED: weakref.WeakSet[Worker] = weakref.WeakSet()
+
+
+def settle_due(now: float) -> int:
+    """Wait for every modelled-latency job whose hand-over is due at clock time ``now``
+    to finish (its result stays for :meth:`Worker.poll`); returns how many were waited
+    for. The lockstep simulator calls it after each step, so a tick's polls never block.
+    A no-op on the robot, whose workers run in real time."""
+    waited = 0
+    for w in list(_MODELLED):
+        if w.due(now) and w.wait():
+            waited += 1
+    return waited
+
+
 class Worker:
     """One job at a time on a thread of its own (see the module docstring)."""
 
@@ -71,6 +90,8 @@ class Worker:
         self._tag: Any = None
         self.jobs = 0
         self.max_compute_s = 0.0
+        if latency is not None:
+            _MODELLED.add(self)
 
     @property
     def busy(self) -> bool:
@@ -111,12 +132,19 @@ class Worker:
         self.max_compute_s = max(self.max_compute_s, compute)
         return Done(value, error, self._submitted, now, compute, self._tag)
 
-    def wait(self) -> None:
+    def due(self, now: float) -> bool:
+        """A modelled-latency job is in flight whose hand-over time has come at ``now``."""
+        return (self._future is not None and self.latency is not None
+                and now + 1e-9 >= self._submitted + self.latency)
+
+    def wait(self) -> bool:
         """Block until the job in flight (if any) has finished; its result stays to be
-        handed over by :meth:`poll`."""
+        handed over by :meth:`poll`. True when there was a job still running."""
         fut = self._future
-        if fut is not None:
-            fut.exception()  # waits; the job's own error is poll's to report
+        if fut is None or fut.done():
+            return False
+        fut.exception()  # waits; the job's own error is poll's to report
+        return True
 
     def cancel(self) -> None:
         """Forget the job in flight: its result will not be handed over. The thread

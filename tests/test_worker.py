@@ -12,7 +12,7 @@ from nav_stack.costmap.grid import Costmap2D
 from nav_stack.geometry import Pose2D
 from nav_stack.planner.global_planner import GlobalPlanner, PlannerParams
 from nav_stack.planner.server import PlannerServer, SyncPlanner, as_server
-from nav_stack.worker import Worker
+from nav_stack.worker import Worker, settle_due
 
 
 def wait_result(w: Worker, now: float, timeout: float = 5.0):
@@ -51,6 +51,25 @@ def test_with_a_modelled_latency_the_hand_over_time_is_the_clocks_not_the_machin
     assert done.value == "slow" and time.perf_counter() - t0 >= 0.05
     assert done.compute_s >= 0.1 and w.max_compute_s >= 0.1
     w.close()
+
+
+def test_settle_due_waits_for_the_jobs_due_so_the_polls_do_not():
+    due, later, real = Worker("due", latency=0.2), Worker("later", latency=1.0), Worker("rt")
+    gate = threading.Event()
+    due.submit(1.0, lambda: time.sleep(0.1) or "a")
+    later.submit(1.0, lambda: gate.wait(5.0) and "b")
+    real.submit(1.0, lambda: gate.wait(5.0) and "c")
+    t0 = time.perf_counter()
+    assert settle_due(1.2) == 1  # only the job due at 1.2; the others are not waited for
+    assert time.perf_counter() - t0 >= 0.05 and not gate.is_set()
+    assert not due.wait()  # already finished: the tick's poll will not block
+    assert due.poll(1.2).value == "a"
+    assert later.poll(1.2) is None and real.poll(1.2) is None
+    assert settle_due(1.2) == 0  # nothing more is due
+    gate.set()
+    assert later.poll(2.0).value == "b"
+    for w in (due, later, real):
+        w.close()
 
 
 def test_a_failing_job_is_reported_not_raised():
