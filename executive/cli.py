@@ -41,6 +41,31 @@ COMMAND_MODULES: tuple[str, ...] = (
     "executive.commands.world_cmd",
 )
 
+#: The sub-commands each module registers, so that a command line naming one imports
+#: that module alone (importing all of them, with the SLAM, the simulator and numba,
+#: takes seconds on a small computer). ``tests/test_cli_fuzz.py`` checks the table.
+COMMANDS: dict[str, str] = {
+    "run": "executive.commands.run_cmd",
+    "reset": "executive.commands.run_cmd",
+    "validate": "executive.commands.run_cmd",
+    "tree": "executive.commands.run_cmd",
+    "map": "executive.commands.map_cmd",
+    "calibrate": "executive.commands.calibrate_cmd",
+    "config": "executive.commands.config_cmd",
+    "plc": "executive.commands.plc_cmd",
+    "teleop": "executive.commands.teleop_cmd",
+    "lidar": "executive.commands.lidar_cmd",
+    "qr": "executive.commands.qr_cmd",
+    "sim": "executive.commands.sim_cmd",
+    "plan": "executive.commands.plan_cmd",
+    "bench": "executive.commands.bench_cmd",
+    "log": "executive.commands.log_cmd",
+    "record": "executive.commands.log_cmd",
+    "localise": "executive.commands.localise_cmd",
+    "scenarios": "executive.commands.scenarios_cmd",
+    "world": "executive.commands.world_cmd",
+}
+
 EXIT_OK = 0
 EXIT_FAILED = 1
 EXIT_BAD_INPUT = 2
@@ -128,8 +153,21 @@ class _Parser(argparse.ArgumentParser):
         self.exit(EXIT_BAD_INPUT, f"{self.prog}: error: {message}\n")
 
 
-def build_parser() -> argparse.ArgumentParser:
-    """The full argument parser with every registered sub-command."""
+def command_word(argv: Sequence[str]) -> str | None:
+    """The sub-command a command line names (its first word that is not an option:
+    the only top-level options, ``-v`` and ``-h``, take no value), or None."""
+    for word in argv:
+        if word == "--":
+            return None
+        if not word.startswith("-"):
+            return word
+    return None
+
+
+def build_parser(argv: Sequence[str] | None = None) -> argparse.ArgumentParser:
+    """The argument parser: with ``argv`` naming a known sub-command, that command's
+    module alone; otherwise every registered sub-command (for ``--help`` and the
+    "invalid choice" message)."""
     parser = _Parser(
         prog="navexec",
         description=(
@@ -139,7 +177,9 @@ def build_parser() -> argparse.ArgumentParser:
     )
     parser.add_argument("-v", "--verbose", action="count", default=0, help="more log output")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND", parser_class=_Parser)
-    for name in COMMAND_MODULES:
+    word = None if argv is None else command_word(argv)
+    modules = (COMMANDS[word],) if word in COMMANDS else COMMAND_MODULES
+    for name in modules:
         module = importlib.import_module(name)
         module.register(sub)
     return parser
@@ -148,7 +188,8 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv: Sequence[str] | None = None) -> int:
     """Entry point of the ``navexec`` console script; returns the exit code."""
     try:
-        parser = build_parser()  # imports every command module: a second or so
+        words = sys.argv[1:] if argv is None else list(argv)
+        parser = build_parser(words)  # the named command's module (all: a second or so)
     except KeyboardInterrupt:
         print("navexec: interrupted", file=sys.stderr)
         return 130
