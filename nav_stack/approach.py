@@ -300,14 +300,23 @@ def centre_line(costmap: Costmap2D, pose: Pose2D, heading: float, *, behind: flo
     (kind ``"measured"``). None unless both walls are seen over ``min_span`` m, within
     ``max_half_width`` of the robot, and nearly parallel to ``heading`` (a person, an
     open side, a flared mouth: then the map's axis is all there is)."""
-    cells = np.argwhere(costmap.data == LETHAL_OBSTACLE)[:, ::-1]
+    # Only the cells within reach of the slab can be in it: search that window alone
+    # (the same cells, in the same order, as a search of the whole grid).
+    res = costmap.resolution
+    reach = math.hypot(max(behind, ahead), max_half_width) + 2.0 * res
+    ox, oy = costmap.origin[0], costmap.origin[1]
+    c0, c1 = (min(max(math.floor((v - ox) / res), 0), costmap.width)
+              for v in (pose.x - reach, pose.x + reach + res))
+    r0, r1 = (min(max(math.floor((v - oy) / res), 0), costmap.height)
+              for v in (pose.y - reach, pose.y + reach + res))
+    cells = np.argwhere(costmap.data[r0:r1, c0:c1] == LETHAL_OBSTACLE)[:, ::-1]
     if len(cells) == 0:
         return None
+    cells += (c0, r0)
     frame = Pose2D(pose.x, pose.y, heading)
     along, across = frame.inverse().transform_points(costmap.cell_to_world(cells)).T
     near = (along >= -behind) & (along <= ahead) & (np.abs(across) <= max_half_width)
     along, across = along[near], across[near]
-    res = costmap.resolution
     lines = []
     for side in (1.0, -1.0):  # the left wall, then the right
         mine = side * across > 0
