@@ -12,6 +12,7 @@ import logging
 from typing import Any, ClassVar
 
 import py_trees
+from py_trees.blackboard import Blackboard
 from py_trees.common import Access
 
 from behaviours.blackboard import KEYS, MissionState
@@ -35,14 +36,34 @@ class NavBehaviour(py_trees.behaviour.Behaviour):
                 raise KeyError(f"{type(self).__name__} writes undeclared key {key!r}")
             self.bb.register_key(key, access=Access.WRITE)
 
+        # Where each declared key is stored, for the fast path of get/set below: the
+        # client's own checks cost more than a tick's DWA rollout (50 reads a tick).
+        absolute = {key: Blackboard.absolute_name(self.bb.namespace, key)
+                    for key in (*self.READS, *self.WRITES)}
+        remap = self.bb.remappings
+        self._stored = {key: remap[name] for key, name in absolute.items()}
+        self._writable = {key: self._stored[key] for key in self.WRITES}
+
     def get(self, key: str, default: Any = None) -> Any:
-        """A blackboard value, or ``default`` when it has not been written yet."""
+        """A blackboard value, or ``default`` when it has not been written yet.
+
+        A declared key is read straight from the storage (what the client would
+        return); anything else, or with py_trees' activity stream on, goes through
+        the client, which records the access or refuses an undeclared key."""
+        stored = self._stored.get(key)
+        if stored is not None and Blackboard.activity_stream is None:
+            return Blackboard.storage.get(stored, default)
         try:
             return self.bb.get(key)
         except KeyError:
             return default
 
     def set(self, key: str, value: Any) -> None:
+        """Write a declared key (straight to the storage, as :meth:`get` reads)."""
+        stored = self._writable.get(key)
+        if stored is not None and Blackboard.activity_stream is None:
+            Blackboard.storage[stored] = value
+            return
         self.bb.set(key, value, overwrite=True)
 
 

@@ -79,3 +79,38 @@ def test_every_behaviour_documents_its_keys():
         section = doc[doc.index("Blackboard Variables"):]
         missing = [k for k in (*cls.READS, *cls.WRITES) if f"``{k}``" not in section]
         assert not missing, f"{cls.__name__}'s docstring does not name {missing}"
+
+
+def test_declared_keys_read_and_write_as_through_the_client_and_others_are_refused():
+    import py_trees
+    import pytest
+    from py_trees.blackboard import Blackboard
+
+    class Probe(NavBehaviour):
+        READS = ("pose",)
+        WRITES = ("cmd_vel",)
+
+        def update(self):  # pragma: no cover - never ticked
+            return py_trees.common.Status.SUCCESS
+
+    Blackboard.clear()
+    b = Probe("probe")
+    assert b.get("pose", "none") == "none"  # not written yet: the default
+    b.set("cmd_vel", (0.1, 0.0))
+    assert b.bb.get("cmd_vel") == (0.1, 0.0) and Blackboard.storage["/cmd_vel"] == (0.1, 0.0)
+    Blackboard.storage["/pose"] = "estimate"
+    assert b.get("pose") == "estimate"
+    with pytest.raises(AttributeError):
+        b.get("safety")  # not declared: the client refuses it
+    with pytest.raises(AttributeError):
+        b.set("pose", 1)  # read-only
+    Blackboard.enable_activity_stream()
+    stream = Blackboard.activity_stream
+    try:
+        b.get("pose")
+        b.set("cmd_vel", (0.0, 0.0))
+        kinds = [item.activity_type for item in stream.data]
+        assert "READ" in kinds and "WRITE" in kinds  # the stream still sees both
+    finally:
+        Blackboard.disable_activity_stream()
+        Blackboard.clear()
