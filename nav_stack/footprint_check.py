@@ -297,30 +297,73 @@ def _circle_cover_cached(key: tuple) -> CircleCover:
     inside = fpt.polygon_contains(poly, cand) | (inner <= 1e-12)
     cand, inner = cand[inside], inner[inside]
     radius = inner + bulge
-    # |c - z| + h <= r  <=>  |c - z|² <= (r - h)² with r >= h (squares, no root)
-    reach = np.maximum(radius - half_diag, 0.0)
-    dx = cand[:, None, 0] - z[None, :, 0]
-    dx *= dx
-    dy = cand[:, None, 1] - z[None, :, 1]
-    dy *= dy
-    dx += dy
-    covers = (dx <= (reach * reach)[:, None]) & (radius >= half_diag)[:, None]
-    uncovered = np.ones(len(z), dtype=bool)
-    chosen: list[int] = []
-    gain = covers.sum(axis=1)  # squares each candidate would newly cover
-    while uncovered.any():
-        best = int(np.argmax(gain + 1e-3 * radius))
-        if gain[best] == 0:
-            raise InputError(
-                f"circle cover: cannot cover the footprint with bulge {bulge} m; "
-                "use a larger bulge or a finer spacing"
-            )
-        chosen.append(best)
-        newly = covers[best] & uncovered
-        gain -= covers[:, newly].sum(axis=1)
-        uncovered &= ~newly
+    chosen, ok = _greedy_cover(
+        np.ascontiguousarray(cand[:, 0]), np.ascontiguousarray(cand[:, 1]),
+        np.ascontiguousarray(radius), np.ascontiguousarray(z[:, 0]),
+        np.ascontiguousarray(z[:, 1]), half_diag,
+    )
+    if not ok:
+        raise InputError(
+            f"circle cover: cannot cover the footprint with bulge {bulge} m; "
+            "use a larger bulge or a finer spacing"
+        )
     c = cand[chosen]
     return CircleCover(c, radius[chosen], inner[chosen], bulge)
+
+
+
+@jit
+def _greedy_cover(cx, cy, radius, zx, zy, half_diag):  # type: ignore[no-untyped-def]
+    """The greedy set cover of :func:`circle_cover`: candidate ``i`` (centre ``cx, cy``,
+    radius ``radius``) covers square ``j`` (centre ``zx, zy``, half diagonal
+    ``half_diag``) when ``|c − z|² <= (r − h)²`` and ``r >= h``; repeatedly the candidate
+    with the most squares not yet covered wins (``gain + 1e-3·radius``, the first of
+    equals). Returns the chosen indices in order and False when some square cannot be
+    covered. The formulas of the vectorised version (squares, no root), operation for
+    operation, so the same choice; compiled because the candidates × squares table of
+    a real footprint has ~10⁷ entries (most of a second in numpy at start-up)."""
+    n = cx.size
+    m = zx.size
+    covers = np.zeros((m, n), np.bool_)  # square-major: the gains of a square's coverers
+    gain = np.zeros(n, np.int64)  # squares each candidate would newly cover
+    for i in range(n):
+        if not radius[i] >= half_diag:
+            continue
+        reach = max(radius[i] - half_diag, 0.0)
+        r2 = reach * reach
+        for j in range(m):
+            dx = cx[i] - zx[j]
+            dx *= dx
+            dy = cy[i] - zy[j]
+            dy *= dy
+            dx += dy
+            if dx <= r2:
+                covers[j, i] = True
+                gain[i] += 1
+    uncovered = np.ones(m, np.bool_)
+    left = m
+    chosen = np.empty(n, np.int64)
+    n_c = 0
+    while left > 0:
+        best = 0
+        top = -np.inf
+        for i in range(n):
+            v = gain[i] + 1e-3 * radius[i]
+            if v > top:
+                top = v
+                best = i
+        if gain[best] == 0:
+            return chosen[:n_c].copy(), False
+        chosen[n_c] = best
+        n_c += 1
+        for j in range(m):
+            if covers[j, best] and uncovered[j]:
+                uncovered[j] = False
+                left -= 1
+                for i in range(n):
+                    if covers[j, i]:
+                        gain[i] -= 1
+    return chosen[:n_c].copy(), True
 
 
 # --------------------------------------------------------------------------- cost model
