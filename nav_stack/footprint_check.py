@@ -46,9 +46,10 @@ The kernel's arithmetic is written out operation by operation (float32 in tier 1
 float64 in the scanline, no fused multiply-adds, the headings' sines and cosines
 taken from numpy), so its verdicts and bounds are bit for bit those of the same
 formulas evaluated with numpy arrays; the cost model's ``exp`` stays in numpy (numba's
-may differ in the last bit), applied to the kernel's clearance bounds.
-:meth:`FootprintChecker.prepare` keeps the arrays of the last two costmaps and reuses
-them for a costmap with the same cells (compared by value).
+may differ in the last bit), applied to the kernel's clearance bounds (for DWA's
+largest cost along each trajectory, only where the cost depends on it, between two
+compiled passes). :meth:`FootprintChecker.prepare` keeps the arrays of the last
+two costmaps and reuses them for a costmap with the same cells (compared by value).
 
 Poses are ``(x, y, θ)`` of ``base_link`` in the costmap's frame. A pose whose
 ``base_link`` lies off the map is rejected on its own (ROS: ``footprintCost`` −7).
@@ -689,10 +690,13 @@ class FootprintChecker:
         cost = np.full(s_n, np.nan)
         if valid.any():
             # rows past a trajectory's end hold the kernel's fill, which bounds to 0
-            capped = np.minimum(
-                self._bound(value[:, valid]), np.float32(INSCRIBED_INFLATED_OBSTACLE)
-            )
-            agg = capped.sum(axis=0) if sum_scores else capped.max(axis=0)
+            if self.cost_model is not None and not sum_scores:
+                agg = self._max_bound(value, np.flatnonzero(valid))
+            else:
+                capped = np.minimum(
+                    self._bound(value[:, valid]), np.float32(INSCRIBED_INFLATED_OBSTACLE)
+                )
+                agg = capped.sum(axis=0) if sum_scores else capped.max(axis=0)
             cost[valid] = agg.astype(np.float64)
         return TrajectoryFootprint(cost, coll, off, valid)
 
@@ -714,6 +718,24 @@ class FootprintChecker:
             return value
         res = self.resolution
         return self.cost_model.cost(np.maximum(value, 0.0), res).astype(np.float32)
+
+    def _max_bound(self, value: NDArray[np.float32], cols: NDArray[np.intp]) -> NDArray[np.float32]:
+        """Per column ``cols`` of ``value`` the largest capped cost bound down it: what
+        ``np.minimum(self._bound(value[:, cols]), 253).max(axis=0)`` gives, in two
+        compiled passes around numpy's ``exp`` (the cost model's own arithmetic, operation
+        for operation, and ``exp`` only where its result is kept), without the dozen
+        whole-array temporaries."""
+        model = self.cost_model
+        assert model is not None
+        res = self.resolution
+        reach = math.ceil(model.inflation_radius / res) * res
+        thr = reach + 1e-12
+        ins = float(model.inscribed_radius)
+        cols = kernel_array(cols, np.int64)
+        arg = _bound_exponents(value, cols, ins, -model.cost_scaling_factor, thr)
+        with np.errstate(over="ignore"):
+            np.exp(arg, out=arg)
+        return _bound_column_max(value, cols, arg, ins, thr)
 
     def _run(
         self,
@@ -959,6 +981,56 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
     return verdict, step, value, counts
 
 
+@jit
+def _bound_exponents(value, cols, ins, neg_k, thr):  # type: ignore[no-untyped-def]
+    """Pass 1 of :meth:`FootprintChecker._max_bound`: down each column ``cols`` of the
+    kernel's clearance bounds ``value`` ``(T, S)``, the exponents ``(d − ins)·(−k)`` of
+    :meth:`InflationCostModel.cost` (``d = max(value, 0)`` widened to float64) at the
+    entries whose cost comes from the exponential (``ins < d <= thr``), in order."""
+    t_n = value.shape[0]
+    out = np.empty(t_n * cols.size)
+    n = 0
+    zero = np.float32(0.0)
+    for c in range(cols.size):
+        j = cols[c]
+        for t in range(t_n):
+            d = np.float64(max(value[t, j], zero))
+            if d > ins and d <= thr:
+                out[n] = (d - ins) * neg_k
+                n += 1
+    return out[:n]
+
+
+@jit
+def _bound_column_max(value, cols, ex, ins, thr):  # type: ignore[no-untyped-def]
+    """Pass 2 of :meth:`FootprintChecker._max_bound`: each entry's cost as
+    :meth:`InflationCostModel.cost` finishes it (``floor(252·min(exp, 1))``, 0 beyond
+    ``thr``, 253 within ``ins``, 254 at 0; ``ex``: pass 1's exponentials, in its order),
+    as float32 capped at 253, and the largest of each column."""
+    t_n = value.shape[0]
+    out = np.empty(cols.size, np.float32)
+    cap = np.float32(INSCRIBED_INFLATED_OBSTACLE)
+    zero = np.float32(0.0)
+    n = 0
+    for c in range(cols.size):
+        j = cols[c]
+        top = np.float32(-np.inf)
+        for t in range(t_n):
+            d = np.float64(max(value[t, j], zero))
+            if d <= 0.0:
+                cost = np.float64(LETHAL_OBSTACLE)
+            elif d <= ins:
+                cost = np.float64(INSCRIBED_INFLATED_OBSTACLE)
+            elif d > thr:
+                cost = 0.0
+            else:
+                cost = np.floor(min(ex[n], 1.0) * np.float64(INSCRIBED_INFLATED_OBSTACLE - 1))
+                n += 1
+            top = max(top, min(np.float32(cost), cap))
+        out[c] = top
+    return out
+
+
 @once
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernel, for both cost modes, once per
@@ -973,3 +1045,6 @@ def warm_up() -> None:
         fc = FootprintChecker(square, 0.05, cost_model=model)
         fc.prepare(cm)
         fc.costs(poses)
+    value = np.zeros((2, 2), np.float32)
+    cols = np.arange(2, dtype=np.int64)
+    _bound_column_max(value, cols, _bound_exponents(value, cols, 0.1, -1.0, 0.5), 0.1, 0.5)
