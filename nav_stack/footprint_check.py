@@ -48,7 +48,9 @@ taken from numpy), so its verdicts and bounds are bit for bit those of the same
 formulas evaluated with numpy arrays; the cost model's ``exp`` stays in numpy (numba's
 may differ in the last bit), applied to the kernel's clearance bounds (for DWA's
 largest cost along each trajectory, only where the cost depends on it, between two
-compiled passes). :meth:`FootprintChecker.prepare` keeps the arrays of the last
+compiled passes). With a cost model and no unknown cell, the bad-cell distance is the
+lesser of the lethal distance and the distance to the map's edge, so one distance
+transform serves both. :meth:`FootprintChecker.prepare` keeps the arrays of the last
 two costmaps and reuses them for a costmap with the same cells (compared by value).
 
 Poses are ``(x, y, θ)`` of ``base_link`` in the costmap's frame. A pose whose
@@ -548,21 +550,18 @@ class FootprintChecker:
         data = costmap.data
         h, w = data.shape
         bad = np.ones((h + 2, w + 2), dtype=bool)  # a ring of off-map cells counts as bad
-        bad[1:-1, 1:-1] = data >= LETHAL_OBSTACLE
+        inner_bad = bad[1:-1, 1:-1]
+        np.greater_equal(data, LETHAL_OBSTACLE, out=inner_bad)
         p = self._pad
-        e_bad = cv2.distanceTransform(
-            (~bad).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
-        )
         out: dict = {"_width": w + 2 + 2 * p, "_offset": 1 + p}
         # Padded by p with zeros (a bad distance of 0 beyond the ring), scaled to metres.
         padded_e = np.zeros((h + 2 + 2 * p, w + 2 + 2 * p), dtype=np.float32)
-        np.multiply(e_bad, np.float32(res), out=padded_e[p : p + h + 2, p : p + w + 2])
-        out["_e_bad"] = padded_e.ravel()
         k_n = len(self._kernel_of)
         if self.cost_model is not None:
             clear = data != LETHAL_OBSTACLE
             padded_l = np.zeros_like(padded_e)
             inner = padded_l[p + 1 : p + 1 + h, p + 1 : p + 1 + w]
+            e_let = None
             if not clear.all():
                 e_let = cv2.distanceTransform(
                     clear.view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
@@ -570,10 +569,29 @@ class FootprintChecker:
                 np.multiply(e_let, np.float32(res), out=inner)
             else:
                 inner[:] = np.float32(1e6)
+            if not (data == NO_INFORMATION).any():
+                # bad = lethal + the ring: the distance to the nearest bad cell centre is
+                # the lesser of the lethal distance and the (whole-cell) distance to the
+                # ring, so the second transform is not needed (the transform is exact,
+                # the same float32 square roots, so the same values)
+                near = self._ring_distance(h, w)
+                if e_let is not None:
+                    near = np.minimum(e_let, near)
+                inner_e = padded_e[p + 1 : p + 1 + h, p + 1 : p + 1 + w]
+                np.multiply(near, np.float32(res), out=inner_e)
+            else:
+                e_bad = cv2.distanceTransform(
+                    (~bad).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+                )
+                np.multiply(e_bad, np.float32(res), out=padded_e[p : p + h + 2, p : p + w + 2])
             out["_e_let"] = padded_l.ravel()
             out["_maxed"] = np.zeros(0, dtype=np.uint8)
             out["_koffs"] = np.zeros(k_n, dtype=np.int64)
         else:
+            e_bad = cv2.distanceTransform(
+                (~bad).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+            )
+            np.multiply(e_bad, np.float32(res), out=padded_e[p : p + h + 2, p : p + w + 2])
             padded = np.pad(data, p + 1, constant_values=NO_INFORMATION)
             maps = [
                 cv2.dilate(padded, k, borderType=cv2.BORDER_CONSTANT, borderValue=NO_INFORMATION)
@@ -583,6 +601,7 @@ class FootprintChecker:
             out["_map_size"] = padded.size
             out["_e_let"] = np.zeros(0, dtype=np.float32)
             out["_koffs"] = np.asarray(self._kernel_of, dtype=np.int64) * padded.size
+        out["_e_bad"] = padded_e.ravel()
         sat = cv2.integral(bad.view(np.uint8))  # (h + 3, w + 3) int32, a leading 0 row/col
         out["_sat"] = np.ascontiguousarray(sat.ravel(), np.int32)
         out["_prefix"] = (sat[1:] - sat[:-1]).ravel()  # per row: bad cells left of each col
@@ -593,6 +612,19 @@ class FootprintChecker:
              1.0 if self.cost_model is not None else 0.0],
             dtype=np.float64,
         )
+        return out
+
+    @staticmethod
+    @functools.lru_cache(maxsize=8)
+    def _ring_distance(h: int, w: int) -> NDArray[np.float32]:
+        """``(h, w)`` float32: from each cell's centre to the nearest centre of the ring
+        of off-map cells around the map, in cells (straight across to the nearest side).
+        Read-only: shared between costmaps of one shape."""
+        rows = np.arange(h, dtype=np.int64)[:, None]
+        cols = np.arange(w, dtype=np.int64)[None, :]
+        d = np.minimum(np.minimum(rows + 1, h - rows), np.minimum(cols + 1, w - cols))
+        out = d.astype(np.float32)
+        out.flags.writeable = False
         return out
 
     # -- single poses ----------------------------------------------------------------
