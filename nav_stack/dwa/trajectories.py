@@ -214,16 +214,28 @@ def rollout(
         # clipped so that the padding repeats each trajectory's last pose; row t_n: the
         # pose at sim_time.
         cols, inv = _distinct_columns(samples[:, 2], dt, lengths)
-        k = np.minimum(np.arange(t_n + 1, dtype=float)[:, None], last[None, cols].astype(float))
-        k[t_n] = lengths[cols]
-        vth_u = samples[None, cols, 2]
-        dt_u = dtr[:, cols]
-        th_u = th0 + (vth_u * dt_u) * k
         if p.integration == "arc":
+            k = np.minimum(
+                np.arange(t_n + 1, dtype=float)[:, None], last[None, cols].astype(float)
+            )
+            k[t_n] = lengths[cols]
+            vth_u = samples[None, cols, 2]
+            dt_u = dtr[:, cols]
+            th_u = th0 + (vth_u * dt_u) * k
             t_u = dt_u * k
             a_u, b_u = _arc_basis(vth_u, t_u)  # S, C of the body-frame displacement
         else:
-            t_u, a_u, b_u = _euler_basis(th0, vth_u * dt_u, dt_u, k)  # scale, cos, sin
+            # _euler_basis with its arithmetic compiled (two passes) and numpy's sines
+            # and cosines in between: the same values, without its temporaries
+            vth_c = np.ascontiguousarray(samples[cols, 2])
+            dt_c = np.ascontiguousarray(dt[cols])
+            k, th_u, kh, mid, half = _euler_angles(
+                th0, vth_c, dt_c, last[cols].astype(np.int64), lengths[cols].astype(np.int64),
+                t_n,
+            )
+            a_u = np.cos(mid)
+            b_u = np.sin(mid)
+            t_u = _euler_scale(k, np.sin(kh), np.sin(half), half, dt_c)
         cos_u = np.cos(th_u[:t_n])
         sin_u = np.sin(th_u[:t_n])
         x, y, theta, cos_t, sin_t, end = _gather(
@@ -291,13 +303,55 @@ def _gather(t_u, a_u, b_u, th_u, cos_u, sin_u, inv, vx, vy, x0, y0, ct, st, arc)
     return x, y, theta, cos_t, sin_t, end
 
 
+@jit
+def _euler_angles(th0, vth, dt, last, length, t_n):  # type: ignore[no-untyped-def]
+    """The angle arrays of :func:`_euler_basis` for the distinct columns ``(U,)``, in
+    numpy's order of operations: ``k`` ``(T + 1, U)`` the step index of each row
+    (``min(t, last)``, row ``T`` the length), the headings ``th0 + (vθ·dt)·k``, ``k·φ/2``
+    and ``th0 + (k − 1)·φ/2``, and ``φ/2`` ``(U,)``."""
+    u_n = vth.size
+    k = np.empty((t_n + 1, u_n))
+    th = np.empty((t_n + 1, u_n))
+    kh = np.empty((t_n + 1, u_n))
+    mid = np.empty((t_n + 1, u_n))
+    half = np.empty(u_n)
+    phi = np.empty(u_n)
+    for u in range(u_n):
+        phi[u] = vth[u] * dt[u]
+        half[u] = phi[u] / 2.0
+    for t in range(t_n + 1):
+        for u in range(u_n):
+            kv = min(np.float64(t), np.float64(last[u])) if t < t_n else np.float64(length[u])
+            k[t, u] = kv
+            th[t, u] = th0 + phi[u] * kv
+            kh[t, u] = kv * half[u]
+            mid[t, u] = th0 + (kv - 1.0) * half[u]
+    return k, th, kh, mid, half
+
+
+@jit
+def _euler_scale(k, sin_kh, sin_half, half, dt):  # type: ignore[no-untyped-def]
+    """:func:`_euler_basis`'s scale ``dt·ρ_k``: ``ρ_k = sin(kφ/2) / sin(φ/2)``, or ``k``
+    where ``|φ/2| < 1e-9`` (numpy's sines given)."""
+    t1, u_n = k.shape
+    out = np.empty((t1, u_n))
+    for t in range(t1):
+        for u in range(u_n):
+            rho = k[t, u] if abs(half[u]) < 1e-9 else sin_kh[t, u] / sin_half[u]
+            out[t, u] = dt[u] * rho
+    return out
+
+
 @once
 def warm_up() -> None:
-    """Compile (or load from numba's cache) :func:`_gather` once per process (the DWA
-    planner calls it when constructed)."""
+    """Compile (or load from numba's cache) :func:`_gather` and the Euler kernels once
+    per process (the DWA planner calls it when constructed)."""
     z = np.zeros((2, 1))
     _gather(z, z, z, z, z[:1], z[:1], np.zeros(1, np.int64), np.zeros(1), np.zeros(1),
             0.0, 0.0, 1.0, 0.0, False)
+    one = np.ones(1, np.int64)
+    k, _, kh, _, half = _euler_angles(0.0, np.zeros(1), np.ones(1), one, one, 1)
+    _euler_scale(k, kh, half, half, np.ones(1))
 
 
 def _distinct_columns(
