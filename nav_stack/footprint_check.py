@@ -858,6 +858,7 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
     step = np.full(s_n, -1, np.int64)
     value = np.full((t_n, s_n), fill, np.float32)
     counts = np.zeros(5, np.int64)
+    cells = np.empty(k_n, np.int64)  # scratch of tier 1: the circles' flat cells
     # scratch of the exact tier: vertices, boxes, edge lines x = a + b·y
     vx = np.empty(n_v)
     vy = np.empty(n_v)
@@ -882,12 +883,16 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
         gy0 = np.float32((yv - oy) / res + offset)
         cf = np.float32(cv)
         sf = np.float32(sv)
+        # the circles' cells first, then the reads: two simple loops compile to faster
+        # code than one (the same operations, so the same cells and values)
+        for k in range(k_n):
+            cells[k] = cell(k, gx0, gy0, cf, sf)
         emin = np.float32(inf)
         gmin = np.float32(inf)
         if model:
             best = np.float32(inf)
             for k in range(k_n):
-                idx = cell(k, gx0, gy0, cf, sf)
+                idx = cells[k]
                 e = e_bad[idx] - r_out[k]
                 emin = min(emin, e)
                 gmin = min(gmin, e + gap[k])
@@ -895,7 +900,7 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
         else:
             best = np.float32(0.0)
             for k in range(k_n):
-                idx = cell(k, gx0, gy0, cf, sf)
+                idx = cells[k]
                 e = e_bad[idx] - r_out[k]
                 emin = min(emin, e)
                 gmin = min(gmin, e + gap[k])
