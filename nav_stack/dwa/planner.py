@@ -266,7 +266,7 @@ class _Cycle:
     front: DistanceField
     local_goal: NDArray[np.float64] | None
     scales: dict[str, float]
-    failure_code: NDArray[np.uint8]  # bit 1 blocked, 2 / 4 cut off from path / goal
+    failure_lut: NDArray[np.uint8]  # per label: bit 1 blocked, 2 / 4 cut off from path / goal
     plan_ref: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # points, cost
     escape: tuple[NDArray[np.float64], NDArray[np.float64]] | None = None  # cells, limits
 
@@ -527,10 +527,9 @@ class DWAPlanner:
             lut |= path.unreached_labels().astype(np.uint8) << 1
         if scales["goal"]:
             lut |= goal.unreached_labels().astype(np.uint8) << 2
-        code = lut[grid.labels].ravel()
         ref = self._plan_reference(pose, local) if p.plan_relative_obstacle_cost else None
         return _Cycle(
-            costmap, grid, local, path, goal, front, local_goal, scales, code, ref, escape
+            costmap, grid, local, path, goal, front, local_goal, scales, lut, ref, escape
         )
 
     #: Costmaps whose :class:`MapGrid` is kept (the escape rule alternates two a cycle).
@@ -633,8 +632,9 @@ class DWAPlanner:
             cos_th, sin_th = ro.trig
             off, bits, front_off = _grid_checks(
                 *(kernel_array(a, np.float64) for a in (ro.x, ro.y, cos_th, sin_th)),
-                kernel_array(ro.lengths, np.int64), cyc.failure_code,
-                np.array([ox, oy, res, cm.width, cm.height, fpd]), grid_on, front_on,
+                kernel_array(ro.lengths, np.int64), cyc.failure_lut,
+                cyc.grid.labels.reshape(-1), np.array([ox, oy, res, cm.width, cm.height, fpd]),
+                grid_on, front_on,
             )
             if grid_on:
                 reject(off, OFF_MAP)
@@ -872,10 +872,11 @@ def _plan(value: ArrayLike) -> NDArray[np.float64]:
 
 
 @jit
-def _grid_checks(x, y, c, s, lengths, code, geo, grid_on, front_on):  # type: ignore[no-untyped-def]
+def _grid_checks(x, y, c, s, lengths, lut, labels, geo, grid_on, front_on):  # type: ignore[no-untyped-def]
     """The per-pose tests of the path / goal and forward-point critics, per trajectory:
     ``(off, bits, front_off)``, some pose off the map, the OR of the failure codes
-    (``code``, flat) of its on-map cells, some forward point (``geo[5]`` ahead of a
+    of its on-map cells (``lut`` of the cell's component in ``labels``, flat: no
+    per-cell code map is built), some forward point (``geo[5]`` ahead of a
     pose along ``c, s``) off the map. ``x, y, c, s`` ``(T, S)``; trajectory ``j`` is its
     first ``lengths[j]`` rows; ``geo``: origin x, y, resolution, width, height, forward
     distance. Cells as the vectorised code finds them: ``floor((x − origin) / res)``."""
@@ -893,7 +894,7 @@ def _grid_checks(x, y, c, s, lengths, code, geo, grid_on, front_on):  # type: ig
                 cx = np.floor((x[t, j] - ox) / res)
                 cy = np.floor((y[t, j] - oy) / res)
                 if cx >= 0.0 and cx < width and cy >= 0.0 and cy < height:
-                    bits[j] |= code[np.int64(cy) * w + np.int64(cx)]
+                    bits[j] |= lut[labels[np.int64(cy) * w + np.int64(cx)]]
                 else:
                     off[j] = True
             if front_on:
@@ -952,7 +953,7 @@ def warm_up() -> None:
     trajectories_warm_up()
     z = np.zeros((1, 1))
     _grid_checks(z, z, z, z, np.ones(1, np.int64), np.zeros(1, np.uint8),
-                 np.array([-1.0, -1.0, 1.0, 2.0, 2.0, 0.5]), True, True)
+                 np.zeros(1, np.int32), np.array([-1.0, -1.0, 1.0, 2.0, 2.0, 0.5]), True, True)
     _end_cells(z[0], z[0], z[0], z[0], np.array([-1.0, -1.0, 1.0, 2.0, 2.0]),
                np.array([0.0, 0.5, -0.5]))
     _nearest_point(z[0], z[0], z[0], z[0])
