@@ -227,17 +227,24 @@ def rollout(
         else:
             # _euler_basis with its arithmetic compiled (two passes) and numpy's sines
             # and cosines in between: the same values, without its temporaries
+            # _euler_basis with its arithmetic compiled and numpy's sines and cosines
+            # taken once per distinct angle: a column's rows past its last step repeat
+            # it, and the mid angle of an odd step k is the heading of step (k − 1)/2
+            # (checked value by value). The same arguments, so the same values.
             vth_c = np.ascontiguousarray(samples[cols, 2])
             dt_c = np.ascontiguousarray(dt[cols])
-            k, th_u, kh, mid, half = _euler_angles(
-                th0, vth_c, dt_c, last[cols].astype(np.int64), lengths[cols].astype(np.int64),
-                t_n,
+            last_c = last[cols].astype(np.int64)
+            length_c = lengths[cols].astype(np.int64)
+            th_u, th_a, kh_a, mid_a, mid_of, half = _euler_angles(
+                th0, vth_c, dt_c, last_c, length_c, t_n
             )
-            a_u = np.cos(mid)
-            b_u = np.sin(mid)
-            t_u = _euler_scale(k, np.sin(kh), np.sin(half), half, dt_c)
-        cos_u = np.cos(th_u[:t_n])
-        sin_u = np.sin(th_u[:t_n])
+            t_u, a_u, b_u, cos_u, sin_u = _euler_fill(
+                th_u, np.cos(th_a), np.sin(th_a), np.sin(kh_a), np.cos(mid_a), np.sin(mid_a),
+                mid_of, np.sin(half), half, dt_c, last_c, length_c,
+            )
+        if p.integration == "arc":
+            cos_u = np.cos(th_u[:t_n])
+            sin_u = np.sin(th_u[:t_n])
         x, y, theta, cos_t, sin_t, end = _gather(
             t_u, a_u, b_u, th_u, cos_u, sin_u, inv.astype(np.int64),
             samples[:, 0].copy(), samples[:, 1].copy(), x0, y0, math.cos(th0),
@@ -305,41 +312,97 @@ def _gather(t_u, a_u, b_u, th_u, cos_u, sin_u, inv, vx, vy, x0, y0, ct, st, arc)
 
 @jit
 def _euler_angles(th0, vth, dt, last, length, t_n):  # type: ignore[no-untyped-def]
-    """The angle arrays of :func:`_euler_basis` for the distinct columns ``(U,)``, in
-    numpy's order of operations: ``k`` ``(T + 1, U)`` the step index of each row
-    (``min(t, last)``, row ``T`` the length), the headings ``th0 + (vθ·dt)·k``, ``k·φ/2``
-    and ``th0 + (k − 1)·φ/2``, and ``φ/2`` ``(U,)``."""
+    """The angles of :func:`_euler_basis` for the distinct columns ``(U,)``, in numpy's
+    order of operations. Column ``u`` uses the step indices ``k = 0..K_u`` (``K_u =
+    max(last, length)``): row ``t`` of the ``(T + 1, U)`` arrays has ``k = min(t, last)``,
+    row ``T`` the length. Returns the headings ``th0 + (vθ·dt)·k`` ``(T + 1, U)``, and
+    flat, column by column, the headings of ``k = 0..last``, the ``k·φ/2`` of every
+    ``k``, the mid angles ``th0 + (k − 1)·φ/2`` not equal to a heading already listed,
+    ``mid_of`` (per column and ``k``, offset by the column's start: the mid angle's
+    index, or ``−1 − i`` for heading ``i``), and ``φ/2`` ``(U,)``."""
     u_n = vth.size
-    k = np.empty((t_n + 1, u_n))
-    th = np.empty((t_n + 1, u_n))
-    kh = np.empty((t_n + 1, u_n))
-    mid = np.empty((t_n + 1, u_n))
-    half = np.empty(u_n)
     phi = np.empty(u_n)
+    half = np.empty(u_n)
+    n_th = 0
+    n_k = 0
     for u in range(u_n):
         phi[u] = vth[u] * dt[u]
         half[u] = phi[u] / 2.0
+        n_th += last[u] + 1
+        n_k += max(last[u], length[u]) + 1
+    th = np.empty((t_n + 1, u_n))
     for t in range(t_n + 1):
         for u in range(u_n):
             kv = min(np.float64(t), np.float64(last[u])) if t < t_n else np.float64(length[u])
-            k[t, u] = kv
             th[t, u] = th0 + phi[u] * kv
-            kh[t, u] = kv * half[u]
-            mid[t, u] = th0 + (kv - 1.0) * half[u]
-    return k, th, kh, mid, half
+    th_a = np.empty(n_th)
+    kh_a = np.empty(n_k)
+    mid_a = np.empty(n_k)
+    mid_of = np.empty(n_k, np.int64)
+    i_th = 0
+    i_k = 0
+    n_mid = 0
+    for u in range(u_n):
+        base = i_th
+        for kk in range(last[u] + 1):
+            th_a[i_th] = th0 + phi[u] * np.float64(kk)
+            i_th += 1
+        for kk in range(max(last[u], length[u]) + 1):
+            kv = np.float64(kk)
+            kh_a[i_k] = kv * half[u]
+            mid = th0 + (kv - 1.0) * half[u]
+            m = (kk - 1) // 2
+            if kk % 2 == 1 and m <= last[u] and mid == th_a[base + m] and mid != 0.0:
+                mid_of[i_k] = -1 - (base + m)
+            else:
+                mid_a[n_mid] = mid
+                mid_of[i_k] = n_mid
+                n_mid += 1
+            i_k += 1
+    return th, th_a, kh_a, mid_a[:n_mid], mid_of, half
 
 
 @jit
-def _euler_scale(k, sin_kh, sin_half, half, dt):  # type: ignore[no-untyped-def]
-    """:func:`_euler_basis`'s scale ``dt·ρ_k``: ``ρ_k = sin(kφ/2) / sin(φ/2)``, or ``k``
-    where ``|φ/2| < 1e-9`` (numpy's sines given)."""
-    t1, u_n = k.shape
-    out = np.empty((t1, u_n))
+def _euler_fill(  # type: ignore[no-untyped-def]
+    th, cos_th, sin_th, sin_kh, cos_mid, sin_mid, mid_of, sin_half, half, dt, last, length,
+):
+    """:func:`_euler_basis`'s ``(scale, cos, sin)`` ``(T + 1, U)`` and the headings'
+    cosines and sines ``(T, U)``, from numpy's sines and cosines of
+    :func:`_euler_angles`'s flat angles: ``scale = dt·ρ_k`` with ``ρ_k =
+    sin(kφ/2) / sin(φ/2)``, or ``k`` where ``|φ/2| < 1e-9``."""
+    t1, u_n = th.shape
+    t_n = t1 - 1
+    scale = np.empty((t1, u_n))
+    a = np.empty((t1, u_n))
+    b = np.empty((t1, u_n))
+    c = np.empty((t_n, u_n))
+    s = np.empty((t_n, u_n))
+    base_th = np.empty(u_n, np.int64)
+    base_k = np.empty(u_n, np.int64)
+    n_th = 0
+    n_k = 0
+    for u in range(u_n):
+        base_th[u] = n_th
+        base_k[u] = n_k
+        n_th += last[u] + 1
+        n_k += max(last[u], length[u]) + 1
     for t in range(t1):
         for u in range(u_n):
-            rho = k[t, u] if abs(half[u]) < 1e-9 else sin_kh[t, u] / sin_half[u]
-            out[t, u] = dt[u] * rho
-    return out
+            kk = min(t, last[u]) if t < t_n else length[u]
+            i = base_k[u] + kk
+            rho = np.float64(kk) if abs(half[u]) < 1e-9 else sin_kh[i] / sin_half[u]
+            scale[t, u] = dt[u] * rho
+            mo = mid_of[i]
+            if mo >= 0:
+                a[t, u] = cos_mid[mo]
+                b[t, u] = sin_mid[mo]
+            else:
+                a[t, u] = cos_th[-1 - mo]
+                b[t, u] = sin_th[-1 - mo]
+            if t < t_n:
+                c[t, u] = cos_th[base_th[u] + kk]
+                s[t, u] = sin_th[base_th[u] + kk]
+    return scale, a, b, c, s
 
 
 @once
@@ -349,9 +412,9 @@ def warm_up() -> None:
     z = np.zeros((2, 1))
     _gather(z, z, z, z, z[:1], z[:1], np.zeros(1, np.int64), np.zeros(1), np.zeros(1),
             0.0, 0.0, 1.0, 0.0, False)
-    one = np.ones(1, np.int64)
-    k, _, kh, _, half = _euler_angles(0.0, np.zeros(1), np.ones(1), one, one, 1)
-    _euler_scale(k, kh, half, half, np.ones(1))
+    zero, one = np.zeros(1, np.int64), np.ones(1, np.int64)
+    th, th_a, kh_a, mid_a, mid_of, half = _euler_angles(0.0, np.ones(1), np.ones(1), zero, one, 1)
+    _euler_fill(th, th_a, th_a, kh_a, mid_a, mid_a, mid_of, half, half, np.ones(1), zero, one)
 
 
 def _distinct_columns(
