@@ -634,7 +634,10 @@ class FootprintChecker:
         verdict, value = self._poses(poses)
         out = np.full(verdict.shape, OFF_MAP)
         if (verdict != 2).any():
-            cost = np.minimum(self._bound(value), INSCRIBED_INFLATED_OBSTACLE)
+            if self.cost_model is not None:  # the compiled bound, one pose per column
+                cost = self._max_bound(value.reshape(1, -1), np.arange(value.size))
+            else:
+                cost = np.minimum(self._bound(value), INSCRIBED_INFLATED_OBSTACLE)
             out[:] = np.where(verdict == 0, cost, COLLISION)
             out[verdict == 2] = OFF_MAP
         return out
