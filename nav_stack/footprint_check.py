@@ -46,9 +46,12 @@ The kernel's arithmetic is written out operation by operation (float32 in tier 1
 float64 in the scanline, no fused multiply-adds, the headings' sines and cosines
 taken from numpy), so its verdicts and bounds are bit for bit those of the same
 formulas evaluated with numpy arrays; the cost model's ``exp`` stays in numpy (numba's
-may differ in the last bit), applied to the kernel's clearance bounds.
-:meth:`FootprintChecker.prepare` keeps the arrays of the last two costmaps and reuses
-them for a costmap with the same cells (compared by value).
+may differ in the last bit), applied to the kernel's clearance bounds (for DWA's
+largest cost along each trajectory, only where the cost depends on it, between two
+compiled passes). With a cost model and no unknown cell, the bad-cell distance is the
+lesser of the lethal distance and the distance to the map's edge, so one distance
+transform serves both. :meth:`FootprintChecker.prepare` keeps the arrays of the last
+two costmaps and reuses them for a costmap with the same cells (compared by value).
 
 Poses are ``(x, y, θ)`` of ``base_link`` in the costmap's frame. A pose whose
 ``base_link`` lies off the map is rejected on its own (ROS: ``footprintCost`` −7).
@@ -297,30 +300,73 @@ def _circle_cover_cached(key: tuple) -> CircleCover:
     inside = fpt.polygon_contains(poly, cand) | (inner <= 1e-12)
     cand, inner = cand[inside], inner[inside]
     radius = inner + bulge
-    # |c - z| + h <= r  <=>  |c - z|² <= (r - h)² with r >= h (squares, no root)
-    reach = np.maximum(radius - half_diag, 0.0)
-    dx = cand[:, None, 0] - z[None, :, 0]
-    dx *= dx
-    dy = cand[:, None, 1] - z[None, :, 1]
-    dy *= dy
-    dx += dy
-    covers = (dx <= (reach * reach)[:, None]) & (radius >= half_diag)[:, None]
-    uncovered = np.ones(len(z), dtype=bool)
-    chosen: list[int] = []
-    gain = covers.sum(axis=1)  # squares each candidate would newly cover
-    while uncovered.any():
-        best = int(np.argmax(gain + 1e-3 * radius))
-        if gain[best] == 0:
-            raise InputError(
-                f"circle cover: cannot cover the footprint with bulge {bulge} m; "
-                "use a larger bulge or a finer spacing"
-            )
-        chosen.append(best)
-        newly = covers[best] & uncovered
-        gain -= covers[:, newly].sum(axis=1)
-        uncovered &= ~newly
+    chosen, ok = _greedy_cover(
+        np.ascontiguousarray(cand[:, 0]), np.ascontiguousarray(cand[:, 1]),
+        np.ascontiguousarray(radius), np.ascontiguousarray(z[:, 0]),
+        np.ascontiguousarray(z[:, 1]), half_diag,
+    )
+    if not ok:
+        raise InputError(
+            f"circle cover: cannot cover the footprint with bulge {bulge} m; "
+            "use a larger bulge or a finer spacing"
+        )
     c = cand[chosen]
     return CircleCover(c, radius[chosen], inner[chosen], bulge)
+
+
+
+@jit
+def _greedy_cover(cx, cy, radius, zx, zy, half_diag):  # type: ignore[no-untyped-def]
+    """The greedy set cover of :func:`circle_cover`: candidate ``i`` (centre ``cx, cy``,
+    radius ``radius``) covers square ``j`` (centre ``zx, zy``, half diagonal
+    ``half_diag``) when ``|c − z|² <= (r − h)²`` and ``r >= h``; repeatedly the candidate
+    with the most squares not yet covered wins (``gain + 1e-3·radius``, the first of
+    equals). Returns the chosen indices in order and False when some square cannot be
+    covered. The formulas of the vectorised version (squares, no root), operation for
+    operation, so the same choice; compiled because the candidates × squares table of
+    a real footprint has ~10⁷ entries (most of a second in numpy at start-up)."""
+    n = cx.size
+    m = zx.size
+    covers = np.zeros((m, n), np.bool_)  # square-major: the gains of a square's coverers
+    gain = np.zeros(n, np.int64)  # squares each candidate would newly cover
+    for i in range(n):
+        if not radius[i] >= half_diag:
+            continue
+        reach = max(radius[i] - half_diag, 0.0)
+        r2 = reach * reach
+        for j in range(m):
+            dx = cx[i] - zx[j]
+            dx *= dx
+            dy = cy[i] - zy[j]
+            dy *= dy
+            dx += dy
+            if dx <= r2:
+                covers[j, i] = True
+                gain[i] += 1
+    uncovered = np.ones(m, np.bool_)
+    left = m
+    chosen = np.empty(n, np.int64)
+    n_c = 0
+    while left > 0:
+        best = 0
+        top = -np.inf
+        for i in range(n):
+            v = gain[i] + 1e-3 * radius[i]
+            if v > top:
+                top = v
+                best = i
+        if gain[best] == 0:
+            return chosen[:n_c].copy(), False
+        chosen[n_c] = best
+        n_c += 1
+        for j in range(m):
+            if covers[j, best] and uncovered[j]:
+                uncovered[j] = False
+                left -= 1
+                for i in range(n):
+                    if covers[j, i]:
+                        gain[i] -= 1
+    return chosen[:n_c].copy(), True
 
 
 # --------------------------------------------------------------------------- cost model
@@ -504,21 +550,18 @@ class FootprintChecker:
         data = costmap.data
         h, w = data.shape
         bad = np.ones((h + 2, w + 2), dtype=bool)  # a ring of off-map cells counts as bad
-        bad[1:-1, 1:-1] = data >= LETHAL_OBSTACLE
+        inner_bad = bad[1:-1, 1:-1]
+        np.greater_equal(data, LETHAL_OBSTACLE, out=inner_bad)
         p = self._pad
-        e_bad = cv2.distanceTransform(
-            (~bad).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
-        )
         out: dict = {"_width": w + 2 + 2 * p, "_offset": 1 + p}
         # Padded by p with zeros (a bad distance of 0 beyond the ring), scaled to metres.
         padded_e = np.zeros((h + 2 + 2 * p, w + 2 + 2 * p), dtype=np.float32)
-        np.multiply(e_bad, np.float32(res), out=padded_e[p : p + h + 2, p : p + w + 2])
-        out["_e_bad"] = padded_e.ravel()
         k_n = len(self._kernel_of)
         if self.cost_model is not None:
             clear = data != LETHAL_OBSTACLE
             padded_l = np.zeros_like(padded_e)
             inner = padded_l[p + 1 : p + 1 + h, p + 1 : p + 1 + w]
+            e_let = None
             if not clear.all():
                 e_let = cv2.distanceTransform(
                     clear.view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
@@ -526,10 +569,29 @@ class FootprintChecker:
                 np.multiply(e_let, np.float32(res), out=inner)
             else:
                 inner[:] = np.float32(1e6)
+            if not (data == NO_INFORMATION).any():
+                # bad = lethal + the ring: the distance to the nearest bad cell centre is
+                # the lesser of the lethal distance and the (whole-cell) distance to the
+                # ring, so the second transform is not needed (the transform is exact,
+                # the same float32 square roots, so the same values)
+                near = self._ring_distance(h, w)
+                if e_let is not None:
+                    near = np.minimum(e_let, near)
+                inner_e = padded_e[p + 1 : p + 1 + h, p + 1 : p + 1 + w]
+                np.multiply(near, np.float32(res), out=inner_e)
+            else:
+                e_bad = cv2.distanceTransform(
+                    (~bad).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+                )
+                np.multiply(e_bad, np.float32(res), out=padded_e[p : p + h + 2, p : p + w + 2])
             out["_e_let"] = padded_l.ravel()
             out["_maxed"] = np.zeros(0, dtype=np.uint8)
             out["_koffs"] = np.zeros(k_n, dtype=np.int64)
         else:
+            e_bad = cv2.distanceTransform(
+                (~bad).view(np.uint8), cv2.DIST_L2, cv2.DIST_MASK_PRECISE
+            )
+            np.multiply(e_bad, np.float32(res), out=padded_e[p : p + h + 2, p : p + w + 2])
             padded = np.pad(data, p + 1, constant_values=NO_INFORMATION)
             maps = [
                 cv2.dilate(padded, k, borderType=cv2.BORDER_CONSTANT, borderValue=NO_INFORMATION)
@@ -539,6 +601,7 @@ class FootprintChecker:
             out["_map_size"] = padded.size
             out["_e_let"] = np.zeros(0, dtype=np.float32)
             out["_koffs"] = np.asarray(self._kernel_of, dtype=np.int64) * padded.size
+        out["_e_bad"] = padded_e.ravel()
         sat = cv2.integral(bad.view(np.uint8))  # (h + 3, w + 3) int32, a leading 0 row/col
         out["_sat"] = np.ascontiguousarray(sat.ravel(), np.int32)
         out["_prefix"] = (sat[1:] - sat[:-1]).ravel()  # per row: bad cells left of each col
@@ -551,6 +614,19 @@ class FootprintChecker:
         )
         return out
 
+    @staticmethod
+    @functools.lru_cache(maxsize=8)
+    def _ring_distance(h: int, w: int) -> NDArray[np.float32]:
+        """``(h, w)`` float32: from each cell's centre to the nearest centre of the ring
+        of off-map cells around the map, in cells (straight across to the nearest side).
+        Read-only: shared between costmaps of one shape."""
+        rows = np.arange(h, dtype=np.int64)[:, None]
+        cols = np.arange(w, dtype=np.int64)[None, :]
+        d = np.minimum(np.minimum(rows + 1, h - rows), np.minimum(cols + 1, w - cols))
+        out = d.astype(np.float32)
+        out.flags.writeable = False
+        return out
+
     # -- single poses ----------------------------------------------------------------
     def costs(self, poses: ArrayLike) -> NDArray[np.float64]:
         """Per pose ``(M, 3)``: the cost bound (0..253), or :data:`COLLISION` /
@@ -558,7 +634,10 @@ class FootprintChecker:
         verdict, value = self._poses(poses)
         out = np.full(verdict.shape, OFF_MAP)
         if (verdict != 2).any():
-            cost = np.minimum(self._bound(value), INSCRIBED_INFLATED_OBSTACLE)
+            if self.cost_model is not None:  # the compiled bound, one pose per column
+                cost = self._max_bound(value.reshape(1, -1), np.arange(value.size))
+            else:
+                cost = np.minimum(self._bound(value), INSCRIBED_INFLATED_OBSTACLE)
             out[:] = np.where(verdict == 0, cost, COLLISION)
             out[verdict == 2] = OFF_MAP
         return out
@@ -646,10 +725,13 @@ class FootprintChecker:
         cost = np.full(s_n, np.nan)
         if valid.any():
             # rows past a trajectory's end hold the kernel's fill, which bounds to 0
-            capped = np.minimum(
-                self._bound(value[:, valid]), np.float32(INSCRIBED_INFLATED_OBSTACLE)
-            )
-            agg = capped.sum(axis=0) if sum_scores else capped.max(axis=0)
+            if self.cost_model is not None and not sum_scores:
+                agg = self._max_bound(value, np.flatnonzero(valid))
+            else:
+                capped = np.minimum(
+                    self._bound(value[:, valid]), np.float32(INSCRIBED_INFLATED_OBSTACLE)
+                )
+                agg = capped.sum(axis=0) if sum_scores else capped.max(axis=0)
             cost[valid] = agg.astype(np.float64)
         return TrajectoryFootprint(cost, coll, off, valid)
 
@@ -671,6 +753,24 @@ class FootprintChecker:
             return value
         res = self.resolution
         return self.cost_model.cost(np.maximum(value, 0.0), res).astype(np.float32)
+
+    def _max_bound(self, value: NDArray[np.float32], cols: NDArray[np.intp]) -> NDArray[np.float32]:
+        """Per column ``cols`` of ``value`` the largest capped cost bound down it: what
+        ``np.minimum(self._bound(value[:, cols]), 253).max(axis=0)`` gives, in two
+        compiled passes around numpy's ``exp`` (the cost model's own arithmetic, operation
+        for operation, and ``exp`` only where its result is kept), without the dozen
+        whole-array temporaries."""
+        model = self.cost_model
+        assert model is not None
+        res = self.resolution
+        reach = math.ceil(model.inflation_radius / res) * res
+        thr = reach + 1e-12
+        ins = float(model.inscribed_radius)
+        cols = kernel_array(cols, np.int64)
+        arg = _bound_exponents(value, cols, ins, -model.cost_scaling_factor, thr)
+        with np.errstate(over="ignore"):
+            np.exp(arg, out=arg)
+        return _bound_column_max(value, cols, arg, ins, thr)
 
     def _run(
         self,
@@ -761,6 +861,7 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
     step = np.full(s_n, -1, np.int64)
     value = np.full((t_n, s_n), fill, np.float32)
     counts = np.zeros(5, np.int64)
+    cells = np.empty(k_n, np.int64)  # scratch of tier 1: the circles' flat cells
     # scratch of the exact tier: vertices, boxes, edge lines x = a + b·y
     vx = np.empty(n_v)
     vy = np.empty(n_v)
@@ -785,12 +886,16 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
         gy0 = np.float32((yv - oy) / res + offset)
         cf = np.float32(cv)
         sf = np.float32(sv)
+        # the circles' cells first, then the reads: two simple loops compile to faster
+        # code than one (the same operations, so the same cells and values)
+        for k in range(k_n):
+            cells[k] = cell(k, gx0, gy0, cf, sf)
         emin = np.float32(inf)
         gmin = np.float32(inf)
         if model:
             best = np.float32(inf)
             for k in range(k_n):
-                idx = cell(k, gx0, gy0, cf, sf)
+                idx = cells[k]
                 e = e_bad[idx] - r_out[k]
                 emin = min(emin, e)
                 gmin = min(gmin, e + gap[k])
@@ -798,7 +903,7 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
         else:
             best = np.float32(0.0)
             for k in range(k_n):
-                idx = cell(k, gx0, gy0, cf, sf)
+                idx = cells[k]
                 e = e_bad[idx] - r_out[k]
                 emin = min(emin, e)
                 gmin = min(gmin, e + gap[k])
@@ -916,6 +1021,56 @@ def _footprint_kernel(  # type: ignore[no-untyped-def]
     return verdict, step, value, counts
 
 
+@jit
+def _bound_exponents(value, cols, ins, neg_k, thr):  # type: ignore[no-untyped-def]
+    """Pass 1 of :meth:`FootprintChecker._max_bound`: down each column ``cols`` of the
+    kernel's clearance bounds ``value`` ``(T, S)``, the exponents ``(d − ins)·(−k)`` of
+    :meth:`InflationCostModel.cost` (``d = max(value, 0)`` widened to float64) at the
+    entries whose cost comes from the exponential (``ins < d <= thr``), in order."""
+    t_n = value.shape[0]
+    out = np.empty(t_n * cols.size)
+    n = 0
+    zero = np.float32(0.0)
+    for c in range(cols.size):
+        j = cols[c]
+        for t in range(t_n):
+            d = np.float64(max(value[t, j], zero))
+            if d > ins and d <= thr:
+                out[n] = (d - ins) * neg_k
+                n += 1
+    return out[:n]
+
+
+@jit
+def _bound_column_max(value, cols, ex, ins, thr):  # type: ignore[no-untyped-def]
+    """Pass 2 of :meth:`FootprintChecker._max_bound`: each entry's cost as
+    :meth:`InflationCostModel.cost` finishes it (``floor(252·min(exp, 1))``, 0 beyond
+    ``thr``, 253 within ``ins``, 254 at 0; ``ex``: pass 1's exponentials, in its order),
+    as float32 capped at 253, and the largest of each column."""
+    t_n = value.shape[0]
+    out = np.empty(cols.size, np.float32)
+    cap = np.float32(INSCRIBED_INFLATED_OBSTACLE)
+    zero = np.float32(0.0)
+    n = 0
+    for c in range(cols.size):
+        j = cols[c]
+        top = np.float32(-np.inf)
+        for t in range(t_n):
+            d = np.float64(max(value[t, j], zero))
+            if d <= 0.0:
+                cost = np.float64(LETHAL_OBSTACLE)
+            elif d <= ins:
+                cost = np.float64(INSCRIBED_INFLATED_OBSTACLE)
+            elif d > thr:
+                cost = 0.0
+            else:
+                cost = np.floor(min(ex[n], 1.0) * np.float64(INSCRIBED_INFLATED_OBSTACLE - 1))
+                n += 1
+            top = max(top, min(np.float32(cost), cap))
+        out[c] = top
+    return out
+
+
 @once
 def warm_up() -> None:
     """Compile (or load from numba's cache) the kernel, for both cost modes, once per
@@ -930,3 +1085,6 @@ def warm_up() -> None:
         fc = FootprintChecker(square, 0.05, cost_model=model)
         fc.prepare(cm)
         fc.costs(poses)
+    value = np.zeros((2, 2), np.float32)
+    cols = np.arange(2, dtype=np.int64)
+    _bound_column_max(value, cols, _bound_exponents(value, cols, 0.1, -1.0, 0.5), 0.1, 0.5)
