@@ -47,8 +47,8 @@ from hardware.lidar.ld06 import (
     Packet,
     packet_angles_deg,
 )
-from nav_stack import footprint as fpt
 from nav_stack.geometry import Pose2D, quaternion_to_yaw, wrap_angle
+from nav_stack.planner.search import jit
 from nav_stack.scan import LIDAR_FRAME, LaserScan
 
 TWO_PI = 2.0 * math.pi
@@ -115,9 +115,32 @@ class ScanAssembler:
         start = np.fromiter((p.start_deg for p in packets), float, len(packets))
         end = np.fromiter((p.end_deg for p in packets), float, len(packets))
         raw_ts = np.fromiter((p.timestamp_ms for p in packets), np.int64, len(packets))
-        angles = packet_angles_deg(start, end).reshape(-1)
         dist = np.concatenate([p.distances_mm for p in packets])
         inten = np.concatenate([p.intensities for p in packets])
+        return self._add(start, end, raw_ts, dist, inten, stamp)
+
+    def add_records(
+        self, records: NDArray[Any], stamp: float | Sequence[float] | None = None
+    ) -> list[LaserScan]:
+        """:meth:`add` for packets as :data:`~hardware.lidar.ld06.PACKET_DTYPE` records
+        (:meth:`~hardware.lidar.ld06.Ld06Parser.feed_records`): the same scans."""
+        if len(records) == 0:
+            return []
+        start = records["start"] / 100.0  # as Packet.start_deg
+        end = records["end"] / 100.0
+        raw_ts = records["timestamp"].astype(np.int64)
+        points = records["points"]
+        dist = points["distance"].reshape(-1)
+        inten = points["intensity"].reshape(-1)
+        return self._add(start, end, raw_ts, dist, inten, stamp)
+
+    def _add(
+        self, start: NDArray[np.float64], end: NDArray[np.float64], raw_ts: NDArray[np.int64],
+        dist: NDArray[Any], inten: NDArray[Any], stamp: float | Sequence[float] | None,
+    ) -> list[LaserScan]:
+        """Packets as arrays (their start/end angles in degrees, raw stamps, and their
+        points' distances and intensities in stream order) into the turns."""
+        angles = packet_angles_deg(start, end).reshape(-1)
         t_pt = np.repeat(self._unwrap(raw_ts), POINTS_PER_PACKET)
 
         # Indices where a new turn starts: the angle drops by more than half a turn.
@@ -243,28 +266,76 @@ def footprint_mask(
 
     Inside: the even-odd rule, a ray towards +x crosses the edges an odd number of
     times. Near: the distance to each edge segment ``a + t (b - a)``, ``t`` clipped to
-    [0, 1], is below ``margin``. Both are (M, N) array expressions. NaN points are
-    never inside.
+    [0, 1], is below ``margin``. NaN points are never inside.
     """
     if margin < 0.0:
         raise ValueError(f"margin must be >= 0, got {margin}")
+    return _body(points, footprint, margin, 0.0)
+
+
+def _body(points: ArrayLike, footprint: ArrayLike, margin: float, depth: float
+          ) -> NDArray[np.bool_]:
+    """:func:`footprint_mask`, and with ``depth`` > 0 only the points at least ``depth``
+    from the outline (one compiled pass over the points and edges)."""
     v = _polygon(footprint)
     p = np.asarray(points, dtype=float).reshape(-1, 2)
     if len(p) == 0:
         return np.zeros(0, dtype=bool)
-    px, py = p[:, :1], p[:, 1:]
-    x1, y1 = v[:, 0], v[:, 1]
-    dx = np.roll(v[:, 0], -1) - x1
-    dy = np.roll(v[:, 1], -1) - y1
-    with np.errstate(invalid="ignore", divide="ignore"):
-        straddles = (y1 > py) != (y1 + dy > py)
-        x_cross = x1 + (py - y1) * dx / np.where(dy == 0.0, 1.0, dy)
-        crossings = np.count_nonzero(straddles & (px < x_cross), axis=1)
-        inside = crossings % 2 == 1
-        if margin == 0.0:
-            return inside
-        near = fpt.edge_distance(v, p) < margin
-    return inside | near
+    return _body_kernel(np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]),
+                        np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]),
+                        float(margin), float(depth))
+
+
+@jit
+def _body_kernel(px, py, vx, vy, margin, depth):
+    """Per point: inside (even-odd, crossings at ``x1 + (py - y1) dx / dy``) or within
+    ``margin`` of an edge; with ``depth`` > 0 also at least ``depth`` from every edge.
+    The float operations and their order are those of the numpy expressions this
+    replaced (``footprint.edge_distance``), so the masks are the same bit for bit."""
+    n = px.shape[0]
+    k_n = vx.shape[0]
+    out = np.zeros(n, dtype=np.bool_)
+    need_d = margin > 0.0 or depth > 0.0
+    for i in range(n):
+        x = px[i]
+        y = py[i]
+        if math.isnan(x) or math.isnan(y):
+            continue  # never inside, NaN distances compare False
+        crossings = 0
+        for k in range(k_n):
+            x1 = vx[k]
+            y1 = vy[k]
+            dx = vx[(k + 1) % k_n] - x1
+            dy = vy[(k + 1) % k_n] - y1
+            if (y1 > y) != (y1 + dy > y):
+                x_cross = x1 + (y - y1) * dx / (1.0 if dy == 0.0 else dy)
+                if x < x_cross:
+                    crossings += 1
+        body = crossings % 2 == 1
+        if need_d and (body or margin > 0.0):
+            d2 = math.inf
+            for k in range(k_n):
+                ax = vx[k]
+                ay = vy[k]
+                dx = vx[(k + 1) % k_n] - ax
+                dy = vy[(k + 1) % k_n] - ay
+                len_sq = dx * dx + dy * dy
+                t = 0.0
+                if len_sq > 0.0:
+                    t = ((x - ax) * dx + (y - ay) * dy) / len_sq
+                    t = min(max(t, 0.0), 1.0)
+                ex = x - ax - t * dx
+                ey = y - ay - t * dy
+                e2 = ex * ex + ey * ey
+                if e2 < d2:
+                    d2 = e2
+            d = math.sqrt(d2)
+            if margin > 0.0:
+                body = body or d < margin
+            if depth > 0.0:
+                body = body and d >= depth
+        out[i] = body
+    return out
 
 
 def self_filter(
@@ -278,10 +349,9 @@ def self_filter(
     range error of a few centimetres sees an obstacle that touches the body partly
     inside it, and the collision monitor must still see it.
     """
-    body = footprint_mask(points_base, footprint, margin)
-    if depth > 0.0:
-        body &= fpt.edge_distance(_polygon(footprint), points_base) >= depth
-    return ~body
+    if margin < 0.0:
+        raise ValueError(f"margin must be >= 0, got {margin}")
+    return ~_body(points_base, footprint, margin, max(0.0, float(depth)))
 
 
 def _sectors(sectors: ArrayLike) -> NDArray[np.float64]:
@@ -389,7 +459,7 @@ class Ld06Pipeline:
 
     def feed(self, data: bytes, stamp: float | None = None) -> list[LaserScan]:
         """Bytes as they arrived (at clock time ``stamp``) -> completed, filtered scans."""
-        return self.add_packets(self.parser.feed(data), stamp)
+        return self._filtered(self.assembler.add_records(self.parser.feed_records(data), stamp))
 
     def feed_chunks(self, chunks: Sequence[tuple[bytes, float]]) -> list[LaserScan]:
         """Byte chunks as they arrived, each with its clock time: the scans that feeding
@@ -397,19 +467,23 @@ class Ld06Pipeline:
         completed it), parsed and assembled in one pass. The one difference: a turn
         that never ends (a stalled motor) is cut at ``max_points`` once per call."""
         ends: list[int] = []
-        packets = self.parser.feed(b"".join(c for c, _ in chunks), ends)
-        if not packets:
+        records = self.parser.feed_records(b"".join(c for c, _ in chunks), ends)
+        if not len(records):
             return []
         bounds = np.cumsum([len(c) for c, _ in chunks])
         which = np.searchsorted(bounds, np.asarray(ends), side="left")
         arrivals = [float(t) for _, t in chunks]
-        return self.add_packets(packets, [arrivals[k] for k in which.tolist()])
+        return self._filtered(self.assembler.add_records(
+            records, [arrivals[k] for k in which.tolist()]))
 
     def add_packets(
         self, packets: Sequence[Packet], stamp: float | Sequence[float] | None = None
     ) -> list[LaserScan]:
         """Already parsed packets -> completed, filtered scans."""
-        scans = [self.filter(s) for s in self.assembler.add(packets, stamp)]
+        return self._filtered(self.assembler.add(packets, stamp))
+
+    def _filtered(self, scans: list[LaserScan]) -> list[LaserScan]:
+        scans = [self.filter(s) for s in scans]
         if scans:
             self._last_stamp = scans[-1].stamp
         return scans

@@ -458,18 +458,23 @@ class Ld06Parser:
         last byte (where it was completed), so a caller that joined several arrivals
         can tell which one completed each packet.
         """
-        data = bytes(data)
-        self.bytes_in += len(data)
         out: list[Packet] = []
-        # Large inputs go through in slices so the vectorised temporaries stay small.
-        for i in range(0, max(len(data), 1), _CHUNK):
-            held = len(self._buf)
-            got = self._feed_chunk(data[i : i + _CHUNK], ends)
-            if ends is not None and got:
-                shift = i - held  # buffer offsets -> offsets in data
-                ends[len(ends) - len(got):] = [e + shift for e in ends[len(ends) - len(got):]]
-            out.extend(got)
+        for buf, idx, win in self._feed(data, ends):
+            raws = [buf[c : c + PACKET_SIZE] for c in idx.tolist()]
+            out.extend(_packets_from_records(_records(win), raws))
         return out
+
+    def feed_records(
+        self, data: bytes | bytearray | memoryview, ends: list[int] | None = None
+    ) -> NDArray[Any]:
+        """:meth:`feed`, but the packets as one ``(P,)`` array of :data:`PACKET_DTYPE`
+        records (the same packets, found and checked the same way): no Python object
+        per packet, for callers that take the fields as arrays
+        (:meth:`~hardware.lidar.assembler.ScanAssembler.add_records`)."""
+        parts = [win for _, _, win in self._feed(data, ends)]
+        if not parts:
+            return np.zeros(0, dtype=PACKET_DTYPE)
+        return _records(parts[0] if len(parts) == 1 else np.concatenate(parts))
 
     def feed_all(self, chunks: Iterable[bytes]) -> list[Packet]:
         """:meth:`feed` every chunk; all packets in order."""
@@ -478,7 +483,30 @@ class Ld06Parser:
             out.extend(self.feed(c))
         return out
 
-    def _feed_chunk(self, data: bytes, ends: list[int] | None = None) -> list[Packet]:
+    def _feed(
+        self, data: bytes | bytearray | memoryview, ends: list[int] | None
+    ) -> list[tuple[bytes, NDArray[np.int64], NDArray[np.uint8]]]:
+        """Parse ``data``: per slice with packets, the buffer, the packets' offsets in it
+        and their ``(P, 47)`` bytes."""
+        data = bytes(data)
+        self.bytes_in += len(data)
+        out = []
+        # Large inputs go through in slices so the vectorised temporaries stay small.
+        for i in range(0, max(len(data), 1), _CHUNK):
+            held = len(self._buf)
+            got = self._feed_chunk(data[i : i + _CHUNK], ends)
+            if got is None:
+                continue
+            if ends is not None:
+                shift = i - held  # buffer offsets -> offsets in data
+                k = len(got[1])
+                ends[len(ends) - k:] = [e + shift for e in ends[len(ends) - k:]]
+            out.append(got)
+        return out
+
+    def _feed_chunk(
+        self, data: bytes, ends: list[int] | None = None
+    ) -> tuple[bytes, NDArray[np.int64], NDArray[np.uint8]] | None:
         buf = self._buf + data if self._buf else data
         n = len(buf)
         if n < 2:
@@ -486,32 +514,42 @@ class Ld06Parser:
                 self.bytes_skipped += 1
                 buf = b""
             self._buf = buf
-            return []
+            return None
         a = np.frombuffer(buf, dtype=np.uint8)
         cand = np.flatnonzero((a[:-1] == HEADER) & (a[1:] == VER_LEN))
         n_full = int(np.searchsorted(cand, n - PACKET_SIZE, side="right"))
         full = cand[:n_full]
-        accepted: list[int] = []
+        accepted: list[int] | slice = []
         pos = 0
+        win = None
         if n_full:
             win = a[full[:, None] + _WINDOW]
             good = packet_crcs(win) == win[:, 46]
             start = win[:, 4].astype(np.uint16) | (win[:, 5].astype(np.uint16) << 8)
             end = win[:, 42].astype(np.uint16) | (win[:, 43].astype(np.uint16) << 8)
             plausible = _plausible(start, end)
-            for j, (c, g, p) in enumerate(
-                zip(full.tolist(), good.tolist(), plausible.tolist(), strict=True)
-            ):
-                if c < pos:
-                    continue  # a header pattern inside a packet already taken
-                if not g:
-                    self.bad_crc += 1
-                elif not p:
-                    self.implausible += 1
-                else:
-                    accepted.append(j)
-                    self.bytes_skipped += c - pos
-                    pos = c + PACKET_SIZE
+            if good.all() and plausible.all() and (
+                    n_full == 1 or int(np.diff(full).min()) >= PACKET_SIZE):
+                # The clean stream: every candidate a packet, none inside another; what
+                # the loop below would do, in one step.
+                accepted = slice(None)
+                last = int(full[-1])
+                self.bytes_skipped += last - PACKET_SIZE * (n_full - 1)
+                pos = last + PACKET_SIZE
+            else:
+                for j, (c, g, p) in enumerate(
+                    zip(full.tolist(), good.tolist(), plausible.tolist(), strict=True)
+                ):
+                    if c < pos:
+                        continue  # a header pattern inside a packet already taken
+                    if not g:
+                        self.bad_crc += 1
+                    elif not p:
+                        self.implausible += 1
+                    else:
+                        accepted.append(j)
+                        self.bytes_skipped += c - pos
+                        pos = c + PACKET_SIZE
         # Keep the first incomplete candidate at or after pos, or a trailing 0x54.
         rest = cand[n_full:]
         rest = rest[rest >= pos]
@@ -523,15 +561,18 @@ class Ld06Parser:
             keep = n
         self.bytes_skipped += keep - pos
         self._buf = buf[keep:]
-        if not accepted:
-            return []
+        if win is None or (isinstance(accepted, list) and not accepted):
+            return None
         idx = full[accepted]
         if ends is not None:
             ends.extend((idx + PACKET_SIZE).tolist())  # in buf's offsets; feed() moves them
-        raws = [buf[c : c + PACKET_SIZE] for c in idx.tolist()]
-        rec = np.frombuffer(b"".join(raws), dtype=PACKET_DTYPE)
-        self.packets += len(raws)
-        return _packets_from_records(rec, raws)
+        self.packets += len(idx)
+        return buf, idx, win[accepted]
+
+
+def _records(win: NDArray[np.uint8]) -> NDArray[Any]:
+    """``(P, 47)`` packet bytes as a ``(P,)`` array of :data:`PACKET_DTYPE` records."""
+    return np.ascontiguousarray(win).view(PACKET_DTYPE).reshape(-1)
 
 
 def parse_bytes(data: bytes) -> tuple[list[Packet], ParserStats]:
