@@ -105,38 +105,82 @@ def _crosses(lx, ly, qx, qy, sx, sy):
 
 @jit
 def _square_clearance(lx, ly, blocked, c0, r0, c1, r1, res, max_d):
+    """The blocked squares of the window nearest first by a lower bound (the distance
+    to the polygon's bounding box), each measured exactly, until the bound exceeds the
+    best distance found: the least of the same exact distances as measuring them all,
+    without the squares that cannot beat it."""
     h = 0.5 * res
     height, width = blocked.shape
-    best = max_d
+    bx0, bx1 = lx.min(), lx.max()
+    by0, by1 = ly.min(), ly.max()
+    mx, my = 0.5 * (bx0 + bx1), 0.5 * (by0 + by1)
+    hx, hy = 0.5 * (bx1 - bx0) + h, 0.5 * (by1 - by0) + h
+    n = (r1 - r0 + 1) * (c1 - c0 + 1)
+    bound = np.empty(max(n, 0))
+    cells = np.empty(max(n, 0), dtype=np.int64)
+    m = 0
     for r in range(r0, r1 + 1):
         for c in range(c0, c1 + 1):
             if 0 <= r < height and 0 <= c < width and not blocked[r, c]:
                 continue
-            cx = (c + 0.5) * res
-            cy = (r + 0.5) * res
-            if _inside(lx, ly, cx, cy):
-                return 0.0  # the square's centre inside the polygon: overlap
-            # Vertices to the square (a vertex inside it: overlap).
-            for k in range(len(lx)):
-                gx = abs(lx[k] - cx) - h
-                gy = abs(ly[k] - cy) - h
-                if gx <= 0.0 and gy <= 0.0:
-                    return 0.0
-                d = math.hypot(max(gx, 0.0), max(gy, 0.0))
-                if d < best:
-                    best = d
-            # The square's corners to the edges, and edges crossing its sides.
-            for q in range(4):
-                qx = cx + (h if q < 2 else -h)  # corners (h, h), (h, -h), (-h, -h), (-h, h)
-                qy = cy + (h if q == 0 or q == 3 else -h)
-                nq = (q + 1) % 4
-                sx = cx + (h if nq < 2 else -h)
-                sy = cy + (h if nq == 0 or nq == 3 else -h)
-                if _crosses(lx, ly, qx, qy, sx, sy):
-                    return 0.0
-                d = math.sqrt(_outline_d2(lx, ly, qx, qy))
-                if d < best:
-                    best = d
+            gx = max(abs((c + 0.5) * res - mx) - hx, 0.0)
+            gy = max(abs((r + 0.5) * res - my) - hy, 0.0)
+            lb = math.sqrt(gx * gx + gy * gy)
+            if lb < max_d + _SLACK:
+                bound[m] = lb
+                cells[m] = (r - r0) * (c1 - c0 + 1) + (c - c0)
+                m += 1
+    order = np.argsort(bound[:m])
+    best = max_d
+    for j in range(m):
+        i = order[j]
+        if bound[i] > best + _SLACK:
+            break  # this square and all after it are farther than best
+        r = r0 + cells[i] // (c1 - c0 + 1)
+        c = c0 + cells[i] % (c1 - c0 + 1)
+        d = _square_distance(lx, ly, c, r, res, h, best)
+        if d <= 0.0:
+            return 0.0
+        if d < best:
+            best = d
+    return best
+
+
+#: A bound this much (m) above the best distance still has its square measured, far
+#: more than the rounding of either (coordinates of tens of metres, ~1e-14 m).
+_SLACK = 1e-9
+
+
+@jit
+def _square_distance(lx, ly, c, r, res, h, best):
+    """Distance from the polygon to the square of cell ``(c, r)`` (0 on overlap), or a
+    value >= ``best`` when it is not below ``best``; the float operations of the
+    window walk this replaced (the same distances bit for bit)."""
+    cx = (c + 0.5) * res
+    cy = (r + 0.5) * res
+    if _inside(lx, ly, cx, cy):
+        return 0.0  # the square's centre inside the polygon: overlap
+    # Vertices to the square (a vertex inside it: overlap).
+    for k in range(len(lx)):
+        gx = abs(lx[k] - cx) - h
+        gy = abs(ly[k] - cy) - h
+        if gx <= 0.0 and gy <= 0.0:
+            return 0.0
+        d = math.hypot(max(gx, 0.0), max(gy, 0.0))
+        if d < best:
+            best = d
+    # The square's corners to the edges, and edges crossing its sides.
+    for q in range(4):
+        qx = cx + (h if q < 2 else -h)  # corners (h, h), (h, -h), (-h, -h), (-h, h)
+        qy = cy + (h if q == 0 or q == 3 else -h)
+        nq = (q + 1) % 4
+        sx = cx + (h if nq < 2 else -h)
+        sy = cy + (h if nq == 0 or nq == 3 else -h)
+        if _crosses(lx, ly, qx, qy, sx, sy):
+            return 0.0
+        d = math.sqrt(_outline_d2(lx, ly, qx, qy))
+        if d < best:
+            best = d
     return best
 
 
