@@ -110,6 +110,11 @@ def _exp_twist(v: float, w: float, t: float) -> Pose2D:
     return Pose2D(r * math.sin(th), r * (1.0 - math.cos(th)), th)
 
 
+def _blur_radius(sigma: float) -> int:
+    """Half the kernel size OpenCV's GaussianBlur takes for ``sigma`` on float images."""
+    return (round(sigma * 4 * 2 + 1) | 1) // 2
+
+
 class CameraTwin:
     """Renders what the floor camera sees of ``codes`` from a robot pose in map."""
 
@@ -167,6 +172,7 @@ class CameraTwin:
         self._occ_mask = self._mask.astype(bool)
         self._sprites: dict[tuple[str, float], _Sprite] = {}
         self._bare: np.ndarray | None = None  # the blurred floor with no code in view
+        self._floor_occ: np.ndarray = self._floor  # the floor and the parts (unblurred)
         self._failed: str | None = None
         self._frame: Frame | None = None
         self._frame_index: int | None = None
@@ -224,7 +230,8 @@ class CameraTwin:
         robot_pose: Pose2D,
         velocity: tuple[float, float],
         exposure: float,
-    ) -> None:
+    ) -> tuple[int, int, int, int] | None:
+        """Draw ``code`` into ``img``; the pixel box ``(x0, y0, x1, y1)`` it touched."""
         sp = self.sprite(code)
         base_T_code = robot_pose.inverse().compose(code.pose)
         s = self.camera.meters_per_pixel
@@ -247,7 +254,7 @@ class CameraTwin:
         x1, y1 = np.ceil(pix.max(axis=0)).astype(int) + 2
         x0, y0, x1, y1 = max(0, x0), max(0, y0), min(w, x1), min(h, y1)
         if x1 <= x0 or y1 <= y0:
-            return
+            return None
         acc = np.zeros((y1 - y0, x1 - x0, 2), np.float32)
         shift = np.array([[1.0, 0.0, -x0], [0.0, 1.0, -y0], [0.0, 0.0, 1.0]])
         for p in poses:
@@ -261,6 +268,7 @@ class CameraTwin:
         roi = img[y0:y1, x0:x1]
         roi *= 1.0 - acc[:, :, 1]
         roi += acc[:, :, 0]
+        return int(x0), int(y0), int(x1), int(y1)
 
     def codes_in_view(self, robot_pose: Pose2D) -> list[FloorCodeLike]:
         """The codes whose square (with quiet zone) reaches into the image."""
@@ -289,27 +297,68 @@ class CameraTwin:
         """
         exposure = self.exposure if exposure is None else float(exposure)
         codes = self.codes_in_view(robot_pose)
-        if not codes and self._bare is not None:
-            img = self._bare.copy()  # bare floor: the same pixels as blurring it again
-        else:
-            img = self._floor.copy()
-            for code in codes:
-                self._draw_code(img, code, robot_pose, velocity, exposure)
-            if self.occluders:
-                np.copyto(img, self._occ, where=self._occ_mask)
-            if self.optics_sigma > 0:
-                img = cv2.GaussianBlur(img, (0, 0), self.optics_sigma)
-            if not codes:
-                self._bare = img.copy()
+        base = self._bare_floor()
+        strip = self._draw_codes(codes, robot_pose, velocity, exposure) if codes else None
+        noise = None
         if self.noise_std > 0:
             bank = self._noise[int(self._rng.integers(len(self._noise)))]
             dy, dx = (int(i) for i in self._rng.integers(0, 32, 2))
-            h, w = img.shape
-            img += bank[dy : dy + h, dx : dx + w]  # the banks are scaled by noise_std
-        img += 0.5
-        np.clip(img, 0.0, 255.0, out=img)
-        out = img.astype(np.uint8)
-        return cv2.cvtColor(out, cv2.COLOR_GRAY2BGR) if self.color else out
+            h, w = base.shape
+            noise = bank[dy : dy + h, dx : dx + w]  # the banks are scaled by noise_std
+        out = base + noise if noise is not None else base.copy()
+        if strip is not None:  # the rows the codes changed
+            wa, rows = strip
+            wb = wa + len(rows)
+            out[wa:wb] = rows + noise[wa:wb] if noise is not None else rows
+        out += 0.5
+        np.clip(out, 0.0, 255.0, out=out)
+        img = out.astype(np.uint8)
+        return cv2.cvtColor(img, cv2.COLOR_GRAY2BGR) if self.color else img
+
+    def _bare_floor(self) -> np.ndarray:
+        """The floor, the robot's parts and the lens blur with no code in view (made
+        once: every frame starts from it)."""
+        if self._bare is None:
+            img = self._floor.copy()
+            if self.occluders:
+                np.copyto(img, self._occ, where=self._occ_mask)
+            self._floor_occ = img.copy()
+            if self.optics_sigma > 0:
+                img = cv2.GaussianBlur(img, (0, 0), self.optics_sigma)
+            self._bare = img
+        return self._bare
+
+    def _draw_codes(
+        self, codes: Sequence[FloorCodeLike], robot_pose: Pose2D,
+        velocity: tuple[float, float], exposure: float,
+    ) -> tuple[int, np.ndarray] | None:
+        """The rows of the frame that ``codes`` change (before the noise): the first
+        row's index and the rows, or None when no code reaches into the image.
+
+        The frame is the floor and the robot's parts with the codes drawn between them,
+        then blurred. Only the rows the codes touch differ from the bare floor, so only
+        a strip of full rows round them is blurred (the lens blur of a full-width strip
+        gives the whole image's pixels bit for bit, but for its border rows, which are
+        cut off)."""
+        img = self._floor_occ.copy()  # the parts are drawn again over each code's box
+        boxes = [b for b in (self._draw_code(img, code, robot_pose, velocity, exposure)
+                             for code in codes) if b is not None]
+        if not boxes:
+            return None
+        for x0, y0, x1, y1 in boxes:
+            if self.occluders:
+                np.copyto(img[y0:y1, x0:x1], self._occ[y0:y1, x0:x1],
+                          where=self._occ_mask[y0:y1, x0:x1])
+        ya = min(b[1] for b in boxes)
+        yb = max(b[3] for b in boxes)
+        if self.optics_sigma <= 0:
+            return ya, img[ya:yb]
+        h = img.shape[0]
+        r = _blur_radius(self.optics_sigma) + 2
+        wa, wb = max(0, ya - r), min(h, yb + r)  # rows the codes change after the blur
+        sa, sb = max(0, wa - r), min(h, wb + r)  # and the rows they are made from
+        strip = cv2.GaussianBlur(img[sa:sb], (0, 0), self.optics_sigma)
+        return wa, strip[wa - sa : wb - sa]
 
     # -- FrameSource -------------------------------------------------------------------
     @property
