@@ -56,9 +56,9 @@ from hardware.lidar.assembler import REFERENCE_MOUNT, blind_sector_mask, mount_p
 from hardware.lidar.ld06 import (
     PACKET_SIZE,
     POINTS_PER_PACKET,
+    TIMESTAMP_WRAP_MS,
     encode_packets,
     packet_angles_deg,
-    wrap_timestamp_ms,
 )
 from hardware.sim.raycast import WorldCaster
 from hardware.sim.world import World
@@ -69,6 +69,7 @@ from nav_stack.scan import LIDAR_FRAME, LaserScan
 PosePath = Callable[[float], Pose2D]
 
 _BLOCK = 64  # packets per noise block
+_BLOCKS_KEPT = 4  # noise blocks kept made
 _N = POINTS_PER_PACKET
 
 
@@ -157,7 +158,7 @@ class LidarTwin:
         self.start_angle_deg = float(start_angle_deg)
         self.speed_dps = round(360.0 * self.scan_hz)
         self._caster = WorldCaster.of(world)
-        self._block_cache: tuple[int, tuple[NDArray, NDArray, NDArray]] | None = None
+        self._block_cache: dict[int, tuple[NDArray, NDArray, NDArray]] = {}
 
     @classmethod
     def from_profile(cls, world: World, profile: Any, **overrides: Any) -> LidarTwin:
@@ -200,12 +201,18 @@ class LidarTwin:
         return self._caster.cast((lidar.x, lidar.y), lidar.theta + a, self.range_max, t)
 
     def _noise_block(self, block: int) -> tuple[NDArray, NDArray, NDArray]:
-        if self._block_cache is not None and self._block_cache[0] == block:
-            return self._block_cache[1]
+        """The noise of one block of packets (the last few blocks are kept: a period's
+        packets span two or three, and the next period starts in the last one)."""
+        cache = self._block_cache
+        arrays = cache.get(block)
+        if arrays is not None:
+            return arrays
         rng = np.random.default_rng([self.seed, block])
         n = _BLOCK * _N
         arrays = (rng.standard_normal(n), rng.random(n), rng.standard_normal(n))
-        self._block_cache = (block, arrays)
+        cache[block] = arrays
+        while len(cache) > _BLOCKS_KEPT:
+            del cache[next(iter(cache))]  # the oldest made
         return arrays
 
     def _noise(self, p0: int, p1: int) -> tuple[NDArray, NDArray, NDArray]:
@@ -270,7 +277,8 @@ class LidarTwin:
         inten = np.where(
             ok, np.clip(np.rint(200.0 - 6.0 * np.where(ok, true, 0.0) + 6.0 * jitter), 1, 255), 0
         )
-        stamps = np.array([wrap_timestamp_ms(1000.0 * t) for t in times[:, 0]], dtype=np.int64)
+        # wrap_timestamp_ms of each packet's first sample, for all at once
+        stamps = np.floor(1000.0 * times[:, 0]).astype(np.int64) % TIMESTAMP_WRAP_MS
         return PacketBatch(
             first=p0,
             speed_dps=self.speed_dps,

@@ -166,6 +166,7 @@ def _warm_up() -> None:
     one = np.ones(1)
     _walk_rays(one, one, one, one, np.ones(1, dtype=bool), np.zeros(1), 1, 1, 1, 1.0, 1.0,
                np.full(1, np.inf))
+    _disc_walk(one, one, one, one, np.ones((1, 1, 3)), 1.0, np.empty(1))
 
 
 @jit
@@ -232,20 +233,40 @@ def ray_disc_ranges(
         d = d[None, :, :]
     if d.shape[-1] != 3:
         raise ValueError(f"discs must be (P, 3) or (N, P, 3) [x, y, radius], got {d.shape}")
-    ux = np.cos(ang)[:, None]
-    uy = np.sin(ang)[:, None]
-    cx = d[..., 0] - org[:, 0:1]
-    cy = d[..., 1] - org[:, 1:2]
-    r = d[..., 2]
-    b = cx * ux + cy * uy
-    c2 = cx * cx + cy * cy - r * r
-    disc = b * b - c2
-    with np.errstate(invalid="ignore"):
-        t = b - np.sqrt(disc)
-    t = np.where((disc >= 0.0) & (b > 0.0), t, np.inf)
-    t = np.where(c2 <= 0.0, 0.0, t)
-    best = t.min(axis=1) if t.shape[1] else np.full(n, np.inf)
-    return np.where(best <= max_range, best, np.inf)
+    if d.shape[0] not in (1, n):
+        raise ValueError(f"per-ray discs must be ({n}, P, 3), got {d.shape}")
+    _warm_up()
+    out = np.empty(n)
+    _disc_walk(np.ascontiguousarray(org[:, 0]), np.ascontiguousarray(org[:, 1]),
+               np.cos(ang), np.sin(ang), np.ascontiguousarray(d), float(max_range), out)
+    return out
+
+
+@jit
+def _disc_walk(ox, oy, ux, uy, discs, max_range, out):
+    """Per ray, the nearest disc it meets: ``t = b - sqrt(b² - c2)`` with
+    ``b = c·u``, ``c2 = |c|² - r²`` (``c`` from the origin to the centre), taken when
+    ``b² - c2 >= 0`` and ``b > 0``; 0 when it starts inside (``c2 <= 0``); inf past
+    ``max_range``. The float operations of the numpy expression this replaced."""
+    shared = discs.shape[0] == 1
+    for k in range(ox.shape[0]):
+        row = 0 if shared else k
+        best = math.inf
+        for p in range(discs.shape[1]):
+            cx = discs[row, p, 0] - ox[k]
+            cy = discs[row, p, 1] - oy[k]
+            r = discs[row, p, 2]
+            b = cx * ux[k] + cy * uy[k]
+            c2 = cx * cx + cy * cy - r * r
+            disc = b * b - c2
+            t = math.inf
+            if c2 <= 0.0:
+                t = 0.0
+            elif disc >= 0.0 and b > 0.0:
+                t = b - math.sqrt(disc)
+            if t < best:
+                best = t
+        out[k] = best if best <= max_range else math.inf
 
 
 class WorldCaster:
