@@ -41,12 +41,49 @@ def square_clearance(
                                    blocked, c0, r0, c1, r1, float(res), float(max_d)))
 
 
+def map_square_clearance(
+    polygon: NDArray[np.float64], blocked: NDArray[np.bool_], res: float,
+    origin: tuple[float, float, float], max_d: float,
+) -> float:
+    """:func:`square_clearance` of ``polygon`` ((K, 2), map frame) in a grid of origin
+    ``origin`` (x, y, yaw): the points taken into the grid's axes and the window (the
+    polygon's cells grown by ``max_d`` and one cell) worked out in the kernel, with the
+    operations of ``world._local_xy`` and the window's numpy expressions. ``max_d``
+    must be finite."""
+    _warm_up()
+    yaw = float(origin[2])
+    p = np.asarray(polygon, dtype=np.float64)
+    return float(_map_square_clearance(
+        np.ascontiguousarray(p[:, 0]), np.ascontiguousarray(p[:, 1]), blocked,
+        float(origin[0]), float(origin[1]), math.cos(yaw), math.sin(yaw), float(res),
+        float(max_d)))
+
+
+@jit
+def _map_square_clearance(px, py, blocked, ox, oy, c, s, res, max_d):
+    k_n = px.shape[0]
+    lx = np.empty(k_n)
+    ly = np.empty(k_n)
+    for k in range(k_n):
+        dx = px[k] - ox
+        dy = py[k] - oy
+        lx[k] = c * dx + s * dy
+        ly[k] = -s * dx + c * dy
+    c0 = math.floor((lx.min() - max_d) / res) - 1
+    r0 = math.floor((ly.min() - max_d) / res) - 1
+    c1 = math.floor((lx.max() + max_d) / res) + 1
+    r1 = math.floor((ly.max() + max_d) / res) + 1
+    return _square_clearance(lx, ly, blocked, c0, r0, c1, r1, res, max_d)
+
+
 @once
 def _warm_up() -> None:
     """Compile the kernels (or load them from numba's cache) once."""
     tri = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
     _square_clearance(tri[0], tri[1], np.zeros((2, 2), dtype=bool), 0, 0, 1, 1, 0.05, 1.0)
     _disc_clearance(tri[0], tri[1], np.zeros((1, 3)))
+    _map_square_clearance(tri[0], tri[1], np.zeros((2, 2), dtype=bool), 0.0, 0.0, 1.0, 0.0,
+                          0.05, 1.0)
 
 
 @jit

@@ -51,7 +51,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.sim.clearance import disc_clearance, square_clearance
+from hardware.sim.clearance import disc_clearance, map_square_clearance, square_clearance
 from nav_stack import footprint as fpt
 from nav_stack.bounds import DURATION_LIMIT, on_map
 from nav_stack.config.yamlio import read_yaml
@@ -249,6 +249,9 @@ class Person:
         object.__setattr__(self, "path", path)
         object.__setattr__(self, "_walk", walk)
         object.__setattr__(self, "_cum", cum)
+        # the walk's columns, contiguous (np.interp would copy a column view each call)
+        object.__setattr__(self, "_wx", np.ascontiguousarray(walk[:, 0]))
+        object.__setattr__(self, "_wy", np.ascontiguousarray(walk[:, 1]))
 
     @property
     def length(self) -> float:
@@ -273,11 +276,29 @@ class Person:
         else:
             u = np.mod(s, 2.0 * total)
             s = np.where(u <= total, u, 2.0 * total - u)
-        x = np.interp(s, self._cum, self._walk[:, 0])
-        y = np.interp(s, self._cum, self._walk[:, 1])
+        x = np.interp(s, self._cum, self._wx)
+        y = np.interp(s, self._cum, self._wy)
         if gone is not None:
             x, y = np.where(gone, GONE[0], x), np.where(gone, GONE[1], y)
         return np.stack([x, y], axis=-1)
+
+    def _xy(self, t: float) -> tuple[float, float]:
+        """:meth:`positions_at` for one time, in Python floats (the simulator asks for
+        every person several times a PLC cycle): the same operations on scalars."""
+        s = self.speed * max(t - self.start_delay, 0.0)
+        total = self._cum[-1]
+        if self.mode == "leave" and s > total:
+            return GONE
+        if total <= 0.0:
+            s = 0.0
+        elif self.mode == "loop":
+            s = (s * self.direction) % total
+        elif self.mode in ("once", "leave"):
+            s = min(s, total)
+        else:
+            u = s % (2.0 * total)
+            s = u if u <= total else 2.0 * total - u
+        return float(np.interp(s, self._cum, self._wx)), float(np.interp(s, self._cum, self._wy))
 
     def turned_back(self, t: float) -> Person | None:
         """The same person walking the other way from where they are at ``t`` (None
@@ -308,7 +329,7 @@ class Person:
 
     def position_at(self, t: float) -> tuple[float, float]:
         """Position ``(x, y)`` in map at time ``t``."""
-        x, y = self.positions_at(float(t))
+        x, y = self._xy(float(t))
         return float(x), float(y)
 
 
@@ -449,6 +470,12 @@ class World:
 
     def people_at(self, t: ArrayLike) -> NDArray[np.float64]:
         """(P, 3) ``[x, y, radius]`` of every person at ``t``; (..., P, 3) for array ``t``."""
+        if isinstance(t, float | int):
+            out = np.empty((len(self.people), 3))
+            for i, person in enumerate(self.people):
+                out[i, 0], out[i, 1] = person._xy(float(t))
+                out[i, 2] = person.radius
+            return out
         t = np.asarray(t, dtype=float)
         out = np.empty((*t.shape, len(self.people), 3))
         for i, person in enumerate(self.people):
@@ -497,6 +524,8 @@ class World:
     def _static_clearance(self, poly: NDArray[np.float64], t: float, max_d: float) -> float:
         grid = self.grid
         res = grid.resolution
+        if math.isfinite(max_d):  # the same steps as below, in one compiled call
+            return map_square_clearance(poly, self.blocked(t), res, grid.origin, max_d)
         local = _local_xy(grid, poly)
         lo = np.floor((local.min(axis=0) - max_d) / res).astype(int) - 1
         hi = np.floor((local.max(axis=0) + max_d) / res).astype(int) + 1
