@@ -64,6 +64,7 @@ from hardware.sim.raycast import WorldCaster
 from hardware.sim.world import World
 from nav_stack.clock import Clock, SimClock, WallClock
 from nav_stack.geometry import Pose2D, wrap_angle
+from nav_stack.planner.search import jit, once
 from nav_stack.scan import LIDAR_FRAME, LaserScan
 
 PosePath = Callable[[float], Pose2D]
@@ -71,6 +72,54 @@ PosePath = Callable[[float], Pose2D]
 _BLOCK = 64  # packets per noise block
 _BLOCKS_KEPT = 4  # noise blocks kept made
 _N = POINTS_PER_PACKET
+
+
+def _measure(
+    true: NDArray[np.float64], gauss: NDArray[np.float64], uniform: NDArray[np.float64],
+    jitter: NDArray[np.float64], blind: NDArray[np.bool_], noise_std: float,
+    range_min: float, range_max: float, dropout: float,
+) -> tuple[NDArray[np.int64], NDArray[np.int64]]:
+    """What the sensor reports of the cast ranges ``true``: distances (mm, 0 = no
+    return) and intensities (see the module docstring), one compiled pass."""
+    _warm_up()
+    n = len(true)
+    dist = np.empty(n, dtype=np.int64)
+    inten = np.empty(n, dtype=np.int64)
+    _measure_kernel(true, gauss, uniform, jitter, blind, float(noise_std), float(range_min),
+                    float(range_max), float(dropout), dist, inten)
+    return dist, inten
+
+
+@jit
+def _measure_kernel(true, gauss, uniform, jitter, blind, noise_std, range_min, range_max,
+                    dropout, dist, inten):
+    """Per sample, the float operations of the numpy expressions this replaced:
+    ``m = true + noise_std * gauss`` is a return when ``true`` is finite, ``m`` within
+    the range limits, ``uniform >= dropout`` (with dropouts) and the ray not blind;
+    then ``rint(m * 1000)`` mm and ``clip(rint(200 - 6 true + 6 jitter), 1, 255)``."""
+    for i in range(true.shape[0]):
+        t = true[i]
+        m = t + noise_std * gauss[i]
+        ok = math.isfinite(t) and m >= range_min and m <= range_max
+        if dropout > 0.0:
+            ok = ok and uniform[i] >= dropout
+        ok = ok and not blind[i]
+        if ok:
+            dist[i] = np.int64(np.rint(m * 1000.0))
+            v = np.rint(200.0 - 6.0 * t + 6.0 * jitter[i])
+            inten[i] = np.int64(min(max(v, 1.0), 255.0))
+        else:
+            dist[i] = 0
+            inten[i] = 0
+
+
+@once
+def _warm_up() -> None:
+    """Compile :func:`_measure_kernel` (or load it from numba's cache) once."""
+    one = np.ones(1)
+    out = np.zeros(1, dtype=np.int64)
+    _measure_kernel(one, one, one, one, np.zeros(1, dtype=bool), 0.0, 0.0, 2.0, 0.0, out,
+                    out.copy())
 
 
 @dataclass(frozen=True)
@@ -245,38 +294,34 @@ class LidarTwin:
         alpha = np.radians(angles_deg)
 
         flat_t = times.reshape(-1)
+        per_packet = None
         if isinstance(robot_pose_at, Pose2D):
             poses = np.broadcast_to(robot_pose_at.as_array(), (len(flat_t), 3))
         elif isinstance(robot_pose_at, np.ndarray):
             per_packet = np.asarray(robot_pose_at, dtype=float)
             if per_packet.shape != (count, 3):
                 raise ValueError(f"need one pose per packet, ({count}, 3), got {per_packet.shape}")
-            poses = np.repeat(per_packet, _N, axis=0)
+            poses = per_packet  # the sensor's pose per packet, then per sample (below)
         else:
             poses = np.array([tuple(robot_pose_at(float(t))) for t in flat_t]).reshape(-1, 3)
         c, s = np.cos(poses[:, 2]), np.sin(poses[:, 2])
         ox = poses[:, 0] + c * self.mount.x - s * self.mount.y
         oy = poses[:, 1] + s * self.mount.x + c * self.mount.y
         heading = poses[:, 2] + self.mount.theta
-        true = self._caster.cast(
-            np.stack([ox, oy], axis=-1), heading + alpha.reshape(-1), self.range_max, flat_t
-        )
+        origins = np.stack([ox, oy], axis=-1)
+        if per_packet is not None:  # the same values, worked out once a packet
+            origins = np.repeat(origins, _N, axis=0)
+            heading = np.repeat(heading, _N)
+        true = self._caster.cast(origins, heading + alpha.reshape(-1), self.range_max, flat_t)
 
         if count:
             gauss, uniform, jitter = self._noise(p0, p1)
         else:
             gauss = uniform = jitter = np.zeros(0)
-        measured = true + self.noise_std * gauss
-        with np.errstate(invalid="ignore"):
-            ok = np.isfinite(true) & (measured >= self.range_min) & (measured <= self.range_max)
-        if self.dropout_prob > 0.0:
-            ok &= uniform >= self.dropout_prob
-        if len(self.blind_sectors):
-            ok &= ~blind_sector_mask(alpha.reshape(-1), self.blind_sectors)
-        dist = np.where(ok, np.rint(np.where(ok, measured, 0.0) * 1000.0), 0.0)
-        inten = np.where(
-            ok, np.clip(np.rint(200.0 - 6.0 * np.where(ok, true, 0.0) + 6.0 * jitter), 1, 255), 0
-        )
+        blind = (blind_sector_mask(alpha.reshape(-1), self.blind_sectors)
+                 if len(self.blind_sectors) else np.zeros(len(true), dtype=bool))
+        dist, inten = _measure(true, gauss, uniform, jitter, blind, self.noise_std,
+                               self.range_min, self.range_max, self.dropout_prob)
         # wrap_timestamp_ms of each packet's first sample, for all at once
         stamps = np.floor(1000.0 * times[:, 0]).astype(np.int64) % TIMESTAMP_WRAP_MS
         return PacketBatch(
@@ -285,8 +330,8 @@ class LidarTwin:
             start_cdeg=start_cdeg,
             end_cdeg=end_cdeg,
             timestamp_ms=stamps,
-            distances_mm=dist.astype(np.int64).reshape(count, _N),
-            intensities=inten.astype(np.int64).reshape(count, _N),
+            distances_mm=dist.reshape(count, _N),
+            intensities=inten.reshape(count, _N),
             angles_rad=alpha,
             times=times,
             true_ranges=true.reshape(count, _N),
