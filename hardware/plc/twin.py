@@ -221,7 +221,11 @@ class PlcTwin:
 
     def read_many(self, names: Iterable[str]) -> list[Value]:
         """Values of several symbols, in order (the ADS sum read)."""
-        return [self.read(n) for n in names]
+        g = self._gvl
+        try:
+            return [g[n] for n in names]
+        except KeyError:
+            return [self.read(n) for n in names]  # names the unknown one
 
     def write(self, name: str, value: object, *, force: bool = False) -> None:
         """Write a symbol as the navigation computer would.
@@ -248,6 +252,11 @@ class PlcTwin:
                 f"PLC symbol {name} is {sym.direction.replace('_', ' ')}: "
                 "the navigation computer cannot write it"
             )
+        kind = type(value)  # the link writes plain floats and bools: those first
+        if kind is float and sym.plc_type != "BOOL" and name != "GVL.B":
+            return value
+        if kind is bool and sym.plc_type == "BOOL":
+            return value
         if sym.plc_type == "BOOL":
             if isinstance(value, bool | np.bool_):
                 return bool(value)

@@ -42,6 +42,8 @@ Window = tuple[float, float]
 
 
 def _active(windows: list[Window], t: float) -> bool:
+    if not windows:  # the usual case, asked several times a PLC cycle
+        return False
     return any(a <= t < b for a, b in windows)
 
 
@@ -261,9 +263,8 @@ class SimRobot:
                 runs.append([item])
         for run in runs:
             first = run[0][0]
-            poses = np.concatenate(
-                [np.repeat(pose.as_array()[None, :], p1 - p0, axis=0) for p0, p1, _, pose in run]
-            )
+            poses = np.repeat(np.array([tuple(pose) for _, _, _, pose in run], dtype=float),
+                              [p1 - p0 for p0, p1, _, _ in run], axis=0)
             data = self.lidar_twin.simulate(first, run[-1][1], poses).to_bytes()
             n = PACKET_SIZE
             chunks = [(data[(p0 - first) * n:(p1 - first) * n], stamp) for p0, p1, stamp, _ in run]
@@ -307,7 +308,7 @@ class SimRobot:
             self._estop_state = pressed
         if self.dist.reset_button:
             self.twin.set_reset_button(_active(self.dist.reset_button, t))
-        if any(t <= r < t + self.PLC_DT for r in self.dist.resets):
+        if self.dist.resets and any(t <= r < t + self.PLC_DT for r in self.dist.resets):
             self.link.request_reset()
         for when, move in self.dist.carried:
             if when <= t < when + self.PLC_DT:
