@@ -338,6 +338,22 @@ def _body_kernel(px, py, vx, vy, margin, depth):
     return out
 
 
+@jit
+def _scan_body_kernel(r, ca, sa, ox, oy, mx, my, mc, ms, vx, vy, margin, depth):
+    """The rays of a scan (ranges ``r``, direction cosines ``ca``, ``sa``, origin
+    ``ox, oy``) whose end points, moved by the mount (``mx, my``, ``mc, ms`` its
+    rotation), are on the body (:func:`_body_kernel`)."""
+    n = r.shape[0]
+    px = np.empty(n)
+    py = np.empty(n)
+    for i in range(n):
+        x = ox + r[i] * ca[i]
+        y = oy + r[i] * sa[i]
+        px[i] = mx + mc * x - ms * y
+        py[i] = my + ms * x + mc * y
+    return _body_kernel(px, py, vx, vy, margin, depth)
+
+
 def self_filter(
     points_base: ArrayLike, footprint: ArrayLike, margin: float = 0.0, depth: float = 0.0
 ) -> NDArray[np.bool_]:
@@ -497,11 +513,24 @@ class Ld06Pipeline:
             self._blind_filtered += int(np.count_nonzero(blind & valid))
             keep &= ~blind
         if self.footprint is not None:
-            body = ~self_filter(ray_points(scan, self.mount), self.footprint, self.margin,
-                                self.depth)
+            body = self._body(scan)
             self._self_filtered += int(np.count_nonzero(body & valid & keep))
             keep &= ~body
         return scan if keep.all() else scan.masked(keep)
+
+    def _body(self, scan: LaserScan) -> NDArray[np.bool_]:
+        """``~self_filter(ray_points(scan, mount), footprint, margin, depth)``: the rays
+        that end on the robot's body, the points made in the kernel (the same float
+        operations as ``ray_points`` and ``Pose2D.transform_points``)."""
+        assert self.footprint is not None
+        v = self.footprint
+        m = self.mount
+        a = scan.angles
+        return _scan_body_kernel(
+            np.ascontiguousarray(scan.ranges), np.cos(a), np.sin(a), float(scan.origin[0]),
+            float(scan.origin[1]), float(m.x), float(m.y), math.cos(m.theta),
+            math.sin(m.theta), np.ascontiguousarray(v[:, 0]), np.ascontiguousarray(v[:, 1]),
+            self.margin, max(0.0, self.depth))
 
     def reset_stream(self) -> None:
         """The byte stream broke (reconnection): drop held bytes and the partial turn."""
