@@ -173,6 +173,9 @@ class CameraTwin:
         self._sprites: dict[tuple[str, float], _Sprite] = {}
         self._bare: np.ndarray | None = None  # the blurred floor with no code in view
         self._floor_occ: np.ndarray = self._floor  # the floor and the parts (unblurred)
+        # the last frame's code rows: (pose/speeds/exposure key, codes, rows)
+        self._rows_cache: tuple[tuple[str, ...], tuple[FloorCodeLike, ...],
+                                tuple[int, np.ndarray] | None] | None = None
         self._failed: str | None = None
         self._frame: Frame | None = None
         self._frame_index: int | None = None
@@ -298,7 +301,7 @@ class CameraTwin:
         exposure = self.exposure if exposure is None else float(exposure)
         codes = self.codes_in_view(robot_pose)
         base = self._bare_floor()
-        strip = self._draw_codes(codes, robot_pose, velocity, exposure) if codes else None
+        strip = self._code_rows(codes, robot_pose, velocity, exposure) if codes else None
         noise = None
         if self.noise_std > 0:
             bank = self._noise[int(self._rng.integers(len(self._noise)))]
@@ -327,6 +330,22 @@ class CameraTwin:
                 img = cv2.GaussianBlur(img, (0, 0), self.optics_sigma)
             self._bare = img
         return self._bare
+
+    def _code_rows(
+        self, codes: Sequence[FloorCodeLike], robot_pose: Pose2D,
+        velocity: tuple[float, float], exposure: float,
+    ) -> tuple[int, np.ndarray] | None:
+        """:meth:`_draw_codes`, kept for the next frame: a robot standing still over
+        a code (the same pose, speeds and codes, to the bit) gets the same rows."""
+        key = tuple(float(v).hex() for v in (*robot_pose, *velocity, exposure,
+                                               self.optics_sigma, self.motion_blur))
+        cached = self._rows_cache
+        if (cached is not None and cached[0] == key and len(cached[1]) == len(codes)
+                and all(a is b for a, b in zip(cached[1], codes, strict=True))):
+            return cached[2]
+        rows = self._draw_codes(codes, robot_pose, velocity, exposure)
+        self._rows_cache = (key, tuple(codes), rows)
+        return rows
 
     def _draw_codes(
         self, codes: Sequence[FloorCodeLike], robot_pose: Pose2D,
