@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nav_stack.planner.search import jit
+
 HEADER = 0x54
 VER_LEN = 0x2C
 POINTS_PER_PACKET = 12
@@ -99,7 +101,6 @@ def _crc_by_position(n: int) -> NDArray[np.uint8]:
 
 
 _CRC_BY_POSITION = _crc_by_position(PACKET_SIZE - 1)
-_POSITIONS = np.arange(PACKET_SIZE - 1)
 _WINDOW = np.arange(PACKET_SIZE)
 
 
@@ -113,11 +114,28 @@ def crc8(data: bytes | bytearray | memoryview) -> int:
 
 
 def packet_crcs(windows: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """CRC of the first 46 bytes of each row of a ``(P, >=46)`` uint8 array."""
+    """CRC of the first 46 bytes of each row of a ``(P, >=46)`` uint8 array.
+
+    By the xor of one :data:`_CRC_BY_POSITION` entry per byte (module docstring), in a
+    compiled loop over the rows (no ``(P, 46)`` index temporaries)."""
     windows = np.asarray(windows, dtype=np.uint8)
     if len(windows) == 0:
         return np.zeros(0, dtype=np.uint8)
-    return np.bitwise_xor.reduce(_CRC_BY_POSITION[_POSITIONS, windows[:, :46]], axis=1)
+    if windows.ndim != 2 or windows.shape[1] < PACKET_SIZE - 1:
+        raise ValueError(f"need (P, >= {PACKET_SIZE - 1}) bytes, got {windows.shape}")
+    return _crcs_kernel(windows, _CRC_BY_POSITION)
+
+
+@jit
+def _crcs_kernel(windows, table):
+    n = windows.shape[0]
+    out = np.empty(n, dtype=np.uint8)
+    for p in range(n):
+        c = np.uint8(0)
+        for k in range(table.shape[0]):
+            c ^= table[k, windows[p, k]]
+        out[p] = c
+    return out
 
 
 def packet_angles_deg(start_deg: ArrayLike, end_deg: ArrayLike) -> NDArray[np.float64]:
