@@ -315,9 +315,12 @@ class WorldCaster:
         if n == 0:
             return out
         keys = self.world.active_key(times)
-        for key in np.unique(keys):
-            sel = keys == key
-            out[sel] = self.caster(int(key))._cast_grid(org[sel], ang[sel], float(max_range))
+        if not self.world.timed_obstacles or (keys == keys[0]).all():
+            out = self.caster(int(keys[0]))._cast_grid(org, ang, float(max_range))  # one set
+        else:
+            for key in np.unique(keys):
+                sel = keys == key
+                out[sel] = self.caster(int(key))._cast_grid(org[sel], ang[sel], float(max_range))
         if people and self.world.people:
             if np.all(times == times[0]):
                 discs = self.world.people_at(float(times[0]))
