@@ -34,7 +34,7 @@ def square_clearance(
     """Least distance from polygon ``local`` ((K, 2), the grid's own axes, metres) to
     the blocked squares of ``window`` = ``(col0, row0, col1, row1)`` (inclusive);
     0 on overlap, ``max_d`` when every square is at least that far."""
-    _warm_up()
+    _warm_up_window()
     c0, r0, c1, r1 = (int(v) for v in window)
     return float(_square_clearance(np.ascontiguousarray(local[:, 0]),
                                    np.ascontiguousarray(local[:, 1]),
@@ -78,12 +78,19 @@ def _map_square_clearance(px, py, blocked, ox, oy, c, s, res, max_d):
 
 @once
 def _warm_up() -> None:
-    """Compile the kernels (or load them from numba's cache) once."""
+    """Compile the simulator's kernels (or load them from numba's cache) once."""
     tri = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
-    _square_clearance(tri[0], tri[1], np.zeros((2, 2), dtype=bool), 0, 0, 1, 1, 0.05, 1.0)
     _disc_clearance(tri[0], tri[1], np.zeros((1, 3)))
     _map_square_clearance(tri[0], tri[1], np.zeros((2, 2), dtype=bool), 0.0, 0.0, 1.0, 0.0,
                           0.05, 1.0)
+
+
+@once
+def _warm_up_window() -> None:
+    """:func:`_warm_up` for :func:`square_clearance`'s own entry point (each entry point
+    is a cache load of its own, ~30 ms: the simulator does not need this one)."""
+    tri = np.array([0.0, 1.0, 0.0]), np.array([0.0, 0.0, 1.0])
+    _square_clearance(tri[0], tri[1], np.zeros((2, 2), dtype=bool), 0, 0, 1, 1, 0.05, 1.0)
 
 
 @jit
