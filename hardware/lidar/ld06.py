@@ -215,18 +215,16 @@ def _packets_from_records(rec: NDArray[Any], raws: Sequence[bytes]) -> list[Pack
     end = rec["end"].tolist()
     stamp = rec["timestamp"].tolist()
     crc = rec["crc"].tolist()
-    dist = rec["points"]["distance"]
-    inten = rec["points"]["intensity"]
-    out = []
-    for p in range(len(rec)):
-        d = dist[p].copy()
-        i = inten[p].copy()
-        d.flags.writeable = False
-        i.flags.writeable = False
-        out.append(
-            Packet(speed[p], start[p] / 100.0, end[p] / 100.0, stamp[p], d, i, crc[p], raws[p])
-        )
-    return out
+    # One read-only copy of all the points; each packet gets its row (a read-only view).
+    dist = rec["points"]["distance"].copy()
+    inten = rec["points"]["intensity"].copy()
+    dist.flags.writeable = False
+    inten.flags.writeable = False
+    return [
+        Packet(speed[p], start[p] / 100.0, end[p] / 100.0, stamp[p], dist[p], inten[p], crc[p],
+               raws[p])
+        for p in range(len(rec))
+    ]
 
 
 def _plausible(start_cdeg: NDArray[Any], end_cdeg: NDArray[Any]) -> NDArray[np.bool_]:
