@@ -308,8 +308,8 @@ def encode_packets(
     """:func:`encode_packet` for ``P`` packets at once (angles in whole 0.01 degree,
     taken modulo 360; ``(P, 12)`` distances and intensities; ``(P,)`` stamps)."""
     speed = _u16(speed_dps, "speed_dps")
-    d = np.rint(np.asarray(distances_mm, dtype=float))
-    i = np.rint(np.asarray(intensities, dtype=float))
+    d = _whole(distances_mm)
+    i = _whole(intensities)
     stamps = np.asarray(timestamps_ms)
     n = len(stamps)
     if d.shape != (n, POINTS_PER_PACKET) or i.shape != (n, POINTS_PER_PACKET):
@@ -319,11 +319,12 @@ def encode_packets(
         )
     if n == 0:
         return b""
-    if not (np.all(np.isfinite(d)) and d.min() >= 0 and d.max() <= 0xFFFF):
+    if not (_finite(d) and d.min() >= 0 and d.max() <= 0xFFFF):
         raise ValueError("distances_mm must be 0..65535 mm")
-    if not (np.all(np.isfinite(i)) and i.min() >= 0 and i.max() <= 0xFF):
+    if not (_finite(i) and i.min() >= 0 and i.max() <= 0xFF):
         raise ValueError("intensities must be 0..255")
-    if not (np.all(stamps == np.floor(stamps)) and stamps.min() >= 0 and stamps.max() <= 0xFFFF):
+    whole = stamps.dtype.kind in "iu" or bool(np.all(stamps == np.floor(stamps)))
+    if not (whole and stamps.min() >= 0 and stamps.max() <= 0xFFFF):
         raise ValueError("timestamps_ms must be integers 0..65535")
     rec = np.zeros(n, dtype=PACKET_DTYPE)
     rec["header"] = HEADER
@@ -336,6 +337,17 @@ def encode_packets(
     rec["timestamp"] = stamps.astype(np.uint16)
     rec["crc"] = packet_crcs(rec.view(np.uint8).reshape(n, PACKET_SIZE))
     return rec.tobytes()
+
+
+def _whole(values: ArrayLike) -> NDArray[Any]:
+    """``values`` rounded to whole numbers: integer arrays as they are (the twin's),
+    anything else as ``rint`` of floats."""
+    a = np.asarray(values)
+    return a if a.dtype.kind in "iu" else np.rint(np.asarray(values, dtype=float))
+
+
+def _finite(a: NDArray[Any]) -> bool:
+    return a.dtype.kind in "iu" or bool(np.all(np.isfinite(a)))
 
 
 def wrap_timestamp_ms(t_ms: float) -> int:
