@@ -41,6 +41,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from nav_stack.planner.search import jit
+
 HEADER = 0x54
 VER_LEN = 0x2C
 POINTS_PER_PACKET = 12
@@ -99,7 +101,6 @@ def _crc_by_position(n: int) -> NDArray[np.uint8]:
 
 
 _CRC_BY_POSITION = _crc_by_position(PACKET_SIZE - 1)
-_POSITIONS = np.arange(PACKET_SIZE - 1)
 _WINDOW = np.arange(PACKET_SIZE)
 
 
@@ -113,11 +114,28 @@ def crc8(data: bytes | bytearray | memoryview) -> int:
 
 
 def packet_crcs(windows: NDArray[np.uint8]) -> NDArray[np.uint8]:
-    """CRC of the first 46 bytes of each row of a ``(P, >=46)`` uint8 array."""
+    """CRC of the first 46 bytes of each row of a ``(P, >=46)`` uint8 array.
+
+    By the xor of one :data:`_CRC_BY_POSITION` entry per byte (module docstring), in a
+    compiled loop over the rows (no ``(P, 46)`` index temporaries)."""
     windows = np.asarray(windows, dtype=np.uint8)
     if len(windows) == 0:
         return np.zeros(0, dtype=np.uint8)
-    return np.bitwise_xor.reduce(_CRC_BY_POSITION[_POSITIONS, windows[:, :46]], axis=1)
+    if windows.ndim != 2 or windows.shape[1] < PACKET_SIZE - 1:
+        raise ValueError(f"need (P, >= {PACKET_SIZE - 1}) bytes, got {windows.shape}")
+    return _crcs_kernel(windows, _CRC_BY_POSITION)
+
+
+@jit
+def _crcs_kernel(windows, table):
+    n = windows.shape[0]
+    out = np.empty(n, dtype=np.uint8)
+    for p in range(n):
+        c = np.uint8(0)
+        for k in range(table.shape[0]):
+            c ^= table[k, windows[p, k]]
+        out[p] = c
+    return out
 
 
 def packet_angles_deg(start_deg: ArrayLike, end_deg: ArrayLike) -> NDArray[np.float64]:
@@ -197,18 +215,16 @@ def _packets_from_records(rec: NDArray[Any], raws: Sequence[bytes]) -> list[Pack
     end = rec["end"].tolist()
     stamp = rec["timestamp"].tolist()
     crc = rec["crc"].tolist()
-    dist = rec["points"]["distance"]
-    inten = rec["points"]["intensity"]
-    out = []
-    for p in range(len(rec)):
-        d = dist[p].copy()
-        i = inten[p].copy()
-        d.flags.writeable = False
-        i.flags.writeable = False
-        out.append(
-            Packet(speed[p], start[p] / 100.0, end[p] / 100.0, stamp[p], d, i, crc[p], raws[p])
-        )
-    return out
+    # One read-only copy of all the points; each packet gets its row (a read-only view).
+    dist = rec["points"]["distance"].copy()
+    inten = rec["points"]["intensity"].copy()
+    dist.flags.writeable = False
+    inten.flags.writeable = False
+    return [
+        Packet(speed[p], start[p] / 100.0, end[p] / 100.0, stamp[p], dist[p], inten[p], crc[p],
+               raws[p])
+        for p in range(len(rec))
+    ]
 
 
 def _plausible(start_cdeg: NDArray[Any], end_cdeg: NDArray[Any]) -> NDArray[np.bool_]:
@@ -292,8 +308,8 @@ def encode_packets(
     """:func:`encode_packet` for ``P`` packets at once (angles in whole 0.01 degree,
     taken modulo 360; ``(P, 12)`` distances and intensities; ``(P,)`` stamps)."""
     speed = _u16(speed_dps, "speed_dps")
-    d = np.rint(np.asarray(distances_mm, dtype=float))
-    i = np.rint(np.asarray(intensities, dtype=float))
+    d = _whole(distances_mm)
+    i = _whole(intensities)
     stamps = np.asarray(timestamps_ms)
     n = len(stamps)
     if d.shape != (n, POINTS_PER_PACKET) or i.shape != (n, POINTS_PER_PACKET):
@@ -303,11 +319,12 @@ def encode_packets(
         )
     if n == 0:
         return b""
-    if not (np.all(np.isfinite(d)) and d.min() >= 0 and d.max() <= 0xFFFF):
+    if not (_finite(d) and d.min() >= 0 and d.max() <= 0xFFFF):
         raise ValueError("distances_mm must be 0..65535 mm")
-    if not (np.all(np.isfinite(i)) and i.min() >= 0 and i.max() <= 0xFF):
+    if not (_finite(i) and i.min() >= 0 and i.max() <= 0xFF):
         raise ValueError("intensities must be 0..255")
-    if not (np.all(stamps == np.floor(stamps)) and stamps.min() >= 0 and stamps.max() <= 0xFFFF):
+    whole = stamps.dtype.kind in "iu" or bool(np.all(stamps == np.floor(stamps)))
+    if not (whole and stamps.min() >= 0 and stamps.max() <= 0xFFFF):
         raise ValueError("timestamps_ms must be integers 0..65535")
     rec = np.zeros(n, dtype=PACKET_DTYPE)
     rec["header"] = HEADER
@@ -320,6 +337,17 @@ def encode_packets(
     rec["timestamp"] = stamps.astype(np.uint16)
     rec["crc"] = packet_crcs(rec.view(np.uint8).reshape(n, PACKET_SIZE))
     return rec.tobytes()
+
+
+def _whole(values: ArrayLike) -> NDArray[Any]:
+    """``values`` rounded to whole numbers: integer arrays as they are (the twin's),
+    anything else as ``rint`` of floats."""
+    a = np.asarray(values)
+    return a if a.dtype.kind in "iu" else np.rint(np.asarray(values, dtype=float))
+
+
+def _finite(a: NDArray[Any]) -> bool:
+    return a.dtype.kind in "iu" or bool(np.all(np.isfinite(a)))
 
 
 def wrap_timestamp_ms(t_ms: float) -> int:
@@ -458,18 +486,23 @@ class Ld06Parser:
         last byte (where it was completed), so a caller that joined several arrivals
         can tell which one completed each packet.
         """
-        data = bytes(data)
-        self.bytes_in += len(data)
         out: list[Packet] = []
-        # Large inputs go through in slices so the vectorised temporaries stay small.
-        for i in range(0, max(len(data), 1), _CHUNK):
-            held = len(self._buf)
-            got = self._feed_chunk(data[i : i + _CHUNK], ends)
-            if ends is not None and got:
-                shift = i - held  # buffer offsets -> offsets in data
-                ends[len(ends) - len(got):] = [e + shift for e in ends[len(ends) - len(got):]]
-            out.extend(got)
+        for buf, idx, win in self._feed(data, ends):
+            raws = [buf[c : c + PACKET_SIZE] for c in idx.tolist()]
+            out.extend(_packets_from_records(_records(win), raws))
         return out
+
+    def feed_records(
+        self, data: bytes | bytearray | memoryview, ends: list[int] | None = None
+    ) -> NDArray[Any]:
+        """:meth:`feed`, but the packets as one ``(P,)`` array of :data:`PACKET_DTYPE`
+        records (the same packets, found and checked the same way): no Python object
+        per packet, for callers that take the fields as arrays
+        (:meth:`~hardware.lidar.assembler.ScanAssembler.add_records`)."""
+        parts = [win for _, _, win in self._feed(data, ends)]
+        if not parts:
+            return np.zeros(0, dtype=PACKET_DTYPE)
+        return _records(parts[0] if len(parts) == 1 else np.concatenate(parts))
 
     def feed_all(self, chunks: Iterable[bytes]) -> list[Packet]:
         """:meth:`feed` every chunk; all packets in order."""
@@ -478,7 +511,30 @@ class Ld06Parser:
             out.extend(self.feed(c))
         return out
 
-    def _feed_chunk(self, data: bytes, ends: list[int] | None = None) -> list[Packet]:
+    def _feed(
+        self, data: bytes | bytearray | memoryview, ends: list[int] | None
+    ) -> list[tuple[bytes, NDArray[np.int64], NDArray[np.uint8]]]:
+        """Parse ``data``: per slice with packets, the buffer, the packets' offsets in it
+        and their ``(P, 47)`` bytes."""
+        data = bytes(data)
+        self.bytes_in += len(data)
+        out = []
+        # Large inputs go through in slices so the vectorised temporaries stay small.
+        for i in range(0, max(len(data), 1), _CHUNK):
+            held = len(self._buf)
+            got = self._feed_chunk(data[i : i + _CHUNK], ends)
+            if got is None:
+                continue
+            if ends is not None:
+                shift = i - held  # buffer offsets -> offsets in data
+                k = len(got[1])
+                ends[len(ends) - k:] = [e + shift for e in ends[len(ends) - k:]]
+            out.append(got)
+        return out
+
+    def _feed_chunk(
+        self, data: bytes, ends: list[int] | None = None
+    ) -> tuple[bytes, NDArray[np.int64], NDArray[np.uint8]] | None:
         buf = self._buf + data if self._buf else data
         n = len(buf)
         if n < 2:
@@ -486,32 +542,42 @@ class Ld06Parser:
                 self.bytes_skipped += 1
                 buf = b""
             self._buf = buf
-            return []
+            return None
         a = np.frombuffer(buf, dtype=np.uint8)
         cand = np.flatnonzero((a[:-1] == HEADER) & (a[1:] == VER_LEN))
         n_full = int(np.searchsorted(cand, n - PACKET_SIZE, side="right"))
         full = cand[:n_full]
-        accepted: list[int] = []
+        accepted: list[int] | slice = []
         pos = 0
+        win = None
         if n_full:
             win = a[full[:, None] + _WINDOW]
             good = packet_crcs(win) == win[:, 46]
             start = win[:, 4].astype(np.uint16) | (win[:, 5].astype(np.uint16) << 8)
             end = win[:, 42].astype(np.uint16) | (win[:, 43].astype(np.uint16) << 8)
             plausible = _plausible(start, end)
-            for j, (c, g, p) in enumerate(
-                zip(full.tolist(), good.tolist(), plausible.tolist(), strict=True)
-            ):
-                if c < pos:
-                    continue  # a header pattern inside a packet already taken
-                if not g:
-                    self.bad_crc += 1
-                elif not p:
-                    self.implausible += 1
-                else:
-                    accepted.append(j)
-                    self.bytes_skipped += c - pos
-                    pos = c + PACKET_SIZE
+            if good.all() and plausible.all() and (
+                    n_full == 1 or int(np.diff(full).min()) >= PACKET_SIZE):
+                # The clean stream: every candidate a packet, none inside another; what
+                # the loop below would do, in one step.
+                accepted = slice(None)
+                last = int(full[-1])
+                self.bytes_skipped += last - PACKET_SIZE * (n_full - 1)
+                pos = last + PACKET_SIZE
+            else:
+                for j, (c, g, p) in enumerate(
+                    zip(full.tolist(), good.tolist(), plausible.tolist(), strict=True)
+                ):
+                    if c < pos:
+                        continue  # a header pattern inside a packet already taken
+                    if not g:
+                        self.bad_crc += 1
+                    elif not p:
+                        self.implausible += 1
+                    else:
+                        accepted.append(j)
+                        self.bytes_skipped += c - pos
+                        pos = c + PACKET_SIZE
         # Keep the first incomplete candidate at or after pos, or a trailing 0x54.
         rest = cand[n_full:]
         rest = rest[rest >= pos]
@@ -523,15 +589,18 @@ class Ld06Parser:
             keep = n
         self.bytes_skipped += keep - pos
         self._buf = buf[keep:]
-        if not accepted:
-            return []
+        if win is None or (isinstance(accepted, list) and not accepted):
+            return None
         idx = full[accepted]
         if ends is not None:
             ends.extend((idx + PACKET_SIZE).tolist())  # in buf's offsets; feed() moves them
-        raws = [buf[c : c + PACKET_SIZE] for c in idx.tolist()]
-        rec = np.frombuffer(b"".join(raws), dtype=PACKET_DTYPE)
-        self.packets += len(raws)
-        return _packets_from_records(rec, raws)
+        self.packets += len(idx)
+        return buf, idx, win[accepted]
+
+
+def _records(win: NDArray[np.uint8]) -> NDArray[Any]:
+    """``(P, 47)`` packet bytes as a ``(P,)`` array of :data:`PACKET_DTYPE` records."""
+    return np.ascontiguousarray(win).view(PACKET_DTYPE).reshape(-1)
 
 
 def parse_bytes(data: bytes) -> tuple[list[Packet], ParserStats]:
