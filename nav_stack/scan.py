@@ -33,8 +33,51 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from nav_stack.geometry import Pose2D, wrap_angle
+from nav_stack.planner.search import jit
 
 LIDAR_FRAME = "lidar_frame"
+
+
+@jit
+def _median_kernel(ranges: NDArray[np.float64], range_min: float, range_max: float, window: int,
+                   min_valid: int, out: NDArray[np.float64]) -> None:
+    """:meth:`LaserScan.median_filtered` in one pass: per ray, its window's valid ranges
+    (rays ``i - window // 2`` onward, wrapping round) sorted by insertion, then the
+    middle one or the mean of the middle two, as numpy's median takes them."""
+    n = ranges.size
+    half = window // 2
+    buf = np.empty(window)
+    for i in range(n):
+        r = ranges[i]
+        if not (np.isfinite(r) and r >= range_min and r <= range_max):
+            out[i] = r
+            continue
+        count = 0
+        for k in range(window):
+            j = i - half + k
+            if j < 0:
+                j += n
+            elif j >= n:
+                j -= n
+            v = ranges[j]
+            if not (np.isfinite(v) and v >= range_min and v <= range_max):
+                continue
+            m = count
+            while m > 0 and buf[m - 1] > v:
+                buf[m] = buf[m - 1]
+                m -= 1
+            buf[m] = v
+            count += 1
+        if count < min_valid:
+            out[i] = r
+            continue
+        out[i] = (buf[(count - 1) // 2] + buf[count // 2]) / 2.0
+
+
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the median filter's kernel ahead of use."""
+    r = np.array([1.0, np.nan, 2.0, 1.5, 3.0, 2.5])
+    _median_kernel(r, 0.02, 12.0, 5, 3, np.empty(6))
 
 
 def _frozen_array(values: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -162,22 +205,20 @@ class LaserScan:
         n = len(self)
         if window < 2 or n < window:
             return self
-        half = window // 2
-        after = window - 1 - half  # = half for an odd window, half - 1 for an even one
-        r = np.where(self.valid, self.ranges, np.nan)
-        padded = np.concatenate([r[n - half:], r, r[:after]])
-        win = np.lib.stride_tricks.sliding_window_view(padded, window)
-        count = np.count_nonzero(np.isfinite(win), axis=1)
-        # the median of each window's valid ranges: sorted, NaNs go last, so the
-        # middle one (or the mean of the middle two) of the first ``count`` (numpy's
-        # nanmedian, without its per-row masked-array path: 1.5 ms a scan here)
-        s = np.sort(win, axis=1)
-        rows = np.arange(len(s))
-        lo = s[rows, np.maximum(count - 1, 0) // 2]
-        hi = s[rows, count // 2 - (count == 0)]
-        med = (lo + hi) / 2.0
-        out = np.where(self.valid & (count >= min_valid), med, self.ranges)
-        return dataclasses.replace(self, ranges=out)
+        out = np.empty(n)
+        _median_kernel(self.ranges, float(self.range_min), float(self.range_max), int(window),
+                       int(min_valid), out)
+        out.flags.writeable = False
+        return self._with_ranges(out)
+
+    def _with_ranges(self, ranges: NDArray[np.float64]) -> LaserScan:
+        """This scan with ``ranges`` (read-only, same length) in place of its own, made
+        without the constructor's copies and checks: the angles and intensities are
+        already checked, sorted and read-only, so the two scans share them."""
+        new = object.__new__(type(self))
+        new.__dict__.update(self.__dict__)
+        object.__setattr__(new, "ranges", ranges)
+        return new
 
     def replace(self, **changes: Any) -> LaserScan:
         """``dataclasses.replace`` (the arrays are checked and copied again)."""
