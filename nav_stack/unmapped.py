@@ -22,6 +22,7 @@ radius, a centimetre off them, where a person walking their line cannot get by.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -37,6 +38,29 @@ from nav_stack.costmap.grid import (
 )
 from nav_stack.footprint import as_polygon, signed_distance
 from nav_stack.geometry import Pose2D
+from nav_stack.planner.search import jit, once
+
+
+@jit
+def _lookup_cells(points: NDArray[np.float64], ox: float, oy: float, res: float,
+                  clear: NDArray[np.bool_], out: NDArray[np.bool_]) -> None:
+    """``out[i]``: ``clear`` at the cell holding ``points[i]`` (floor of the offset from
+    the origin in cells, as :meth:`Costmap2D.world_to_cell`), False off the grid."""
+    h, w = clear.shape
+    for i in range(points.shape[0]):
+        fx = math.floor((points[i, 0] - ox) / res)
+        fy = math.floor((points[i, 1] - oy) / res)
+        if fx >= 0.0 and fx < w and fy >= 0.0 and fy < h:
+            out[i] = clear[int(fy), int(fx)]
+        else:
+            out[i] = False
+
+
+@once
+def warm_up() -> None:
+    """Compile (or load from numba's cache) the cell lookup ahead of use."""
+    _lookup_cells(np.zeros((1, 2)), 0.0, 0.0, 1.0, np.ones((1, 1), np.bool_),
+                  np.empty(1, np.bool_))
 
 
 @dataclass(frozen=True)
@@ -94,6 +118,10 @@ class UnmappedWatch:
         self._room = distance_transform_edt(free).astype(np.float32) * static_map.resolution
         reach = np.hypot(*self.footprint.T).max()
         self._reach = float(reach + self.near)
+        self._clear_for: float | None = None
+        self._clear_grid = np.zeros((0, 0), dtype=np.bool_)
+        self._clear()
+        warm_up()
 
     @property
     def reach(self) -> float:
@@ -105,13 +133,24 @@ class UnmappedWatch:
         """Which points (..., 2), in map, lie on free space farther than
         ``map_tolerance`` from anything the map has (off the map: False)."""
         p = np.asarray(points_map, dtype=float)
-        cells = self.map.world_to_cell(p)
-        ok = self.map.in_bounds(cells)
-        out = np.zeros(p.shape[:-1], dtype=bool)
-        c = cells[ok]
-        # a cell's room is measured from its centre: a point may be half a cell nearer
-        out[ok] = self._room[c[:, 1], c[:, 0]] - 0.5 * self.map.resolution > self.map_tolerance
-        return out
+        flat = np.ascontiguousarray(p.reshape(-1, 2))
+        out = np.empty(len(flat), dtype=np.bool_)
+        ox, oy = self.map.origin
+        _lookup_cells(flat, float(ox), float(oy), float(self.map.resolution), self._clear(),
+                      out)
+        return out.reshape(p.shape[:-1])
+
+    def _clear(self) -> NDArray[np.bool_]:
+        """Per map cell, whether a point in it is unmapped: its room less half a cell
+        (a cell's room is measured from its centre: a point may be half a cell nearer)
+        beyond ``map_tolerance``. Made once per tolerance, so a lookup is one read."""
+        tol = self.map_tolerance
+        if self._clear_for != tol:
+            self._clear_grid = np.ascontiguousarray(
+                self._room - 0.5 * self.map.resolution > tol
+            )
+            self._clear_for = tol
+        return self._clear_grid
 
     def check(self, points_base: ArrayLike, pose: Pose2D) -> InTheWay:
         """The unmapped points of a scan (``points_base``: (M, 2) in base_link) within
