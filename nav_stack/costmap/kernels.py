@@ -536,7 +536,14 @@ def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: 
 
 @once
 def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel on tiny grids, once per process."""
+    """Compile (or load from numba's cache) every kernel on tiny grids, once per process.
+
+    The scan's median filter (:mod:`nav_stack.scan`) is warmed here too: every scan
+    that feeds the costmaps is filtered, and the costmaps are made before the control
+    loop runs."""
+    from nav_stack import scan
+
+    scan.warm_up()
     data = np.zeros((6, 6), np.uint8)
     hits = np.zeros((6, 6), np.uint8)
     box = np.zeros(4, np.int64)
