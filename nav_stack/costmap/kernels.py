@@ -465,19 +465,19 @@ def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: 
     # parabola's start is kept as a fraction zn / zd (where it meets the one before),
     # compared by cross-multiplying, so the envelope needs no division
     v = np.empty(ww + 1, np.int64)  # the envelope's columns
+    gv = np.empty(ww + 1, np.int64)  # their g(q)²
     fv = np.empty(ww + 1, np.int64)  # their q² + g(q)²
     zn = np.empty(ww + 1, np.int64)  # where each starts to be the lowest: zn / zd
     zd = np.empty(ww + 1, np.int64)
     write = dist_out.size == 0
     lo, hi = c0 - wc0, c1 - wc0
+    n_row = np.empty(hi - lo, np.int64)  # the row's distances, cut at cap
     for r in range(r0 - wr0, r1 - wr0):
         rr = wr0 + r
-        if not write:
-            for x in range(lo, hi):
-                dist_out[rr, wc0 + x] = cap
+        grow = g[r]
         k = -1
         for q in range(ww):
-            gq = np.int64(g[r, q])
+            gq = np.int64(grow[q])
             if gq >= far:
                 continue
             fq = q * q + gq * gq
@@ -495,42 +495,30 @@ def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: 
             if k >= 0 and num >= (hi - 1) * den:
                 continue  # never below inside the box: leaving it out changes nothing
             k += 1
-            v[k], fv[k], zn[k], zd[k] = q, fq, num, den
+            v[k], gv[k], fv[k], zn[k], zd[k] = q, gq * gq, fq, num, den
         if k < 0:
-            continue  # nothing within reach in this row: every cell keeps its value
-        # stretch j: the whole cells x with start_j <= x < start_(j+1); a cell where
-        # two parabolas are equal may take either
-        x1 = lo
-        for j in range(k + 1):
-            x0 = x1
-            # ceil(zn / zd); exact: a quotient off an integer is at least 1 / zd from
-            # it, more than its rounding error |zn / zd|·2^-53
-            x1 = min(max(math.ceil(zn[j + 1] / zd[j + 1]), lo), hi) if j < k else hi
-            # the cells of this stretch nearer than cap
-            q = v[j]
-            gq2 = fv[j] - q * q
-            room = cap - 1 - gq2
-            if room < 0:
-                continue
-            reach = np.int64(math.sqrt(room))
-            while reach * reach > room:
-                reach -= 1
-            while (reach + 1) * (reach + 1) <= room:
-                reach += 1
-            xa, xb = max(x0, q - reach), min(x1, q + reach + 1)
-            if xb <= xa:
-                continue
+            # nothing within reach in this row: every cell keeps its value
             if not write:
-                for x in range(xa, xb):
-                    dist_out[rr, wc0 + x] = (x - q) * (x - q) + gq2
-                continue
-            row = grid[rr, wc0 + xa:wc0 + xb]
-            for i in range(row.size):  # selects, no branches
-                dq = xa + i - q
-                new = table[dq * dq + gq2]
-                old = row[i]
-                unknown = new if new >= threshold else old
-                row[i] = unknown if old == _UNKNOWN else max(old, new)
+                dist_out[rr, c0:c1] = cap
+            continue
+        # cell x takes the parabola j with start_j <= x < start_(j+1) (x·zd >= zn,
+        # in integers); where two are equal either gives the same distance
+        j = 0
+        for x in range(lo, hi):
+            while j < k and x * zd[j + 1] >= zn[j + 1]:
+                j += 1
+            dq = x - v[j]
+            n_row[x - lo] = min(dq * dq + gv[j], cap)
+        if not write:
+            dist_out[rr, c0:c1] = n_row
+            continue
+        # table[cap] is 0 and threshold >= 1: a cell at cap keeps its value
+        row = grid[rr, c0:c1]
+        for i in range(row.size):  # selects, no branches
+            new = table[n_row[i]]
+            old = row[i]
+            unknown = new if new >= threshold else old
+            row[i] = unknown if old == _UNKNOWN else max(old, new)
     return 1
 
 
