@@ -50,7 +50,7 @@ F64 = NDArray[np.float64]
 @jit
 def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float, oy: float,
              gx: float, gy: float, res: float, x0: int, y0: int, max_cells: int,
-             backoff: float, returns: I64, lethal_at: int, box: I64) -> int:
+             backoff: float, returns: I64, lethal_at: int, box: I64, touched: I64) -> int:
     """FREE along the rays from cell ``(x0, y0)`` to ``ends`` ((M, 2) world points).
 
     ``data`` (H, W) uint8 is the obstacle layer's grid. ``hits`` (H, W) uint8 and
@@ -58,9 +58,10 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
     is not 0 (marking_confirmations > 1): each ray through a cell takes one unit of
     evidence away, at most two a scan, not counting the rays ending on one of
     ``returns`` (flat cells of the returns, one entry per return); a cell left with
-    ``lethal_at`` units stays LETHAL. ``max_cells`` < 0: no cap. ``box`` (4,) int64
-    gets the box of the end cells and the start cell. Returns the number of rays
-    traced (0: nothing was done, ``box`` untouched).
+    ``lethal_at`` units stays LETHAL; ``touched`` (H·W + 1,) int64 is scratch for the
+    cells passed (a list appended without branches). ``max_cells`` < 0: no cap.
+    ``box`` (4,) int64 gets the box of the end cells and the start cell. Returns the
+    number of rays traced (0: nothing was done, ``box`` untouched).
     """
     h, w = data.shape
     flat = data.ravel()
@@ -70,7 +71,6 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
     end_y = gy + h * res
     n_rays = 0
     bc0, br0, bc1, br1 = x0, y0, x0, y0
-    total = 0
     ex = np.empty(ends.shape[0], np.int64)
     ey = np.empty(ends.shape[0], np.int64)
     for j in range(ends.shape[0]):
@@ -96,10 +96,8 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
         n_rays += 1
         bc0, br0 = min(bc0, cx), min(br0, cy)
         bc1, br1 = max(bc1, cx), max(br1, cy)
-        total += max(abs(cx - x0), abs(cy - y0)) + 1
     if n_rays == 0:
         return 0
-    touched = np.empty(total if use_hits else 0, np.int64)
     n_touched = 0
     start = y0 * w + x0
     for j in range(n_rays):
@@ -119,19 +117,27 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
             end = min(int(scale * da), da)
         off = start
         rem = da // 2
-        for i in range(end + 1):
-            if i > 0:
+        if use_hits:
+            for _ in range(end + 1):
+                flat[off] = _FREE
+                # a cell goes on the list on its first pass: written always, kept then
+                p = passes[off]
+                touched[n_touched] = off
+                n_touched += p == 0
+                passes[off] = p + 1
                 off += step_a
                 rem += db
                 if rem >= da:
                     rem -= da
                     off += step_b
-            flat[off] = _FREE
-            if use_hits:
-                if passes[off] == 0:
-                    touched[n_touched] = off
-                    n_touched += 1
-                passes[off] += 1
+        else:
+            for _ in range(end + 1):
+                flat[off] = _FREE
+                off += step_a
+                rem += db
+                if rem >= da:
+                    rem -= da
+                    off += step_b
     if use_hits:
         for j in range(returns.size):  # a ray ending in a return's cell does not count
             f = returns[j]
@@ -539,10 +545,11 @@ def warm_up() -> None:
     returns = np.array([3], np.int64)
     none8 = np.zeros((0, 0), np.uint8)
     passes = np.zeros(36, np.int32)
+    touched = np.empty(37, np.int64)
     raytrace(data, hits, passes, ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, 3, 0.001, returns, 6,
-             box)
+             box, touched)
     raytrace(data, none8, passes[:0], ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, -1, 0.001,
-             returns[:0], 6, box)
+             returns[:0], 6, box, touched[:0])
     pts = np.array([[0.31, 0.22], [-1.0, 0.3], [0.5, 0.05]])
     grid_cells(pts, 0.25, 0.25, 4.0, 0.0, 0.0, 0.1, 6, 6, True)
     shift(data, 1, -1, np.uint8(0))
