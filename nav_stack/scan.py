@@ -26,6 +26,7 @@ another frame in two ways:
 from __future__ import annotations
 
 import dataclasses
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -74,10 +75,43 @@ def _median_kernel(ranges: NDArray[np.float64], range_min: float, range_max: flo
         out[i] = (buf[(count - 1) // 2] + buf[count // 2]) / 2.0
 
 
+@jit
+def _points_kernel(ranges: NDArray[np.float64], cos_a: NDArray[np.float64],
+                   sin_a: NDArray[np.float64], range_min: float, range_max: float, ox: float,
+                   oy: float, moved: bool, tx: float, ty: float, c: float,
+                   s: float) -> NDArray[np.float64]:
+    """(M, 2) valid returns ``origin + r (cos a, sin a)`` (``cos_a``, ``sin_a``: numpy's,
+    per ray), then with ``moved`` put through the pose ``(tx, ty)``, ``(c, s)`` as
+    :meth:`Pose2D.transform_points` computes it (same operations, same order)."""
+    n = ranges.size
+    m = 0
+    for i in range(n):
+        r = ranges[i]
+        m += np.isfinite(r) and r >= range_min and r <= range_max
+    out = np.empty((m, 2))
+    k = 0
+    for i in range(n):
+        r = ranges[i]
+        if not (np.isfinite(r) and r >= range_min and r <= range_max):
+            continue
+        px = ox + r * cos_a[i]
+        py = oy + r * sin_a[i]
+        if moved:
+            out[k, 0] = tx + c * px - s * py
+            out[k, 1] = ty + s * px + c * py
+        else:
+            out[k, 0] = px
+            out[k, 1] = py
+        k += 1
+    return out
+
+
 def warm_up() -> None:
-    """Compile (or load from numba's cache) the median filter's kernel ahead of use."""
+    """Compile (or load from numba's cache) the scan's kernels ahead of use."""
     r = np.array([1.0, np.nan, 2.0, 1.5, 3.0, 2.5])
     _median_kernel(r, 0.02, 12.0, 5, 3, np.empty(6))
+    for moved in (False, True):
+        _points_kernel(r, r, r, 0.02, 12.0, 0.0, 0.0, moved, 0.0, 0.0, 1.0, 0.0)
 
 
 def _frozen_array(values: ArrayLike, name: str) -> NDArray[np.float64]:
@@ -156,16 +190,37 @@ class LaserScan:
 
     def points(self) -> NDArray[np.float64]:
         """(M, 2) positions of the valid returns in ``frame_id``, in angle order."""
-        keep = self.valid
-        a, r = self.angles[keep], self.ranges[keep]
-        out = np.empty((len(r), 2))
-        out[:, 0] = self.origin[0] + r * np.cos(a)
-        out[:, 1] = self.origin[1] + r * np.sin(a)
-        return out
+        cos_a, sin_a = self._unit()
+        ox, oy = self.origin
+        return _points_kernel(self.ranges, cos_a, sin_a, self.range_min, self.range_max,
+                              ox, oy, False, 0.0, 0.0, 1.0, 0.0)
 
     def points_in(self, pose: Pose2D) -> NDArray[np.float64]:
         """(M, 2) valid returns in the frame ``pose`` lives in (``pose`` = target_T_frame)."""
-        return pose.transform_points(self.points())
+        cos_a, sin_a = self._unit()
+        ox, oy = self.origin
+        theta = float(pose.theta)
+        # pose.transform_points(self.points()), in one pass: the same products and sums
+        return _points_kernel(self.ranges, cos_a, sin_a, self.range_min, self.range_max,
+                              ox, oy, True, float(pose.x), float(pose.y), math.cos(theta),
+                              math.sin(theta))
+
+    def _unit(self) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+        """``cos`` and ``sin`` of every angle (numpy's), made once per scan and shared with
+        the scans made from it with the same angles (:meth:`median_filtered`)."""
+        unit = self.__dict__.get("_cos_sin")
+        if unit is None:
+            unit = (np.cos(self.angles), np.sin(self.angles))
+            for arr in unit:
+                arr.flags.writeable = False
+            object.__setattr__(self, "_cos_sin", unit)
+        return unit
+
+    def __getstate__(self) -> dict[str, Any]:
+        """Pickled without the cached ``cos`` / ``sin`` (made again when needed)."""
+        state = dict(self.__dict__)
+        state.pop("_cos_sin", None)
+        return state
 
     def to_base_link(self, mount: Pose2D) -> NDArray[np.float64]:
         """(M, 2) valid returns in ``base_link``; ``mount`` = base_link_T_lidar_frame."""
