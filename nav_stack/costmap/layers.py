@@ -516,8 +516,11 @@ def observation_from(
     """
     pose = sensor_pose if isinstance(sensor_pose, Pose2D) else _pose(sensor_pose)
     if isinstance(data, LaserScan):
-        origin = pose.transform_points(np.array(data.origin))
-        pts = pose.transform_points(data.points())
+        # pose.transform_points of the scan's origin, in the same float operations
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        sx, sy = data.origin
+        origin = (pose.x + c * sx - s * sy, pose.y + s * sx + c * sy)
+        pts = data.points_in(pose)
         free = np.empty((0, 2))
         if inf_is_valid:
             r = data.ranges
@@ -778,7 +781,14 @@ class ObstacleLayer:
         m = self.master
         # the cells of fpt.rasterise (inside by even-odd, plus the outline), set in
         # one compiled pass
-        poly = np.ascontiguousarray(fpt.transform(footprint, pose), dtype=np.float64)
+        if (isinstance(footprint, np.ndarray) and not footprint.flags.writeable
+                and footprint.dtype == np.float64 and footprint.ndim == 2
+                and footprint.shape[1] == 2 and len(footprint) >= 3):
+            # a costmap's own footprint (checked when it was set, then frozen):
+            # fpt.transform without its copy and checks
+            poly = pose.transform_points(footprint)
+        else:
+            poly = np.ascontiguousarray(fpt.transform(footprint, pose), dtype=np.float64)
         box = self._box
         gx, gy = m.origin
         if kernels.fill_polygon(self.data, poly, float(gx), float(gy), float(m.resolution),
