@@ -50,7 +50,7 @@ F64 = NDArray[np.float64]
 @jit
 def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float, oy: float,
              gx: float, gy: float, res: float, x0: int, y0: int, max_cells: int,
-             backoff: float, returns: I64, lethal_at: int, box: I64, touched: I64) -> int:
+             backoff: float, returns: I64, lethal_at: int, box: I64) -> int:
     """FREE along the rays from cell ``(x0, y0)`` to ``ends`` ((M, 2) world points).
 
     ``data`` (H, W) uint8 is the obstacle layer's grid. ``hits`` (H, W) uint8 and
@@ -58,15 +58,14 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
     is not 0 (marking_confirmations > 1): each ray through a cell takes one unit of
     evidence away, at most two a scan, not counting the rays ending on one of
     ``returns`` (flat cells of the returns, one entry per return); a cell left with
-    ``lethal_at`` units stays LETHAL; ``touched`` (H·W + 1,) int64 is scratch for the
-    cells passed (a list appended without branches). ``max_cells`` < 0: no cap.
-    ``box`` (4,) int64 gets the box of the end cells and the start cell. Returns the
-    number of rays traced (0: nothing was done, ``box`` untouched).
+    ``lethal_at`` units stays LETHAL (the cells passed are found again by a sweep of
+    the rays' box, which holds every line, instead of a list of them). ``max_cells``
+    < 0: no cap. ``box`` (4,) int64 gets the box of the end cells and the start cell.
+    Returns the number of rays traced (0: nothing was done, ``box`` untouched).
     """
     h, w = data.shape
     flat = data.ravel()
     use_hits = hits.size == h * w
-    hflat = hits.ravel()
     end_x = gx + w * res
     end_y = gy + h * res
     n_rays = 0
@@ -98,7 +97,6 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
         bc1, br1 = max(bc1, cx), max(br1, cy)
     if n_rays == 0:
         return 0
-    n_touched = 0
     start = y0 * w + x0
     for j in range(n_rays):
         dx = ex[j] - x0
@@ -120,11 +118,7 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
         if use_hits:
             for _ in range(end + 1):
                 flat[off] = _FREE
-                # a cell goes on the list on its first pass: written always, kept then
-                p = passes[off]
-                touched[n_touched] = off
-                n_touched += p == 0
-                passes[off] = p + 1
+                passes[off] = (passes[off] + 2) | 1  # two per pass, bit 0: passed
                 off += step_a
                 rem += db
                 if rem >= da:
@@ -141,16 +135,23 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
     if use_hits:
         for j in range(returns.size):  # a ray ending in a return's cell does not count
             f = returns[j]
-            if passes[f] > 0:
-                passes[f] -= 1
-        for j in range(n_touched):
-            f = touched[j]
-            n = min(passes[f], 2)
-            passes[f] = 0
-            left = max(np.int32(hflat[f]) - n, 0)
-            hflat[f] = left
-            if left >= lethal_at:
-                flat[f] = _LETHAL
+            if passes[f] > 1:
+                passes[f] -= 2
+        # every cell passed (even if only by rays ending in it): its passes (at most
+        # two) taken from its evidence, LETHAL again if enough is left; the cells are
+        # independent, so a sweep of the box (it holds every line) in selects
+        for r in range(br0, br1 + 1):
+            prow = passes[r * w + bc0:r * w + bc1 + 1]
+            hrow = hits[r, bc0:bc1 + 1]
+            drow = data[r, bc0:bc1 + 1]
+            for c in range(prow.size):
+                p = prow[c]
+                passed = (p & 1) != 0
+                old = np.int32(hrow[c])
+                left = max(old - min(p >> 1, 2), 0)
+                hrow[c] = left if passed else old
+                drow[c] = _LETHAL if passed & (left >= lethal_at) else drow[c]
+                prow[c] = 0
     box[0], box[1], box[2], box[3] = bc0, br0, bc1 + 1, br1 + 1
     return n_rays
 
@@ -545,11 +546,10 @@ def warm_up() -> None:
     returns = np.array([3], np.int64)
     none8 = np.zeros((0, 0), np.uint8)
     passes = np.zeros(36, np.int32)
-    touched = np.empty(37, np.int64)
     raytrace(data, hits, passes, ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, 3, 0.001, returns, 6,
-             box, touched)
+             box)
     raytrace(data, none8, passes[:0], ends, 0.25, 0.25, 0.0, 0.0, 0.1, 2, 2, -1, 0.001,
-             returns[:0], 6, box, touched[:0])
+             returns[:0], 6, box)
     pts = np.array([[0.31, 0.22], [-1.0, 0.3], [0.5, 0.05]])
     grid_cells(pts, 0.25, 0.25, 4.0, 0.0, 0.0, 0.1, 6, 6, True)
     shift(data, 1, -1, np.uint8(0))

@@ -570,10 +570,8 @@ class ObstacleLayer:
         self.last_hit: NDArray[np.float64] | None = None
         # flat cells of the last scan's returns, one entry per return (hits only)
         self._returns: NDArray[np.int64] | None = None
-        # the ray tracer's pass counts per cell (hits only), zero between calls, and
-        # its list of the cells passed (scratch, one more entry than cells)
+        # the ray tracer's pass counts per cell (hits only), zero between calls
         self._passes: NDArray[np.int32] = np.zeros(0, dtype=np.int32)
-        self._touched: NDArray[np.int64] = np.zeros(0, dtype=np.int64)
         self._box = np.zeros(4, dtype=np.int64)  # a box the kernels hand back
         self.master: Any = None
         self.dirty: Box | None = None
@@ -592,7 +590,6 @@ class ObstacleLayer:
             self.hits = np.zeros(master.shape, dtype=np.uint8)
             self.last_hit = np.full(master.shape, -np.inf)
             self._passes = np.zeros(self.data.size, dtype=np.int32)
-            self._touched = np.empty(self.data.size + 1, dtype=np.int64)
         self.dirty = full_box(self.data.shape)
         kernels.warm_up()
 
@@ -706,7 +703,6 @@ class ObstacleLayer:
             returns,
             RETURN_WEIGHT * self.params.marking_confirmations,
             box,
-            self._touched if use_hits else _NO_CELLS,
         )
         if n:
             # a (capped) Bresenham line stays inside the box of its two end cells
