@@ -98,6 +98,7 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
     if n_rays == 0:
         return 0
     start = y0 * w + x0
+    tc0, tr0, tc1, tr1 = x0, y0, x0, y0  # the box of the lines as traced (capped)
     for j in range(n_rays):
         dx = ex[j] - x0
         dy = ey[j] - y0
@@ -116,14 +117,20 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
         off = start
         rem = da // 2
         if use_hits:
+            last = off
             for _ in range(end + 1):
                 flat[off] = _FREE
                 passes[off] = (passes[off] + 2) | 1  # two per pass, bit 0: passed
+                last = off
                 off += step_a
                 rem += db
                 if rem >= da:
                     rem -= da
                     off += step_b
+            # the line lies in the box of its two end cells
+            lr, lc = last // w, last % w
+            tc0, tr0 = min(tc0, lc), min(tr0, lr)
+            tc1, tr1 = max(tc1, lc), max(tr1, lr)
         else:
             for _ in range(end + 1):
                 flat[off] = _FREE
@@ -139,11 +146,11 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
                 passes[f] -= 2
         # every cell passed (even if only by rays ending in it): its passes (at most
         # two) taken from its evidence, LETHAL again if enough is left; the cells are
-        # independent, so a sweep of the box (it holds every line) in selects
-        for r in range(br0, br1 + 1):
-            prow = passes[r * w + bc0:r * w + bc1 + 1]
-            hrow = hits[r, bc0:bc1 + 1]
-            drow = data[r, bc0:bc1 + 1]
+        # independent, so a sweep of the lines' box in selects
+        for r in range(tr0, tr1 + 1):
+            prow = passes[r * w + tc0:r * w + tc1 + 1]
+            hrow = hits[r, tc0:tc1 + 1]
+            drow = data[r, tc0:tc1 + 1]
             for c in range(prow.size):
                 p = prow[c]
                 passed = (p & 1) != 0
@@ -398,6 +405,45 @@ def write_sampled_aligned(dst: U8, costs: U8, cols: I64, rows: I64, c0: int, r0:
 
 
 @jit
+def _edt_stretches(grid: U8, dist_out: NDArray[np.int32], write: bool, rr: int, wc0: int,
+                   lo: int, hi: int, k: int, v: I64, gv: I64, zn: I64, zd: I64, cap: int,
+                   table: U8, threshold: int) -> None:
+    """Row ``rr`` of :func:`edt_inflate` from its envelope ``v[:k + 1]``, stretch by
+    stretch: stretch j is the whole cells x with start_j <= x < start_(j+1), and of
+    those only the ones nearer than ``cap`` are written."""
+    x1 = lo
+    for j in range(k + 1):
+        x0 = x1
+        # ceil(zn / zd); exact: a quotient off an integer is at least 1 / zd from
+        # it, more than its rounding error |zn / zd|·2^-53
+        x1 = min(max(math.ceil(zn[j + 1] / zd[j + 1]), lo), hi) if j < k else hi
+        q = v[j]
+        gq2 = gv[j]
+        room = cap - 1 - gq2
+        if room < 0:
+            continue
+        reach = np.int64(math.sqrt(room))
+        while reach * reach > room:
+            reach -= 1
+        while (reach + 1) * (reach + 1) <= room:
+            reach += 1
+        xa, xb = max(x0, q - reach), min(x1, q + reach + 1)
+        if xb <= xa:
+            continue
+        if not write:
+            for x in range(xa, xb):
+                dist_out[rr, wc0 + x] = (x - q) * (x - q) + gq2
+            continue
+        row = grid[rr, wc0 + xa:wc0 + xb]
+        for i in range(row.size):  # selects, no branches
+            dq = xa + i - q
+            new = table[dq * dq + gq2]
+            old = row[i]
+            unknown = new if new >= threshold else old
+            row[i] = unknown if old == _UNKNOWN else max(old, new)
+
+
+@jit
 def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: int, r0: int,
                 c1: int, r1: int, radius: int, cap: int, table: U8, threshold: int,
                 dist_out: NDArray[np.int32]) -> int:
@@ -503,24 +549,32 @@ def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: 
                 continue  # never below inside the box: leaving it out changes nothing
             k += 1
             v[k], gv[k], fv[k], zn[k], zd[k] = q, gq * gq, fq, num, den
-        if k < 0:
-            # nothing within reach in this row: every cell keeps its value
-            if not write:
-                dist_out[rr, c0:c1] = cap
+        if not write:
+            dist_out[rr, c0:c1] = cap
+        # cells more than radius columns from every parabola's are past cap
+        xa = max(lo, v[0] - radius) if k >= 0 else hi
+        xb = min(hi, v[k] + radius + 1) if k >= 0 else hi
+        if xb <= xa:
+            continue  # nothing within reach in this row: every cell keeps its value
+        if 4 * (k + 1) < xb - xa:
+            # few parabolas for the cells: stretch by stretch, only the cells in reach
+            # (the gaps between sparse obstacles are skipped)
+            _edt_stretches(grid, dist_out, write, rr, wc0, lo, hi, k, v, gv, zn, zd, cap,
+                           table, threshold)
             continue
-        # cell x takes the parabola j with start_j <= x < start_(j+1) (x·zd >= zn,
-        # in integers); where two are equal either gives the same distance
+        # many: one sweep; cell x takes the parabola j with start_j <= x < start_(j+1)
+        # (x·zd >= zn, in integers); where two are equal either gives the same distance
         j = 0
-        for x in range(lo, hi):
+        for x in range(xa, xb):
             while j < k and x * zd[j + 1] >= zn[j + 1]:
                 j += 1
             dq = x - v[j]
-            n_row[x - lo] = min(dq * dq + gv[j], cap)
+            n_row[x - xa] = min(dq * dq + gv[j], cap)
         if not write:
-            dist_out[rr, c0:c1] = n_row
+            dist_out[rr, wc0 + xa:wc0 + xb] = n_row[:xb - xa]
             continue
         # table[cap] is 0 and threshold >= 1: a cell at cap keeps its value
-        row = grid[rr, c0:c1]
+        row = grid[rr, wc0 + xa:wc0 + xb]
         for i in range(row.size):  # selects, no branches
             new = table[n_row[i]]
             old = row[i]
