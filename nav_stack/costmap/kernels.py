@@ -363,18 +363,34 @@ def combine(master: U8, layer: U8, c0: int, r0: int, c1: int, r1: int, use_max: 
 
 
 @jit
-def write_sampled(dst: U8, costs: U8, col_a: F64, col_b: F64, row_a: F64, row_b: F64, c0: int,
-                  r0: int, use_max: bool) -> None:
+def write_sampled(dst: U8, costs: U8, ox: float, oy: float, res: float, c0: int, r0: int,
+                  c1: int, r1: int, tx: float, ty: float, cs: float, sn: float,
+                  use_max: bool) -> None:
     """The rolling static layer's write: map cells sampled at the window's centres.
 
-    Cell (r, c) of the box at ``(c0, r0)`` reads map cell ``(floor(col_a[c] - col_b[r]),
-    floor(row_a[c] + row_b[r]))`` (grid coordinates in map cells, as
-    :meth:`~nav_stack.costmap.layers.StaticLayer.sample` computes them); cells off the
-    map are not written; ``use_max`` keeps the larger of map and master.
+    The centres of box ``(c0, r0, c1, r1)`` of a grid at ``(ox, oy)`` with cells of
+    ``res`` are ``x = ox + (c + 0.5)·res``, ``y = oy + (r + 0.5)·res``; cell (r, c)
+    reads map cell ``(floor(tx + cs·x - sn·y), floor(ty + sn·x + cs·y))`` (grid
+    coordinates in map cells, as :meth:`~nav_stack.costmap.layers.StaticLayer.sample`
+    computes them, term by term); cells off the map are not written; ``use_max``
+    keeps the larger of map and master.
     """
     mh, mw = costs.shape
-    for r in range(row_b.size):
-        for c in range(col_a.size):
+    nc, nr = c1 - c0, r1 - r0
+    col_a = np.empty(nc)
+    row_a = np.empty(nc)
+    for c in range(nc):
+        x = ox + (float(c0 + c) + 0.5) * res
+        col_a[c] = tx + cs * x
+        row_a[c] = ty + sn * x
+    col_b = np.empty(nr)
+    row_b = np.empty(nr)
+    for r in range(nr):
+        y = oy + (float(r0 + r) + 0.5) * res
+        col_b[r] = sn * y
+        row_b[r] = cs * y
+    for r in range(nr):
+        for c in range(nc):
             mc = math.floor(col_a[c] - col_b[r])
             mr = math.floor(row_a[c] + row_b[r])
             if mc < 0 or mc >= mw or mr < 0 or mr >= mh:
@@ -614,9 +630,8 @@ def warm_up() -> None:
     poly = np.array([[0.1, 0.1], [0.4, 0.12], [0.3, 0.45]])
     fill_polygon(data, poly, 0.0, 0.0, 0.1, 0, box)
     combine(data, hits, 0, 0, 6, 6, True)
-    f1 = np.zeros(6)
     i1 = np.zeros(6, np.int64)
-    write_sampled(data, hits, f1, f1, f1, f1, 0, 0, False)
+    write_sampled(data, hits, 0.0, 0.0, 0.1, 0, 0, 6, 6, 0.5, 0.5, 1.0, 0.0, False)
     write_sampled_aligned(data, hits, i1, i1, 0, 0, False)
     table = np.zeros(6, np.uint8)
     data[2, 2] = _LETHAL
@@ -627,7 +642,7 @@ def warm_up() -> None:
     ro = hits.copy()
     ro.flags.writeable = False
     combine(data, ro, 0, 0, 6, 6, True)
-    write_sampled(data, ro, f1, f1, f1, f1, 0, 0, False)
+    write_sampled(data, ro, 0.0, 0.0, 0.1, 0, 0, 6, 6, 0.5, 0.5, 1.0, 0.0, False)
     write_sampled_aligned(data, ro, i1, i1, 0, 0, False)
     table.flags.writeable = False
     edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)

@@ -471,10 +471,10 @@ class StaticLayer:
         res = master.resolution
         ox, oy = master.origin
         m = self.map
-        xs = ox + (np.arange(c0, c1) + 0.5) * res
-        ys = oy + (np.arange(r0, r1) + 0.5) * res
         use_max = bool(self.params.use_maximum)
         if self.frame_in_map is None and m.origin[2] == 0.0:  # axis-aligned: separable
+            xs = ox + (np.arange(c0, c1) + 0.5) * res
+            ys = oy + (np.arange(r0, r1) + 0.5) * res
             cols = np.floor((xs - m.origin[0]) / m.resolution).astype(np.int64)
             rows = np.floor((ys - m.origin[1]) / m.resolution).astype(np.int64)
             kernels.write_sampled_aligned(master.data, self.costs, cols, rows, c0, r0, use_max)
@@ -483,10 +483,8 @@ class StaticLayer:
         if self.frame_in_map is not None:
             t = t @ self.frame_in_map
         c, s = math.cos(t.theta) / m.resolution, math.sin(t.theta) / m.resolution
-        kernels.write_sampled(
-            master.data, self.costs, t.x / m.resolution + c * xs, s * ys,
-            t.y / m.resolution + s * xs, c * ys, c0, r0, use_max,
-        )
+        kernels.write_sampled(master.data, self.costs, float(ox), float(oy), float(res), c0, r0,
+                              c1, r1, t.x / m.resolution, t.y / m.resolution, c, s, use_max)
 
 
 # --------------------------------------------------------------------------- obstacle layer
