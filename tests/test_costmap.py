@@ -906,3 +906,21 @@ def test_layered_costmap_checks_its_input() -> None:
         lc.update(np.zeros((3, 3)), (0, 0), (0, 0, 0))
     with pytest.raises(InputError, match="sensor pose"):
         lc.update(np.zeros((3, 2)), (0, np.nan), (0, 0, 0))
+
+
+@pytest.mark.parametrize("density", [0.002, 0.02, 0.2, 0.6])
+def test_bounded_inflation_equals_scipy_at_any_density(density) -> None:
+    """The compiled inflation (rows by stretches where obstacles are sparse, in one
+    sweep where they are dense) gives SciPy's costs in random boxes, unknown cells too."""
+    rng = np.random.default_rng(int(density * 1000))
+    for _ in range(12):
+        h, w = (int(v) for v in rng.integers(20, 90, 2))
+        costs = rng.choice(np.array([0, 0, 0, 40, 255], np.uint8), size=(h, w))
+        costs[rng.random((h, w)) < density] = 254
+        c0, c1 = sorted(int(v) for v in rng.integers(0, w, 2))
+        r0, r1 = sorted(int(v) for v in rng.integers(0, h, 2))
+        box = (c0, r0, c1 + 1, r1 + 1)
+        unknown = bool(rng.random() < 0.5)
+        a, b = (inflate(costs, 0.05, 0.4, 0.12, 4.0, inflate_unknown=unknown, box=box,
+                        engine=e) for e in ("numba", "scipy"))
+        np.testing.assert_array_equal(a, b)

@@ -46,3 +46,30 @@ def test_a_lone_outlier_goes_and_an_edge_keeps_its_range():
     out = LaserScan(0.0, np.linspace(0.0, 1.0, 20), r).median_filtered(5).ranges
     assert out[5] == 2.0
     assert out[12] == 1.0 and out[3] == 2.0
+
+
+def test_points_are_the_valid_returns_through_the_pose_bit_for_bit():
+    """points() and points_in() (one compiled pass, cos/sin kept per scan) give what
+    the numpy formula and Pose2D.transform_points give, and a filtered copy too."""
+    from nav_stack.geometry import Pose2D
+
+    rng = np.random.default_rng(7)
+    n = 450
+    a = np.sort(rng.uniform(-math.pi, math.pi, n))
+    r = rng.uniform(0.0, 13.0, n)
+    r[rng.random(n) < 0.2] = np.nan
+    r[:3] = [np.inf, -1.0, 0.01]  # not returns: infinite, negative, below range_min
+    scan = LaserScan(0.0, a, r, origin=(0.0958, -0.01))
+    keep = np.isfinite(r) & (r >= scan.range_min) & (r <= scan.range_max)
+    expected = np.stack([0.0958 + r[keep] * np.cos(a[keep]),
+                         -0.01 + r[keep] * np.sin(a[keep])], axis=1)
+    np.testing.assert_array_equal(scan.points(), expected)
+    pose = Pose2D(1.5, -2.0, 2.9)
+    np.testing.assert_array_equal(scan.points_in(pose), pose.transform_points(expected))
+    filtered = scan.median_filtered(5)
+    np.testing.assert_array_equal(
+        filtered.points_in(pose),
+        pose.transform_points(LaserScan(0.0, a, filtered.ranges,
+                                        origin=scan.origin).points()),
+    )
+    assert LaserScan(0.0, a, np.full(n, np.nan)).points().shape == (0, 2)
