@@ -58,19 +58,18 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
     is not 0 (marking_confirmations > 1): each ray through a cell takes one unit of
     evidence away, at most two a scan, not counting the rays ending on one of
     ``returns`` (flat cells of the returns, one entry per return); a cell left with
-    ``lethal_at`` units stays LETHAL. ``max_cells`` < 0: no cap. ``box`` (4,) int64
-    gets the box of the end cells and the start cell. Returns the number of rays
-    traced (0: nothing was done, ``box`` untouched).
+    ``lethal_at`` units stays LETHAL (the cells passed are found again by a sweep of
+    the rays' box, which holds every line, instead of a list of them). ``max_cells``
+    < 0: no cap. ``box`` (4,) int64 gets the box of the end cells and the start cell.
+    Returns the number of rays traced (0: nothing was done, ``box`` untouched).
     """
     h, w = data.shape
     flat = data.ravel()
     use_hits = hits.size == h * w
-    hflat = hits.ravel()
     end_x = gx + w * res
     end_y = gy + h * res
     n_rays = 0
     bc0, br0, bc1, br1 = x0, y0, x0, y0
-    total = 0
     ex = np.empty(ends.shape[0], np.int64)
     ey = np.empty(ends.shape[0], np.int64)
     for j in range(ends.shape[0]):
@@ -96,12 +95,10 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
         n_rays += 1
         bc0, br0 = min(bc0, cx), min(br0, cy)
         bc1, br1 = max(bc1, cx), max(br1, cy)
-        total += max(abs(cx - x0), abs(cy - y0)) + 1
     if n_rays == 0:
         return 0
-    touched = np.empty(total if use_hits else 0, np.int64)
-    n_touched = 0
     start = y0 * w + x0
+    tc0, tr0, tc1, tr1 = x0, y0, x0, y0  # the box of the lines as traced (capped)
     for j in range(n_rays):
         dx = ex[j] - x0
         dy = ey[j] - y0
@@ -119,32 +116,49 @@ def raytrace(data: U8, hits: U8, passes: NDArray[np.int32], ends: F64, ox: float
             end = min(int(scale * da), da)
         off = start
         rem = da // 2
-        for i in range(end + 1):
-            if i > 0:
+        if use_hits:
+            last = off
+            for _ in range(end + 1):
+                flat[off] = _FREE
+                passes[off] = (passes[off] + 2) | 1  # two per pass, bit 0: passed
+                last = off
                 off += step_a
                 rem += db
                 if rem >= da:
                     rem -= da
                     off += step_b
-            flat[off] = _FREE
-            if use_hits:
-                if passes[off] == 0:
-                    touched[n_touched] = off
-                    n_touched += 1
-                passes[off] += 1
+            # the line lies in the box of its two end cells
+            lr, lc = last // w, last % w
+            tc0, tr0 = min(tc0, lc), min(tr0, lr)
+            tc1, tr1 = max(tc1, lc), max(tr1, lr)
+        else:
+            for _ in range(end + 1):
+                flat[off] = _FREE
+                off += step_a
+                rem += db
+                if rem >= da:
+                    rem -= da
+                    off += step_b
     if use_hits:
         for j in range(returns.size):  # a ray ending in a return's cell does not count
             f = returns[j]
-            if passes[f] > 0:
-                passes[f] -= 1
-        for j in range(n_touched):
-            f = touched[j]
-            n = min(passes[f], 2)
-            passes[f] = 0
-            left = max(np.int32(hflat[f]) - n, 0)
-            hflat[f] = left
-            if left >= lethal_at:
-                flat[f] = _LETHAL
+            if passes[f] > 1:
+                passes[f] -= 2
+        # every cell passed (even if only by rays ending in it): its passes (at most
+        # two) taken from its evidence, LETHAL again if enough is left; the cells are
+        # independent, so a sweep of the lines' box in selects
+        for r in range(tr0, tr1 + 1):
+            prow = passes[r * w + tc0:r * w + tc1 + 1]
+            hrow = hits[r, tc0:tc1 + 1]
+            drow = data[r, tc0:tc1 + 1]
+            for c in range(prow.size):
+                p = prow[c]
+                passed = (p & 1) != 0
+                old = np.int32(hrow[c])
+                left = max(old - min(p >> 1, 2), 0)
+                hrow[c] = left if passed else old
+                drow[c] = _LETHAL if passed & (left >= lethal_at) else drow[c]
+                prow[c] = 0
     box[0], box[1], box[2], box[3] = bc0, br0, bc1 + 1, br1 + 1
     return n_rays
 
@@ -349,18 +363,34 @@ def combine(master: U8, layer: U8, c0: int, r0: int, c1: int, r1: int, use_max: 
 
 
 @jit
-def write_sampled(dst: U8, costs: U8, col_a: F64, col_b: F64, row_a: F64, row_b: F64, c0: int,
-                  r0: int, use_max: bool) -> None:
+def write_sampled(dst: U8, costs: U8, ox: float, oy: float, res: float, c0: int, r0: int,
+                  c1: int, r1: int, tx: float, ty: float, cs: float, sn: float,
+                  use_max: bool) -> None:
     """The rolling static layer's write: map cells sampled at the window's centres.
 
-    Cell (r, c) of the box at ``(c0, r0)`` reads map cell ``(floor(col_a[c] - col_b[r]),
-    floor(row_a[c] + row_b[r]))`` (grid coordinates in map cells, as
-    :meth:`~nav_stack.costmap.layers.StaticLayer.sample` computes them); cells off the
-    map are not written; ``use_max`` keeps the larger of map and master.
+    The centres of box ``(c0, r0, c1, r1)`` of a grid at ``(ox, oy)`` with cells of
+    ``res`` are ``x = ox + (c + 0.5)·res``, ``y = oy + (r + 0.5)·res``; cell (r, c)
+    reads map cell ``(floor(tx + cs·x - sn·y), floor(ty + sn·x + cs·y))`` (grid
+    coordinates in map cells, as :meth:`~nav_stack.costmap.layers.StaticLayer.sample`
+    computes them, term by term); cells off the map are not written; ``use_max``
+    keeps the larger of map and master.
     """
     mh, mw = costs.shape
-    for r in range(row_b.size):
-        for c in range(col_a.size):
+    nc, nr = c1 - c0, r1 - r0
+    col_a = np.empty(nc)
+    row_a = np.empty(nc)
+    for c in range(nc):
+        x = ox + (float(c0 + c) + 0.5) * res
+        col_a[c] = tx + cs * x
+        row_a[c] = ty + sn * x
+    col_b = np.empty(nr)
+    row_b = np.empty(nr)
+    for r in range(nr):
+        y = oy + (float(r0 + r) + 0.5) * res
+        col_b[r] = sn * y
+        row_b[r] = cs * y
+    for r in range(nr):
+        for c in range(nc):
             mc = math.floor(col_a[c] - col_b[r])
             mr = math.floor(row_a[c] + row_b[r])
             if mc < 0 or mc >= mw or mr < 0 or mr >= mh:
@@ -388,6 +418,45 @@ def write_sampled_aligned(dst: U8, costs: U8, cols: I64, rows: I64, c0: int, r0:
             if use_max:
                 v = max(v, dst[r0 + r, c0 + c])
             dst[r0 + r, c0 + c] = v
+
+
+@jit
+def _edt_stretches(grid: U8, dist_out: NDArray[np.int32], write: bool, rr: int, wc0: int,
+                   lo: int, hi: int, k: int, v: I64, gv: I64, zn: I64, zd: I64, cap: int,
+                   table: U8, threshold: int) -> None:
+    """Row ``rr`` of :func:`edt_inflate` from its envelope ``v[:k + 1]``, stretch by
+    stretch: stretch j is the whole cells x with start_j <= x < start_(j+1), and of
+    those only the ones nearer than ``cap`` are written."""
+    x1 = lo
+    for j in range(k + 1):
+        x0 = x1
+        # ceil(zn / zd); exact: a quotient off an integer is at least 1 / zd from
+        # it, more than its rounding error |zn / zd|·2^-53
+        x1 = min(max(math.ceil(zn[j + 1] / zd[j + 1]), lo), hi) if j < k else hi
+        q = v[j]
+        gq2 = gv[j]
+        room = cap - 1 - gq2
+        if room < 0:
+            continue
+        reach = np.int64(math.sqrt(room))
+        while reach * reach > room:
+            reach -= 1
+        while (reach + 1) * (reach + 1) <= room:
+            reach += 1
+        xa, xb = max(x0, q - reach), min(x1, q + reach + 1)
+        if xb <= xa:
+            continue
+        if not write:
+            for x in range(xa, xb):
+                dist_out[rr, wc0 + x] = (x - q) * (x - q) + gq2
+            continue
+        row = grid[rr, wc0 + xa:wc0 + xb]
+        for i in range(row.size):  # selects, no branches
+            dq = xa + i - q
+            new = table[dq * dq + gq2]
+            old = row[i]
+            unknown = new if new >= threshold else old
+            row[i] = unknown if old == _UNKNOWN else max(old, new)
 
 
 @jit
@@ -465,19 +534,19 @@ def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: 
     # parabola's start is kept as a fraction zn / zd (where it meets the one before),
     # compared by cross-multiplying, so the envelope needs no division
     v = np.empty(ww + 1, np.int64)  # the envelope's columns
+    gv = np.empty(ww + 1, np.int64)  # their g(q)²
     fv = np.empty(ww + 1, np.int64)  # their q² + g(q)²
     zn = np.empty(ww + 1, np.int64)  # where each starts to be the lowest: zn / zd
     zd = np.empty(ww + 1, np.int64)
     write = dist_out.size == 0
     lo, hi = c0 - wc0, c1 - wc0
+    n_row = np.empty(hi - lo, np.int64)  # the row's distances, cut at cap
     for r in range(r0 - wr0, r1 - wr0):
         rr = wr0 + r
-        if not write:
-            for x in range(lo, hi):
-                dist_out[rr, wc0 + x] = cap
+        grow = g[r]
         k = -1
         for q in range(ww):
-            gq = np.int64(g[r, q])
+            gq = np.int64(grow[q])
             if gq >= far:
                 continue
             fq = q * q + gq * gq
@@ -495,48 +564,51 @@ def edt_inflate(grid: U8, base: U8, wc0: int, wr0: int, wc1: int, wr1: int, c0: 
             if k >= 0 and num >= (hi - 1) * den:
                 continue  # never below inside the box: leaving it out changes nothing
             k += 1
-            v[k], fv[k], zn[k], zd[k] = q, fq, num, den
-        if k < 0:
+            v[k], gv[k], fv[k], zn[k], zd[k] = q, gq * gq, fq, num, den
+        if not write:
+            dist_out[rr, c0:c1] = cap
+        # cells more than radius columns from every parabola's are past cap
+        xa = max(lo, v[0] - radius) if k >= 0 else hi
+        xb = min(hi, v[k] + radius + 1) if k >= 0 else hi
+        if xb <= xa:
             continue  # nothing within reach in this row: every cell keeps its value
-        # stretch j: the whole cells x with start_j <= x < start_(j+1); a cell where
-        # two parabolas are equal may take either
-        x1 = lo
-        for j in range(k + 1):
-            x0 = x1
-            # ceil(zn / zd); exact: a quotient off an integer is at least 1 / zd from
-            # it, more than its rounding error |zn / zd|·2^-53
-            x1 = min(max(math.ceil(zn[j + 1] / zd[j + 1]), lo), hi) if j < k else hi
-            # the cells of this stretch nearer than cap
-            q = v[j]
-            gq2 = fv[j] - q * q
-            room = cap - 1 - gq2
-            if room < 0:
-                continue
-            reach = np.int64(math.sqrt(room))
-            while reach * reach > room:
-                reach -= 1
-            while (reach + 1) * (reach + 1) <= room:
-                reach += 1
-            xa, xb = max(x0, q - reach), min(x1, q + reach + 1)
-            if xb <= xa:
-                continue
-            if not write:
-                for x in range(xa, xb):
-                    dist_out[rr, wc0 + x] = (x - q) * (x - q) + gq2
-                continue
-            row = grid[rr, wc0 + xa:wc0 + xb]
-            for i in range(row.size):  # selects, no branches
-                dq = xa + i - q
-                new = table[dq * dq + gq2]
-                old = row[i]
-                unknown = new if new >= threshold else old
-                row[i] = unknown if old == _UNKNOWN else max(old, new)
+        if 4 * (k + 1) < xb - xa:
+            # few parabolas for the cells: stretch by stretch, only the cells in reach
+            # (the gaps between sparse obstacles are skipped)
+            _edt_stretches(grid, dist_out, write, rr, wc0, lo, hi, k, v, gv, zn, zd, cap,
+                           table, threshold)
+            continue
+        # many: one sweep; cell x takes the parabola j with start_j <= x < start_(j+1)
+        # (x·zd >= zn, in integers); where two are equal either gives the same distance
+        j = 0
+        for x in range(xa, xb):
+            while j < k and x * zd[j + 1] >= zn[j + 1]:
+                j += 1
+            dq = x - v[j]
+            n_row[x - xa] = min(dq * dq + gv[j], cap)
+        if not write:
+            dist_out[rr, wc0 + xa:wc0 + xb] = n_row[:xb - xa]
+            continue
+        # table[cap] is 0 and threshold >= 1: a cell at cap keeps its value
+        row = grid[rr, wc0 + xa:wc0 + xb]
+        for i in range(row.size):  # selects, no branches
+            new = table[n_row[i]]
+            old = row[i]
+            unknown = new if new >= threshold else old
+            row[i] = unknown if old == _UNKNOWN else max(old, new)
     return 1
 
 
 @once
 def warm_up() -> None:
-    """Compile (or load from numba's cache) every kernel on tiny grids, once per process."""
+    """Compile (or load from numba's cache) every kernel on tiny grids, once per process.
+
+    The scan's median filter (:mod:`nav_stack.scan`) is warmed here too: every scan
+    that feeds the costmaps is filtered, and the costmaps are made before the control
+    loop runs."""
+    from nav_stack import scan
+
+    scan.warm_up()
     data = np.zeros((6, 6), np.uint8)
     hits = np.zeros((6, 6), np.uint8)
     box = np.zeros(4, np.int64)
@@ -558,9 +630,8 @@ def warm_up() -> None:
     poly = np.array([[0.1, 0.1], [0.4, 0.12], [0.3, 0.45]])
     fill_polygon(data, poly, 0.0, 0.0, 0.1, 0, box)
     combine(data, hits, 0, 0, 6, 6, True)
-    f1 = np.zeros(6)
     i1 = np.zeros(6, np.int64)
-    write_sampled(data, hits, f1, f1, f1, f1, 0, 0, False)
+    write_sampled(data, hits, 0.0, 0.0, 0.1, 0, 0, 6, 6, 0.5, 0.5, 1.0, 0.0, False)
     write_sampled_aligned(data, hits, i1, i1, 0, 0, False)
     table = np.zeros(6, np.uint8)
     data[2, 2] = _LETHAL
@@ -571,7 +642,7 @@ def warm_up() -> None:
     ro = hits.copy()
     ro.flags.writeable = False
     combine(data, ro, 0, 0, 6, 6, True)
-    write_sampled(data, ro, f1, f1, f1, f1, 0, 0, False)
+    write_sampled(data, ro, 0.0, 0.0, 0.1, 0, 0, 6, 6, 0.5, 0.5, 1.0, 0.0, False)
     write_sampled_aligned(data, ro, i1, i1, 0, 0, False)
     table.flags.writeable = False
     edt_inflate(data, none8, 0, 0, 6, 6, 1, 1, 5, 5, 2, 5, table, 253, no_dist)

@@ -471,10 +471,10 @@ class StaticLayer:
         res = master.resolution
         ox, oy = master.origin
         m = self.map
-        xs = ox + (np.arange(c0, c1) + 0.5) * res
-        ys = oy + (np.arange(r0, r1) + 0.5) * res
         use_max = bool(self.params.use_maximum)
         if self.frame_in_map is None and m.origin[2] == 0.0:  # axis-aligned: separable
+            xs = ox + (np.arange(c0, c1) + 0.5) * res
+            ys = oy + (np.arange(r0, r1) + 0.5) * res
             cols = np.floor((xs - m.origin[0]) / m.resolution).astype(np.int64)
             rows = np.floor((ys - m.origin[1]) / m.resolution).astype(np.int64)
             kernels.write_sampled_aligned(master.data, self.costs, cols, rows, c0, r0, use_max)
@@ -483,10 +483,8 @@ class StaticLayer:
         if self.frame_in_map is not None:
             t = t @ self.frame_in_map
         c, s = math.cos(t.theta) / m.resolution, math.sin(t.theta) / m.resolution
-        kernels.write_sampled(
-            master.data, self.costs, t.x / m.resolution + c * xs, s * ys,
-            t.y / m.resolution + s * xs, c * ys, c0, r0, use_max,
-        )
+        kernels.write_sampled(master.data, self.costs, float(ox), float(oy), float(res), c0, r0,
+                              c1, r1, t.x / m.resolution, t.y / m.resolution, c, s, use_max)
 
 
 # --------------------------------------------------------------------------- obstacle layer
@@ -516,8 +514,11 @@ def observation_from(
     """
     pose = sensor_pose if isinstance(sensor_pose, Pose2D) else _pose(sensor_pose)
     if isinstance(data, LaserScan):
-        origin = pose.transform_points(np.array(data.origin))
-        pts = pose.transform_points(data.points())
+        # pose.transform_points of the scan's origin, in the same float operations
+        c, s = math.cos(pose.theta), math.sin(pose.theta)
+        sx, sy = data.origin
+        origin = (pose.x + c * sx - s * sy, pose.y + s * sx + c * sy)
+        pts = data.points_in(pose)
         free = np.empty((0, 2))
         if inf_is_valid:
             r = data.ranges
@@ -774,7 +775,14 @@ class ObstacleLayer:
         m = self.master
         # the cells of fpt.rasterise (inside by even-odd, plus the outline), set in
         # one compiled pass
-        poly = np.ascontiguousarray(fpt.transform(footprint, pose), dtype=np.float64)
+        if (isinstance(footprint, np.ndarray) and not footprint.flags.writeable
+                and footprint.dtype == np.float64 and footprint.ndim == 2
+                and footprint.shape[1] == 2 and len(footprint) >= 3):
+            # a costmap's own footprint (checked when it was set, then frozen):
+            # fpt.transform without its copy and checks
+            poly = pose.transform_points(footprint)
+        else:
+            poly = np.ascontiguousarray(fpt.transform(footprint, pose), dtype=np.float64)
         box = self._box
         gx, gy = m.origin
         if kernels.fill_polygon(self.data, poly, float(gx), float(gy), float(m.resolution),
