@@ -68,18 +68,20 @@ def edge_distance(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.float64]:
 
     The projection of ``p`` on edge ``a -> b`` is ``a + t·(b - a)`` with
     ``t = clip((p - a)·(b - a) / |b - a|², 0, 1)``; the distance is the least over edges.
+    A zero-length edge is its vertex; a point with a NaN coordinate is NaN away. The
+    loop over points and edges is a compiled kernel (the simulator's people and the
+    unmapped-points test call it every cycle); it does numpy's operations in numpy's
+    order, so it gives the vectorised formula's results bit for bit.
     """
-    poly = as_polygon(polygon, "polygon")
+    poly = np.ascontiguousarray(as_polygon(polygon, "polygon"))
     p = np.asarray(pts, dtype=float)
-    px, py = p[..., 0, None], p[..., 1, None]
-    ax, ay = poly[:, 0], poly[:, 1]
-    dx = np.roll(ax, -1) - ax
-    dy = np.roll(ay, -1) - ay
-    len_sq = dx * dx + dy * dy
-    with np.errstate(invalid="ignore", divide="ignore"):
-        t = ((px - ax) * dx + (py - ay) * dy) / len_sq
-    t = np.where(len_sq > 0.0, np.clip(t, 0.0, 1.0), 0.0)  # a zero-length edge is its vertex
-    return np.sqrt(((px - ax - t * dx) ** 2 + (py - ay - t * dy) ** 2).min(axis=-1))
+    shape = p.shape[:-1]
+    flat = np.ascontiguousarray(p.reshape(-1, 2))
+    out = np.empty(len(flat))
+    if len(flat):
+        warm_up()
+        _edge_distance_kernel(poly, flat, out)
+    return out.reshape(shape)
 
 
 def signed_distance(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.float64]:
@@ -169,10 +171,41 @@ def polygon_contains(polygon: ArrayLike, pts: ArrayLike) -> NDArray[np.bool_]:
 
 @once
 def warm_up() -> None:
-    """Compile the point-in-polygon kernel (or load it from numba's cache) once, ahead
-    of a control tick."""
-    _contains_kernel(np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]]), np.zeros((1, 2)),
-                     np.zeros(1, dtype=bool))
+    """Compile the point-in-polygon and edge-distance kernels (or load them from
+    numba's cache) once, ahead of a control tick."""
+    tri = np.array([[0.0, 0.0], [1.0, 0.0], [0.0, 1.0]])
+    _contains_kernel(tri, np.zeros((1, 2)), np.zeros(1, dtype=bool))
+    _edge_distance_kernel(tri, np.zeros((1, 2)), np.zeros(1))
+
+
+@jit
+def _edge_distance_kernel(poly, p, out):
+    n = poly.shape[0]
+    for m in range(p.shape[0]):
+        px, py = p[m, 0], p[m, 1]
+        best = np.inf
+        nan = False
+        for k in range(n):
+            ax, ay = poly[k, 0], poly[k, 1]
+            j = k + 1 if k + 1 < n else 0
+            dx = poly[j, 0] - ax
+            dy = poly[j, 1] - ay
+            len_sq = dx * dx + dy * dy
+            t = 0.0
+            if len_sq > 0.0:
+                t = ((px - ax) * dx + (py - ay) * dy) / len_sq
+                if t < 0.0:
+                    t = 0.0
+                elif t > 1.0:
+                    t = 1.0
+            ex = px - ax - t * dx
+            ey = py - ay - t * dy
+            d2 = ex * ex + ey * ey
+            if d2 != d2:
+                nan = True
+            elif d2 < best:
+                best = d2
+        out[m] = np.nan if nan else math.sqrt(best)
 
 
 @jit

@@ -269,3 +269,37 @@ def test_footprint_masks() -> None:
         assert {tuple(c) for c in padded} == {tuple(c) for c in masks.offsets[k]}
     with pytest.raises(InputError, match="resolution"):
         fpt.FootprintMasks(ROBOT, 0.0)
+
+
+def _edge_distance_numpy(poly, p):
+    """The vectorised formula that the compiled edge distance must equal bit for bit."""
+    poly, p = np.asarray(poly, float), np.asarray(p, float)
+    px, py = p[..., 0, None], p[..., 1, None]
+    ax, ay = poly[:, 0], poly[:, 1]
+    dx, dy = np.roll(ax, -1) - ax, np.roll(ay, -1) - ay
+    len_sq = dx * dx + dy * dy
+    with np.errstate(invalid="ignore", divide="ignore"):
+        t = ((px - ax) * dx + (py - ay) * dy) / len_sq
+    t = np.where(len_sq > 0.0, np.clip(t, 0.0, 1.0), 0.0)
+    return np.sqrt(((px - ax - t * dx) ** 2 + (py - ay - t * dy) ** 2).min(axis=-1))
+
+
+def test_the_compiled_edge_distance_equals_the_vectorised_formula_bit_for_bit():
+    from nav_stack.footprint import edge_distance
+
+    rng = np.random.default_rng(7)
+    for k in range(400):
+        n = int(rng.integers(3, 10))
+        poly = rng.normal(0.0, 1.0, (n, 2))
+        if k % 4 == 0:
+            poly = np.round(poly * 4) / 4  # grid corners, collinear runs
+            poly[1] = poly[0]  # and a zero-length edge
+        pts = rng.normal(0.0, 1.5, (int(rng.integers(1, 40)), 2))
+        pts[0] = poly[int(rng.integers(n))]  # on a vertex
+        if k % 9 == 0:
+            pts[-1] = [np.nan, 0.3]
+        got, want = edge_distance(poly, pts), _edge_distance_numpy(poly, pts)
+        assert np.array_equal(got, want, equal_nan=True), k
+    square = [[0, 0], [1, 0], [1, 1], [0, 1]]
+    assert edge_distance(square, np.zeros((3, 4, 2))).shape == (3, 4)
+    assert float(edge_distance(square, [0.5, 0.2])) == pytest.approx(0.2)

@@ -940,3 +940,20 @@ def test_a_person_who_leaves_is_gone_for_the_lidar_and_for_collisions() -> None:
     assert p.turned_back(5.5) is None  # gone: nobody to turn back
     back = p.turned_back(3.0)  # turned back before the end: leaves where they came from
     assert back.mode == "leave" and np.allclose(back.path[-1], (2.0, 5.0))
+
+
+def test_points_in_polygon_equals_the_vectorised_even_odd_formula() -> None:
+    rng = np.random.default_rng(3)
+    for k in range(300):
+        poly = rng.normal(0.0, 1.0, (int(rng.integers(3, 10)), 2))
+        if k % 3 == 0:
+            poly = np.round(poly * 4) / 4  # horizontal edges, points on edges below
+        pts = np.round(rng.normal(0.0, 1.5, (40, 2)) * 4) / 4
+        a, b = poly[None], np.roll(poly, -1, axis=0)[None]
+        px, py = pts[:, 0:1], pts[:, 1:2]
+        with np.errstate(divide="ignore", invalid="ignore"):
+            x_cross = a[..., 0] + (py - a[..., 1]) * (b[..., 0] - a[..., 0]) / (
+                b[..., 1] - a[..., 1])
+        want = np.count_nonzero(((a[..., 1] > py) != (b[..., 1] > py)) & (px < x_cross),
+                                axis=1) % 2 == 1
+        assert np.array_equal(points_in_polygon(pts, poly), want), k

@@ -58,6 +58,7 @@ from nav_stack.config.yamlio import read_yaml
 from nav_stack.errors import ConfigError, MapError
 from nav_stack.geometry import Pose2D
 from nav_stack.maps import OCCUPIED, OccupancyGrid, load_map
+from nav_stack.planner.search import jit
 
 #: Cells with this value or more (or negative: unknown) block the robot and the rays.
 BLOCKING_VALUE = 50
@@ -90,19 +91,32 @@ def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_
     """(M,) True for the points inside ``polygon`` (even-odd rule, vectorised).
 
     A horizontal ray from each point to +x crosses the edges whose end points lie on
-    both sides of the point's y; the point is inside when the count is odd.
+    both sides of the point's y; the point is inside when the count is odd. An edge
+    from ``a`` to ``b`` is crossed when it straddles and
+    ``x < a_x + (y - a_y)·(b_x - a_x) / (b_y - a_y)``, computed in that order (a
+    compiled loop: the people check it every PLC cycle near the robot).
     """
-    pts = np.asarray(points, dtype=float).reshape(-1, 2)
-    poly = _as_polygon(polygon)
-    a = poly[None, :, :]
-    b = np.roll(poly, -1, axis=0)[None, :, :]
-    px = pts[:, 0:1]
-    py = pts[:, 1:2]
-    straddle = (a[..., 1] > py) != (b[..., 1] > py)
-    with np.errstate(divide="ignore", invalid="ignore"):
-        x_cross = a[..., 0] + (py - a[..., 1]) * (b[..., 0] - a[..., 0]) / (b[..., 1] - a[..., 1])
-    crossings = straddle & (px < x_cross)
-    return (np.count_nonzero(crossings, axis=1) % 2) == 1
+    pts = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
+    poly = np.ascontiguousarray(_as_polygon(polygon))
+    inside = np.zeros(len(pts), dtype=bool)
+    if len(pts):
+        _even_odd_kernel(poly, pts, inside)
+    return inside
+
+
+@jit
+def _even_odd_kernel(poly, pts, inside):
+    n = poly.shape[0]
+    for m in range(pts.shape[0]):
+        px, py = pts[m, 0], pts[m, 1]
+        odd = False
+        for k in range(n):
+            ax, ay = poly[k, 0], poly[k, 1]
+            j = k + 1 if k + 1 < n else 0
+            bx, by = poly[j, 0], poly[j, 1]
+            if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
+                odd = not odd
+        inside[m] = odd
 
 
 def distance_to_polygon_edges(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.float64]:
