@@ -443,3 +443,36 @@ def test_twin_as_frame_source() -> None:
     twin.restore()
     assert twin.latest().seq == 3
     assert CameraTwin([code], CAM).health is CameraHealth.OFFLINE
+
+
+def test_a_twin_frame_is_painted_when_read_and_reading_order_changes_no_frame() -> None:
+    """Frames are fixed when taken: painting them later, out of order, on another
+    thread or never changes none of the others' pixels."""
+    code = FloorCode("initial_pos 0 0 0", Pose2D(0.02, 0.01, 0.3), 0.06)
+
+    def frames(read_now: bool):
+        clock, pose = SimClock(), {"robot": Pose2D()}
+        twin = CameraTwin([code], CAM, seed=4, pose_source=lambda: pose["robot"],
+                          clock=clock, velocity_source=lambda: (0.2, 0.1))
+        out = []
+        for k in range(6):
+            pose["robot"] = Pose2D(0.01 * k, 0.0, 0.02 * k)
+            frame = twin.latest()
+            if read_now:
+                frame.image  # noqa: B018 - painted at once, on this thread
+            out.append(frame)
+            clock.advance(1 / twin.fps)
+        return out
+
+    eager, lazy = frames(True), frames(False)
+    assert all(f._image is None for f in lazy)  # nothing painted before it is read
+    painted = {}
+    worker = threading.Thread(target=lambda: painted.update({4: lazy[4].image}))
+    worker.start()
+    worker.join()
+    for k in (5, 1, 3):  # out of order; 0 and 2 are never painted
+        painted[k] = lazy[k].image
+    assert lazy[0]._image is None and lazy[2]._image is None
+    for k, image in painted.items():
+        assert np.array_equal(image, eager[k].image), k
+    assert lazy[1].image is painted[1]  # painted once

@@ -35,6 +35,7 @@ renders a new frame at the camera's rate.
 from __future__ import annotations
 
 import math
+import threading
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
 from typing import Protocol, runtime_checkable
@@ -180,6 +181,7 @@ class CameraTwin:
         self._frame: Frame | None = None
         self._frame_index: int | None = None
         self._seq = 0
+        self._lock = threading.RLock()  # the caches below, for a painting thread
 
     # -- rendering -------------------------------------------------------------------
     def _make_floor(self, level: float, contrast: float) -> np.ndarray:
@@ -298,16 +300,41 @@ class CameraTwin:
         ``robot_pose`` is the true ``map_T_base_link`` at mid-exposure; ``velocity``
         the robot's (v m/s, ω rad/s) for motion blur.
         """
+        return self._paint(self._shoot(robot_pose, velocity, exposure))
+
+    def _shoot(self, robot_pose: Pose2D, velocity: tuple[float, float],
+               exposure: float | None) -> _Shot:
+        """What a frame taken now depends on: the pose, the speeds, the codes in view
+        and its draw of the noise (the random stream is used here, in frame order, so
+        when and whether the pixels are made changes no frame)."""
         exposure = self.exposure if exposure is None else float(exposure)
-        codes = self.codes_in_view(robot_pose)
-        base = self._bare_floor()
-        strip = self._code_rows(codes, robot_pose, velocity, exposure) if codes else None
+        with self._lock:
+            codes = tuple(self.codes_in_view(robot_pose))
         noise = None
         if self.noise_std > 0:
-            bank = self._noise[int(self._rng.integers(len(self._noise)))]
+            bank = int(self._rng.integers(len(self._noise)))
             dy, dx = (int(i) for i in self._rng.integers(0, 32, 2))
+            noise = (bank, dy, dx)
+        return _Shot(robot_pose, (float(velocity[0]), float(velocity[1])), exposure,
+                     codes, noise)
+
+    def _paint(self, shot: _Shot) -> np.ndarray:
+        """The pixels of ``shot`` (thread-safe: the decode thread paints the frames it
+        reads)."""
+        with self._lock:
+            return self._paint_locked(shot)
+
+    def _paint_locked(self, shot: _Shot) -> np.ndarray:
+        codes, robot_pose, velocity = shot.codes, shot.pose, shot.velocity
+        base = self._bare_floor()
+        strip = (self._code_rows(codes, robot_pose, velocity, shot.exposure)
+                 if codes else None)
+        noise = None
+        if shot.noise is not None:
+            bank, dy, dx = shot.noise
             h, w = base.shape
-            noise = bank[dy : dy + h, dx : dx + w]  # the banks are scaled by noise_std
+            # the banks are scaled by noise_std
+            noise = self._noise[bank][dy : dy + h, dx : dx + w]
         out = base + noise if noise is not None else base.copy()
         if strip is not None:  # the rows the codes changed
             wa, rows = strip
@@ -410,8 +437,46 @@ class CameraTwin:
         index = math.floor(self.clock.now() * self.fps + 1e-9)
         if index != self._frame_index:
             velocity = self.velocity_source() if self.velocity_source else (0.0, 0.0)
-            image = self.render(self.pose_source(), velocity)
+            shot = self._shoot(self.pose_source(), velocity, None)
             self._seq += 1
-            self._frame = Frame(index / self.fps, image, self._seq, "camera twin")
+            self._frame = TwinFrame(index / self.fps, self._seq, "camera twin",
+                                    lambda: self._paint(shot))
             self._frame_index = index
         return self._frame
+
+
+@dataclass(frozen=True)
+class _Shot:
+    """A frame as taken: what its pixels are made from (:meth:`CameraTwin._shoot`)."""
+
+    pose: Pose2D
+    velocity: tuple[float, float]
+    exposure: float
+    codes: tuple[FloorCodeLike, ...]
+    noise: tuple[int, int, int] | None  # bank, row and column offsets
+
+
+class TwinFrame(Frame):
+    """A twin's :class:`~hardware.camera.driver.Frame` whose pixels are made when
+    ``image`` is first read, by whoever reads it: the QR decode's thread in a run, and
+    never for a frame nobody reads (the decoder skips the frames of its busy periods).
+    The frame is fixed when taken (:meth:`CameraTwin._shoot`), so the pixels are the
+    same whenever they are made."""
+
+    def __init__(self, stamp: float, seq: int, source: str,
+                 paint: Callable[[], np.ndarray]) -> None:
+        object.__setattr__(self, "stamp", stamp)
+        object.__setattr__(self, "seq", seq)
+        object.__setattr__(self, "source", source)
+        object.__setattr__(self, "_paint", paint)
+        object.__setattr__(self, "_image", None)
+        object.__setattr__(self, "_paint_lock", threading.Lock())
+
+    @property
+    def image(self) -> np.ndarray:  # type: ignore[override]
+        """(H, W) grey or (H, W, 3) BGR, uint8: made on the first read."""
+        with self._paint_lock:
+            if self._image is None:
+                object.__setattr__(self, "_image", self._paint())
+                object.__setattr__(self, "_paint", None)
+            return self._image
