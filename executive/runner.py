@@ -292,9 +292,6 @@ def prepare(opts: RunOptions) -> Session:
 
         robot.priority_warning = raise_priority(HARDWARE_NICE if opts.nice is None
                                                 else opts.nice)
-        # The control thread gets the interpreter lock back this soon from the
-        # device readers, the decode and the servers (a tick's wall time, not CPU).
-        sys.setswitchinterval(profile.executive["thread_switch_interval"])
         grid = world.grid if world else load_map(opts.world)
     else:
         from hardware.sim.sim_robot import SimRobot
@@ -304,6 +301,10 @@ def prepare(opts: RunOptions) -> Session:
                                                   or missions.path("worlds", "lab", "lab.yaml"))
         robot = SimRobot(world, profile, seed=seed, disturbances=opts.disturbances)
         grid = world.grid
+    # The control thread gets the interpreter lock back this soon from the device
+    # readers, the decode and the servers (a tick's wall time, not CPU): in simulation
+    # too, so the ticks' wall times there are the robot's.
+    sys.setswitchinterval(profile.executive["thread_switch_interval"])
     if opts.robot_map is not None:
         from nav_stack.maps import load_map
 
