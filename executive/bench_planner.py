@@ -10,12 +10,13 @@ the compile happens when the planner is constructed (``_setup``, before timing).
   replanning case (the planner keeps its work arrays; the costmap is copied and searched
   anew every plan). The goal is at the far corner, so Dijkstra settles 1.15 M of the
   1.3 M reachable cells before it stops. Target ≤ 150 ms p99. ROS 1 (noetic) on the
-  same costmap bytes and route, C++ -O2, timed back to back on a 2 GHz EPYC core:
-  navfn 83-86 ms (its neutral cost and cost factor are fixed at 50 and 0.8),
-  global_planner Dijkstra 108-116 ms; navexec 89 ms, A* 71 ms, cold 115 ms.
-  global_planner's A* finds no path with the profile's gradient path, and with the grid
-  path a 66 m one in 7-9 ms: its heuristic overestimates, so it is not a minimum-cost
-  search.
+  same costmap bytes and route, C++ -O2, interleaved with navexec on a 2 GHz EPYC
+  (CPU ms; this machine's speed drifts, so only interleaved figures compare): navfn
+  32-35 (its neutral cost and cost factor are fixed at 50 and 0.8), global_planner
+  Dijkstra 46-50 with the grid path; navexec 39-44, A* 24-30, cold 46-52 (the README's
+  Speed section). global_planner's A* finds no path with the gradient path, and with
+  the grid path a 66 m one in 3 ms: its heuristic and step costs make it no
+  minimum-cost search.
 * ``plan.warehouse_astar``: the same route with A* (about half the cells settled).
 * ``plan.warehouse_cold``: the same route with a new planner each time: the costmap
   copy, the search's work arrays and the footprint raster made anew (only the compiled
