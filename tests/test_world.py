@@ -957,3 +957,46 @@ def test_points_in_polygon_equals_the_vectorised_even_odd_formula() -> None:
         want = np.count_nonzero(((a[..., 1] > py) != (b[..., 1] > py)) & (px < x_cross),
                                 axis=1) % 2 == 1
         assert np.array_equal(points_in_polygon(pts, poly), want), k
+
+
+def test_a_person_shows_the_codes_again_to_a_robot_that_took_none() -> None:
+    """A robot standing still through the whole showing (slow to start: the real
+    drivers on a busy computer) gets the shown codes again; one that drives off after
+    a code gets no repeat."""
+    from hardware.sim.sim_robot import Disturbances, SimRobot
+
+    world = load_world(LAB)
+    profile = load_profile(missions.path("robots", "reference.yaml"))
+    dist = Disturbances(shown_at=1.0, shown_for=2.0)
+    robot = SimRobot(world, profile, seed=1, disturbances=dist)
+    robot.start()
+    held = []
+    for _ in range(60):  # 12 s standing still: shown 1-3 s, again 5-7 s, 9-11 s
+        robot.advance(0.2)
+        held.append((robot.clock.now(), robot.held_code))
+    shown = [t for t, code in held if code is not None]
+    assert shown and all(code.text == world.shown_codes[0] for _, code in held if code)
+    starts = [t for (_, prev), (t, c) in itertools.pairwise(held)
+              if c is not None and prev is None]
+    assert len(starts) >= 2 and starts[1] - starts[0] == pytest.approx(4.0, abs=0.25)
+    robot.stop()
+
+
+def test_a_robot_that_drives_off_after_the_code_is_shown_it_no_more() -> None:
+    from hardware.sim.sim_robot import Disturbances, SimRobot
+
+    world = load_world(LAB)
+    profile = load_profile(missions.path("robots", "reference.yaml"))
+    robot = SimRobot(world, profile, seed=1, disturbances=Disturbances(shown_at=1.0,
+                                                                        shown_for=2.0))
+    robot.start()
+    while robot.held_code is None:
+        robot.advance(0.2)
+    held = []
+    for k in range(50):  # drives off for 1 s, then stands 9 s
+        robot.link.command(0.2 if k < 5 else 0.0, 0.0)
+        robot.advance(0.2)
+        held.append(robot.held_code)
+    assert robot.true_pose.distance_to(world.robot_start) > 0.1
+    assert all(code is None for code in held[10:])
+    robot.stop()

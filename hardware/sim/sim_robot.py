@@ -502,7 +502,10 @@ class SimRobot:
 
     def _show_codes(self, t: float, pose: Pose2D) -> None:
         """A person holds the next shown code under the camera, centred, until the
-        robot drives off (or ``shown_for`` runs out); then the next one."""
+        robot drives off (or ``shown_for`` runs out); then the next one, 2 s later. A
+        robot still standing after the last one gets them all shown again, as a person
+        would: a robot that was slow to start (the real drivers on a busy computer)
+        still gets its goal."""
         shown = self.world.shown_codes if self.dist.show_codes else ()
         if self._shown_index >= len(shown):
             return
@@ -522,6 +525,8 @@ class SimRobot:
             self._floor_codes.remove(self._held)
             self.camera.codes = list(self._floor_codes)
             self._shown_index += 1
+            if not moved and self._shown_index >= len(shown):
+                self._shown_index = 0  # none was taken: show them again
             self._shown_since = None
             self.dist = replace(self.dist, shown_at=t + 2.0)
 
