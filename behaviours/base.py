@@ -37,7 +37,7 @@ class NavBehaviour(py_trees.behaviour.Behaviour):
             self.bb.register_key(key, access=Access.WRITE)
 
         # Where each declared key is stored, for the fast path of get/set below: the
-        # client's own checks cost more than a tick's DWA rollout (50 reads a tick).
+        # client's own checks cost about 4 us a call, 0.25 ms of a tick's 70 calls.
         absolute = {key: Blackboard.absolute_name(self.bb.namespace, key)
                     for key in (*self.READS, *self.WRITES)}
         remap = self.bb.remappings

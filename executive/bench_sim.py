@@ -130,7 +130,7 @@ def _tick_full():
     def run() -> dict:
         ses.robot.advance(ses.period)
         settle_due(ses.robot.clock.now())  # lockstep: due server jobs finish (simulator)
-        ses.robot.latest_frame()  # the camera twin renders this period's frame (simulator)
+        ses.robot.latest_frame()  # the camera twin takes this period's frame (simulator)
         t, c = time.perf_counter(), time.thread_time()
         ses.bt.tick()
         return {"elapsed_s": time.perf_counter() - t, "cpu_s": time.thread_time() - c}

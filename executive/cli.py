@@ -43,7 +43,7 @@ COMMAND_MODULES: tuple[str, ...] = (
 
 #: The sub-commands each module registers, so that a command line naming one imports
 #: that module alone (importing all of them, with the SLAM, the simulator and numba,
-#: takes seconds on a small computer). ``tests/test_cli_fuzz.py`` checks the table.
+#: takes seconds on a small computer). ``tests/test_cli_commands.py`` checks the table.
 COMMANDS: dict[str, str] = {
     "run": "executive.commands.run_cmd",
     "reset": "executive.commands.run_cmd",
