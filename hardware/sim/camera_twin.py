@@ -29,7 +29,8 @@ by the window's edge, as on the real robot.
 
 :class:`CameraTwin` is also a :class:`~hardware.camera.driver.FrameSource`: with a
 ``pose_source`` (the true robot pose in map) and a clock, :meth:`CameraTwin.latest`
-renders a new frame at the camera's rate.
+takes a new frame at the camera's rate (a :class:`TwinFrame`, painted when its image
+is first read: by the QR decode's thread in a run).
 """
 
 from __future__ import annotations
