@@ -94,7 +94,7 @@ def _warm_up_window() -> None:
 
 
 @jit
-def _inside(lx, ly, px, py):
+def point_in_outline(lx, ly, px, py):
     """Point ``(px, py)`` inside the polygon ``lx, ly`` (even-odd rule)."""
     k_n = len(lx)
     inside = False
@@ -202,7 +202,7 @@ def _square_distance(lx, ly, c, r, res, h, best):
     window walk this replaced (the same distances bit for bit)."""
     cx = (c + 0.5) * res
     cy = (r + 0.5) * res
-    if _inside(lx, ly, cx, cy):
+    if point_in_outline(lx, ly, cx, cy):
         return 0.0  # the square's centre inside the polygon: overlap
     # Vertices to the square (a vertex inside it: overlap).
     for k in range(len(lx)):
@@ -244,7 +244,7 @@ def _disc_clearance(lx, ly, discs):
     for i in range(discs.shape[0]):
         px, py = discs[i, 0], discs[i, 1]
         d = math.sqrt(_outline_d2(lx, ly, px, py))
-        g = (-d if _inside(lx, ly, px, py) else d) - discs[i, 2]
+        g = (-d if point_in_outline(lx, ly, px, py) else d) - discs[i, 2]
         if g < best:
             best = g
     return best

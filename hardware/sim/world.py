@@ -51,7 +51,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.sim.clearance import disc_clearance, map_square_clearance, square_clearance
+from hardware.sim.clearance import (
+    disc_clearance,
+    map_square_clearance,
+    point_in_outline,
+    square_clearance,
+)
 from nav_stack import footprint as fpt
 from nav_stack.bounds import DURATION_LIMIT, on_map
 from nav_stack.config.yamlio import read_yaml
@@ -97,26 +102,18 @@ def points_in_polygon(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.bool_
     compiled loop: the people check it every PLC cycle near the robot).
     """
     pts = np.ascontiguousarray(np.asarray(points, dtype=float).reshape(-1, 2))
-    poly = np.ascontiguousarray(_as_polygon(polygon))
+    poly = _as_polygon(polygon)
     inside = np.zeros(len(pts), dtype=bool)
     if len(pts):
-        _even_odd_kernel(poly, pts, inside)
+        _even_odd_kernel(np.ascontiguousarray(poly[:, 0]), np.ascontiguousarray(poly[:, 1]),
+                         pts, inside)
     return inside
 
 
 @jit
-def _even_odd_kernel(poly, pts, inside):
-    n = poly.shape[0]
+def _even_odd_kernel(lx, ly, pts, inside):
     for m in range(pts.shape[0]):
-        px, py = pts[m, 0], pts[m, 1]
-        odd = False
-        for k in range(n):
-            ax, ay = poly[k, 0], poly[k, 1]
-            j = k + 1 if k + 1 < n else 0
-            bx, by = poly[j, 0], poly[j, 1]
-            if (ay > py) != (by > py) and px < ax + (py - ay) * (bx - ax) / (by - ay):
-                odd = not odd
-        inside[m] = odd
+        inside[m] = point_in_outline(lx, ly, pts[m, 0], pts[m, 1])
 
 
 def distance_to_polygon_edges(points: ArrayLike, polygon: ArrayLike) -> NDArray[np.float64]:
