@@ -22,25 +22,6 @@ from collections.abc import Sequence
 from nav_stack.bounds import COORDINATE_LIMIT, DURATION_LIMIT
 from nav_stack.errors import InputError
 
-#: Modules that contribute sub-commands, in the order ``--help`` lists them.
-COMMAND_MODULES: tuple[str, ...] = (
-    "executive.commands.run_cmd",
-    "executive.commands.map_cmd",
-    "executive.commands.calibrate_cmd",
-    "executive.commands.config_cmd",
-    "executive.commands.plc_cmd",
-    "executive.commands.teleop_cmd",
-    "executive.commands.lidar_cmd",
-    "executive.commands.qr_cmd",
-    "executive.commands.sim_cmd",
-    "executive.commands.plan_cmd",
-    "executive.commands.bench_cmd",
-    "executive.commands.log_cmd",
-    "executive.commands.localise_cmd",
-    "executive.commands.scenarios_cmd",
-    "executive.commands.world_cmd",
-)
-
 #: The sub-commands each module registers, so that a command line naming one imports
 #: that module alone (importing all of them, with the SLAM, the simulator and numba,
 #: takes seconds on a small computer). ``tests/test_cli_commands.py`` checks the table.
@@ -65,6 +46,9 @@ COMMANDS: dict[str, str] = {
     "scenarios": "executive.commands.scenarios_cmd",
     "world": "executive.commands.world_cmd",
 }
+
+#: Modules that contribute sub-commands, in the order ``--help`` lists them.
+COMMAND_MODULES: tuple[str, ...] = tuple(dict.fromkeys(COMMANDS.values()))
 
 EXIT_OK = 0
 EXIT_FAILED = 1
