@@ -45,6 +45,7 @@ COMMANDS: dict[str, str] = {
     "localise": "executive.commands.localise_cmd",
     "scenarios": "executive.commands.scenarios_cmd",
     "world": "executive.commands.world_cmd",
+    "worlds": "executive.commands.worlds_cmd",
 }
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.

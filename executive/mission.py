@@ -43,6 +43,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
+import missions
 from nav_stack.bounds import COORDINATE_LIMIT, DURATION_LIMIT, outside_map, pose_problem
 from nav_stack.config.ros import RECOVERY_KINDS
 from nav_stack.config.schema import show, suggest
@@ -359,24 +360,31 @@ def parse_mission(data: Any, lines: dict | None = None, source: str = "<mission>
                 c.add((key,), bad)
     base = base or Path.cwd()
 
-    def file_field(key: str, value: Any, keys: tuple[Any, ...]) -> Path | None:
+    def file_field(key: str, value: Any, keys: tuple[Any, ...],
+                   kind: str = "") -> Path | None:
+        # the mission's folder, the working directory, the shipped data (missions.resolve)
         bad = _string(value)
         if bad:
             c.add(keys, bad)
             return None
         try:
             p = (base / value).resolve() if not Path(value).is_absolute() else Path(value)
-            exists = p.exists()
+            p.exists()
         except (OSError, ValueError) as exc:  # a NUL byte, a name too long, ...
             why = exc.strerror if isinstance(exc, OSError) and exc.strerror else str(exc)
             c.add(keys, f"not a usable file name {show(value)}: {why}")
             return None
-        if check_files and not exists:
-            c.add(keys, f"file not found: {p}")
+        found = missions.resolve(value, kind, base)
+        if found is not None:
+            return found
+        if check_files:
+            c.add(keys, missions.not_found(value, kind, base))
         return p
 
-    world = file_field("world", data["world"], ("world",)) if data.get("world") else None
-    robot = file_field("robot", data["robot"], ("robot",)) if data.get("robot") else None
+    world = (file_field("world", data["world"], ("world",), "world")
+             if data.get("world") else None)
+    robot = (file_field("robot", data["robot"], ("robot",), "profile")
+             if data.get("robot") else None)
     params: list[Path] = []
     if "params" in data:
         if not isinstance(data["params"], list):
@@ -471,6 +479,25 @@ def use_problems(mission: Mission, grid: Any = None, profile: Any = None) -> lis
                 out.append(f"recovery.{name}: {value:g} {unit} is more than the robot's "
                            f"{key} ({top:g} {unit})")
     return out
+
+
+def mission_warnings(mission: Mission) -> list[str]:
+    """What in ``mission`` works but likely not as meant (``navexec validate`` prints
+    them): a first goal in the ``map`` frame with no ``localise_qr`` step before it,
+    so the robot sets out from the profile's AMCL initial pose and must find itself
+    on the map while driving (recoveries, minutes) instead of reading the code under it."""
+    for step in _walk(mission.steps):
+        if step.kind == "localise_qr":
+            return []
+        in_map = step.kind == "qr_tour" or (
+            step.kind in ("goto", "waypoints") and step.options.get("frame") == "map")
+        if in_map:
+            return [f"{step.path}: a goal in the map frame with no localise_qr step before "
+                    "it: the robot starts from the AMCL initial pose (initial_pose_x, "
+                    "initial_pose_y, initial_pose_a) and must find itself on the map while "
+                    "it drives; put '- localise_qr: {timeout: 60}' first where a code lies "
+                    "under the start"]
+    return []
 
 
 def check_use(mission: Mission, grid: Any = None, profile: Any = None) -> None:

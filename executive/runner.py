@@ -39,6 +39,7 @@ import missions
 from executive.mission import Mission, load_mission
 from executive.tree import Stack, build_tree
 from nav_stack.config import RobotProfile, load_config
+from nav_stack.errors import InputError
 from nav_stack.outputs import write_atomic
 
 log = logging.getLogger(__name__)
@@ -218,12 +219,31 @@ class RunResult:
     tick_ms: list[float] = field(default_factory=list)
 
 
+def find_file(value: Path | str, kind: str, option: str) -> Path:
+    """The file a command-line option names (``--world lab``, ``--robot PROFILE``):
+    relative to the working directory, else shipped (:func:`missions.resolve`); an
+    :class:`InputError` naming the option and the places looked at when there is none."""
+    found = missions.resolve(value, kind)
+    if found is None:
+        raise InputError(f"{option}: {missions.not_found(value, kind)}")
+    return found
+
+
 def load_setup(opts: RunOptions) -> tuple[Mission, RobotProfile]:
     """The mission and the robot profile it runs with."""
-    mission = load_mission(opts.mission)
-    robot = opts.robot or mission.robot or missions.path("robots", "reference.yaml")
-    profile = load_config([robot, *mission.params, *opts.params])
+    # a mission by path or by a shipped one's name; the loader says what is wrong
+    mission = load_mission(missions.resolve(opts.mission, "mission") or opts.mission)
+    robot = (find_file(opts.robot, "profile", "--robot") if opts.robot else
+             mission.robot or missions.path("robots", "reference.yaml"))
+    params = [find_file(p, "", "--params") for p in opts.params]
+    profile = load_config([robot, *mission.params, *params])
     return mission, profile
+
+
+def world_file(opts: RunOptions, mission: Mission) -> Path | None:
+    """The world a run uses: ``--world`` (found as :func:`find_file` does), else the
+    mission's."""
+    return find_file(opts.world, "world", "--world") if opts.world else mission.world
 
 
 def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
@@ -282,22 +302,23 @@ def prepare(opts: RunOptions) -> Session:
         from nav_stack.clock import WallClock
         from nav_stack.maps import load_map
 
-        if mission.world is None and opts.world is None:
+        world_path = world_file(opts, mission)
+        if world_path is None:
             raise ValueError("--hardware needs a map: give the mission a world or --world")
         from hardware.sim.world import load_world
 
-        world = load_world(opts.world or mission.world)
+        world = load_world(world_path)
         robot = HardwareRobot(profile, WallClock())
         from hardware.robot import HARDWARE_NICE, raise_priority
 
         robot.priority_warning = raise_priority(HARDWARE_NICE if opts.nice is None
                                                 else opts.nice)
-        grid = world.grid if world else load_map(opts.world)
+        grid = world.grid if world else load_map(world_path)
     else:
         from hardware.sim.sim_robot import SimRobot
         from hardware.sim.world import load_world
 
-        world = opts.world_override or load_world(opts.world or mission.world
+        world = opts.world_override or load_world(world_file(opts, mission)
                                                   or missions.path("worlds", "lab", "lab.yaml"))
         robot = SimRobot(world, profile, seed=seed, disturbances=opts.disturbances)
         grid = world.grid
@@ -455,14 +476,22 @@ def _snapshot() -> dict[str, Any]:
     return {k.lstrip("/"): v for k, v in py_trees.blackboard.Blackboard.storage.items()}
 
 
+def activity(root) -> str:
+    """What the mission is doing this tick, for the progress line: the running leaf
+    of the ``Mission`` subtree (the tree's own tip is the command stage, every tick)
+    and its feedback message."""
+    node = next((b for b in root.iterate() if b.name == "Mission"), root)
+    tip = node.tip()
+    if tip is None or tip.status != py_trees.common.Status.RUNNING:
+        return "-"
+    msg = tip.feedback_message.strip()
+    return f"{tip.name}: {msg[:60]}" if msg else tip.name
+
+
 def _progress(now: float, bt, root) -> None:
     m = _mission()
     legs = sum(1 for leg in m.legs if leg.reached)
-    tip = bt.tip()
-    sys.stderr.write(
-        f"\r\x1b[K t {now:6.1f} s | legs {legs} | {m.phase} | {tip.name if tip else '-'}: "
-        f"{(tip.feedback_message if tip else '')[:60]}"
-    )
+    sys.stderr.write(f"\r\x1b[K t {now:6.1f} s | legs {legs} | {m.phase} | {activity(root)}")
     sys.stderr.flush()
 
 

@@ -47,6 +47,7 @@ BASES: dict[tuple[str, ...], list[str]] = {
     ("reset",): ["--pid", "1"],
     ("validate",): ["{tmp}/missions/reference.yaml"],
     ("tree",): ["{tmp}/missions/reference.yaml"],
+    ("worlds",): [],
     ("map", "info"): ["{map}"],
     ("map", "build"): ["{log}", "--out", "{tmp}/built.yaml", "--limit", "20"],
     ("map", "clean"): ["{map}", "--out", "{tmp}/clean.yaml"],

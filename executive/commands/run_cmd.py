@@ -53,9 +53,39 @@ def register(sub: argparse._SubParsersAction) -> None:
         "world, headless and as fast as the machine goes, ending with a summary. "
         "Exit 0 on success, 1 on mission failure, 2 on bad input.",
     )
-    r.add_argument("mission", nargs="?", help="mission YAML (default: missions/reference.yaml)")
-    r.add_argument("--world", help="simulator world YAML (default: the mission's)")
-    r.add_argument("--robot", metavar="PROFILE", help="robot profile (default: the reference)")
+    r.add_argument("mission", nargs="?",
+                   help="mission YAML, or a shipped mission's name (default: reference)")
+    add_run_options(r)
+    r.set_defaults(func=_run)
+
+    z = sub.add_parser(
+        "reset", help="reset the emergency stop of the running navexec run",
+        description="After an emergency stop has been released the robot stays stopped "
+        "until a deliberate reset. This tells the running 'navexec run' (its process id "
+        "is in $XDG_RUNTIME_DIR/navexec/run.pid, or /tmp/navexec-<uid>/run.pid) that the "
+        "operator resets it: SIGUSR1 to that process. A reset while the button is still "
+        "pressed does nothing.")
+    z.add_argument("--pid", type=int, help="the process to reset (default: from run.pid)")
+    z.set_defaults(func=_reset)
+    v = sub.add_parser("validate", help="check a mission file",
+                       description="Check a mission file; every problem is named with its "
+                       "field path and line. Exit 0 when valid, 2 when not.")
+    v.add_argument("mission", help="mission YAML, or a shipped mission's name")
+    v.set_defaults(func=_validate)
+
+    t = sub.add_parser("tree", help="print the behaviour tree a mission builds")
+    t.add_argument("mission", nargs="?")
+    t.add_argument("--keys", action="store_true", help="also print the blackboard schema")
+    t.set_defaults(func=_tree)
+
+
+def add_run_options(r: argparse.ArgumentParser) -> None:
+    """The options of a run (``run``, ``goto``): where, with what, what to record."""
+    r.add_argument("--world", help="simulator world YAML, or a shipped world's name "
+                   "(default: the mission's)")
+    r.add_argument("--robot", metavar="PROFILE",
+                   help="robot profile, or a shipped one's name (default: the mission's, "
+                   "else the reference)")
     r.add_argument("--params", nargs="+", default=[], metavar="FILE",
                    help="ROS parameter files laid over the profile")
     r.add_argument("--seed", type=int, help="seed of the simulation (default: the mission's)")
@@ -78,27 +108,6 @@ def register(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--nice", type=_nice, metavar="N",
                    help="with --hardware: the scheduling priority to run at (default -10, "
                    "ahead of ordinary work on the computer; needs root or CAP_SYS_NICE)")
-    r.set_defaults(func=_run)
-
-    z = sub.add_parser(
-        "reset", help="reset the emergency stop of the running navexec run",
-        description="After an emergency stop has been released the robot stays stopped "
-        "until a deliberate reset. This tells the running 'navexec run' (its process id "
-        "is in $XDG_RUNTIME_DIR/navexec/run.pid, or /tmp/navexec-<uid>/run.pid) that the "
-        "operator resets it: SIGUSR1 to that process. A reset while the button is still "
-        "pressed does nothing.")
-    z.add_argument("--pid", type=int, help="the process to reset (default: from run.pid)")
-    z.set_defaults(func=_reset)
-    v = sub.add_parser("validate", help="check a mission file",
-                       description="Check a mission file; every problem is named with its "
-                       "field path and line. Exit 0 when valid, 2 when not.")
-    v.add_argument("mission")
-    v.set_defaults(func=_validate)
-
-    t = sub.add_parser("tree", help="print the behaviour tree a mission builds")
-    t.add_argument("mission", nargs="?")
-    t.add_argument("--keys", action="store_true", help="also print the blackboard schema")
-    t.set_defaults(func=_tree)
 
 
 def _check_outputs(args: argparse.Namespace) -> None:
@@ -112,6 +121,12 @@ def _check_outputs(args: argparse.Namespace) -> None:
 
 
 def _run(args: argparse.Namespace) -> int:
+    return run_mission(args, Path(args.mission) if args.mission else None)
+
+
+def run_mission(args: argparse.Namespace, mission: Path | None) -> int:
+    """Run ``mission`` (None: the reference) with ``args``' run options (see
+    :func:`add_run_options`), print the summary; the exit code."""
     from executive.runner import (
         DEFAULT_MISSION,
         RunOptions,
@@ -124,7 +139,7 @@ def _run(args: argparse.Namespace) -> int:
 
     _check_outputs(args)
     opts = RunOptions(
-        mission=Path(args.mission) if args.mission else DEFAULT_MISSION,
+        mission=mission or DEFAULT_MISSION,
         world=Path(args.world) if args.world else None,
         robot=Path(args.robot) if args.robot else None,
         params=tuple(Path(p) for p in args.params),
@@ -207,12 +222,15 @@ def _reset(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    from executive.mission import load_mission
+    import missions
+    from executive.mission import load_mission, mission_warnings
 
-    m = load_mission(args.mission)
+    m = load_mission(missions.resolve(args.mission, "mission") or args.mission)
     profile = _check_use(m)
     kinds = ", ".join(s.kind for s in m.steps)
     print(f"{args.mission}: valid mission {m.name!r} ({len(m.steps)} steps: {kinds})")
+    for warning in mission_warnings(m):
+        print(f"  warning: {warning}")
     from executive.recoveries import effective_policy
 
     for note in effective_policy(m.recovery, profile.nav.move_base)[1]:
@@ -235,12 +253,14 @@ def _check_use(m):
 
 
 def _tree(args: argparse.Namespace) -> int:
+    import missions
     from behaviours.blackboard import schema_table
     from executive.mission import load_mission
     from executive.runner import DEFAULT_MISSION
     from executive.tree import describe, describe_mission
 
-    m = load_mission(args.mission or DEFAULT_MISSION)
+    name = args.mission or DEFAULT_MISSION
+    m = load_mission(missions.resolve(name, "mission") or name)
     print(describe(describe_mission(m)))
     if args.keys:
         print(schema_table())
