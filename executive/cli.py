@@ -30,6 +30,7 @@ COMMANDS: dict[str, str] = {
     "reset": "executive.commands.run_cmd",
     "validate": "executive.commands.run_cmd",
     "tree": "executive.commands.run_cmd",
+    "goto": "executive.commands.goto_cmd",
     "map": "executive.commands.map_cmd",
     "calibrate": "executive.commands.calibrate_cmd",
     "config": "executive.commands.config_cmd",
@@ -89,6 +90,9 @@ FLAG_RANGES: dict[str, tuple[float, float, bool]] = {
     "pose": (-COORDINATE_LIMIT, COORDINATE_LIMIT, False),
     "initial": (-COORDINATE_LIMIT, COORDINATE_LIMIT, False),
     "velocity": (-100.0, 100.0, False),
+    "x": (-COORDINATE_LIMIT, COORDINATE_LIMIT, False),  # navexec goto X Y TH
+    "y": (-COORDINATE_LIMIT, COORDINATE_LIMIT, False),
+    "th": (-4 * math.pi, 4 * math.pi, False),  # radians, a turn or two either way
 }
 
 

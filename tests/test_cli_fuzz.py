@@ -47,6 +47,7 @@ BASES: dict[tuple[str, ...], list[str]] = {
     ("reset",): ["--pid", "1"],
     ("validate",): ["{tmp}/missions/reference.yaml"],
     ("tree",): ["{tmp}/missions/reference.yaml"],
+    ("goto",): ["4.6", "2.55", "0", "--max-sim-time", "1", "--quiet"],
     ("worlds",): [],
     ("map", "info"): ["{map}"],
     ("map", "build"): ["{log}", "--out", "{tmp}/built.yaml", "--limit", "20"],
