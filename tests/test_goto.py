@@ -26,7 +26,8 @@ def test_the_goal_becomes_a_localise_then_goto_mission():
 
 @pytest.mark.parametrize("argv", [
     ["goto", "1", "2"], ["goto", "1", "x", "0"], ["goto", "1", "2", "nan"],
-    ["goto", "1e9", "2", "0"], ["goto", "1", "2", "90"], ["goto", "1", "2", "0", "--frame", "world"],
+    ["goto", "1e9", "2", "0"], ["goto", "1", "2", "90"],
+    ["goto", "1", "2", "0", "--frame", "world"],
     ["goto", "1", "2", "0", "--timeout", "0"],
 ])
 def test_bad_arguments_are_refused(argv, capsys):
