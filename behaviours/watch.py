@@ -99,7 +99,8 @@ class SafeStop(NavBehaviour):
 
     An emergency stop holds the robot until the operator resets it (the PLC link waits
     for the reset); that time does not count against a step's timeout
-    (``MissionState.held_s``).
+    (``MissionState.held_s``). So does an operator's pause: ``hold`` (a callable, e.g.
+    the web console's) returns why the operator holds the robot, or None.
 
     Blackboard Variables: reads ``now``, ``health``, ``odometry``, ``scan``,
     ``loc_quality``, ``localised``, ``mission``; writes ``cmd_vel``, ``safety``,
@@ -110,10 +111,11 @@ class SafeStop(NavBehaviour):
     WRITES = ("cmd_vel", "safety", "mission")
 
     def __init__(self, limits: GuardLimits | None = None, camera_needed=None,
-                 name: str = "SafeStop") -> None:
+                 name: str = "SafeStop", hold=None) -> None:
         super().__init__(name)
         self.limits = limits or GuardLimits()
         self.camera_needed = camera_needed or (lambda: False)
+        self.hold = hold or (lambda: None)
         self._state = SafetyState()
         self._healthy_since: float | None = 0.0
         self._unsure = UnsureTimer()
@@ -123,6 +125,9 @@ class SafeStop(NavBehaviour):
         """The reasons to stop now (empty: all well)."""
         lim = self.limits
         out = []
+        held = self.hold()
+        if held:
+            out.append(held)
         health = self.get("health") or {}
         plc = health.get("plc")
         if plc is None or not plc.ok:
@@ -157,7 +162,8 @@ class SafeStop(NavBehaviour):
         st = self._state
         m = self.get("mission")
         plc = (self.get("health") or {}).get("plc")
-        held = plc is not None and plc.state == "estop"  # the operator holds it
+        # the operator holds it: the emergency stop, or a pause
+        held = (plc is not None and plc.state == "estop") or bool(self.hold())
         if held and m is not None and self._last_now is not None:
             m.held_s += max(0.0, now - self._last_now)  # the operator holds the robot
         self._last_now = now

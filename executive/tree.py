@@ -86,6 +86,7 @@ class Stack:
     dwa: object
     profile: object
     detect_latency: float | None = None  # modelled QR decode latency (lockstep sim)
+    operator_hold: Any = None  # () -> why the operator pauses the robot, or None
 
 
 class _Hold(py_trees.behaviour.Behaviour):
@@ -266,7 +267,7 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
     mission_seq = py_trees.composites.Sequence("Mission", memory=True, children=steps)
     guards = GuardLimits(**tuning.guards)
     safety = py_trees.composites.Selector("Safety", memory=False, children=[
-        SafeStop(guards), mission_seq,
+        SafeStop(guards, hold=stack.operator_hold), mission_seq,
     ])
     watch_all = py_trees.composites.Sequence("Watch", memory=False, children=[
         RelocaliseFromCode(stack.localiser), LostTimeout(guards), safety,
