@@ -31,6 +31,7 @@ COMMANDS: dict[str, str] = {
     "validate": "executive.commands.run_cmd",
     "tree": "executive.commands.run_cmd",
     "goto": "executive.commands.goto_cmd",
+    "serve": "executive.commands.serve_cmd",
     "map": "executive.commands.map_cmd",
     "calibrate": "executive.commands.calibrate_cmd",
     "config": "executive.commands.config_cmd",
