@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import argparse
+import sys
 
 import missions
 from nav_stack.config import RobotProfile, load_config
@@ -25,6 +26,31 @@ def add_robot_argument(p: argparse.ArgumentParser) -> None:
         default=[],
         help="ROS parameter files laid over the profile",
     )
+
+
+def deprecated_alias(p: argparse.ArgumentParser, old: str, new: str, dest: str,
+                     **kwargs: object) -> None:
+    """Accept the old option ``old`` as a hidden alias of ``new`` (same ``dest`` and
+    type), warning on stderr when it is used, so that old scripts keep working."""
+
+    class _Alias(argparse.Action):
+        def __call__(self, parser, namespace, values, option_string=None):  # type: ignore[override]
+            print(f"navexec: warning: {old} is deprecated; use {new}", file=sys.stderr)
+            setattr(namespace, self.dest, values)
+
+    p.add_argument(old, dest=dest, action=_Alias, default=argparse.SUPPRESS,
+                   help=argparse.SUPPRESS, **kwargs)  # type: ignore[arg-type]
+
+
+def port_arg(text: str) -> int:
+    """argparse type of a TCP or ADS port: an integer in [1, 65535]."""
+    try:
+        value = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer, got {text!r}") from None
+    if not 1 <= value <= 65535:
+        raise argparse.ArgumentTypeError(f"must be in [1, 65535], got {text!r}")
+    return value
 
 
 def host_arg(text: str) -> str:

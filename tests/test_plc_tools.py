@@ -2,9 +2,11 @@
 
 from __future__ import annotations
 
+import argparse
 import json
 import os
 import re
+import socket
 import subprocess
 import sys
 import time
@@ -53,6 +55,66 @@ def test_plc_check_unreachable(capsys):
     out = capsys.readouterr().out
     assert rc == 1
     assert "problem:" in out and "127.0.0.10" in out
+
+
+def _free_port() -> int:
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        return s.getsockname()[1]
+
+
+def test_plc_check_with_nothing_listening_says_so_and_prints_no_library_lines(capfd):
+    port = _free_port()
+    rc = cli.main(["plc", "check", "--ip", "127.0.0.1", "--tcp-port", str(port)])
+    out, err = capfd.readouterr()
+    assert rc == 1
+    assert f"nothing answered at 127.0.0.1:{port}" in out
+    assert "TwinCAT" in out and "not in RUN" not in out
+    assert err == ""
+
+
+def test_plc_check_keeps_the_ads_library_log_off_stderr(capfd):
+    """A listener that never answers ADS: the ADS library logs the closed connection
+    on stderr by itself; the check says what happened in its report instead."""
+    with socket.socket() as listener:
+        listener.bind(("127.0.0.1", 0))
+        listener.listen(1)
+        port = listener.getsockname()[1]
+        rc = cli.main(["plc", "check", "--ip", "127.0.0.1", "--tcp-port", str(port)])
+    out, err = capfd.readouterr()
+    assert rc == 1 and "does not answer" in out
+    assert err == ""
+
+
+def test_plc_check_reaches_a_twin_on_another_tcp_port_and_the_old_port_flag_still_works(capsys):
+    port = _free_port()
+    s = TwinAdsServer(ip="127.0.0.1", tcp_port=port).start()
+    try:
+        argv = ["plc", "check", "--ip", "127.0.0.1", "--tcp-port", str(port), "--json"]
+        assert cli.main([*argv, "--ads-port", "851"]) == 0
+        assert json.loads(capsys.readouterr().out)["port"] == 851
+        assert cli.main([*argv, "--port", "851"]) == 0
+        captured = capsys.readouterr()
+        assert json.loads(captured.out)["ok"]
+        assert "--port is deprecated; use --ads-port" in captured.err
+    finally:
+        s.stop()
+
+
+def _subparser(parser: argparse.ArgumentParser, *names: str) -> argparse.ArgumentParser:
+    for name in names:
+        sub = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        parser = sub.choices[name]
+    return parser
+
+
+def test_sim_plc_calls_its_port_the_tcp_port_and_keeps_the_old_flag():
+    parser = cli.build_parser(["sim", "plc"])
+    assert parser.parse_args(["sim", "plc", "--tcp-port", "5000"]).tcp_port == 5000
+    assert parser.parse_args(["sim", "plc", "--port", "5001"]).tcp_port == 5001
+    assert parser.parse_args(["sim", "plc"]).tcp_port == 48898
+    text = _subparser(parser, "sim", "plc").format_help()
+    assert "--tcp-port" in text and "48898" in text and "--port " not in text
 
 
 def test_teleop_keys_respect_limits():

@@ -14,9 +14,23 @@ import sys
 import time
 from typing import Any
 
-from executive.profile_args import add_robot_argument, ams_net_id_arg, host_arg, load_robot
+from executive.profile_args import (
+    add_robot_argument,
+    ams_net_id_arg,
+    deprecated_alias,
+    host_arg,
+    load_robot,
+    port_arg,
+)
 from hardware.plc.symbols import SYMBOLS
-from hardware.plc.transport import AdsTransport, LinkError, describe_ads_error
+from hardware.plc.transport import (
+    ADS_TCP_PORT,
+    AdsTransport,
+    LinkError,
+    NoRouterError,
+    describe_ads_error,
+    quiet_adslib,
+)
 
 ADS_STATES = {
     0: "INVALID", 1: "IDLE", 2: "RESET", 3: "INIT", 4: "START", 5: "RUN", 6: "STOP",
@@ -38,20 +52,35 @@ def register(sub: argparse._SubParsersAction) -> None:
     c.add_argument("--ip", type=host_arg, help="PLC IP address (overrides the profile)")
     c.add_argument("--ams-net-id", type=ams_net_id_arg,
                    help="PLC AMS Net ID a.b.c.d.1.1 (overrides the profile)")
-    c.add_argument("--port", type=int, default=None, help="ADS port of the PLC program (851)")
+    c.add_argument("--ads-port", type=port_arg, default=None, metavar="PORT",
+                   help="ADS (AMS) port of the PLC program (default: the profile's plc.port, "
+                   "851 on the reference robot)")
+    deprecated_alias(c, "--port", "--ads-port", "ads_port", type=port_arg)
+    c.add_argument("--tcp-port", type=port_arg, default=ADS_TCP_PORT, metavar="PORT",
+                   help=f"TCP port of the ADS router at --ip (default {ADS_TCP_PORT}, "
+                   "TwinCAT's)")
     c.add_argument("--json", action="store_true", help="print the report as JSON")
     c.set_defaults(func=_check)
     p.set_defaults(func=lambda a: (p.print_help(sys.stderr), 2)[1])
 
 
-def check_plc(ip: str, ams_net_id: str, port: int = 851, timeout: float = 1.0) -> dict[str, Any]:
-    """Talk to the PLC and list every problem found, in words."""
+def check_plc(ip: str, ams_net_id: str, port: int = 851, timeout: float = 1.0,
+              tcp_port: int = ADS_TCP_PORT) -> dict[str, Any]:
+    """Talk to the PLC (ADS port ``port`` through the router at ``ip``:``tcp_port``) and
+    list every problem found, in words; the ADS library's own log lines are kept off
+    stderr meanwhile, since the report says what went wrong."""
+    with quiet_adslib():
+        return _check_plc(ip, ams_net_id, port, timeout, tcp_port)
+
+
+def _check_plc(ip: str, ams_net_id: str, port: int, timeout: float,
+               tcp_port: int) -> dict[str, Any]:
     report: dict[str, Any] = {
-        "ip": ip, "ams_net_id": ams_net_id, "port": port, "ok": False,
+        "ip": ip, "ams_net_id": ams_net_id, "port": port, "tcp_port": tcp_port, "ok": False,
         "state": None, "device": None, "version": None, "symbols": {}, "problems": [],
     }
     problems: list[str] = report["problems"]
-    transport = AdsTransport(ams_net_id, ip, port=port, timeout=timeout)
+    transport = AdsTransport(ams_net_id, ip, port=port, timeout=timeout, tcp_port=tcp_port)
     try:
         transport.open()
         conn = transport.connection
@@ -91,6 +120,8 @@ def check_plc(ip: str, ams_net_id: str, port: int = 851, timeout: float = 1.0) -
                     f"navexec needs it: {sym.meaning}"
                 )
             report["symbols"][sym.name] = entry
+    except NoRouterError as exc:
+        problems.append(str(exc))
     except LinkError as exc:
         problems.append(
             f"{exc}. Is the PLC on, reachable at {ip}, and does it have an ADS route for this "
@@ -106,12 +137,12 @@ def _check(args: argparse.Namespace) -> int:
     profile = load_robot(args)
     ip = args.ip or profile.plc.ip
     net_id = args.ams_net_id or profile.plc.ams_net_id
-    port = args.port or profile.plc.port
-    report = check_plc(ip, net_id, port)
+    port = args.ads_port or profile.plc.port
+    report = check_plc(ip, net_id, port, tcp_port=args.tcp_port)
     if args.json:
         print(json.dumps(report, indent=2))
     else:
-        print(f"PLC {net_id}:{port} at {ip}")
+        print(f"PLC {net_id}:{port} at {ip}:{args.tcp_port}")
         print(f"  state:   {report['state'] or '-'}")
         print(f"  device:  {report['device'] or '-'} {report['version'] or ''}".rstrip())
         for name, s in report["symbols"].items():
@@ -130,12 +161,16 @@ def register_sim(sim_sub: argparse._SubParsersAction) -> None:
     p = sim_sub.add_parser(
         "plc",
         help="serve the PLC twin over ADS",
-        description="Serve the simulated PLC over real ADS (TCP 48898) for teleop or your "
-        "own ADS client. Clients reach it at --ip with AMS Net ID <ip>.1.1, port 851.",
+        description="Serve the simulated PLC over real ADS (TCP port 48898 by default) for "
+        "teleop or your own ADS client. Clients reach it at --ip:--tcp-port with AMS Net ID "
+        "<ip>.1.1, ADS port 851.",
     )
     add_robot_argument(p)
     p.add_argument("--ip", type=host_arg, default="127.0.0.1", help="loopback address to listen on")
-    p.add_argument("--port", type=int, default=48898, help="TCP port (ADS clients use 48898)")
+    p.add_argument("--tcp-port", type=port_arg, default=ADS_TCP_PORT, metavar="PORT",
+                   help=f"TCP port to listen on (default {ADS_TCP_PORT}, the ADS router's, "
+                   "where TwinCAT clients look; the ADS port of the program is always 851)")
+    deprecated_alias(p, "--port", "--tcp-port", "tcp_port", type=port_arg)
     p.add_argument("--seed", type=int, default=0, help="seed of the twin's wheel slip noise")
     p.add_argument("--duration", type=float, default=None, help="stop after S seconds")
     p.set_defaults(func=_sim_plc)
@@ -148,12 +183,14 @@ def _sim_plc(args: argparse.Namespace) -> int:
     profile = load_robot(args)
     twin = twin_from_profile(profile, seed=args.seed)
     try:
-        server = TwinAdsServer(twin, ip=args.ip, tcp_port=args.port).start()
+        server = TwinAdsServer(twin, ip=args.ip, tcp_port=args.tcp_port).start()
     except OSError as exc:
-        print(f"navexec: error: cannot listen on {args.ip}:{args.port}: {exc}", file=sys.stderr)
+        print(f"navexec: error: cannot listen on {args.ip}:{args.tcp_port}: {exc}",
+              file=sys.stderr)
         return 2
     print(
-        f"PLC twin serving ADS on {args.ip}:{args.port} (AMS Net ID {args.ip}.1.1, port 851); "
+        f"PLC twin serving ADS on {args.ip}:{args.tcp_port} (AMS Net ID {args.ip}.1.1, "
+        "ADS port 851); "
         "Ctrl-C stops",
         flush=True,
     )

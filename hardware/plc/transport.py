@@ -12,7 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import threading
-from collections.abc import Mapping, Sequence
+from collections.abc import Iterator, Mapping, Sequence
 from typing import Protocol
 
 Value = float | bool
@@ -20,6 +20,10 @@ Value = float | bool
 
 class LinkError(ConnectionError):
     """The PLC could not be reached or refused a request; the message says why."""
+
+
+class NoRouterError(LinkError):
+    """Nothing accepts TCP at the ADS router's address: no PLC, router or twin there."""
 
 
 class Transport(Protocol):
@@ -67,7 +71,36 @@ def describe_ads_error(exc: BaseException) -> str:
     return f"{type(exc).__name__}: {exc}"
 
 
-ADS_TCP_PORT = 48898  # the ADS router's TCP port (fixed in pyads' client)
+ADS_TCP_PORT = 48898  # the ADS router's TCP port (pyads' default)
+
+#: The C++ AdsLib logger's threshold (pyads' ``AdsLib.so``): messages below it are not
+#: printed. 0 verbose, 1 info, 2 warn, 3 error; anything above silences it.
+_ADSLIB_LOG_LEVEL = "_ZN6Logger8logLevelE"
+
+
+@contextlib.contextmanager
+def quiet_adslib() -> Iterator[None]:
+    """Silence the AdsLib logger, which writes lines such as ``Info: connection closed
+    by remote`` straight to stderr, for the duration of the block (a no-op when the
+    library does not export its threshold)."""
+    level = None
+    try:
+        import ctypes
+
+        from pyads import pyads_ex
+
+        level = ctypes.c_size_t.in_dll(pyads_ex._adsDLL, _ADSLIB_LOG_LEVEL)
+    except (ImportError, AttributeError, ValueError, OSError):
+        pass
+    if level is None:
+        yield
+        return
+    before = level.value
+    level.value = 1_000
+    try:
+        yield
+    finally:
+        level.value = before
 
 
 class AdsTransport:
@@ -79,17 +112,22 @@ class AdsTransport:
     """
 
     def __init__(
-        self, ams_net_id: str, ip: str, port: int = 851, timeout: float = 0.2
+        self, ams_net_id: str, ip: str, port: int = 851, timeout: float = 0.2,
+        tcp_port: int = ADS_TCP_PORT,
     ) -> None:
+        """``port``: the ADS (AMS) port of the PLC program; ``tcp_port``: the TCP port of
+        the ADS router at ``ip`` (48898 on every TwinCAT; another for a twin served on
+        one, e.g. by ``navexec bench``)."""
         self.ams_net_id = ams_net_id
         self.ip = ip
         self.port = int(port)
+        self.tcp_port = int(tcp_port)
         self.timeout = float(timeout)
         self._conn = None
         self.local_net_id: str | None = None  # this computer's AMS Net ID, once open
 
     def _reachable(self) -> None:
-        """Raise :class:`LinkError` unless something accepts TCP at ``ip``:48898.
+        """Raise :class:`NoRouterError` unless something accepts TCP at ``ip``:``tcp_port``.
 
         pyads' C library retries a refused connection itself and prints every retry
         to stderr; asking the socket first gives one clear message instead, naming
@@ -98,13 +136,14 @@ class AdsTransport:
         import socket
 
         try:
-            with socket.create_connection((self.ip, ADS_TCP_PORT), timeout=max(self.timeout, 0.5)):
+            with socket.create_connection((self.ip, self.tcp_port),
+                                          timeout=max(self.timeout, 0.5)):
                 pass
         except OSError as exc:
-            raise LinkError(
-                f"nothing answers at {self.ip}:{ADS_TCP_PORT} (ADS over TCP): "
-                f"{exc.strerror or exc}; is the PLC (or its twin) on, and is the address "
-                "right?"
+            raise NoRouterError(
+                f"nothing answered at {self.ip}:{self.tcp_port} (ADS over TCP: "
+                f"{exc.strerror or exc}): no ADS router listens there. Is TwinCAT (or "
+                "navexec sim plc) running on that computer, and is the address right?"
             ) from None
 
     def open(self) -> None:
@@ -113,7 +152,8 @@ class AdsTransport:
         self.close()
         self._reachable()
         try:
-            conn = pyads.Connection(self.ams_net_id, self.port, self.ip)
+            host = self.ip if self.tcp_port == ADS_TCP_PORT else f"{self.ip}:{self.tcp_port}"
+            conn = pyads.Connection(self.ams_net_id, self.port, host)
             conn.open()
             conn.set_timeout(max(1, int(self.timeout * 1000)))
         except Exception as exc:  # pyads raises ADSError, OSError, RuntimeError ...
