@@ -621,3 +621,18 @@ def test_cli_scan_gives_up_on_a_missing_port(tmp_path: Path, capsys) -> None:
     err = capsys.readouterr().err
     assert rc == 1 and "no scan" in err and "disconnected" in err and str(missing) in err
     assert cli.main(["lidar", "scan", "--port", str(missing), "--count", "-1"]) == 2
+
+
+def test_cli_scan_takes_the_profile_as_robot_and_still_as_profile(tmp_path: Path, capsys) -> None:
+    """``--robot PROFILE`` as every other command; the old ``--profile`` still works,
+    with a warning. The profile's lidar.port is the one read."""
+    missing = tmp_path / "ttyPROFILE"
+    text = (Path(missions.path("robots", "reference.yaml"))).read_text()
+    assert "port: /dev/ttyAMA0" in text
+    robot = tmp_path / "robot.yaml"
+    robot.write_text(text.replace("port: /dev/ttyAMA0", f"port: {missing}"))
+    for flag in ("--robot", "--profile"):
+        rc = cli.main(["lidar", "scan", flag, str(robot), "--timeout", "0.3"])
+        err = capsys.readouterr().err
+        assert rc == 1 and f"no scan from {missing}" in err
+        assert ("--profile is deprecated; use --robot" in err) == (flag == "--profile")

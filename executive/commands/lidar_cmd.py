@@ -7,11 +7,12 @@
   The file is read as a stream, bounded by :mod:`nav_stack.inputs` (kind
   ``lidar_capture``: a regular file of at most 1 GiB; a device or FIFO is refused;
   pipe a live line in through ``-``).
-* ``scan [--port DEV] [--count N] [--json] [--raw] [--timeout S] [--profile YAML]``:
+* ``scan [--port DEV] [--count N] [--json] [--raw] [--timeout S] [--robot PROFILE]``:
   read the sensor live (port from the profile unless given; a pty path works) and
   print one summary line per scan: points, valid returns, min/max range, rate.
   Exit 0 after ``--count`` scans (or on Ctrl-C), 1 when no scan came for
   ``--timeout`` seconds (the reader's health and last error are printed).
+  ``--profile YAML`` is the old name of ``--robot``, kept as a deprecated alias.
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
+from executive.profile_args import add_robot_argument, deprecated_alias, load_robot
 from nav_stack.errors import InputError
 from nav_stack.inputs import open_input
 
@@ -54,7 +56,8 @@ def register(sub: argparse._SubParsersAction) -> None:
         description="Read the LD06 live and summarise each scan.",
     )
     s.add_argument("--port", help="serial device or pty path (default: the profile's lidar.port)")
-    s.add_argument("--profile", help="robot profile YAML (default: the shipped reference robot)")
+    add_robot_argument(s)
+    deprecated_alias(s, "--profile", "--robot", "robot")
     s.add_argument("--count", type=int, default=0, help="stop after N scans (default: forever)")
     s.add_argument("--json", action="store_true", help="one JSON object per scan")
     s.add_argument("--raw", action="store_true", help="no self or blind-sector filter")
@@ -134,13 +137,11 @@ def _format_line(d: dict[str, Any]) -> str:
 
 
 def _run_scan(args: argparse.Namespace) -> int:
-    import missions
     from hardware.lidar.serial_reader import SerialLidarReader
     from nav_stack.clock import WallClock
-    from nav_stack.config import load_profile
 
     # --count and --timeout are range-checked as parsed (cli.FLAG_RANGES)
-    profile = load_profile(args.profile or missions.path("robots", "reference.yaml"))
+    profile = load_robot(args)
     reader = SerialLidarReader.from_profile(
         profile, WallClock(), filters=not args.raw, port=args.port
     )
