@@ -59,3 +59,18 @@ def test_plan_on_the_command_line_imports_neither_the_slam_nor_the_simulator():
                          timeout=120)
     assert out.returncode == 0, out.stderr
     assert out.stdout.strip().splitlines()[-1] == "[]"
+
+
+def test_sim_help_names_every_sim_subcommand_even_one_added_later(monkeypatch, capsys):
+    from executive.commands import sim_cmd
+
+    def add_extra(sub):
+        sub.add_parser("extra", help="a twin added later")
+
+    monkeypatch.setattr(sim_cmd, "SIM_SUBCOMMANDS", [*sim_cmd.SIM_SUBCOMMANDS, add_extra])
+    assert cli.main(["sim", "--help"]) == 0
+    text = capsys.readouterr().out
+    usage, description = text.split("\n\n")[:2]
+    for name in ("lidar", "camera", "plc", "all", "extra"):
+        assert name in usage, usage
+        assert name in description.split(".")[0], description

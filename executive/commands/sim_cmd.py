@@ -232,12 +232,17 @@ def register(subparsers: Any) -> None:
     parser = subparsers.add_parser(
         "sim",
         help="serve simulated devices: plc, lidar, camera, or all of them",
-        description="Run a twin of the robot's hardware on its own against a world file, for "
-        "testing a driver (plc, lidar, camera), or the whole simulated robot as device "
-        "processes for run --hardware (all).",
     )
     sub = parser.add_subparsers(dest="sim_command", metavar="TWIN", parser_class=type(parser))
     register_sim(sub)
+    # the usage and the description name what was registered, so neither can omit one
+    names = list(sub.choices)
+    sub.metavar = "{" + ",".join(names) + "}"
+    parser.description = (
+        f"Sub-commands: {', '.join(names)}. Run a twin of the robot's hardware on its own "
+        "against a world file, for testing a driver, or the whole simulated robot as device "
+        "processes for run --hardware (all). 'navexec sim TWIN --help' for each."
+    )
 
     def no_subcommand(args: argparse.Namespace) -> int:
         parser.print_help(sys.stderr)
