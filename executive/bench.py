@@ -183,14 +183,37 @@ def run_entry(e: Entry, quick: bool = False) -> Result:
     )
 
 
-def run(names: Iterable[str] | None = None, quick: bool = False) -> list[Result]:
-    """Run the named entries (all when None), in registration order."""
+#: Called after each entry with its result, its number (from 1), the number of entries
+#: and the entry's wall time in seconds (setup, warm-up and runs).
+Progress = Callable[[Result, int, int, float], None]
+
+
+def run(names: Iterable[str] | None = None, quick: bool = False,
+        progress: Progress | None = None) -> list[Result]:
+    """Run the named entries (all when None), in registration order, telling
+    ``progress`` about each as it ends (a whole bench takes minutes)."""
     reg = registry()
     wanted = list(reg) if not names else list(names)
     unknown = [n for n in wanted if n not in reg]
     if unknown:
         raise KeyError(f"unknown bench entries {unknown}; known: {sorted(reg)}")
-    return [run_entry(reg[n], quick) for n in wanted]
+    results = []
+    for i, name in enumerate(wanted, start=1):
+        t0 = time.perf_counter()
+        results.append(run_entry(reg[name], quick))
+        if progress is not None:
+            progress(results[-1], i, len(wanted), time.perf_counter() - t0)
+    return results
+
+
+def format_row(r: Result, width: int) -> str:
+    """One entry's line of :func:`format_table`, its name padded to ``width``."""
+    value = r.extra.get("value")
+    return (
+        f"{r.name:<{width}}  {r.median_ms:>10.3f}  {r.p99_ms:>10.3f}  {r.max_ms:>10.3f}  "
+        f"{r.cpu_median_ms:>10.3f}  {r.runs:>5}"
+        + (f"  value {value:.2f}" if isinstance(value, int | float) else "")
+    )
 
 
 def format_table(results: list[Result], machine: dict[str, Any]) -> str:
@@ -202,13 +225,7 @@ def format_table(results: list[Result], machine: dict[str, Any]) -> str:
         f"{'entry':<{w}}  {'median ms':>10}  {'p99 ms':>10}  {'max ms':>10}  "
         f"{'cpu med ms':>10}  {'runs':>5}",
     ]
-    for r in results:
-        value = r.extra.get("value")
-        lines.append(
-            f"{r.name:<{w}}  {r.median_ms:>10.3f}  {r.p99_ms:>10.3f}  {r.max_ms:>10.3f}  "
-            f"{r.cpu_median_ms:>10.3f}  {r.runs:>5}"
-            + (f"  value {value:.2f}" if isinstance(value, int | float) else "")
-        )
+    lines.extend(format_row(r, w) for r in results)
     return "\n".join(lines)
 
 

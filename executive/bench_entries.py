@@ -14,11 +14,15 @@ from executive.bench import entry
 def _link_cycle():
     from hardware.plc.ads_server import TwinAdsServer
     from hardware.plc.link import PlcLink
-    from hardware.plc.transport import AdsTransport
+    from hardware.plc.transport import AdsTransport, quiet_adslib
     from nav_stack.clock import WallClock
 
-    server = TwinAdsServer(ip="127.0.0.1").start()
-    link = PlcLink(lambda: AdsTransport("127.0.0.1.1.1", "127.0.0.1"), WallClock())
+    # a TCP port the OS picks: the ADS router's own (48898) may be taken by a real
+    # router, a `navexec sim plc` or another bench
+    server = TwinAdsServer(ip="127.0.0.1", tcp_port=0).start()
+    port = server.bound_port
+    link = PlcLink(lambda: AdsTransport("127.0.0.1.1.1", "127.0.0.1", tcp_port=port),
+                   WallClock())
     link.begin()
     clock = link.clock
     end = clock.now() + 5.0
@@ -34,7 +38,8 @@ def _link_cycle():
         link.step()
 
     def teardown() -> None:
-        link.stop()
-        server.stop()
+        with quiet_adslib():  # no "Info: connection closed by remote" amid the results
+            link.stop()
+            server.stop()
 
     return cycle, teardown

@@ -80,3 +80,45 @@ def test_the_fr079_entry_runs_the_slam_on_the_shipped_excerpt(monkeypatch, tmp_p
     monkeypatch.setattr(bench_slam, "FR079_ARCHIVES", (str(tmp_path / "missing.tar.xz"),))
     monkeypatch.delenv("NAVEXEC_FR079_LOG", raising=False)
     assert bench_slam._fr079_whole(str(tmp_path)) is None
+
+
+def test_each_entry_is_reported_as_it_ends_not_after_the_last(monkeypatch) -> None:
+    seen: list[str] = []
+    monkeypatch.setattr(bench, "_REGISTRY", {})
+    monkeypatch.setattr(bench, "ENTRY_MODULES", ())
+
+    def make(name: str):
+        def setup():
+            seen.append(f"setup {name}")
+            return lambda: None
+        return setup
+
+    for name in ("a", "b"):
+        bench.entry(name, quick_repeats=3, warmup=1)(make(name))
+    results = bench.run(quick=True, progress=lambda r, i, n, wall: seen.append(
+        f"done {r.name} {i}/{n} {wall >= 0}"))
+    assert [r.name for r in results] == ["a", "b"]
+    assert seen == ["setup a", "done a 1/2 True", "setup b", "done b 2/2 True"]
+
+
+@pytest.mark.xdist_group("ads")
+def test_bench_prints_progress_on_stderr_and_needs_no_fixed_ads_port(capsys) -> None:
+    """link.cycle serves its PLC twin on a port the OS picks: it runs while another
+    socket holds the ADS router's port 48898."""
+    import contextlib
+    import socket
+
+    with contextlib.ExitStack() as stack:
+        holder = stack.enter_context(socket.socket())
+        try:
+            holder.bind(("127.0.0.1", 48898))
+            holder.listen(1)
+        except OSError:  # already held by someone else: just as good
+            pass
+        rc = cli.main(["bench", "--quick", "--only", "link.cycle", "ld06.parse"])
+    out, err = capsys.readouterr()
+    assert rc == 0
+    progress = [line for line in err.splitlines() if line.startswith("[")]
+    assert [line.split()[:2] for line in progress] == [["[1/2]", "link.cycle"],
+                                                       ["[2/2]", "ld06.parse"]]
+    assert "link.cycle" in out and "ld06.parse" in out

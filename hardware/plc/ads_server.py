@@ -340,6 +340,14 @@ class TwinAdsServer:
             server.join(timeout=2.0)
 
     @property
+    def bound_port(self) -> int | None:
+        """The TCP port it listens on while serving (the one the OS chose for
+        ``tcp_port=0``), else None."""
+        if self._server is None:
+            return None
+        return int(self._server.server.getsockname()[1])
+
+    @property
     def serving(self) -> bool:
         """Whether the ADS port is open."""
         return self._server is not None
