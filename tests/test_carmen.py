@@ -286,3 +286,27 @@ def test_log_stamps_that_go_backwards_are_kept_as_written(tmp_path):
     log = read_carmen(p)
     assert log.stamps.tolist() == [0.0, 1.0, 2.0]
     assert log.log_stamps.tolist() == [5.0, 4.0, 6.0]
+
+
+def test_log_info_prints_the_shipped_log_as_quantities_with_units(capsys) -> None:
+    """``navexec log info`` on a CARMEN log: one row a quantity, each with its unit,
+    the numbers those of the file's own FLASER lines."""
+    from executive import cli
+
+    path = Path(__file__).resolve().parents[1] / "missions/logs/fr079-raw-first500.log.gz"
+    with gzip.open(path, "rt") as fh:
+        lasers = [line.split() for line in fh if line.startswith("FLASER ")]
+    stamps = [float(f[-3]) for f in lasers]
+    beams = {int(f[1]) for f in lasers}
+    assert beams == {360}
+    assert cli.main(["log", "info", str(path)]) == 0
+    rows = {line[:12].strip(): line[13:] for line in capsys.readouterr().out.splitlines()[1:]}
+    span = stamps[-1] - stamps[0]
+    assert rows["duration"].startswith(f"{span:.1f} s (")
+    assert rows["scans"].startswith(f"{len(lasers)}, {(len(lasers) - 1) / span:.2f} Hz")
+    assert rows["beams"].startswith("360 per scan over 179.5°, 0.50° apart")
+    assert rows["range"].startswith("returns to 81.091 m")
+    assert rows["laser mount"] == "x -0.04 m, y 0 m, yaw 0 rad"
+    odo = np.array([[float(v) for v in f[2 + 360 + 3:2 + 360 + 5]] for f in lasers])
+    driven = float(np.hypot(*np.diff(odo, axis=0).T).sum())
+    assert rows["odometry"].startswith(f"{driven:.1f} m driven, over ")

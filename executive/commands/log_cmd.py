@@ -167,35 +167,47 @@ def _table(rows: list[dict[str, Any]], columns: list[str]) -> list[str]:
 
 
 def format_carmen_info(info: dict[str, Any]) -> str:
-    """A CARMEN log's info (:func:`hardware.logs.carmen.carmen_info`) for the terminal,
-    with units."""
+    """A CARMEN log's info (:func:`hardware.logs.carmen.carmen_info`) for the terminal:
+    one row a quantity, each with its unit."""
     counts = ", ".join(f"{k} {v}" for k, v in info["messages"].items())
+    params = ("" if info["messages"].get("PARAM") == info["params"]
+              else f"; {info['params']} PARAMs")
     lines = [f"{info['path']}: CARMEN log, {info['lines']} lines ({counts or 'no messages'}"
-             f"; {info['params']} PARAMs, {info['comments']} comment lines)"]
+             f"{params}; {info['comments']} comment lines)"]
     if not info.get("scans"):
         lines.append("no laser scans")
         return "\n".join(lines)
-    beams = ", ".join(f"{v} x {k} beams" for k, v in info["beams"].items())
     span = info["timestamp_last_s"] - info["timestamp_first_s"]
+    rate = f", {(info['scans'] - 1) / span:.2f} Hz" if span > 0 and info["scans"] > 1 else ""
+    fov = info["fov_deg"]
+    beams = {int(k): v for k, v in info["beams"].items()}
+    if len(beams) == 1:
+        (n,) = beams
+        step = f", {fov / (n - 1):.2f}° apart" if n > 1 else ""
+        per_scan = f"{n} per scan over {fov:g}°{step}"
+    else:
+        per_scan = (", ".join(f"{n} in {v} scans" for n, v in sorted(beams.items()))
+                    + f", over {fov:g}°")
     x, y, th = info["mount_m_rad"]
+    order = "increasing" if info["stamps_monotonic"] else "they go backwards"
+    drive = f"{info['odometry_path_m']:.1f} m driven"
+    if "truth_path_m" in info:
+        drive += f" ({info['truth_path_m']:.1f} m of true poses)"
     rows = [
-        ("kind", f"{info['kind']} ({info['kind_evidence']})"),
-        ("odometry", info["odometry"]),
+        ("duration", f"{span:.1f} s (timestamps {info['timestamp_first_s']:.6f} .. "
+                     f"{info['timestamp_last_s']:.6f} s, {order}; logger "
+                     f"{info['logger_timestamp_first_s']:.6f} .. "
+                     f"{info['logger_timestamp_last_s']:.6f} s)"),
+        ("scans", f"{info['scans']}{rate} ({', '.join(info['laser_message'])}; stamps: "
+                  f"{info['scan_stamps']})"),
+        ("beams", per_scan),
+        ("range", f"returns to {info['range_max_m']:g} m (largest reading "
+                  f"{info['largest_range_m']:g} m)"),
+        ("laser mount", f"x {x:g} m, y {y:g} m, yaw {th:g} rad"),
+        ("odometry", f"{drive}, over {info['extent_m'][0]:.1f} x {info['extent_m'][1]:.1f} m; "
+                     f"{info['odometry']}"),
         ("true poses", info["truth"]),
-        ("scans", f"{info['scans']} ({beams}; {', '.join(info['laser_message'])})"),
-        ("laser", f"{info['fov_deg']:g}° field of view, returns to {info['range_max_m']:g} m "
-                  f"(largest reading {info['largest_range_m']:g} m), mounted at x {x:g} m, "
-                  f"y {y:g} m, yaw {th:g} rad"),
-        ("timestamps", f"{info['timestamp_first_s']:.6f} .. {info['timestamp_last_s']:.6f} s "
-                       f"({span:.1f} s; " + ("increasing" if info["stamps_monotonic"]
-                                             else "they go backwards") + ")"),
-        ("logger", f"{info['logger_timestamp_first_s']:.6f} .. "
-                   f"{info['logger_timestamp_last_s']:.6f} s"),
-        ("scan stamps", info["scan_stamps"]),
-        ("drive", f"{info['odometry_path_m']:.1f} m of odometry"
-                  + (f", {info['truth_path_m']:.1f} m of true poses" if "truth_path_m" in info
-                     else "")
-                  + f", over {info['extent_m'][0]:.1f} x {info['extent_m'][1]:.1f} m"),
+        ("kind", f"{info['kind']} ({info['kind_evidence']})"),
     ]
     lines += [f"{name:<12} {value}" for name, value in rows]
     return "\n".join(lines)
