@@ -7,7 +7,10 @@ The tick loop drives one :class:`BagRecorder` the way it drives the Rerun logger
     recorder.close()                         # at the end (also after an error)
 
 Each tick writes what is fresh on the blackboard (:mod:`behaviours.blackboard`):
-the scan when its stamp changed, the PLC odometry when its stamp changed (as
+every lidar turn completed since the last tick (the lidar turns at 10 Hz, the tree
+may tick at 5 Hz: a robot with ``add_scan_listener`` hands over each scan as it
+completes; on one without, the blackboard's newest scan when its stamp changed), the
+PLC odometry when its stamp changed (as
 ``/odom`` and as the ``odom`` → ``base_link`` transform on ``/tf``), the velocity
 sent to the PLC (``cmd_out``) on ``/cmd_vel``, the QR codes read this tick on
 ``/qr``, the localiser's estimate on ``/amcl_pose`` with its ``map`` → ``odom`` on
@@ -35,6 +38,7 @@ import logging
 import math
 import os
 import time
+from collections import deque
 from pathlib import Path
 from typing import Any
 
@@ -45,6 +49,9 @@ from nav_stack.clock import SimClock
 from nav_stack.geometry import Pose2D
 
 log = logging.getLogger(__name__)
+
+#: The most scans kept between two samples (100 s of a 10 Hz lidar).
+_SCAN_BACKLOG = 1000
 
 
 def _bb(key: str) -> Any:
@@ -86,6 +93,9 @@ class BagRecorder:
         self.tick_seconds: list[float] = []
         self._static_done = False
         self._last_scan: float | None = None
+        #: scans the robot handed over since the last sample (bounded: a recorder whose
+        #: ticks stop must not grow without end); None until listening to a robot
+        self._scans: deque[Any] | None = None
         self._last_odom: float | None = None
         self._last_epoch: int | None = None
         self._last_estimate: float | None = None
@@ -132,7 +142,12 @@ class BagRecorder:
                      scan=robot.latest_scan(), cmd=cmd, codes=codes)
 
     def close(self) -> None:
-        """Finish the bag (idempotent)."""
+        """Finish the bag (idempotent), with the scans completed since the last tick."""
+        if self.error is None and self.writer.is_open and self._scans:
+            try:
+                self._write_scans(None)
+            except Exception as e:  # the recording must not stop the robot
+                self._fail(e)
         try:
             self.writer.close()
         except Exception as e:  # a failed close must not hide the run's own outcome
@@ -197,9 +212,7 @@ class BagRecorder:
             if odometry is not None and (self._last_odom is None
                                          or odometry.stamp > self._last_odom):
                 self._write_odometry(odometry)
-            if scan is not None and scan.stamp != self._last_scan:
-                self._last_scan = scan.stamp
-                w.write_scan(scan)
+            self._write_scans(scan, robot)
             if cmd is not None:
                 w.write_cmd_vel(now, float(cmd[0]), float(cmd[1]))
             for stamp, text in codes or ():
@@ -223,6 +236,26 @@ class BagRecorder:
         except Exception as e:  # the recording must not stop the robot
             self._fail(e)
         self.tick_seconds.append(time.perf_counter() - t0)
+
+    def _listen(self, robot: Any) -> None:
+        """Ask ``robot`` for every scan as it completes, once (if it can)."""
+        add = getattr(robot, "add_scan_listener", None)
+        if callable(add):
+            self._scans = deque(maxlen=_SCAN_BACKLOG)
+            add(self._scans.append)  # deque.append: safe from the lidar reader's thread
+
+    def _write_scans(self, scan: Any, robot: Any = None) -> None:
+        """Write every scan not yet written, oldest first, each once (by its stamp):
+        the robot's since the last call, else ``scan`` (the blackboard's newest)."""
+        if self._scans is None and robot is not None:
+            self._listen(robot)
+        pending = [scan] if scan is not None else []  # the newest at the first tick
+        if self._scans is not None:
+            pending = [*pending, *(self._scans.popleft() for _ in range(len(self._scans)))]
+        for s in sorted(pending, key=lambda s: s.stamp):
+            if self._last_scan is None or s.stamp > self._last_scan:
+                self._last_scan = s.stamp
+                self.writer.write_scan(s)
 
     def _maybe_flush(self, now: float) -> None:
         """Flush when ``flush_every`` has passed in stamps (the robot's clock, which the

@@ -11,6 +11,7 @@ simulated clock. The executive cannot tell them apart.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
@@ -132,6 +133,8 @@ class HardwareRobot:
         self.clock = clock
         self.link = link_from_profile(profile, clock)
         self.lidar = SerialLidarReader.from_profile(profile, clock)
+        self._scan_listeners: list[Callable[[LaserScan], None]] = []
+        self.lidar.on_scan = self._on_scan
         self.camera = CameraDriver.from_profile(profile, clock)
         self.lidar_mount = mount_pose(profile.lidar)
         self.camera_model = CameraModel.from_profile(profile)
@@ -181,6 +184,15 @@ class HardwareRobot:
 
     def latest_scan(self) -> LaserScan | None:
         return self.lidar.latest_scan()
+
+    def add_scan_listener(self, listener: Callable[[LaserScan], None]) -> None:
+        """Call ``listener`` with every complete scan, from the lidar reader's thread
+        (keep it short and thread-safe, e.g. ``deque.append``)."""
+        self._scan_listeners.append(listener)
+
+    def _on_scan(self, scan: LaserScan) -> None:
+        for listener in self._scan_listeners:
+            listener(scan)
 
     def latest_frame(self) -> Frame | None:
         return self.camera.latest()

@@ -450,6 +450,12 @@ def test_a_mission_recorded_through_the_tick_loop(tmp_path):
     d = read_bag(bag)
     assert len(d) >= 20 and d.truth is not None
     assert d.extras["qr"][0][1] == "initial_pos 1.5 1.5 0"  # the code under the robot
+    # every 10 Hz lidar turn once, with its own stamp, though the tree ticks at 5 Hz
+    stamps = np.asarray(d.stamps)
+    assert len(np.unique(stamps)) == len(stamps) == counts["/scan"]
+    assert counts["/scan"] >= 2 * counts["/cmd_vel"] - 2
+    assert 9.5 <= (len(stamps) - 1) / (stamps[-1] - stamps[0]) <= 10.5
+    assert np.all(np.diff(stamps) > 0.05)
     # the localiser's estimate ends near the true pose
     _, est = d.extras["amcl_pose"]
     assert np.hypot(*(est[-1, :2] - d.truth[-1, :2])) < 0.3

@@ -15,6 +15,7 @@ lidar, emergency stops, a failed camera, wheel errors and lidar dropouts.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from dataclasses import dataclass, field, replace
 
 import numpy as np
@@ -189,6 +190,7 @@ class SimRobot:
         self._body_reach = fpt.circumscribed_radius(self.footprint)
         self.truth = TruthRecord()
         self._scan: LaserScan | None = None
+        self._scan_listeners: list[Callable[[LaserScan], None]] = []
         self._lidar_t = 0.0
         self._pending: list[tuple[int, int, float, Pose2D]] = []  # lidar packets to cast
         self._k = 0
@@ -217,6 +219,12 @@ class SimRobot:
 
     def latest_scan(self) -> LaserScan | None:
         return self._scan
+
+    def add_scan_listener(self, listener: Callable[[LaserScan], None]) -> None:
+        """Call ``listener`` with every complete scan, as it completes (in
+        :meth:`advance`): a tick sees only the newest, and the lidar turns faster than
+        the control loop ticks (a recording wants every turn)."""
+        self._scan_listeners.append(listener)
 
     def latest_frame(self) -> Frame | None:
         if self.camera.health is not CameraHealth.OK:
@@ -270,6 +278,8 @@ class SimRobot:
             chunks = [(data[(p0 - first) * n:(p1 - first) * n], stamp) for p0, p1, stamp, _ in run]
             for scan in self.pipeline.feed_chunks(chunks):  # as if cycle by cycle
                 self._scan = scan
+                for listener in self._scan_listeners:
+                    listener(scan)
 
     def _cycle(self) -> None:
         t0 = self.clock.now()
