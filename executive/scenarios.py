@@ -72,8 +72,9 @@ class MissionSpec:
     ``partly_visible`` disturbance needs that). ``feasible`` False: the mission cannot
     succeed by design; a run then passes when it fails cleanly with a reason matching
     ``expect_reason`` (a regular expression), within ``fail_within`` s of mission time
-    when that is set. ``wall_s`` is a rough wall time per run
-    on one core, used to start long runs first and to estimate the total.
+    when that is set. ``wall_s`` is the wall time of one run with no disturbance,
+    measured (``--only '*/none' --jobs 1``, on 2 cores busy with other work), used to
+    start long runs first and to estimate the total roughly (:func:`estimate_wall_s`).
     """
 
     name: str
@@ -131,17 +132,17 @@ steps:
 
 MISSIONS: dict[str, MissionSpec] = {m.name: m for m in (
     MissionSpec("reference", "the reference QR tour 1-2-3-4-1 in the lab",
-                file="reference.yaml", floor_goal_codes=True, wall_s=30.0),
+                file="reference.yaml", floor_goal_codes=True, wall_s=39.0),
     MissionSpec("depot_patrol", "waypoint patrol on the depot map, twice round",
-                file="depot_patrol.yaml", wall_s=60.0),
+                file="depot_patrol.yaml", wall_s=76.0),
     MissionSpec("recoveries", "the lab's passage blocked for 45 s, then open",
-                file="recoveries.yaml", wall_s=35.0),
+                file="recoveries.yaml", wall_s=31.0),
     MissionSpec("depot_short", "localise, one 4 m leg on the depot map",
-                text=_DEPOT_SHORT, wall_s=3.0),
+                text=_DEPOT_SHORT, wall_s=6.0),
     MissionSpec("unreachable", "a goal inside a desk: infeasible by design",
                 text=_UNREACHABLE, feasible=False,
                 expect_reason=r"the goal cannot be reached on the map: .*lies in a wall",
-                fail_within=60.0, wall_s=4.0),
+                fail_within=60.0, wall_s=3.0),
 )}
 
 DISTURBANCES: dict[str, DisturbanceSpec] = {d.name: d for d in (
@@ -603,10 +604,71 @@ class Matrix:
     jobs: int = field(default_factory=lambda: os.cpu_count() or 1)
     first_seed: int = 0  # seeds first_seed .. first_seed + seeds - 1
 
+    def walls(self) -> list[float]:
+        """The missions' ``wall_s`` of every run: each cell once a seed."""
+        return [c.mission.wall_s for c in self.cells] * self.seeds
+
     def estimate_s(self) -> float:
-        """Rough wall time of the whole matrix (s), from the missions' ``wall_s``."""
-        total = sum(c.mission.wall_s for c in self.cells) * self.seeds
-        return total / max(1, min(self.jobs, len(self.cells) * self.seeds))
+        """Rough wall time of the whole matrix (s), with the kernels compiled:
+        :func:`estimate_wall_s` of :meth:`walls`."""
+        return estimate_wall_s(self.walls(), self.jobs)
+
+
+#: Wall time a run costs beyond its own (s): the pool's start and a fresh worker process
+#: a run; measured, 157 s for five runs whose records add up to 155 s.
+RUN_OVERHEAD_S = 0.5
+
+
+def estimate_wall_s(walls: Sequence[float], jobs: int, cores: int | None = None) -> float:
+    """Rough wall time (s) of runs taking ``walls`` seconds each on their own, on
+    ``jobs`` processes of a machine with ``cores`` cores (default: this one's).
+
+    The runs are dealt longest first to whichever process is free first, as
+    :func:`run_jobs` does, so the longest run alone bounds it from below however many
+    processes there are; processes beyond the cores share them and run no faster.
+    """
+    cores = cores if cores is not None else (os.cpu_count() or 1)
+    lanes = [0.0] * max(1, min(jobs, cores, len(walls)))
+    for w in sorted(walls, reverse=True):
+        i = lanes.index(min(lanes))
+        lanes[i] += w + RUN_OVERHEAD_S
+    return max(lanes)
+
+
+#: Wall time (s) the numba kernels take to compile when their disk cache is empty (a
+#: fresh install or checkout): measured, the quick slice took 113 s with an empty
+#: NUMBA_CACHE_DIR and 6 s with the cache filled. Paid about once: the first processes
+#: compile in parallel and write the cache, later ones load it.
+COMPILE_S = 110.0
+
+
+def kernels_cached() -> bool:
+    """Whether numba's disk cache holds navexec's compiled kernels (its ``*.nbi`` index
+    files, in ``NUMBA_CACHE_DIR`` when set, else beside the sources). A cache made for
+    older sources still counts: this tells a fresh install from a used one, no more."""
+    import nav_stack
+
+    where = os.environ.get("NUMBA_CACHE_DIR")
+    root = Path(where) if where else Path(nav_stack.__file__).parent
+    return next(root.rglob("*.nbi"), None) is not None
+
+
+def estimate_message(walls: Sequence[float], jobs: int) -> str:
+    """What ``navexec scenarios`` says before the runs: :func:`estimate_wall_s`, plus
+    :data:`COMPILE_S` when the kernels are not compiled yet (and it says so)."""
+    est = estimate_wall_s(walls, jobs)
+    if kernels_cached():
+        return format_estimate(est)
+    return (f"{format_estimate(est + COMPILE_S)} (about {COMPILE_S / 60:.0f} min of it "
+            "compiling the numba kernels, once after an install)")
+
+
+def format_estimate(seconds: float) -> str:
+    """``roughly 40 s`` / ``roughly 12 min``: a guess, said as one (runs vary with the
+    disturbance, the seed and what else the machine is doing)."""
+    if seconds < 90:
+        return f"roughly {max(5, 5 * round(seconds / 5)):.0f} s"
+    return f"roughly {max(2, round(seconds / 60)):.0f} min"
 
 
 def run_matrix(matrix: Matrix, progress: bool = True) -> dict[str, Any]:

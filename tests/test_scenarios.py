@@ -350,3 +350,42 @@ def test_closest_reachable_drives_up_to_the_unreachable_goal_then_gives_up(tmp_p
     # it drove toward the desk (from 7.3 m away; alice walking the corridor may stop it)
     assert math.hypot(end.x - WALLED_GOAL[0], end.y - WALLED_GOAL[1]) < 3.5
     assert s["sim_time_s"] < 200
+
+
+def test_the_estimate_deals_the_runs_longest_first_and_never_beats_the_longest_run():
+    from executive.scenarios import RUN_OVERHEAD_S, estimate_wall_s
+
+    each = RUN_OVERHEAD_S
+    # the longest run bounds it, however many processes
+    assert estimate_wall_s([100, 1, 1, 1], jobs=4, cores=4) == pytest.approx(100 + each)
+    # four equal runs on two processes: two after two
+    assert estimate_wall_s([10] * 4, jobs=2, cores=2) == pytest.approx(2 * (10 + each))
+    # processes beyond the cores share them: no faster
+    assert estimate_wall_s([10] * 4, jobs=8, cores=2) == pytest.approx(2 * (10 + each))
+    # longest first: 6 | 4+2 beats the 6+2 | 4 of dealing in order
+    assert estimate_wall_s([4, 2, 6], jobs=2, cores=2) == pytest.approx(6 + 2 * each)
+
+
+def test_the_matrix_estimate_counts_every_seed_and_is_said_as_a_rough_figure():
+    from executive.scenarios import RUN_OVERHEAD_S, Matrix, cells, format_estimate
+
+    quick = cells(quick=True)
+    m = Matrix(quick, seeds=3, jobs=1)
+    assert m.estimate_s() == pytest.approx(
+        3 * sum(c.mission.wall_s + RUN_OVERHEAD_S for c in quick))
+    assert format_estimate(4.0) == "roughly 5 s"
+    assert format_estimate(94.0) == "roughly 2 min"
+    assert format_estimate(3600.0) == "roughly 60 min"
+
+
+def test_an_empty_kernel_cache_adds_the_compile_time_and_says_so(tmp_path, monkeypatch):
+    from executive.scenarios import COMPILE_S, estimate_message, estimate_wall_s, format_estimate
+
+    monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
+    walls = [6.0, 3.0]
+    cold = estimate_message(walls, 2)
+    assert cold.startswith(format_estimate(estimate_wall_s(walls, 2) + COMPILE_S))
+    assert "compiling the numba kernels" in cold
+    (tmp_path / "nav_stack" / "__pycache__").mkdir(parents=True)
+    (tmp_path / "nav_stack" / "__pycache__" / "kernels.f-1.py311.nbi").write_bytes(b"")
+    assert estimate_message(walls, 2) == format_estimate(estimate_wall_s(walls, 2))

@@ -71,7 +71,7 @@ def _interrupt(signum: int, frame: object) -> None:
 def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
     from pathlib import Path
 
-    from executive import zoo
+    from executive import scenarios, zoo
 
     if args.quick or args.only or args.first_seed:
         raise InputError("--suite zoo: --quick, --only and --first-seed are for the matrix; "
@@ -88,9 +88,9 @@ def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
     rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
     if rrd_dir is not None:
         rrd_dir.mkdir(parents=True, exist_ok=True)
-    est = sum(c.wall_s for c in cases) / max(1, min(jobs, len(cases)))
+    est = scenarios.estimate_message([c.wall_s for c in cases], jobs)
     sys.stderr.write(f"navexec scenarios --suite zoo ({args.split} seeds): {len(cases)} runs "
-                     f"on {jobs} processes, about {est / 60:.0f} min\n")
+                     f"on {jobs} processes, {est}\n")
     report = _terminable(lambda: zoo.run_zoo(cases, jobs, rrd_dir))
     report["split"] = args.split
     return _emit(args.json, report, zoo.format_table)
@@ -150,9 +150,8 @@ def _run(args: argparse.Namespace) -> int:
     if args.json and args.json != "-":  # before the matrix: a typo must not cost its hours
         check_output_path(args.json, "--json")
     matrix = scenarios.Matrix(cells, seeds=seeds, jobs=jobs, first_seed=args.first_seed)
-    est = matrix.estimate_s()
     sys.stderr.write(f"navexec scenarios: {len(cells)} cells x {seeds} seeds = "
-                     f"{len(cells) * seeds} runs on {jobs} processes, about "
-                     f"{f'{est:.0f} s' if est < 120 else f'{est / 60:.0f} min'}\n")
+                     f"{len(cells) * seeds} runs on {jobs} processes, "
+                     f"{scenarios.estimate_message(matrix.walls(), jobs)}\n")
     report = _terminable(lambda: scenarios.run_matrix(matrix, progress=True))
     return _emit(args.json, report, scenarios.format_table)
