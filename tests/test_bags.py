@@ -497,3 +497,49 @@ def test_teleop_record_in_a_terminal(tmp_path, read_until):
     assert re.search(r"recorded .*teleop.bag: \d+ messages \(\d+ scans\)", out)
     d = read_bag(tmp_path / "teleop.bag")
     assert len(d) > 10 and d.odom[-1, 0] - d.odom[0, 0] > 0.15
+
+
+def test_the_recorder_writes_each_scan_the_robot_hands_over_once_in_stamp_order(tmp_path):
+    """Scans handed over between two ticks (out of order, one twice, one also on the
+    blackboard) are each written once, oldest first; a scan older than what is
+    written already is not written again."""
+    import types
+
+    from nav_stack.clock import SimClock
+    from nav_stack.scan import LaserScan
+
+    listeners = []
+    clock = SimClock()
+    robot = types.SimpleNamespace(clock=clock, add_scan_listener=listeners.append)
+    scan = {t: LaserScan(t, np.linspace(-1.0, 1.0, 8), np.full(8, 2.0)) for t in (0.1, 0.2, 0.3)}
+    py_trees.blackboard.Blackboard.clear()
+    recorder = BagRecorder(tmp_path / "handed", flush_every=0.0)
+    stack = types.SimpleNamespace(robot=robot)
+    recorder.tick(stack)  # the first tick finds the robot and listens
+    (hand,) = listeners
+    for t in (0.2, 0.1, 0.2):
+        hand(scan[t])
+    py_trees.blackboard.Blackboard.storage["/scan"] = scan[0.2]
+    recorder.tick(stack)
+    hand(scan[0.1])
+    hand(scan[0.3])
+    recorder.close()  # what came after the last tick is written too
+    py_trees.blackboard.Blackboard.clear()
+    assert recorder.counts["/scan"] == 3
+    msgs = _plain_read(tmp_path / "handed")["/scan"]
+    stamps = [m.header.stamp.sec + m.header.stamp.nanosec * 1e-9 for _, _, m in msgs]
+    assert stamps == pytest.approx([0.1, 0.2, 0.3])
+
+
+def test_the_real_robot_hands_every_scan_its_lidar_reader_completes_to_listeners():
+    """On the robot the scans come from the reader's thread through its on_scan."""
+    from hardware.robot import HardwareRobot
+    from nav_stack.clock import WallClock
+    from nav_stack.config import load_config
+
+    robot = HardwareRobot(load_config([missions.path("robots", "reference.yaml")]), WallClock())
+    got: list = []
+    robot.add_scan_listener(got.append)
+    robot.lidar.on_scan("first")
+    robot.lidar.on_scan("second")
+    assert got == ["first", "second"]
