@@ -3,6 +3,7 @@
 The entity tree is the one :mod:`executive.rerun_log` writes::
 
     world/…            map, costmaps, robot, scan, path, DWA, particles, people (map frame)
+    world/map/odom/base_link/…   the frame tree (REP-105): each entity a frame
     camera/image       the newest camera frame, with camera/corners of the codes read
     tree/graph         the behaviour tree, coloured by status
     tree/status/<pos>  one status lane per node (position path "0/3/1")

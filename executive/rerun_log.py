@@ -18,8 +18,15 @@ What is logged where (see :mod:`executive.blueprint` for the layout):
   :class:`rerun.GridMap`; costs are shown in ROS ``OccupancyGrid`` values, as
   costmap_2d publishes them (0 free, 1..98 cost, 99 inscribed, 100 lethal, -1 unknown).
   Costmaps are logged at most every ``costmap_period`` and only when they changed.
-* ``world/robot/footprint`` at the estimate (with ``world/robot/uncertainty``, the
-  2σ position ellipse), ``world/robot/true_footprint`` in simulation, ``world/goal``.
+* The frame tree (REP-105) is the entity tree, each frame's entity holding its
+  :class:`rerun.Transform3D` from its parent (2-D poses, rotation about z):
+  ``world/map`` (the map frame) → ``world/map/odom`` (the localiser's map → odom,
+  from its first scan on) → ``world/map/odom/base_link`` (its newest odometry: map →
+  base_link is the pose estimate) → ``…/base_link/lidar_frame`` (the mount) and
+  ``…/base_link/camera`` (the middle of the floor patch the camera sees, outlined in
+  ``…/camera/view``). ``…/base_link/footprint`` is the body in its own frame.
+* ``world/robot/uncertainty`` the 2σ position ellipse at the estimate,
+  ``world/robot/true_footprint`` in simulation, ``world/goal``.
 * ``world/particles`` (at most ``max_particles``), ``world/scan`` (in map, at the
   pose of the scan's time), ``world/path``, ``world/dwa/candidates`` and
   ``world/dwa/chosen`` (odom → map), ``world/people`` (simulation).
@@ -61,6 +68,7 @@ from numpy.typing import NDArray
 
 from executive.blueprint import APPLICATION_ID, make_blueprint
 from nav_stack.errors import InputError
+from nav_stack.frames import BASE_LINK, CAMERA, LIDAR, MAP, ODOM
 from nav_stack.geometry import Pose2D
 
 log = logging.getLogger(__name__)
@@ -79,6 +87,14 @@ FORWARDED_LOGGERS: tuple[str, ...] = ("executive", "behaviours", "nav_stack", "h
 # Heights (m) that keep the layers of the map view apart when seen from above.
 Z_GLOBAL, Z_LOCAL, Z_PATH, Z_DWA, Z_PARTICLES, Z_SCAN, Z_ROBOT = (
     0.01, 0.02, 0.04, 0.05, 0.06, 0.07, 0.08)
+
+#: The frame tree as the entity tree (REP-105): a frame's entity is its parent's
+#: entity plus its name, and holds the transform ``parent_T_frame``.
+MAP_FRAME = f"world/{MAP}"
+ODOM_FRAME = f"{MAP_FRAME}/{ODOM}"
+BASE_FRAME = f"{ODOM_FRAME}/{BASE_LINK}"
+LIDAR_FRAME = f"{BASE_FRAME}/{LIDAR}"
+CAMERA_FRAME = f"{BASE_FRAME}/{CAMERA}"
 
 _LEVELS = {logging.CRITICAL: "CRITICAL", logging.ERROR: "ERROR", logging.WARNING: "WARN"}
 
@@ -140,6 +156,14 @@ def _ellipse(cov_xy: NDArray[np.float64], centre: Pose2D, sigmas: float = 2.0,
     unit = np.stack([np.cos(a), np.sin(a)], axis=1)
     pts = (unit * (sigmas * np.sqrt(np.maximum(vals, 0.0)))) @ vecs.T
     return pts + np.array([centre.x, centre.y])
+
+
+def pose_transform(p: Pose2D, z: float = 0.0) -> rr.Transform3D:
+    """A 2-D pose as a 3-D transform: ``(x, y, z)``, a rotation of ``theta`` about z
+    (as a quaternion ``xyzw``: built in a fifth of the time of an axis and angle)."""
+    half = 0.5 * p.theta
+    return rr.Transform3D(translation=[p.x, p.y, z],
+                          quaternion=[0.0, 0.0, math.sin(half), math.cos(half)])
 
 
 def _bb(key: str, default: Any = None) -> Any:
@@ -449,6 +473,7 @@ class RerunLogger:
         self._guard("world", self._log_world_static)
         self._guard("tree", self._log_tree_static, root)
         self._guard("tree", self._log_tree, root)
+        self._guard("frames", self._log_frames_static, stack)
 
     def tick(self, stack: Any, root: py_trees.behaviour.Behaviour, tick_count: int) -> None:
         """What changed in this tick (throttled: see the module docstring)."""
@@ -465,6 +490,7 @@ class RerunLogger:
         if id(root) != self._root_id:
             self._guard("tree", self._log_tree_static, root)
         self._guard("tree", self._log_tree, root)
+        self._guard("frames", self._log_frames, stack)
         self._guard("robot", self._log_robot, stack)
         self._guard("goal", self._log_goal)
         self._guard("scan", self._log_scan, stack)
@@ -617,8 +643,6 @@ class RerunLogger:
             return
         est = _bb("pose")
         if est is not None:
-            self.stream.log("world/robot/footprint", rr.LineStrips3D(
-                self._robot_strips(fp, est.pose), radii=0.012, colors=[255, 140, 0]))
             cov = np.asarray(getattr(est, "cov", np.zeros((3, 3))), dtype=float)
             if cov.shape == (3, 3) and np.all(np.isfinite(cov)):
                 self.stream.log("world/robot/uncertainty", rr.LineStrips3D(
@@ -628,6 +652,53 @@ class RerunLogger:
         if isinstance(true_pose, Pose2D):
             self.stream.log("world/robot/true_footprint", rr.LineStrips3D(
                 self._robot_strips(fp, true_pose), radii=0.006, colors=[235, 235, 235]))
+
+    def _log_frames_static(self, stack: Any) -> None:
+        """The sensors' mounts (base_link → lidar_frame, base_link → camera), the
+        frames' axes and the body's outline in base_link."""
+        s = self.stream
+        s.log(ODOM_FRAME, rr.TransformAxes3D(0.5), static=True)
+        s.log(BASE_FRAME, rr.TransformAxes3D(0.3), static=True)
+        fp = self._footprint(stack)
+        if fp is not None:
+            s.log(f"{BASE_FRAME}/footprint", rr.LineStrips3D(
+                self._robot_strips(fp, Pose2D()), radii=0.012, colors=[255, 140, 0]),
+                static=True)
+        robot = getattr(stack, "robot", None)
+        mount = getattr(robot, "lidar_mount", None)
+        if isinstance(mount, Pose2D):
+            s.log(LIDAR_FRAME, pose_transform(mount, self._lidar_height(stack)), static=True)
+            s.log(LIDAR_FRAME, rr.TransformAxes3D(0.1), static=True)
+        cam = getattr(robot, "camera_model", None)
+        if cam is not None:
+            # The floor camera looks straight down: its frame sits at the middle of the
+            # floor patch it sees, axes as base_link's (the image is a reflection of
+            # the floor, which no rotation gives); the patch's outline is drawn.
+            w, h = cam.size
+            corners = cam.pixel_to_base(np.array([[0, 0], [w, 0], [w, h], [0, h]], float))
+            centre = corners.mean(axis=0)
+            s.log(CAMERA_FRAME, pose_transform(Pose2D(*centre, 0.0)), static=True)
+            s.log(f"{CAMERA_FRAME}/view", rr.LineStrips3D(
+                [_xyz(_closed(corners - centre), Z_ROBOT)], radii=0.004,
+                colors=[230, 230, 230]), static=True)
+
+    def _lidar_height(self, stack: Any) -> float:
+        """The lidar's height above base_link from the profile's mount (0 if absent)."""
+        prof = self.profile if self.profile is not None else getattr(stack, "profile", None)
+        try:
+            return float(prof.lidar.mount["translation"][2])
+        except (AttributeError, KeyError, IndexError, TypeError, ValueError):
+            return 0.0
+
+    def _log_frames(self, stack: Any) -> None:
+        """map → odom (the localiser's) and odom → base_link (its newest odometry, of
+        which the pose estimate is made), each when it changed."""
+        loc = getattr(stack, "localiser", None)
+        for entity, pose in ((ODOM_FRAME, self._map_to_odom(stack)),
+                             (BASE_FRAME, getattr(loc, "last_odometry", None))):
+            if isinstance(pose, Pose2D) and pose != self._last.get(entity):
+                self._last[entity] = pose
+                self.stream.log(entity, pose_transform(pose))
 
     def _log_goal(self) -> None:
         goal = _bb("current_goal")

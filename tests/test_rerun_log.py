@@ -39,7 +39,7 @@ from nav_stack.dwa.planner import DWAResult
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
 from nav_stack.maps import OccupancyGrid
-from nav_stack.qr import QrReading
+from nav_stack.qr import CameraModel, QrReading
 from nav_stack.scan import LaserScan
 
 # --------------------------------------------------------------------------- reading back
@@ -73,6 +73,20 @@ def values(rows: list[dict], component: str) -> list:
 
 def rgb(packed: int) -> tuple[int, int, int]:
     return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
+
+
+def pose_of(row: dict) -> Pose2D:
+    """The 2-D pose a logged Transform3D holds (it must rotate about z only)."""
+    (t,) = row["Transform3D:translation"]
+    (q,) = row["Transform3D:quaternion"]
+    assert q[:2] == [0.0, 0.0] and q[2] ** 2 + q[3] ** 2 == pytest.approx(1.0)
+    return Pose2D(t[0], t[1], 2.0 * math.atan2(q[2], q[3]))
+
+
+def transforms(rows: dict[str, list[dict]], entity: str) -> list[tuple[int | None, Pose2D]]:
+    """(tick, pose) of each transform logged on ``entity``, static (tick None) first."""
+    return [(r["tick"], pose_of(r)) for r in rows.get(entity, [])
+            if r.get("Transform3D:translation") is not None]
 
 
 # --------------------------------------------------------------------------- a small run
@@ -131,6 +145,16 @@ M2O = Pose2D(0.5, -0.25, 0.3)  # map_T_odom
 ODOM = Pose2D(1.0, 0.5, 0.2)  # odom_T_base_link at the scan's time
 MOUNT = Pose2D(0.1, 0.0, math.pi)  # base_link_T_lidar
 FOOTPRINT = np.array([[0.3, 0.2], [0.3, -0.2], [-0.2, -0.2], [-0.2, 0.2]])
+# Where the simulated body really is: 0.75 m below the top wall (y 2.45..2.5), the
+# nearest solid thing (the block's top is at y 0.5, 0.8 m off; the person walks y 0).
+TRUE_POSE = Pose2D(0.5, 1.5, 0.0)
+
+
+def odom_at(k: int) -> Pose2D:
+    """odom_T_base_link after ``k`` ticks of the small run: 1 cm a tick along odom x."""
+    return Pose2D(1.0 + 0.01 * k, 0.5, 0.2)
+
+
 
 
 class Run:
@@ -155,10 +179,11 @@ class Run:
         self.localiser = SimpleNamespace(
             map_to_odom=lambda: M2O,
             odometry_at=lambda stamp: ODOM,
+            last_odometry=odom_at(0),
             filter=SimpleNamespace(poses=self.particles),
         )
-        self.robot = SimpleNamespace(clock=self.clock, lidar_mount=MOUNT,
-                                     true_pose=Pose2D(1.6, 0.35, 0.4), world=world)
+        self.robot = SimpleNamespace(clock=self.clock, lidar_mount=MOUNT, true_pose=TRUE_POSE,
+                                     world=world, camera_model=CameraModel())
         self.stack = SimpleNamespace(robot=self.robot, localiser=self.localiser,
                                      profile=SimpleNamespace(footprint=FOOTPRINT))
         self.statuses: dict[str, list[str]] = defaultdict(list)  # what the tree did
@@ -223,6 +248,7 @@ def recorded(tmp_path, world):
         run.set("scan", make_scan(t) if k % 2 == 0 else py_trees.blackboard.Blackboard
                 .storage.get("/scan"))
         run.set("pose", PoseEstimate(Pose2D(1.5, 0.3, 0.1), np.diag([0.01, 0.04, 0.01]), t))
+        run.localiser.last_odometry = odom_at(k)
         if k == 5:
             run.set("path", path)
             run.set("dwa", dwa)
@@ -375,12 +401,15 @@ def test_costmaps_are_throttled_changed_only_and_local_is_moved_into_map(recorde
 
 def test_robot_particles_people_and_goal(recorded):
     rows, _, _ = recorded
-    fp = np.array(rows["world/robot/footprint"][-1]["LineStrips3D:strips"][0])[:, :2]
-    assert fp[:-1] == pytest.approx(Pose2D(1.5, 0.3, 0.1).transform_points(FOOTPRINT),
-                                    abs=1e-5)
+    (body,) = rows["world/map/odom/base_link/footprint"]  # in its own frame: static
+    assert body["tick"] is None
+    fp = np.array(body["LineStrips3D:strips"][0])[:, :2]
+    assert fp[:-1] == pytest.approx(FOOTPRINT, abs=1e-6)
     assert fp[0] == pytest.approx(fp[-1])  # closed
+    ellipse = np.array(rows["world/robot/uncertainty"][-1]["LineStrips3D:strips"][0])
+    assert ellipse[:, :2].mean(axis=0) == pytest.approx([1.5, 0.3], abs=0.02)  # the estimate
     true_fp = np.array(rows["world/robot/true_footprint"][-1]["LineStrips3D:strips"][0])
-    assert true_fp[0, :2] == pytest.approx(Pose2D(1.6, 0.35, 0.4).transform_points(
+    assert true_fp[0, :2] == pytest.approx(TRUE_POSE.transform_points(
         FOOTPRINT[:1])[0], abs=1e-5)
     parts = rows["world/particles"]
     assert 10 <= len(parts) <= 16  # every 0.2 s of a 3 s run
@@ -390,6 +419,25 @@ def test_robot_particles_people_and_goal(recorded):
     assert people["Points3D:positions"][0][0] == pytest.approx(1.5, abs=1e-4)  # 0.5 m/s, 3 s
     goal = values(rows["world/goal"], "Arrows3D:origins")
     assert goal[0][0][:2] == pytest.approx([2.0, 1.0])
+
+
+def test_the_frame_tree_is_the_entity_tree(recorded):
+    rows, _, _ = recorded
+    ((tick, m2o),) = transforms(rows, "world/map/odom")  # logged when it changed: once
+    assert tick == 1 and tuple(m2o) == pytest.approx(tuple(M2O), abs=1e-6)
+    base = transforms(rows, "world/map/odom/base_link")
+    assert [t for t, _ in base] == list(range(1, 31))  # it moved every tick
+    for t, pose in base:
+        assert tuple(pose) == pytest.approx(tuple(odom_at(t - 1)), abs=1e-6)
+    ((tick, lidar),) = transforms(rows, "world/map/odom/base_link/lidar_frame")
+    assert tick is None and tuple(lidar) == pytest.approx(tuple(MOUNT), abs=1e-6)
+    ((tick, cam),) = transforms(rows, "world/map/odom/base_link/camera")
+    # the middle of the 640 x 480 image: 18 px in front of the axis pixel (v 258)
+    assert tick is None and tuple(cam) == pytest.approx((18 * 0.0008125, 0.0, 0.0), abs=1e-6)
+    (view,) = values(rows["world/map/odom/base_link/camera/view"], "LineStrips3D:strips")
+    assert np.ptp(np.array(view[0])[:, :2], axis=0) == pytest.approx([0.39, 0.52], abs=1e-5)
+    for frame in ("world/map/odom", "world/map/odom/base_link"):
+        assert values(rows[frame], "TransformAxes3D:axis_length")
 
 
 def test_dwa_candidates_are_moved_into_map_and_coloured_by_score(recorded):
@@ -472,7 +520,7 @@ def test_a_failing_part_is_reported_once_and_the_rest_goes_on(tmp_path, world):
     rec.finish({"mission": "broken", "success": False, "reason": "test"})
     rows = read_rrd(tmp_path / "broken.rrd")
     assert "world/particles" not in rows
-    assert len(rows["world/robot/footprint"]) == 5
+    assert len(rows["world/robot/uncertainty"]) == 5
     texts = [t[0] for t in values(rows["log"], "TextLog:text")]
     assert sum("particles unavailable" in t for t in texts) == 1
     assert "particles" in rec.errors
@@ -500,13 +548,20 @@ def test_two_runs_in_one_process_do_not_mix(tmp_path, world):
 # --------------------------------------------------------------------------- end to end
 
 
-@pytest.mark.slow
-def test_a_short_real_run_records_map_scan_path_and_tree(tmp_path):
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory):
+    """10 s of the default mission in simulation (it reads its goal, then drives),
+    recorded: (rows by entity, RunResult)."""
     from executive.runner import RunOptions, run
 
-    rrd = tmp_path / "run.rrd"
-    result = run(RunOptions(max_sim_time=5.0, rrd=rrd, progress=False))
-    rows = read_rrd(rrd)
+    rrd = tmp_path_factory.mktemp("real") / "run.rrd"
+    result = run(RunOptions(max_sim_time=10.0, rrd=rrd, progress=False))
+    return read_rrd(rrd), result
+
+
+@pytest.mark.slow
+def test_a_short_real_run_records_map_scan_path_and_tree(real_run):
+    rows, result = real_run
     (m,) = rows["world/map"]
     fmt = m["GridMap:format"][0]
     assert fmt["width"] * fmt["height"] == len(m["GridMap:data"][0]) > 0
@@ -521,6 +576,26 @@ def test_a_short_real_run_records_map_scan_path_and_tree(tmp_path):
     seen = {v[0] for lane in lanes.values() for v in values(lane, "StateChange:state")}
     assert {"RUNNING", "SUCCESS"} <= seen <= set(STATUS_COLOURS)
     assert values(rows["tree/graph"], "GraphNodes:colors")
-    assert rows["world/robot/footprint"] and rows["world/robot/true_footprint"]
+    assert rows["world/map/odom/base_link/footprint"] and rows["world/robot/true_footprint"]
     (summary,) = values(rows["summary"], "TextDocument:text")
     assert result.summary["mission"] in summary[0]
+
+
+@pytest.mark.slow
+def test_a_short_real_run_records_the_frame_tree(real_run):
+    rows, result = real_run
+    m2o = transforms(rows, "world/map/odom")
+    base = transforms(rows, "world/map/odom/base_link")
+    assert m2o and len(base) >= 10  # logged when it changed: while the robot moves
+    # the newest of each is what the localiser had at the end, and map -> base_link is
+    # its estimate, within a few centimetres of where the simulated robot really is
+    assert tuple(m2o[-1][1]) == pytest.approx(tuple(result.blackboard["map_to_odom"]),
+                                              abs=1e-5)
+    est = m2o[-1][1].compose(base[-1][1])
+    assert tuple(est) == pytest.approx(tuple(result.blackboard["pose"].pose), abs=1e-4)
+    assert est.distance_to(result.robot.true_pose) < 0.1
+    moved = max(p.distance_to(base[0][1]) for _, p in base)
+    assert moved > 0.5  # base_link moves in odom (about 1.7 m in these 10 s)
+    ((_, lidar),) = transforms(rows, "world/map/odom/base_link/lidar_frame")
+    assert tuple(lidar) == pytest.approx(tuple(result.robot.lidar_mount), abs=1e-6)
+    assert transforms(rows, "world/map/odom/base_link/camera")
