@@ -4,6 +4,7 @@ The entity tree is the one :mod:`executive.rerun_log` writes::
 
     world/…            map, costmaps, robot, scan, path, DWA, particles, people (map frame)
     world/map/odom/base_link/…   the frame tree (REP-105): each entity a frame
+    plots/…            time series: velocity, localisation spread, tick time
     camera/image       the newest camera frame, with camera/corners of the codes read
     tree/graph         the behaviour tree, coloured by status
     tree/status/<pos>  one status lane per node (position path "0/3/1")
@@ -28,6 +29,13 @@ from rerun.blueprint import archetypes as bpa
 #: The application id recordings and blueprints share (a blueprint applies to it).
 APPLICATION_ID = "navexec"
 
+#: The time-series views: origin -> title (each shows the series under its origin).
+PLOTS: dict[str, str] = {
+    "plots/velocity": "Velocity: v (m/s), w (rad/s)",
+    "plots/localisation": "Localisation spread",
+    "plots/time": "Tick time (ms)",
+}
+
 
 def map_eye(bounds: tuple[float, float, float, float] | None) -> rrb.EyeControls3D | None:
     """A camera above the middle of ``bounds`` = (x_min, y_min, x_max, y_max) (m), high
@@ -48,9 +56,9 @@ def map_eye(bounds: tuple[float, float, float, float] | None) -> rrb.EyeControls
 def make_blueprint(
     map_bounds: tuple[float, float, float, float] | None = None,
 ) -> rrb.Blueprint:
-    """The layout: the map large on the left; camera and tree on the right; the
-    tree's status lanes, then the log, blackboard, summary and tree positions (tabs)
-    along the bottom."""
+    """The layout: the map large on the left; camera and tree on the right; a row of
+    plots (:data:`PLOTS`); the tree's status lanes, then the log, blackboard, summary
+    and tree positions (tabs) along the bottom."""
     map_view = rrb.Spatial3DView(
         origin="world",
         name="Map",
@@ -75,11 +83,14 @@ def make_blueprint(
         rrb.TextDocumentView(origin="summary", name="Summary"),
         rrb.TextDocumentView(origin="tree/legend", name="Tree positions"),
     )
+    plots = rrb.Horizontal(*(rrb.TimeSeriesView(origin=origin, name=name)
+                             for origin, name in PLOTS.items()))
     return rrb.Blueprint(
         rrb.Vertical(
             rrb.Horizontal(map_view, rrb.Vertical(camera, graph), column_shares=[3, 2]),
+            plots,
             rrb.Horizontal(lanes, texts, column_shares=[3, 2]),
-            row_shares=[3, 2],
+            row_shares=[3, 1.5, 2],
         ),
         rrb.TimePanel(timeline="sim_time"),
         collapse_panels=False,

@@ -34,6 +34,13 @@ What is logged where (see :mod:`executive.blueprint` for the layout):
 * ``tree/graph`` nodes (ids are positions in the tree, "0", "0/3", "0/3/1": py_trees'
   ids are random) coloured by status, logged when a status changed; edges static.
   ``tree/status/<position>`` one :class:`rerun.StateChange` lane per node.
+* ``plots/…`` time series (:data:`SERIES`), a sample every tick, sent in batches
+  every ``plot_period`` (a viewer shows them up to that late): ``plots/velocity/{v,w}/…``
+  wanted (``cmd_vel``), sent after the collision monitor (``cmd_out``) and measured
+  (the PLC's odometry); ``plots/localisation/xy``
+  (sqrt(cov xx + yy) of the estimate), ``/heading`` (its σ), ``/xy_all`` (the whole
+  particle set's, as the watchdog judges it); ``plots/time/tick`` (the tree tick,
+  when the runner passes it) and ``plots/time/rerun`` (this logger's own cost).
 * ``blackboard`` a text snapshot every ``blackboard_period``; ``log`` mission and
   safety events as they appear and navexec's WARNING+ log records; ``summary``.
 
@@ -95,6 +102,21 @@ ODOM_FRAME = f"{MAP_FRAME}/{ODOM}"
 BASE_FRAME = f"{ODOM_FRAME}/{BASE_LINK}"
 LIDAR_FRAME = f"{BASE_FRAME}/{LIDAR}"
 CAMERA_FRAME = f"{BASE_FRAME}/{CAMERA}"
+
+#: Time series: entity -> (legend name, colour). Their views: :data:`executive.blueprint.PLOTS`.
+SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
+    "plots/velocity/v/cmd_vel": ("v wanted (cmd_vel)", (66, 133, 244)),
+    "plots/velocity/v/cmd_out": ("v sent (cmd_out)", (52, 168, 83)),
+    "plots/velocity/v/odometry": ("v measured (odometry)", (255, 140, 0)),
+    "plots/velocity/w/cmd_vel": ("w wanted (cmd_vel)", (150, 180, 255)),
+    "plots/velocity/w/cmd_out": ("w sent (cmd_out)", (140, 220, 150)),
+    "plots/velocity/w/odometry": ("w measured (odometry)", (255, 200, 120)),
+    "plots/localisation/xy": ("xy σ = sqrt(cov xx + yy) (m)", (80, 200, 255)),
+    "plots/localisation/heading": ("heading σ (rad)", (255, 0, 200)),
+    "plots/localisation/xy_all": ("xy σ of all particles, largest axis (m)", (150, 150, 150)),
+    "plots/time/tick": ("tree tick (ms)", (66, 133, 244)),
+    "plots/time/rerun": ("rerun logging (ms)", (150, 150, 150)),
+}
 
 _LEVELS = {logging.CRITICAL: "CRITICAL", logging.ERROR: "ERROR", logging.WARNING: "WARN"}
 
@@ -164,6 +186,13 @@ def pose_transform(p: Pose2D, z: float = 0.0) -> rr.Transform3D:
     half = 0.5 * p.theta
     return rr.Transform3D(translation=[p.x, p.y, z],
                           quaternion=[0.0, 0.0, math.sin(half), math.cos(half)])
+
+
+def body_speed(odom: Any) -> tuple[float, float]:
+    """``(v, w)`` of an odometry sample: its odom-frame velocity along the heading
+    (signed: negative when reversing) and its turn rate."""
+    th = odom.pose.theta
+    return (float(odom.vx * math.cos(th) + odom.vy * math.sin(th)), float(odom.vth))
 
 
 def _bb(key: str, default: Any = None) -> Any:
@@ -323,7 +352,8 @@ class RerunLogger:
     ``profile`` the robot profile (footprint). Keyword settings: ``port`` of the
     gRPC server/viewer; ``spawn`` force (True) or forbid (False) starting a viewer
     (None: when a display exists); ``camera_fps``, ``costmap_period``,
-    ``blackboard_period``, ``particle_period`` (s) throttle those parts;
+    ``blackboard_period``, ``particle_period`` (s) throttle those parts, and the
+    time series are sent every ``plot_period`` (s);
     ``max_particles`` and ``max_candidates`` subsample; ``out`` where the viewer's
     address is printed (standard error by default).
     """
@@ -340,6 +370,7 @@ class RerunLogger:
         camera_fps: float = 2.0,
         costmap_period: float = 1.0,
         blackboard_period: float = 1.0,
+        plot_period: float = 1.0,
         particle_period: float = 0.2,
         max_particles: int = 1000,
         max_candidates: int = 60,
@@ -351,6 +382,7 @@ class RerunLogger:
         self.camera_fps = float(camera_fps)
         self.costmap_period = float(costmap_period)
         self.blackboard_period = float(blackboard_period)
+        self.plot_period = float(plot_period)
         self.particle_period = float(particle_period)
         self.max_particles = int(max_particles)
         self.max_candidates = int(max_candidates)
@@ -371,6 +403,7 @@ class RerunLogger:
         self._positions: dict[str, tuple[float, float]] = {}
         self._last: dict[str, Any] = {}  # part -> last object / time logged
         self._counts: dict[str, int] = {}  # event list -> entries already logged
+        self._samples: dict[str, tuple[list[int], list[float], list[float]]] = {}
         self._camera = None
         self._viewer_proc: subprocess.Popen | None = None
 
@@ -474,9 +507,13 @@ class RerunLogger:
         self._guard("tree", self._log_tree_static, root)
         self._guard("tree", self._log_tree, root)
         self._guard("frames", self._log_frames_static, stack)
+        self._guard("plots", self._log_series_static)
 
-    def tick(self, stack: Any, root: py_trees.behaviour.Behaviour, tick_count: int) -> None:
-        """What changed in this tick (throttled: see the module docstring)."""
+    def tick(self, stack: Any, root: py_trees.behaviour.Behaviour, tick_count: int,
+             tick_ms: float | None = None) -> None:
+        """What changed in this tick (throttled: see the module docstring).
+        ``tick_ms`` is the tree tick's own time (the runner's ``loop.stats.tick_ms[-1]``):
+        plotted when given; the logger cannot time the tick itself."""
         if self._closed:
             return
         if not self._static_done:
@@ -491,6 +528,9 @@ class RerunLogger:
             self._guard("tree", self._log_tree_static, root)
         self._guard("tree", self._log_tree, root)
         self._guard("frames", self._log_frames, stack)
+        self._guard("plots", self._log_plots, stack, tick_ms)
+        if self._due("plots", self.plot_period):
+            self._guard("plots", self._send_samples)
         self._guard("robot", self._log_robot, stack)
         self._guard("goal", self._log_goal)
         self._guard("scan", self._log_scan, stack)
@@ -509,6 +549,7 @@ class RerunLogger:
         if self._closed:
             return
         self._guard("events", self._log_events)
+        self._guard("plots", self._send_samples)
         ok = bool(summary.get("success"))
         head = f"mission {summary.get('mission', '')}: {'SUCCESS' if ok else 'FAILED'}"
         if not ok and summary.get("reason"):
@@ -532,6 +573,7 @@ class RerunLogger:
             return
         for name in FORWARDED_LOGGERS:
             logging.getLogger(name).removeHandler(self._handler)
+        self._guard("plots", self._send_samples)  # a run stopped before its summary
         with self._lock:
             self._closed = True
         try:
@@ -699,6 +741,57 @@ class RerunLogger:
             if isinstance(pose, Pose2D) and pose != self._last.get(entity):
                 self._last[entity] = pose
                 self.stream.log(entity, pose_transform(pose))
+
+    def _log_series_static(self) -> None:
+        for entity, (name, colour) in SERIES.items():
+            self.stream.log(entity, rr.SeriesLines(names=name, colors=colour, widths=1.5),
+                            static=True)
+
+    def _scalar(self, entity: str, value: float) -> None:
+        """One sample of a time series at this tick, kept for :meth:`_send_samples`."""
+        if math.isfinite(value):
+            ticks, times, values = self._samples.setdefault(entity, ([], [], []))
+            ticks.append(self._tick)
+            times.append(self._now)
+            values.append(float(value))
+
+    def _send_samples(self) -> None:
+        """The time series' samples kept so far, one column batch per series: a call
+        to the recording costs as much as a dozen samples in it (measured)."""
+        samples, self._samples = self._samples, {}
+        for entity, (ticks, times, values) in samples.items():
+            self.stream.send_columns(
+                entity,
+                indexes=[rr.TimeColumn("tick", sequence=ticks),
+                         rr.TimeColumn("sim_time", duration=times)],
+                columns=rr.Scalars.columns(scalars=values))
+
+    def _log_plots(self, stack: Any, tick_ms: float | None) -> None:
+        """Velocities wanted, sent and measured; the localisation's spread; times."""
+        for key in ("cmd_vel", "cmd_out"):
+            cmd = _bb(key)
+            if cmd is not None:
+                self._scalar(f"plots/velocity/v/{key}", cmd[0])
+                self._scalar(f"plots/velocity/w/{key}", cmd[1])
+        # The PLC's newest sample, as the tick read it (the link is not read again
+        # between a tick and its logging in simulation).
+        odom = getattr(getattr(getattr(stack, "robot", None), "link", None), "odometry", None)
+        if odom is not None:
+            v, w = body_speed(odom)
+            self._scalar("plots/velocity/v/odometry", v)
+            self._scalar("plots/velocity/w/odometry", w)
+        est = _bb("pose")
+        cov = None if est is None else np.asarray(est.cov, dtype=float)
+        if cov is not None and cov.shape == (3, 3):
+            self._scalar("plots/localisation/xy", math.sqrt(max(cov[0, 0] + cov[1, 1], 0.0)))
+            self._scalar("plots/localisation/heading", math.sqrt(max(cov[2, 2], 0.0)))
+        q = _bb("loc_quality")
+        if q is not None:
+            self._scalar("plots/localisation/xy_all", q.cov_xy_max_std)
+        if tick_ms is not None:
+            self._scalar("plots/time/tick", tick_ms)
+        if self.tick_seconds:  # the previous tick's logging: this one is not done yet
+            self._scalar("plots/time/rerun", 1e3 * self.tick_seconds[-1])
 
     def _log_goal(self) -> None:
         goal = _bb("current_goal")

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections import defaultdict
 from pathlib import Path
 from types import SimpleNamespace
@@ -24,6 +25,7 @@ from behaviours.blackboard import Goal, MissionState, PoseEstimate, SafetyState
 from behaviours.gather import CameraToBlackboard
 from executive.blueprint import make_blueprint, save_blueprint
 from executive.rerun_log import (
+    SERIES,
     STATUS_COLOURS,
     RerunLogger,
     costmap_to_occupancy,
@@ -32,12 +34,14 @@ from executive.rerun_log import (
     viewer_plan,
 )
 from hardware.camera.driver import Frame
+from hardware.plc.link import OdometrySample
 from hardware.sim.world import Person, World
 from nav_stack.clock import SimClock
 from nav_stack.costmap.grid import Costmap2D
 from nav_stack.dwa.planner import DWAResult
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
+from nav_stack.localisation import LocalisationQuality
 from nav_stack.maps import OccupancyGrid
 from nav_stack.qr import CameraModel, QrReading
 from nav_stack.scan import LaserScan
@@ -87,6 +91,15 @@ def transforms(rows: dict[str, list[dict]], entity: str) -> list[tuple[int | Non
     """(tick, pose) of each transform logged on ``entity``, static (tick None) first."""
     return [(r["tick"], pose_of(r)) for r in rows.get(entity, [])
             if r.get("Transform3D:translation") is not None]
+
+
+def series(rows: dict[str, list[dict]], entity: str) -> dict[int, float]:
+    """tick -> the scalar a time series has at that tick."""
+    out = {}
+    for r in rows.get(entity, []):
+        if r.get("Scalars:scalars") is not None:
+            (out[r["tick"]],) = r["Scalars:scalars"]
+    return out
 
 
 # --------------------------------------------------------------------------- a small run
@@ -155,6 +168,12 @@ def odom_at(k: int) -> Pose2D:
     return Pose2D(1.0 + 0.01 * k, 0.5, 0.2)
 
 
+def commands_at(k: int) -> tuple[tuple[float, float], tuple[float, float], OdometrySample]:
+    """The small run's cmd_vel, cmd_out and odometry (0.25 m/s along the heading)."""
+    th = odom_at(k).theta
+    odom = OdometrySample(0.1 * k, odom_at(k), 0.25 * math.cos(th), 0.25 * math.sin(th),
+                          -0.05, 0)
+    return (0.02 * k, 0.3 - 0.01 * k), (0.01 * k, 0.1), odom
 
 
 class Run:
@@ -183,7 +202,8 @@ class Run:
             filter=SimpleNamespace(poses=self.particles),
         )
         self.robot = SimpleNamespace(clock=self.clock, lidar_mount=MOUNT, true_pose=TRUE_POSE,
-                                     world=world, camera_model=CameraModel())
+                                     world=world, link=SimpleNamespace(odometry=None),
+                                     camera_model=CameraModel())
         self.stack = SimpleNamespace(robot=self.robot, localiser=self.localiser,
                                      profile=SimpleNamespace(footprint=FOOTPRINT))
         self.statuses: dict[str, list[str]] = defaultdict(list)  # what the tree did
@@ -194,12 +214,14 @@ class Run:
     def tick(self, recorder: RerunLogger, dt: float = 0.1) -> None:
         self.clock.advance(dt)
         self.set("now", self.clock.now())
+        t0 = time.perf_counter()
         self.bt.tick()
+        tick_ms = 1e3 * (time.perf_counter() - t0)
         for n in tree_nodes(self.root):
             seq = self.statuses[n.path]
             if not seq or seq[-1] != n.behaviour.status.name:
                 seq.append(n.behaviour.status.name)
-        recorder.tick(self.stack, self.root, self.bt.count)
+        recorder.tick(self.stack, self.root, self.bt.count, tick_ms)
 
 
 def make_scan(stamp: float) -> LaserScan:
@@ -234,6 +256,7 @@ def recorded(tmp_path, world):
     local.data[3, 4] = 253
     run.set("global_costmap", glob)
     run.set("local_costmap", local)
+    run.set("loc_quality", LocalisationQuality(0.12, 0.05, None, None, True))
     rec.static(run.stack, run.root)
     path = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.3], [2.0, 1.0, 0.6]])
     s = 3
@@ -248,7 +271,11 @@ def recorded(tmp_path, world):
         run.set("scan", make_scan(t) if k % 2 == 0 else py_trees.blackboard.Blackboard
                 .storage.get("/scan"))
         run.set("pose", PoseEstimate(Pose2D(1.5, 0.3, 0.1), np.diag([0.01, 0.04, 0.01]), t))
-        run.localiser.last_odometry = odom_at(k)
+        cmd, out, odom = commands_at(k)
+        run.set("cmd_vel", cmd)
+        run.set("cmd_out", out)
+        run.robot.link.odometry = odom
+        run.localiser.last_odometry = odom.pose
         if k == 5:
             run.set("path", path)
             run.set("dwa", dwa)
@@ -319,7 +346,9 @@ def test_blueprint_has_every_view_and_saves(tmp_path):
         ("3D", "world"), ("2D", "camera"), ("Graph", "tree/graph"),
         ("StateTimeline", "tree/status"), ("TextLog", "log"),
         ("TextDocument", "blackboard"), ("TextDocument", "summary"),
-        ("TextDocument", "tree/legend")])
+        ("TextDocument", "tree/legend"), ("TimeSeries", "plots/velocity"),
+        ("TimeSeries", "plots/localisation"),
+        ("TimeSeries", "plots/time")])
     out = save_blueprint(tmp_path / "navexec.rbl")
     assert out.stat().st_size > 0
     assert RrdReader(out).blueprints()
@@ -438,6 +467,30 @@ def test_the_frame_tree_is_the_entity_tree(recorded):
     assert np.ptp(np.array(view[0])[:, :2], axis=0) == pytest.approx([0.39, 0.52], abs=1e-5)
     for frame in ("world/map/odom", "world/map/odom/base_link"):
         assert values(rows[frame], "TransformAxes3D:axis_length")
+
+
+def test_each_plot_has_a_sample_per_tick(recorded):
+    rows, _, rec = recorded
+    ticks = list(range(1, 31))
+    for entity, (name, _) in SERIES.items():
+        assert values(rows[entity], "SeriesLines:names") == [[name]], entity
+    expected = {"v/cmd_vel": lambda k: commands_at(k)[0][0],
+                "w/cmd_vel": lambda k: commands_at(k)[0][1],
+                "v/cmd_out": lambda k: commands_at(k)[1][0],
+                "w/cmd_out": lambda k: commands_at(k)[1][1],
+                "v/odometry": lambda k: 0.25, "w/odometry": lambda k: -0.05}
+    for part, fn in expected.items():
+        got = series(rows, f"plots/velocity/{part}")
+        assert list(got) == ticks, part
+        assert [got[t] for t in ticks] == pytest.approx([fn(t - 1) for t in ticks]), part
+    for part, value in (("xy", 0.05 ** 0.5), ("heading", 0.1), ("xy_all", 0.12)):
+        got = series(rows, f"plots/localisation/{part}")
+        assert list(got) == ticks and list(got.values()) == pytest.approx([value] * 30), part
+    tick_ms = series(rows, "plots/time/tick")
+    assert list(tick_ms) == ticks and all(0 < v < 1e3 for v in tick_ms.values())
+    own = series(rows, "plots/time/rerun")  # each tick logs the one before's cost
+    assert list(own) == ticks[1:]
+    assert list(own.values()) == pytest.approx([1e3 * s for s in rec.tick_seconds[:-1]])
 
 
 def test_dwa_candidates_are_moved_into_map_and_coloured_by_score(recorded):
@@ -599,3 +652,40 @@ def test_a_short_real_run_records_the_frame_tree(real_run):
     ((_, lidar),) = transforms(rows, "world/map/odom/base_link/lidar_frame")
     assert tuple(lidar) == pytest.approx(tuple(result.robot.lidar_mount), abs=1e-6)
     assert transforms(rows, "world/map/odom/base_link/camera")
+
+
+@pytest.mark.slow
+def test_a_short_real_run_plots_velocity_and_spread(real_run):
+    from executive.runner import RunOptions, load_setup
+
+    rows, result = real_run
+    dwa = load_setup(RunOptions())[1].nav.dwa
+    n = len(result.tick_ms)
+    assert n >= 40  # 10 s of ticks
+    for part, limit in (("v", max(dwa.max_vel_x, -dwa.min_vel_x)), ("w", dwa.max_vel_theta)):
+        wanted = series(rows, f"plots/velocity/{part}/cmd_vel")
+        sent = series(rows, f"plots/velocity/{part}/cmd_out")
+        measured = series(rows, f"plots/velocity/{part}/odometry")
+        for got in (wanted, sent, measured):
+            assert len(got) >= 0.9 * n, part
+            assert all(abs(v) <= 1.1 * limit + 0.02 for v in got.values()), part
+        assert max(abs(v) for v in measured.values()) > 0.2 * limit  # it drove
+        # the collision monitor only ever lowers a command
+        assert all(abs(sent[t]) <= abs(wanted[t]) + 1e-9 for t in sent if t in wanted)
+    for part in ("xy", "heading", "xy_all"):
+        spread = series(rows, f"plots/localisation/{part}")
+        assert len(spread) >= 0.9 * n, part
+        assert all(math.isfinite(v) and v >= 0 for v in spread.values()), part
+    xy = series(rows, "plots/localisation/xy")
+    assert 0 < xy[max(xy)] < 0.5  # localised at the end
+    own = series(rows, "plots/time/rerun")
+    assert len(own) >= 0.9 * n and all(0 < v < 1e3 for v in own.values())
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the runner does not pass tick_ms to "
+                   "RerunLogger.tick yet (recorder.tick(stack, root, bt.count, tick_ms[-1]))")
+def test_a_short_real_run_plots_the_tree_tick_time(real_run):
+    rows, result = real_run
+    tick_ms = series(rows, "plots/time/tick")
+    assert list(tick_ms.values()) == pytest.approx(result.tick_ms)
