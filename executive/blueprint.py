@@ -4,7 +4,7 @@ The entity tree is the one :mod:`executive.rerun_log` writes::
 
     world/…            map, costmaps, robot, scan, path, DWA, particles, people (map frame)
     world/map/odom/base_link/…   the frame tree (REP-105): each entity a frame
-    plots/…            time series: velocity, localisation spread, tick time
+    plots/…            time series: velocity, clearance, localisation spread, tick time
     camera/image       the newest camera frame, with camera/corners of the codes read
     tree/graph         the behaviour tree, coloured by status
     tree/status/<pos>  one status lane per node (position path "0/3/1")
@@ -32,6 +32,7 @@ APPLICATION_ID = "navexec"
 #: The time-series views: origin -> title (each shows the series under its origin).
 PLOTS: dict[str, str] = {
     "plots/velocity": "Velocity: v (m/s), w (rad/s)",
+    "plots/clearance": "Clearance (m)",
     "plots/localisation": "Localisation spread",
     "plots/time": "Tick time (ms)",
 }

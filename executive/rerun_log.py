@@ -37,7 +37,9 @@ What is logged where (see :mod:`executive.blueprint` for the layout):
 * ``plots/…`` time series (:data:`SERIES`), a sample every tick, sent in batches
   every ``plot_period`` (a viewer shows them up to that late): ``plots/velocity/{v,w}/…``
   wanted (``cmd_vel``), sent after the collision monitor (``cmd_out``) and measured
-  (the PLC's odometry); ``plots/localisation/xy``
+  (the PLC's odometry); ``plots/clearance/true`` (simulation: the simulator's own
+  collision check, up to :data:`CLEARANCE_CAP`) and ``plots/clearance/local_costmap``
+  (body at the odometry to the nearest lethal cell); ``plots/localisation/xy``
   (sqrt(cov xx + yy) of the estimate), ``/heading`` (its σ), ``/xy_all`` (the whole
   particle set's, as the watchdog judges it); ``plots/time/tick`` (the tree tick,
   when the runner passes it) and ``plots/time/rerun`` (this logger's own cost).
@@ -74,7 +76,9 @@ import rerun as rr
 from numpy.typing import NDArray
 
 from executive.blueprint import APPLICATION_ID, make_blueprint
+from nav_stack.costmap.grid import LETHAL_OBSTACLE
 from nav_stack.errors import InputError
+from nav_stack.footprint import circumscribed_radius, signed_distance
 from nav_stack.frames import BASE_LINK, CAMERA, LIDAR, MAP, ODOM
 from nav_stack.geometry import Pose2D
 
@@ -111,12 +115,19 @@ SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
     "plots/velocity/w/cmd_vel": ("w wanted (cmd_vel)", (150, 180, 255)),
     "plots/velocity/w/cmd_out": ("w sent (cmd_out)", (140, 220, 150)),
     "plots/velocity/w/odometry": ("w measured (odometry)", (255, 200, 120)),
+    "plots/clearance/true": ("true clearance (simulator)", (235, 235, 235)),
+    "plots/clearance/local_costmap": ("to the nearest lethal cell (local costmap)",
+                                      (234, 67, 53)),
     "plots/localisation/xy": ("xy σ = sqrt(cov xx + yy) (m)", (80, 200, 255)),
     "plots/localisation/heading": ("heading σ (rad)", (255, 0, 200)),
     "plots/localisation/xy_all": ("xy σ of all particles, largest axis (m)", (150, 150, 150)),
     "plots/time/tick": ("tree tick (ms)", (66, 133, 244)),
     "plots/time/rerun": ("rerun logging (ms)", (150, 150, 150)),
 }
+
+#: The simulator's clearance is computed up to this distance (m), as its own collision
+#: check does: nearer is what matters, and farther costs five times as much.
+CLEARANCE_CAP = 1.0
 
 _LEVELS = {logging.CRITICAL: "CRITICAL", logging.ERROR: "ERROR", logging.WARNING: "WARN"}
 
@@ -529,6 +540,7 @@ class RerunLogger:
         self._guard("tree", self._log_tree, root)
         self._guard("frames", self._log_frames, stack)
         self._guard("plots", self._log_plots, stack, tick_ms)
+        self._guard("clearance", self._log_clearance, stack)
         if self._due("plots", self.plot_period):
             self._guard("plots", self._send_samples)
         self._guard("robot", self._log_robot, stack)
@@ -793,6 +805,25 @@ class RerunLogger:
         if self.tick_seconds:  # the previous tick's logging: this one is not done yet
             self._scalar("plots/time/rerun", 1e3 * self.tick_seconds[-1])
 
+    def _log_clearance(self, stack: Any) -> None:
+        """In simulation the body's true clearance (the simulator's collision check,
+        people included); on any robot the distance from the body at the newest
+        odometry to the nearest lethal cell centre of the local costmap (what the
+        controller avoids). Both up to :data:`CLEARANCE_CAP`."""
+        fp = self._footprint(stack)
+        if fp is None:
+            return
+        robot = getattr(stack, "robot", None)
+        world, true_pose = getattr(robot, "world", None), getattr(robot, "true_pose", None)
+        if world is not None and isinstance(true_pose, Pose2D):
+            self._scalar("plots/clearance/true", world.clearance(
+                fp, true_pose, self._now, max_distance=CLEARANCE_CAP))
+        local = _bb("local_costmap")
+        odom = getattr(getattr(stack, "localiser", None), "last_odometry", None)
+        if local is None or not isinstance(odom, Pose2D):
+            return
+        self._scalar("plots/clearance/local_costmap", nearest_lethal(local, fp, odom))
+
     def _log_goal(self) -> None:
         goal = _bb("current_goal")
         if goal is self._last.get("goal"):
@@ -1027,6 +1058,27 @@ class RerunLogger:
             for w in warnings[self._counts.get(ident, 0):]:
                 self._log_text(f"mission warning: {w}", "WARN")
             self._counts[ident] = len(warnings)
+
+
+def nearest_lethal(costmap: Any, footprint: NDArray[np.float64], pose: Pose2D,
+                   cap: float = CLEARANCE_CAP) -> float:
+    """Distance (m, 0..``cap``) from ``footprint`` at ``pose`` (both in the costmap's
+    frame) to the centre of its nearest lethal cell; ``cap`` when none is nearer.
+
+    Only the cells that can be nearest are measured: the body lies within its
+    circumscribed radius R of base_link (inside it), so a cell r from base_link is at
+    least r - R from the body and the cell nearest base_link (r0) at most r0."""
+    cells = np.argwhere(costmap.data == LETHAL_OBSTACLE)[:, ::-1]  # (row, col) → (col, row)
+    if not len(cells):
+        return cap
+    xy = costmap.cell_to_world(cells)
+    r = np.hypot(xy[:, 0] - pose.x, xy[:, 1] - pose.y)
+    reach = circumscribed_radius(footprint)
+    near = r <= min(float(r.min()), cap) + reach
+    if not near.any():
+        return cap
+    d = signed_distance(pose.transform_points(footprint), xy[near])
+    return min(max(float(d.min()), 0.0), cap)
 
 
 def _score_colours(scores: NDArray[np.float64]) -> NDArray[np.uint8]:

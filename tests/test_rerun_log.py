@@ -25,10 +25,12 @@ from behaviours.blackboard import Goal, MissionState, PoseEstimate, SafetyState
 from behaviours.gather import CameraToBlackboard
 from executive.blueprint import make_blueprint, save_blueprint
 from executive.rerun_log import (
+    CLEARANCE_CAP,
     SERIES,
     STATUS_COLOURS,
     RerunLogger,
     costmap_to_occupancy,
+    nearest_lethal,
     tree_layout,
     tree_nodes,
     viewer_plan,
@@ -254,6 +256,7 @@ def recorded(tmp_path, world):
     glob.data[5, 7] = 254
     local = Costmap2D(np.zeros((20, 20), np.uint8), 0.05, (0.2, -0.5), "odom")
     local.data[3, 4] = 253
+    local.data[10, 12] = 254  # lethal: its centre is at odom (0.825, 0.025)
     run.set("global_costmap", glob)
     run.set("local_costmap", local)
     run.set("loc_quality", LocalisationQuality(0.12, 0.05, None, None, True))
@@ -321,6 +324,29 @@ def test_tree_nodes_are_named_by_position_and_laid_out_as_a_tree():
     assert pos["0"][1] < pos["0/0"][1] < pos["0/1/0"][1]  # one row per depth
 
 
+def test_nearest_lethal_measures_only_the_cells_that_can_be_nearest():
+    rng = np.random.default_rng(3)
+    body = Pose2D(1.0, 1.0, 0.7)
+    for _ in range(20):
+        cm = Costmap2D(np.zeros((60, 60), np.uint8), 0.05, (0.0, 0.0))
+        cm.data[rng.random((60, 60)) < 0.05] = 254  # ~180 lethal cells
+        cm.data[rng.random((60, 60)) < 0.05] = 253  # inscribed: not an obstacle
+        lethal = cm.cell_to_world(np.argwhere(cm.data == 254)[:, ::-1])
+        x, y = body.inverse().transform_points(lethal).T  # in base_link
+        dx = np.maximum(np.maximum(-0.2 - x, x - 0.3), 0.0)
+        dy = np.maximum(np.maximum(-0.2 - y, y - 0.2), 0.0)
+        brute = float(np.hypot(dx, dy).min())  # to the box, from every lethal cell
+        assert nearest_lethal(cm, FOOTPRINT, body) == pytest.approx(min(brute, CLEARANCE_CAP))
+    empty = Costmap2D(np.zeros((10, 10), np.uint8), 0.05, (0.0, 0.0))
+    assert nearest_lethal(empty, FOOTPRINT, body) == CLEARANCE_CAP
+    far = empty.copy()
+    far.data[9, 9] = 254  # centre (0.475, 0.475): 0.1 m past the cap behind the body
+    behind = Pose2D(0.475 + 0.2 + CLEARANCE_CAP + 0.1, 0.475, 0.0)
+    assert nearest_lethal(far, FOOTPRINT, behind) == CLEARANCE_CAP
+    nearer = Pose2D(behind.x - 0.2, 0.475, 0.0)
+    assert nearest_lethal(far, FOOTPRINT, nearer) == pytest.approx(CLEARANCE_CAP - 0.1)
+
+
 def test_viewer_plan():
     assert viewer_plan(True, "/usr/bin/rerun", port_busy=True) == "connect"
     assert viewer_plan(True, "/usr/bin/rerun", port_busy=False) == "spawn"
@@ -347,7 +373,7 @@ def test_blueprint_has_every_view_and_saves(tmp_path):
         ("StateTimeline", "tree/status"), ("TextLog", "log"),
         ("TextDocument", "blackboard"), ("TextDocument", "summary"),
         ("TextDocument", "tree/legend"), ("TimeSeries", "plots/velocity"),
-        ("TimeSeries", "plots/localisation"),
+        ("TimeSeries", "plots/clearance"), ("TimeSeries", "plots/localisation"),
         ("TimeSeries", "plots/time")])
     out = save_blueprint(tmp_path / "navexec.rbl")
     assert out.stat().st_size > 0
@@ -483,6 +509,13 @@ def test_each_plot_has_a_sample_per_tick(recorded):
         got = series(rows, f"plots/velocity/{part}")
         assert list(got) == ticks, part
         assert [got[t] for t in ticks] == pytest.approx([fn(t - 1) for t in ticks]), part
+    true = series(rows, "plots/clearance/true")
+    assert list(true) == ticks and list(true.values()) == pytest.approx([0.75] * 30)
+    local = series(rows, "plots/clearance/local_costmap")
+    for t in ticks:  # the lethal cell's centre seen from base_link, to the box
+        px, py = odom_at(t - 1).inverse().transform_points([[0.825, 0.025]])[0]
+        dx, dy = max(-0.2 - px, 0.0, px - 0.3), max(-0.2 - py, 0.0, py - 0.2)
+        assert local[t] == pytest.approx(math.hypot(dx, dy), abs=1e-9)
     for part, value in (("xy", 0.05 ** 0.5), ("heading", 0.1), ("xy_all", 0.12)):
         got = series(rows, f"plots/localisation/{part}")
         assert list(got) == ticks and list(got.values()) == pytest.approx([value] * 30), part
@@ -655,7 +688,7 @@ def test_a_short_real_run_records_the_frame_tree(real_run):
 
 
 @pytest.mark.slow
-def test_a_short_real_run_plots_velocity_and_spread(real_run):
+def test_a_short_real_run_plots_velocity_clearance_and_spread(real_run):
     from executive.runner import RunOptions, load_setup
 
     rows, result = real_run
@@ -672,6 +705,15 @@ def test_a_short_real_run_plots_velocity_and_spread(real_run):
         assert max(abs(v) for v in measured.values()) > 0.2 * limit  # it drove
         # the collision monitor only ever lowers a command
         assert all(abs(sent[t]) <= abs(wanted[t]) + 1e-9 for t in sent if t in wanted)
+    true = series(rows, "plots/clearance/true")
+    assert len(true) >= 0.9 * n and all(0 < v <= CLEARANCE_CAP for v in true.values())
+    local = series(rows, "plots/clearance/local_costmap")
+    assert len(local) >= 0.9 * n and all(0 <= v <= CLEARANCE_CAP for v in local.values())
+    # what the local costmap holds agrees with the truth to a few centimetres (its
+    # 5 cm cells, the odometry's drift): median 0.013 m, at most 0.11 m in this run
+    gaps = [abs(local[t] - true[t]) for t in true if t in local and max(local[t], true[t]) <
+            CLEARANCE_CAP]
+    assert len(gaps) >= 0.5 * n and np.median(gaps) < 0.05
     for part in ("xy", "heading", "xy_all"):
         spread = series(rows, f"plots/localisation/{part}")
         assert len(spread) >= 0.9 * n, part
