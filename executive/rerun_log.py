@@ -18,8 +18,15 @@ What is logged where (see :mod:`executive.blueprint` for the layout):
   :class:`rerun.GridMap`; costs are shown in ROS ``OccupancyGrid`` values, as
   costmap_2d publishes them (0 free, 1..98 cost, 99 inscribed, 100 lethal, -1 unknown).
   Costmaps are logged at most every ``costmap_period`` and only when they changed.
-* ``world/robot/footprint`` at the estimate (with ``world/robot/uncertainty``, the
-  2σ position ellipse), ``world/robot/true_footprint`` in simulation, ``world/goal``.
+* The frame tree (REP-105) is the entity tree, each frame's entity holding its
+  :class:`rerun.Transform3D` from its parent (2-D poses, rotation about z):
+  ``world/map`` (the map frame) → ``world/map/odom`` (the localiser's map → odom,
+  from its first scan on) → ``world/map/odom/base_link`` (its newest odometry: map →
+  base_link is the pose estimate) → ``…/base_link/lidar_frame`` (the mount) and
+  ``…/base_link/camera`` (the middle of the floor patch the camera sees, outlined in
+  ``…/camera/view``). ``…/base_link/footprint`` is the body in its own frame.
+* ``world/robot/uncertainty`` the 2σ position ellipse at the estimate,
+  ``world/robot/true_footprint`` in simulation, ``world/goal``.
 * ``world/particles`` (at most ``max_particles``), ``world/scan`` (in map, at the
   pose of the scan's time), ``world/path``, ``world/dwa/candidates`` and
   ``world/dwa/chosen`` (odom → map), ``world/people`` (simulation).
@@ -27,6 +34,15 @@ What is logged where (see :mod:`executive.blueprint` for the layout):
 * ``tree/graph`` nodes (ids are positions in the tree, "0", "0/3", "0/3/1": py_trees'
   ids are random) coloured by status, logged when a status changed; edges static.
   ``tree/status/<position>`` one :class:`rerun.StateChange` lane per node.
+* ``plots/…`` time series (:data:`SERIES`), a sample every tick, sent in batches
+  every ``plot_period`` (a viewer shows them up to that late): ``plots/velocity/{v,w}/…``
+  wanted (``cmd_vel``), sent after the collision monitor (``cmd_out``) and measured
+  (the PLC's odometry); ``plots/clearance/true`` (simulation: the simulator's own
+  collision check, up to :data:`CLEARANCE_CAP`) and ``plots/clearance/local_costmap``
+  (body at the odometry to the nearest lethal cell); ``plots/localisation/xy``
+  (sqrt(cov xx + yy) of the estimate), ``/heading`` (its σ), ``/xy_all`` (the whole
+  particle set's, as the watchdog judges it); ``plots/time/tick`` (the tree tick,
+  when the runner passes it) and ``plots/time/rerun`` (this logger's own cost).
 * ``blackboard`` a text snapshot every ``blackboard_period``; ``log`` mission and
   safety events as they appear and navexec's WARNING+ log records; ``summary``.
 
@@ -60,7 +76,10 @@ import rerun as rr
 from numpy.typing import NDArray
 
 from executive.blueprint import APPLICATION_ID, make_blueprint
+from nav_stack.costmap.grid import LETHAL_OBSTACLE
 from nav_stack.errors import InputError
+from nav_stack.footprint import circumscribed_radius, signed_distance
+from nav_stack.frames import BASE_LINK, CAMERA, LIDAR, MAP, ODOM
 from nav_stack.geometry import Pose2D
 
 log = logging.getLogger(__name__)
@@ -79,6 +98,36 @@ FORWARDED_LOGGERS: tuple[str, ...] = ("executive", "behaviours", "nav_stack", "h
 # Heights (m) that keep the layers of the map view apart when seen from above.
 Z_GLOBAL, Z_LOCAL, Z_PATH, Z_DWA, Z_PARTICLES, Z_SCAN, Z_ROBOT = (
     0.01, 0.02, 0.04, 0.05, 0.06, 0.07, 0.08)
+
+#: The frame tree as the entity tree (REP-105): a frame's entity is its parent's
+#: entity plus its name, and holds the transform ``parent_T_frame``.
+MAP_FRAME = f"world/{MAP}"
+ODOM_FRAME = f"{MAP_FRAME}/{ODOM}"
+BASE_FRAME = f"{ODOM_FRAME}/{BASE_LINK}"
+LIDAR_FRAME = f"{BASE_FRAME}/{LIDAR}"
+CAMERA_FRAME = f"{BASE_FRAME}/{CAMERA}"
+
+#: Time series: entity -> (legend name, colour). Their views: :data:`executive.blueprint.PLOTS`.
+SERIES: dict[str, tuple[str, tuple[int, int, int]]] = {
+    "plots/velocity/v/cmd_vel": ("v wanted (cmd_vel)", (66, 133, 244)),
+    "plots/velocity/v/cmd_out": ("v sent (cmd_out)", (52, 168, 83)),
+    "plots/velocity/v/odometry": ("v measured (odometry)", (255, 140, 0)),
+    "plots/velocity/w/cmd_vel": ("w wanted (cmd_vel)", (150, 180, 255)),
+    "plots/velocity/w/cmd_out": ("w sent (cmd_out)", (140, 220, 150)),
+    "plots/velocity/w/odometry": ("w measured (odometry)", (255, 200, 120)),
+    "plots/clearance/true": ("true clearance (simulator)", (235, 235, 235)),
+    "plots/clearance/local_costmap": ("to the nearest lethal cell (local costmap)",
+                                      (234, 67, 53)),
+    "plots/localisation/xy": ("xy σ = sqrt(cov xx + yy) (m)", (80, 200, 255)),
+    "plots/localisation/heading": ("heading σ (rad)", (255, 0, 200)),
+    "plots/localisation/xy_all": ("xy σ of all particles, largest axis (m)", (150, 150, 150)),
+    "plots/time/tick": ("tree tick (ms)", (66, 133, 244)),
+    "plots/time/rerun": ("rerun logging (ms)", (150, 150, 150)),
+}
+
+#: The simulator's clearance is computed up to this distance (m), as its own collision
+#: check does: nearer is what matters, and farther costs five times as much.
+CLEARANCE_CAP = 1.0
 
 _LEVELS = {logging.CRITICAL: "CRITICAL", logging.ERROR: "ERROR", logging.WARNING: "WARN"}
 
@@ -140,6 +189,21 @@ def _ellipse(cov_xy: NDArray[np.float64], centre: Pose2D, sigmas: float = 2.0,
     unit = np.stack([np.cos(a), np.sin(a)], axis=1)
     pts = (unit * (sigmas * np.sqrt(np.maximum(vals, 0.0)))) @ vecs.T
     return pts + np.array([centre.x, centre.y])
+
+
+def pose_transform(p: Pose2D, z: float = 0.0) -> rr.Transform3D:
+    """A 2-D pose as a 3-D transform: ``(x, y, z)``, a rotation of ``theta`` about z
+    (as a quaternion ``xyzw``: built in a fifth of the time of an axis and angle)."""
+    half = 0.5 * p.theta
+    return rr.Transform3D(translation=[p.x, p.y, z],
+                          quaternion=[0.0, 0.0, math.sin(half), math.cos(half)])
+
+
+def body_speed(odom: Any) -> tuple[float, float]:
+    """``(v, w)`` of an odometry sample: its odom-frame velocity along the heading
+    (signed: negative when reversing) and its turn rate."""
+    th = odom.pose.theta
+    return (float(odom.vx * math.cos(th) + odom.vy * math.sin(th)), float(odom.vth))
 
 
 def _bb(key: str, default: Any = None) -> Any:
@@ -299,7 +363,8 @@ class RerunLogger:
     ``profile`` the robot profile (footprint). Keyword settings: ``port`` of the
     gRPC server/viewer; ``spawn`` force (True) or forbid (False) starting a viewer
     (None: when a display exists); ``camera_fps``, ``costmap_period``,
-    ``blackboard_period``, ``particle_period`` (s) throttle those parts;
+    ``blackboard_period``, ``particle_period`` (s) throttle those parts, and the
+    time series are sent every ``plot_period`` (s);
     ``max_particles`` and ``max_candidates`` subsample; ``out`` where the viewer's
     address is printed (standard error by default).
     """
@@ -316,6 +381,7 @@ class RerunLogger:
         camera_fps: float = 2.0,
         costmap_period: float = 1.0,
         blackboard_period: float = 1.0,
+        plot_period: float = 1.0,
         particle_period: float = 0.2,
         max_particles: int = 1000,
         max_candidates: int = 60,
@@ -327,6 +393,7 @@ class RerunLogger:
         self.camera_fps = float(camera_fps)
         self.costmap_period = float(costmap_period)
         self.blackboard_period = float(blackboard_period)
+        self.plot_period = float(plot_period)
         self.particle_period = float(particle_period)
         self.max_particles = int(max_particles)
         self.max_candidates = int(max_candidates)
@@ -347,6 +414,7 @@ class RerunLogger:
         self._positions: dict[str, tuple[float, float]] = {}
         self._last: dict[str, Any] = {}  # part -> last object / time logged
         self._counts: dict[str, int] = {}  # event list -> entries already logged
+        self._samples: dict[str, tuple[list[int], list[float], list[float]]] = {}
         self._camera = None
         self._viewer_proc: subprocess.Popen | None = None
 
@@ -449,9 +517,14 @@ class RerunLogger:
         self._guard("world", self._log_world_static)
         self._guard("tree", self._log_tree_static, root)
         self._guard("tree", self._log_tree, root)
+        self._guard("frames", self._log_frames_static, stack)
+        self._guard("plots", self._log_series_static)
 
-    def tick(self, stack: Any, root: py_trees.behaviour.Behaviour, tick_count: int) -> None:
-        """What changed in this tick (throttled: see the module docstring)."""
+    def tick(self, stack: Any, root: py_trees.behaviour.Behaviour, tick_count: int,
+             tick_ms: float | None = None) -> None:
+        """What changed in this tick (throttled: see the module docstring).
+        ``tick_ms`` is the tree tick's own time (the runner's ``loop.stats.tick_ms[-1]``):
+        plotted when given; the logger cannot time the tick itself."""
         if self._closed:
             return
         if not self._static_done:
@@ -465,6 +538,11 @@ class RerunLogger:
         if id(root) != self._root_id:
             self._guard("tree", self._log_tree_static, root)
         self._guard("tree", self._log_tree, root)
+        self._guard("frames", self._log_frames, stack)
+        self._guard("plots", self._log_plots, stack, tick_ms)
+        self._guard("clearance", self._log_clearance, stack)
+        if self._due("plots", self.plot_period):
+            self._guard("plots", self._send_samples)
         self._guard("robot", self._log_robot, stack)
         self._guard("goal", self._log_goal)
         self._guard("scan", self._log_scan, stack)
@@ -483,6 +561,7 @@ class RerunLogger:
         if self._closed:
             return
         self._guard("events", self._log_events)
+        self._guard("plots", self._send_samples)
         ok = bool(summary.get("success"))
         head = f"mission {summary.get('mission', '')}: {'SUCCESS' if ok else 'FAILED'}"
         if not ok and summary.get("reason"):
@@ -506,6 +585,7 @@ class RerunLogger:
             return
         for name in FORWARDED_LOGGERS:
             logging.getLogger(name).removeHandler(self._handler)
+        self._guard("plots", self._send_samples)  # a run stopped before its summary
         with self._lock:
             self._closed = True
         try:
@@ -617,8 +697,6 @@ class RerunLogger:
             return
         est = _bb("pose")
         if est is not None:
-            self.stream.log("world/robot/footprint", rr.LineStrips3D(
-                self._robot_strips(fp, est.pose), radii=0.012, colors=[255, 140, 0]))
             cov = np.asarray(getattr(est, "cov", np.zeros((3, 3))), dtype=float)
             if cov.shape == (3, 3) and np.all(np.isfinite(cov)):
                 self.stream.log("world/robot/uncertainty", rr.LineStrips3D(
@@ -628,6 +706,123 @@ class RerunLogger:
         if isinstance(true_pose, Pose2D):
             self.stream.log("world/robot/true_footprint", rr.LineStrips3D(
                 self._robot_strips(fp, true_pose), radii=0.006, colors=[235, 235, 235]))
+
+    def _log_frames_static(self, stack: Any) -> None:
+        """The sensors' mounts (base_link → lidar_frame, base_link → camera), the
+        frames' axes and the body's outline in base_link."""
+        s = self.stream
+        s.log(ODOM_FRAME, rr.TransformAxes3D(0.5), static=True)
+        s.log(BASE_FRAME, rr.TransformAxes3D(0.3), static=True)
+        fp = self._footprint(stack)
+        if fp is not None:
+            s.log(f"{BASE_FRAME}/footprint", rr.LineStrips3D(
+                self._robot_strips(fp, Pose2D()), radii=0.012, colors=[255, 140, 0]),
+                static=True)
+        robot = getattr(stack, "robot", None)
+        mount = getattr(robot, "lidar_mount", None)
+        if isinstance(mount, Pose2D):
+            s.log(LIDAR_FRAME, pose_transform(mount, self._lidar_height(stack)), static=True)
+            s.log(LIDAR_FRAME, rr.TransformAxes3D(0.1), static=True)
+        cam = getattr(robot, "camera_model", None)
+        if cam is not None:
+            # The floor camera looks straight down: its frame sits at the middle of the
+            # floor patch it sees, axes as base_link's (the image is a reflection of
+            # the floor, which no rotation gives); the patch's outline is drawn.
+            w, h = cam.size
+            corners = cam.pixel_to_base(np.array([[0, 0], [w, 0], [w, h], [0, h]], float))
+            centre = corners.mean(axis=0)
+            s.log(CAMERA_FRAME, pose_transform(Pose2D(*centre, 0.0)), static=True)
+            s.log(f"{CAMERA_FRAME}/view", rr.LineStrips3D(
+                [_xyz(_closed(corners - centre), Z_ROBOT)], radii=0.004,
+                colors=[230, 230, 230]), static=True)
+
+    def _lidar_height(self, stack: Any) -> float:
+        """The lidar's height above base_link from the profile's mount (0 if absent)."""
+        prof = self.profile if self.profile is not None else getattr(stack, "profile", None)
+        try:
+            return float(prof.lidar.mount["translation"][2])
+        except (AttributeError, KeyError, IndexError, TypeError, ValueError):
+            return 0.0
+
+    def _log_frames(self, stack: Any) -> None:
+        """map → odom (the localiser's) and odom → base_link (its newest odometry, of
+        which the pose estimate is made), each when it changed."""
+        loc = getattr(stack, "localiser", None)
+        for entity, pose in ((ODOM_FRAME, self._map_to_odom(stack)),
+                             (BASE_FRAME, getattr(loc, "last_odometry", None))):
+            if isinstance(pose, Pose2D) and pose != self._last.get(entity):
+                self._last[entity] = pose
+                self.stream.log(entity, pose_transform(pose))
+
+    def _log_series_static(self) -> None:
+        for entity, (name, colour) in SERIES.items():
+            self.stream.log(entity, rr.SeriesLines(names=name, colors=colour, widths=1.5),
+                            static=True)
+
+    def _scalar(self, entity: str, value: float) -> None:
+        """One sample of a time series at this tick, kept for :meth:`_send_samples`."""
+        if math.isfinite(value):
+            ticks, times, values = self._samples.setdefault(entity, ([], [], []))
+            ticks.append(self._tick)
+            times.append(self._now)
+            values.append(float(value))
+
+    def _send_samples(self) -> None:
+        """The time series' samples kept so far, one column batch per series: a call
+        to the recording costs as much as a dozen samples in it (measured)."""
+        samples, self._samples = self._samples, {}
+        for entity, (ticks, times, values) in samples.items():
+            self.stream.send_columns(
+                entity,
+                indexes=[rr.TimeColumn("tick", sequence=ticks),
+                         rr.TimeColumn("sim_time", duration=times)],
+                columns=rr.Scalars.columns(scalars=values))
+
+    def _log_plots(self, stack: Any, tick_ms: float | None) -> None:
+        """Velocities wanted, sent and measured; the localisation's spread; times."""
+        for key in ("cmd_vel", "cmd_out"):
+            cmd = _bb(key)
+            if cmd is not None:
+                self._scalar(f"plots/velocity/v/{key}", cmd[0])
+                self._scalar(f"plots/velocity/w/{key}", cmd[1])
+        # The PLC's newest sample, as the tick read it (the link is not read again
+        # between a tick and its logging in simulation).
+        odom = getattr(getattr(getattr(stack, "robot", None), "link", None), "odometry", None)
+        if odom is not None:
+            v, w = body_speed(odom)
+            self._scalar("plots/velocity/v/odometry", v)
+            self._scalar("plots/velocity/w/odometry", w)
+        est = _bb("pose")
+        cov = None if est is None else np.asarray(est.cov, dtype=float)
+        if cov is not None and cov.shape == (3, 3):
+            self._scalar("plots/localisation/xy", math.sqrt(max(cov[0, 0] + cov[1, 1], 0.0)))
+            self._scalar("plots/localisation/heading", math.sqrt(max(cov[2, 2], 0.0)))
+        q = _bb("loc_quality")
+        if q is not None:
+            self._scalar("plots/localisation/xy_all", q.cov_xy_max_std)
+        if tick_ms is not None:
+            self._scalar("plots/time/tick", tick_ms)
+        if self.tick_seconds:  # the previous tick's logging: this one is not done yet
+            self._scalar("plots/time/rerun", 1e3 * self.tick_seconds[-1])
+
+    def _log_clearance(self, stack: Any) -> None:
+        """In simulation the body's true clearance (the simulator's collision check,
+        people included); on any robot the distance from the body at the newest
+        odometry to the nearest lethal cell centre of the local costmap (what the
+        controller avoids). Both up to :data:`CLEARANCE_CAP`."""
+        fp = self._footprint(stack)
+        if fp is None:
+            return
+        robot = getattr(stack, "robot", None)
+        world, true_pose = getattr(robot, "world", None), getattr(robot, "true_pose", None)
+        if world is not None and isinstance(true_pose, Pose2D):
+            self._scalar("plots/clearance/true", world.clearance(
+                fp, true_pose, self._now, max_distance=CLEARANCE_CAP))
+        local = _bb("local_costmap")
+        odom = getattr(getattr(stack, "localiser", None), "last_odometry", None)
+        if local is None or not isinstance(odom, Pose2D):
+            return
+        self._scalar("plots/clearance/local_costmap", nearest_lethal(local, fp, odom))
 
     def _log_goal(self) -> None:
         goal = _bb("current_goal")
@@ -863,6 +1058,27 @@ class RerunLogger:
             for w in warnings[self._counts.get(ident, 0):]:
                 self._log_text(f"mission warning: {w}", "WARN")
             self._counts[ident] = len(warnings)
+
+
+def nearest_lethal(costmap: Any, footprint: NDArray[np.float64], pose: Pose2D,
+                   cap: float = CLEARANCE_CAP) -> float:
+    """Distance (m, 0..``cap``) from ``footprint`` at ``pose`` (both in the costmap's
+    frame) to the centre of its nearest lethal cell; ``cap`` when none is nearer.
+
+    Only the cells that can be nearest are measured: the body lies within its
+    circumscribed radius R of base_link (inside it), so a cell r from base_link is at
+    least r - R from the body and the cell nearest base_link (r0) at most r0."""
+    cells = np.argwhere(costmap.data == LETHAL_OBSTACLE)[:, ::-1]  # (row, col) → (col, row)
+    if not len(cells):
+        return cap
+    xy = costmap.cell_to_world(cells)
+    r = np.hypot(xy[:, 0] - pose.x, xy[:, 1] - pose.y)
+    reach = circumscribed_radius(footprint)
+    near = r <= min(float(r.min()), cap) + reach
+    if not near.any():
+        return cap
+    d = signed_distance(pose.transform_points(footprint), xy[near])
+    return min(max(float(d.min()), 0.0), cap)
 
 
 def _score_colours(scores: NDArray[np.float64]) -> NDArray[np.uint8]:

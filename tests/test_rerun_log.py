@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import math
+import time
 from collections import defaultdict
 from pathlib import Path
 from types import SimpleNamespace
@@ -24,22 +25,27 @@ from behaviours.blackboard import Goal, MissionState, PoseEstimate, SafetyState
 from behaviours.gather import CameraToBlackboard
 from executive.blueprint import make_blueprint, save_blueprint
 from executive.rerun_log import (
+    CLEARANCE_CAP,
+    SERIES,
     STATUS_COLOURS,
     RerunLogger,
     costmap_to_occupancy,
+    nearest_lethal,
     tree_layout,
     tree_nodes,
     viewer_plan,
 )
 from hardware.camera.driver import Frame
+from hardware.plc.link import OdometrySample
 from hardware.sim.world import Person, World
 from nav_stack.clock import SimClock
 from nav_stack.costmap.grid import Costmap2D
 from nav_stack.dwa.planner import DWAResult
 from nav_stack.errors import InputError
 from nav_stack.geometry import Pose2D
+from nav_stack.localisation import LocalisationQuality
 from nav_stack.maps import OccupancyGrid
-from nav_stack.qr import QrReading
+from nav_stack.qr import CameraModel, QrReading
 from nav_stack.scan import LaserScan
 
 # --------------------------------------------------------------------------- reading back
@@ -73,6 +79,29 @@ def values(rows: list[dict], component: str) -> list:
 
 def rgb(packed: int) -> tuple[int, int, int]:
     return (packed >> 24) & 255, (packed >> 16) & 255, (packed >> 8) & 255
+
+
+def pose_of(row: dict) -> Pose2D:
+    """The 2-D pose a logged Transform3D holds (it must rotate about z only)."""
+    (t,) = row["Transform3D:translation"]
+    (q,) = row["Transform3D:quaternion"]
+    assert q[:2] == [0.0, 0.0] and q[2] ** 2 + q[3] ** 2 == pytest.approx(1.0)
+    return Pose2D(t[0], t[1], 2.0 * math.atan2(q[2], q[3]))
+
+
+def transforms(rows: dict[str, list[dict]], entity: str) -> list[tuple[int | None, Pose2D]]:
+    """(tick, pose) of each transform logged on ``entity``, static (tick None) first."""
+    return [(r["tick"], pose_of(r)) for r in rows.get(entity, [])
+            if r.get("Transform3D:translation") is not None]
+
+
+def series(rows: dict[str, list[dict]], entity: str) -> dict[int, float]:
+    """tick -> the scalar a time series has at that tick."""
+    out = {}
+    for r in rows.get(entity, []):
+        if r.get("Scalars:scalars") is not None:
+            (out[r["tick"]],) = r["Scalars:scalars"]
+    return out
 
 
 # --------------------------------------------------------------------------- a small run
@@ -131,6 +160,22 @@ M2O = Pose2D(0.5, -0.25, 0.3)  # map_T_odom
 ODOM = Pose2D(1.0, 0.5, 0.2)  # odom_T_base_link at the scan's time
 MOUNT = Pose2D(0.1, 0.0, math.pi)  # base_link_T_lidar
 FOOTPRINT = np.array([[0.3, 0.2], [0.3, -0.2], [-0.2, -0.2], [-0.2, 0.2]])
+# Where the simulated body really is: 0.75 m below the top wall (y 2.45..2.5), the
+# nearest solid thing (the block's top is at y 0.5, 0.8 m off; the person walks y 0).
+TRUE_POSE = Pose2D(0.5, 1.5, 0.0)
+
+
+def odom_at(k: int) -> Pose2D:
+    """odom_T_base_link after ``k`` ticks of the small run: 1 cm a tick along odom x."""
+    return Pose2D(1.0 + 0.01 * k, 0.5, 0.2)
+
+
+def commands_at(k: int) -> tuple[tuple[float, float], tuple[float, float], OdometrySample]:
+    """The small run's cmd_vel, cmd_out and odometry (0.25 m/s along the heading)."""
+    th = odom_at(k).theta
+    odom = OdometrySample(0.1 * k, odom_at(k), 0.25 * math.cos(th), 0.25 * math.sin(th),
+                          -0.05, 0)
+    return (0.02 * k, 0.3 - 0.01 * k), (0.01 * k, 0.1), odom
 
 
 class Run:
@@ -155,10 +200,12 @@ class Run:
         self.localiser = SimpleNamespace(
             map_to_odom=lambda: M2O,
             odometry_at=lambda stamp: ODOM,
+            last_odometry=odom_at(0),
             filter=SimpleNamespace(poses=self.particles),
         )
-        self.robot = SimpleNamespace(clock=self.clock, lidar_mount=MOUNT,
-                                     true_pose=Pose2D(1.6, 0.35, 0.4), world=world)
+        self.robot = SimpleNamespace(clock=self.clock, lidar_mount=MOUNT, true_pose=TRUE_POSE,
+                                     world=world, link=SimpleNamespace(odometry=None),
+                                     camera_model=CameraModel())
         self.stack = SimpleNamespace(robot=self.robot, localiser=self.localiser,
                                      profile=SimpleNamespace(footprint=FOOTPRINT))
         self.statuses: dict[str, list[str]] = defaultdict(list)  # what the tree did
@@ -169,12 +216,14 @@ class Run:
     def tick(self, recorder: RerunLogger, dt: float = 0.1) -> None:
         self.clock.advance(dt)
         self.set("now", self.clock.now())
+        t0 = time.perf_counter()
         self.bt.tick()
+        tick_ms = 1e3 * (time.perf_counter() - t0)
         for n in tree_nodes(self.root):
             seq = self.statuses[n.path]
             if not seq or seq[-1] != n.behaviour.status.name:
                 seq.append(n.behaviour.status.name)
-        recorder.tick(self.stack, self.root, self.bt.count)
+        recorder.tick(self.stack, self.root, self.bt.count, tick_ms)
 
 
 def make_scan(stamp: float) -> LaserScan:
@@ -207,8 +256,10 @@ def recorded(tmp_path, world):
     glob.data[5, 7] = 254
     local = Costmap2D(np.zeros((20, 20), np.uint8), 0.05, (0.2, -0.5), "odom")
     local.data[3, 4] = 253
+    local.data[10, 12] = 254  # lethal: its centre is at odom (0.825, 0.025)
     run.set("global_costmap", glob)
     run.set("local_costmap", local)
+    run.set("loc_quality", LocalisationQuality(0.12, 0.05, None, None, True))
     rec.static(run.stack, run.root)
     path = np.array([[0.0, 0.0, 0.0], [1.0, 0.5, 0.3], [2.0, 1.0, 0.6]])
     s = 3
@@ -223,6 +274,11 @@ def recorded(tmp_path, world):
         run.set("scan", make_scan(t) if k % 2 == 0 else py_trees.blackboard.Blackboard
                 .storage.get("/scan"))
         run.set("pose", PoseEstimate(Pose2D(1.5, 0.3, 0.1), np.diag([0.01, 0.04, 0.01]), t))
+        cmd, out, odom = commands_at(k)
+        run.set("cmd_vel", cmd)
+        run.set("cmd_out", out)
+        run.robot.link.odometry = odom
+        run.localiser.last_odometry = odom.pose
         if k == 5:
             run.set("path", path)
             run.set("dwa", dwa)
@@ -268,6 +324,29 @@ def test_tree_nodes_are_named_by_position_and_laid_out_as_a_tree():
     assert pos["0"][1] < pos["0/0"][1] < pos["0/1/0"][1]  # one row per depth
 
 
+def test_nearest_lethal_measures_only_the_cells_that_can_be_nearest():
+    rng = np.random.default_rng(3)
+    body = Pose2D(1.0, 1.0, 0.7)
+    for _ in range(20):
+        cm = Costmap2D(np.zeros((60, 60), np.uint8), 0.05, (0.0, 0.0))
+        cm.data[rng.random((60, 60)) < 0.05] = 254  # ~180 lethal cells
+        cm.data[rng.random((60, 60)) < 0.05] = 253  # inscribed: not an obstacle
+        lethal = cm.cell_to_world(np.argwhere(cm.data == 254)[:, ::-1])
+        x, y = body.inverse().transform_points(lethal).T  # in base_link
+        dx = np.maximum(np.maximum(-0.2 - x, x - 0.3), 0.0)
+        dy = np.maximum(np.maximum(-0.2 - y, y - 0.2), 0.0)
+        brute = float(np.hypot(dx, dy).min())  # to the box, from every lethal cell
+        assert nearest_lethal(cm, FOOTPRINT, body) == pytest.approx(min(brute, CLEARANCE_CAP))
+    empty = Costmap2D(np.zeros((10, 10), np.uint8), 0.05, (0.0, 0.0))
+    assert nearest_lethal(empty, FOOTPRINT, body) == CLEARANCE_CAP
+    far = empty.copy()
+    far.data[9, 9] = 254  # centre (0.475, 0.475): 0.1 m past the cap behind the body
+    behind = Pose2D(0.475 + 0.2 + CLEARANCE_CAP + 0.1, 0.475, 0.0)
+    assert nearest_lethal(far, FOOTPRINT, behind) == CLEARANCE_CAP
+    nearer = Pose2D(behind.x - 0.2, 0.475, 0.0)
+    assert nearest_lethal(far, FOOTPRINT, nearer) == pytest.approx(CLEARANCE_CAP - 0.1)
+
+
 def test_viewer_plan():
     assert viewer_plan(True, "/usr/bin/rerun", port_busy=True) == "connect"
     assert viewer_plan(True, "/usr/bin/rerun", port_busy=False) == "spawn"
@@ -293,7 +372,9 @@ def test_blueprint_has_every_view_and_saves(tmp_path):
         ("3D", "world"), ("2D", "camera"), ("Graph", "tree/graph"),
         ("StateTimeline", "tree/status"), ("TextLog", "log"),
         ("TextDocument", "blackboard"), ("TextDocument", "summary"),
-        ("TextDocument", "tree/legend")])
+        ("TextDocument", "tree/legend"), ("TimeSeries", "plots/velocity"),
+        ("TimeSeries", "plots/clearance"), ("TimeSeries", "plots/localisation"),
+        ("TimeSeries", "plots/time")])
     out = save_blueprint(tmp_path / "navexec.rbl")
     assert out.stat().st_size > 0
     assert RrdReader(out).blueprints()
@@ -375,12 +456,15 @@ def test_costmaps_are_throttled_changed_only_and_local_is_moved_into_map(recorde
 
 def test_robot_particles_people_and_goal(recorded):
     rows, _, _ = recorded
-    fp = np.array(rows["world/robot/footprint"][-1]["LineStrips3D:strips"][0])[:, :2]
-    assert fp[:-1] == pytest.approx(Pose2D(1.5, 0.3, 0.1).transform_points(FOOTPRINT),
-                                    abs=1e-5)
+    (body,) = rows["world/map/odom/base_link/footprint"]  # in its own frame: static
+    assert body["tick"] is None
+    fp = np.array(body["LineStrips3D:strips"][0])[:, :2]
+    assert fp[:-1] == pytest.approx(FOOTPRINT, abs=1e-6)
     assert fp[0] == pytest.approx(fp[-1])  # closed
+    ellipse = np.array(rows["world/robot/uncertainty"][-1]["LineStrips3D:strips"][0])
+    assert ellipse[:, :2].mean(axis=0) == pytest.approx([1.5, 0.3], abs=0.02)  # the estimate
     true_fp = np.array(rows["world/robot/true_footprint"][-1]["LineStrips3D:strips"][0])
-    assert true_fp[0, :2] == pytest.approx(Pose2D(1.6, 0.35, 0.4).transform_points(
+    assert true_fp[0, :2] == pytest.approx(TRUE_POSE.transform_points(
         FOOTPRINT[:1])[0], abs=1e-5)
     parts = rows["world/particles"]
     assert 10 <= len(parts) <= 16  # every 0.2 s of a 3 s run
@@ -390,6 +474,56 @@ def test_robot_particles_people_and_goal(recorded):
     assert people["Points3D:positions"][0][0] == pytest.approx(1.5, abs=1e-4)  # 0.5 m/s, 3 s
     goal = values(rows["world/goal"], "Arrows3D:origins")
     assert goal[0][0][:2] == pytest.approx([2.0, 1.0])
+
+
+def test_the_frame_tree_is_the_entity_tree(recorded):
+    rows, _, _ = recorded
+    ((tick, m2o),) = transforms(rows, "world/map/odom")  # logged when it changed: once
+    assert tick == 1 and tuple(m2o) == pytest.approx(tuple(M2O), abs=1e-6)
+    base = transforms(rows, "world/map/odom/base_link")
+    assert [t for t, _ in base] == list(range(1, 31))  # it moved every tick
+    for t, pose in base:
+        assert tuple(pose) == pytest.approx(tuple(odom_at(t - 1)), abs=1e-6)
+    ((tick, lidar),) = transforms(rows, "world/map/odom/base_link/lidar_frame")
+    assert tick is None and tuple(lidar) == pytest.approx(tuple(MOUNT), abs=1e-6)
+    ((tick, cam),) = transforms(rows, "world/map/odom/base_link/camera")
+    # the middle of the 640 x 480 image: 18 px in front of the axis pixel (v 258)
+    assert tick is None and tuple(cam) == pytest.approx((18 * 0.0008125, 0.0, 0.0), abs=1e-6)
+    (view,) = values(rows["world/map/odom/base_link/camera/view"], "LineStrips3D:strips")
+    assert np.ptp(np.array(view[0])[:, :2], axis=0) == pytest.approx([0.39, 0.52], abs=1e-5)
+    for frame in ("world/map/odom", "world/map/odom/base_link"):
+        assert values(rows[frame], "TransformAxes3D:axis_length")
+
+
+def test_each_plot_has_a_sample_per_tick(recorded):
+    rows, _, rec = recorded
+    ticks = list(range(1, 31))
+    for entity, (name, _) in SERIES.items():
+        assert values(rows[entity], "SeriesLines:names") == [[name]], entity
+    expected = {"v/cmd_vel": lambda k: commands_at(k)[0][0],
+                "w/cmd_vel": lambda k: commands_at(k)[0][1],
+                "v/cmd_out": lambda k: commands_at(k)[1][0],
+                "w/cmd_out": lambda k: commands_at(k)[1][1],
+                "v/odometry": lambda k: 0.25, "w/odometry": lambda k: -0.05}
+    for part, fn in expected.items():
+        got = series(rows, f"plots/velocity/{part}")
+        assert list(got) == ticks, part
+        assert [got[t] for t in ticks] == pytest.approx([fn(t - 1) for t in ticks]), part
+    true = series(rows, "plots/clearance/true")
+    assert list(true) == ticks and list(true.values()) == pytest.approx([0.75] * 30)
+    local = series(rows, "plots/clearance/local_costmap")
+    for t in ticks:  # the lethal cell's centre seen from base_link, to the box
+        px, py = odom_at(t - 1).inverse().transform_points([[0.825, 0.025]])[0]
+        dx, dy = max(-0.2 - px, 0.0, px - 0.3), max(-0.2 - py, 0.0, py - 0.2)
+        assert local[t] == pytest.approx(math.hypot(dx, dy), abs=1e-9)
+    for part, value in (("xy", 0.05 ** 0.5), ("heading", 0.1), ("xy_all", 0.12)):
+        got = series(rows, f"plots/localisation/{part}")
+        assert list(got) == ticks and list(got.values()) == pytest.approx([value] * 30), part
+    tick_ms = series(rows, "plots/time/tick")
+    assert list(tick_ms) == ticks and all(0 < v < 1e3 for v in tick_ms.values())
+    own = series(rows, "plots/time/rerun")  # each tick logs the one before's cost
+    assert list(own) == ticks[1:]
+    assert list(own.values()) == pytest.approx([1e3 * s for s in rec.tick_seconds[:-1]])
 
 
 def test_dwa_candidates_are_moved_into_map_and_coloured_by_score(recorded):
@@ -472,7 +606,7 @@ def test_a_failing_part_is_reported_once_and_the_rest_goes_on(tmp_path, world):
     rec.finish({"mission": "broken", "success": False, "reason": "test"})
     rows = read_rrd(tmp_path / "broken.rrd")
     assert "world/particles" not in rows
-    assert len(rows["world/robot/footprint"]) == 5
+    assert len(rows["world/robot/uncertainty"]) == 5
     texts = [t[0] for t in values(rows["log"], "TextLog:text")]
     assert sum("particles unavailable" in t for t in texts) == 1
     assert "particles" in rec.errors
@@ -500,13 +634,20 @@ def test_two_runs_in_one_process_do_not_mix(tmp_path, world):
 # --------------------------------------------------------------------------- end to end
 
 
-@pytest.mark.slow
-def test_a_short_real_run_records_map_scan_path_and_tree(tmp_path):
+@pytest.fixture(scope="module")
+def real_run(tmp_path_factory):
+    """10 s of the default mission in simulation (it reads its goal, then drives),
+    recorded: (rows by entity, RunResult)."""
     from executive.runner import RunOptions, run
 
-    rrd = tmp_path / "run.rrd"
-    result = run(RunOptions(max_sim_time=5.0, rrd=rrd, progress=False))
-    rows = read_rrd(rrd)
+    rrd = tmp_path_factory.mktemp("real") / "run.rrd"
+    result = run(RunOptions(max_sim_time=10.0, rrd=rrd, progress=False))
+    return read_rrd(rrd), result
+
+
+@pytest.mark.slow
+def test_a_short_real_run_records_map_scan_path_and_tree(real_run):
+    rows, result = real_run
     (m,) = rows["world/map"]
     fmt = m["GridMap:format"][0]
     assert fmt["width"] * fmt["height"] == len(m["GridMap:data"][0]) > 0
@@ -521,6 +662,72 @@ def test_a_short_real_run_records_map_scan_path_and_tree(tmp_path):
     seen = {v[0] for lane in lanes.values() for v in values(lane, "StateChange:state")}
     assert {"RUNNING", "SUCCESS"} <= seen <= set(STATUS_COLOURS)
     assert values(rows["tree/graph"], "GraphNodes:colors")
-    assert rows["world/robot/footprint"] and rows["world/robot/true_footprint"]
+    assert rows["world/map/odom/base_link/footprint"] and rows["world/robot/true_footprint"]
     (summary,) = values(rows["summary"], "TextDocument:text")
     assert result.summary["mission"] in summary[0]
+
+
+@pytest.mark.slow
+def test_a_short_real_run_records_the_frame_tree(real_run):
+    rows, result = real_run
+    m2o = transforms(rows, "world/map/odom")
+    base = transforms(rows, "world/map/odom/base_link")
+    assert m2o and len(base) >= 10  # logged when it changed: while the robot moves
+    # the newest of each is what the localiser had at the end, and map -> base_link is
+    # its estimate, within a few centimetres of where the simulated robot really is
+    assert tuple(m2o[-1][1]) == pytest.approx(tuple(result.blackboard["map_to_odom"]),
+                                              abs=1e-5)
+    est = m2o[-1][1].compose(base[-1][1])
+    assert tuple(est) == pytest.approx(tuple(result.blackboard["pose"].pose), abs=1e-4)
+    assert est.distance_to(result.robot.true_pose) < 0.1
+    moved = max(p.distance_to(base[0][1]) for _, p in base)
+    assert moved > 0.5  # base_link moves in odom (about 1.7 m in these 10 s)
+    ((_, lidar),) = transforms(rows, "world/map/odom/base_link/lidar_frame")
+    assert tuple(lidar) == pytest.approx(tuple(result.robot.lidar_mount), abs=1e-6)
+    assert transforms(rows, "world/map/odom/base_link/camera")
+
+
+@pytest.mark.slow
+def test_a_short_real_run_plots_velocity_clearance_and_spread(real_run):
+    from executive.runner import RunOptions, load_setup
+
+    rows, result = real_run
+    dwa = load_setup(RunOptions())[1].nav.dwa
+    n = len(result.tick_ms)
+    assert n >= 40  # 10 s of ticks
+    for part, limit in (("v", max(dwa.max_vel_x, -dwa.min_vel_x)), ("w", dwa.max_vel_theta)):
+        wanted = series(rows, f"plots/velocity/{part}/cmd_vel")
+        sent = series(rows, f"plots/velocity/{part}/cmd_out")
+        measured = series(rows, f"plots/velocity/{part}/odometry")
+        for got in (wanted, sent, measured):
+            assert len(got) >= 0.9 * n, part
+            assert all(abs(v) <= 1.1 * limit + 0.02 for v in got.values()), part
+        assert max(abs(v) for v in measured.values()) > 0.2 * limit  # it drove
+        # the collision monitor only ever lowers a command
+        assert all(abs(sent[t]) <= abs(wanted[t]) + 1e-9 for t in sent if t in wanted)
+    true = series(rows, "plots/clearance/true")
+    assert len(true) >= 0.9 * n and all(0 < v <= CLEARANCE_CAP for v in true.values())
+    local = series(rows, "plots/clearance/local_costmap")
+    assert len(local) >= 0.9 * n and all(0 <= v <= CLEARANCE_CAP for v in local.values())
+    # what the local costmap holds agrees with the truth to a few centimetres (its
+    # 5 cm cells, the odometry's drift): median 0.013 m, at most 0.11 m in this run
+    gaps = [abs(local[t] - true[t]) for t in true if t in local and max(local[t], true[t]) <
+            CLEARANCE_CAP]
+    assert len(gaps) >= 0.5 * n and np.median(gaps) < 0.05
+    for part in ("xy", "heading", "xy_all"):
+        spread = series(rows, f"plots/localisation/{part}")
+        assert len(spread) >= 0.9 * n, part
+        assert all(math.isfinite(v) and v >= 0 for v in spread.values()), part
+    xy = series(rows, "plots/localisation/xy")
+    assert 0 < xy[max(xy)] < 0.5  # localised at the end
+    own = series(rows, "plots/time/rerun")
+    assert len(own) >= 0.9 * n and all(0 < v < 1e3 for v in own.values())
+
+
+@pytest.mark.slow
+@pytest.mark.xfail(strict=True, reason="the runner does not pass tick_ms to "
+                   "RerunLogger.tick yet (recorder.tick(stack, root, bt.count, tick_ms[-1]))")
+def test_a_short_real_run_plots_the_tree_tick_time(real_run):
+    rows, result = real_run
+    tick_ms = series(rows, "plots/time/tick")
+    assert list(tick_ms.values()) == pytest.approx(result.tick_ms)
