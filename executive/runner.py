@@ -376,7 +376,7 @@ def run(opts: RunOptions) -> RunResult:
                 bt.tick()
                 loop.ticked()
                 if recorder is not None:
-                    recorder.tick(stack, root, bt.count)
+                    recorder.tick(stack, root, bt.count, tick_ms[-1])
                 if bag is not None:
                     bag.tick(stack, root, bt.count)
                 now = robot.clock.now() - t_start

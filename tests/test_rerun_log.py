@@ -725,8 +725,6 @@ def test_a_short_real_run_plots_velocity_clearance_and_spread(real_run):
 
 
 @pytest.mark.slow
-@pytest.mark.xfail(strict=True, reason="the runner does not pass tick_ms to "
-                   "RerunLogger.tick yet (recorder.tick(stack, root, bt.count, tick_ms[-1]))")
 def test_a_short_real_run_plots_the_tree_tick_time(real_run):
     rows, result = real_run
     tick_ms = series(rows, "plots/time/tick")
