@@ -15,7 +15,7 @@ import py_trees
 from py_trees.blackboard import Blackboard
 from py_trees.common import Access
 
-from behaviours.blackboard import KEYS, MissionState
+from navexec.behaviours.blackboard import KEYS, MissionState
 
 
 class NavBehaviour(py_trees.behaviour.Behaviour):

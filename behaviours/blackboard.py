@@ -14,9 +14,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from hardware.robot import DeviceHealth  # noqa: F401 - part of the schema
-from nav_stack.geometry import Pose2D
-from nav_stack.qr import QrReading
+from navexec.hardware.robot import DeviceHealth  # noqa: F401 - part of the schema
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.qr import QrReading
 
 #: key -> (type, writers, readers, meaning). Writers and readers are the modules of
 #: :mod:`behaviours` whose behaviours declare the key (``tests/test_blackboard_schema.py``

@@ -17,8 +17,8 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour
-from nav_stack.collision_monitor import CollisionRules
+from navexec.behaviours.base import NavBehaviour
+from navexec.nav_stack.collision_monitor import CollisionRules
 
 log = logging.getLogger(__name__)
 

@@ -36,21 +36,21 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour
-from behaviours.blackboard import PlanRecord
-from behaviours.leg import LegResume, fail_leg, leg_tick
-from nav_stack.costmap.grid import LETHAL_OBSTACLE
-from nav_stack.footprint import inscribed_radius, polygon_contains, signed_distance
-from nav_stack.give_way import WayTrack
-from nav_stack.planner.server import as_server
-from nav_stack.reachability import DiscReach
-from nav_stack.route import RouteKeeper
-from nav_stack.unmapped import UnmappedWatch, keep_out, unmapped_in_scan
+from navexec.behaviours.base import NavBehaviour
+from navexec.behaviours.blackboard import PlanRecord
+from navexec.behaviours.leg import LegResume, fail_leg, leg_tick
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE
+from navexec.nav_stack.footprint import inscribed_radius, polygon_contains, signed_distance
+from navexec.nav_stack.give_way import WayTrack
+from navexec.nav_stack.planner.server import as_server
+from navexec.nav_stack.reachability import DiscReach
+from navexec.nav_stack.route import RouteKeeper
+from navexec.nav_stack.unmapped import UnmappedWatch, keep_out, unmapped_in_scan
 
 
 def _failed_plan(reason: str) -> Any:
     """A plan result that found nothing, for a planner that raised."""
-    from nav_stack.planner.global_planner import PlanResult
+    from navexec.nav_stack.planner.global_planner import PlanResult
 
     return PlanResult(found=False, path=np.zeros((0, 3)), cost=math.inf, length_m=0.0,
                       expansions=0, time_ms=0.0, planner="?", reason=reason)

@@ -13,7 +13,7 @@ import logging
 
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour
+from navexec.behaviours.base import NavBehaviour
 
 log = logging.getLogger(__name__)
 

@@ -40,10 +40,10 @@ from typing import Any
 import numpy as np
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour
-from behaviours.leg import LegResume, fail_leg, leg_tick
-from nav_stack.give_way import WayTrack
-from nav_stack.unmapped import UnmappedWatch, WaitParams, plan_goes_round, unmapped_in_scan
+from navexec.behaviours.base import NavBehaviour
+from navexec.behaviours.leg import LegResume, fail_leg, leg_tick
+from navexec.nav_stack.give_way import WayTrack
+from navexec.nav_stack.unmapped import UnmappedWatch, WaitParams, plan_goes_round, unmapped_in_scan
 
 
 class FollowPath(NavBehaviour):

@@ -14,11 +14,11 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour
-from behaviours.blackboard import Sighting
-from nav_stack.errors import FrameError
-from nav_stack.frames import BASE_LINK, ODOM, FrameTree
-from nav_stack.worker import Worker
+from navexec.behaviours.base import NavBehaviour
+from navexec.behaviours.blackboard import Sighting
+from navexec.nav_stack.errors import FrameError
+from navexec.nav_stack.frames import BASE_LINK, ODOM, FrameTree
+from navexec.nav_stack.worker import Worker
 
 log = logging.getLogger(__name__)
 

@@ -20,11 +20,11 @@ import math
 import py_trees
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour, StepTimer, mission_state, report_once
-from behaviours.blackboard import Goal, LegRecord, MissionState
-from nav_stack.bounds import outside_map
-from nav_stack.geometry import Pose2D
-from nav_stack.qr import QrGoal
+from navexec.behaviours.base import NavBehaviour, StepTimer, mission_state, report_once
+from navexec.behaviours.blackboard import Goal, LegRecord, MissionState
+from navexec.nav_stack.bounds import outside_map
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.qr import QrGoal
 
 log = logging.getLogger(__name__)
 

@@ -16,8 +16,8 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
-from behaviours.base import mission_state
-from behaviours.blackboard import LegRecord
+from navexec.behaviours.base import mission_state
+from navexec.behaviours.blackboard import LegRecord
 
 
 def leg_of(m: Any, goal: Any, now: float) -> LegRecord:

@@ -11,9 +11,9 @@ import math
 
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour, StepTimer, mission_state, report_once
-from behaviours.blackboard import PoseEstimate
-from nav_stack.bounds import outside_map
+from navexec.behaviours.base import NavBehaviour, StepTimer, mission_state, report_once
+from navexec.behaviours.blackboard import PoseEstimate
+from navexec.nav_stack.bounds import outside_map
 
 
 class UpdateLocalisation(NavBehaviour):

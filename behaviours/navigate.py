@@ -16,12 +16,12 @@ from typing import Any
 import py_trees
 from py_trees.common import ParallelPolicy
 
-from behaviours.compute_path import ComputePath
-from behaviours.follow_path import FollowPath
-from nav_stack.controller.lineup import LineUpController, LineUpParams
-from nav_stack.give_way import WayTrack
-from nav_stack.route import RouteKeeper
-from nav_stack.unmapped import UnmappedWatch, WaitParams
+from navexec.behaviours.compute_path import ComputePath
+from navexec.behaviours.follow_path import FollowPath
+from navexec.nav_stack.controller.lineup import LineUpController, LineUpParams
+from navexec.nav_stack.give_way import WayTrack
+from navexec.nav_stack.route import RouteKeeper
+from navexec.nav_stack.unmapped import UnmappedWatch, WaitParams
 
 
 def navigate(planner: Any, dwa: Any, localiser: Any, *, planner_frequency: float = 1.0,

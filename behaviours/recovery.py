@@ -14,8 +14,8 @@ from typing import Any
 
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour, mission_state
-from nav_stack.recovery import (
+from navexec.behaviours.base import NavBehaviour, mission_state
+from navexec.nav_stack.recovery import (
     STOP,
     BackUp,
     ClearCostmaps,
@@ -27,7 +27,7 @@ from nav_stack.recovery import (
     Spin,
     Wait,
 )
-from nav_stack.recovery.spin import ANGLES as SPIN_ANGLES
+from navexec.nav_stack.recovery.spin import ANGLES as SPIN_ANGLES
 
 log = logging.getLogger(__name__)
 

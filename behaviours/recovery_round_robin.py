@@ -16,10 +16,10 @@ from typing import Any
 import py_trees
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour, mission_state
-from behaviours.blackboard import MissionState
-from behaviours.recovery import RecoveryNode, recovery_node
-from nav_stack.recovery import STOP
+from navexec.behaviours.base import NavBehaviour, mission_state
+from navexec.behaviours.blackboard import MissionState
+from navexec.behaviours.recovery import RecoveryNode, recovery_node
+from navexec.nav_stack.recovery import STOP
 
 log = logging.getLogger(__name__)
 

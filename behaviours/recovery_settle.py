@@ -8,9 +8,9 @@ from __future__ import annotations
 
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour
-from behaviours.recovery_round_robin import RecoveryRoundRobin
-from nav_stack.recovery import SETTLE_TIME, STOP, Settle
+from navexec.behaviours.base import NavBehaviour
+from navexec.behaviours.recovery_round_robin import RecoveryRoundRobin
+from navexec.nav_stack.recovery import SETTLE_TIME, STOP, Settle
 
 
 class SettleAfterMove(NavBehaviour):

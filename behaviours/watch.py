@@ -23,8 +23,8 @@ from dataclasses import dataclass
 
 from py_trees.common import Status
 
-from behaviours.base import NavBehaviour
-from behaviours.blackboard import SafetyState
+from navexec.behaviours.base import NavBehaviour
+from navexec.behaviours.blackboard import SafetyState
 
 log = logging.getLogger(__name__)
 

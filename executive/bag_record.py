@@ -44,9 +44,9 @@ from typing import Any
 
 import py_trees
 
-from hardware.logs.bag import BagWriter
-from nav_stack.clock import SimClock
-from nav_stack.geometry import Pose2D
+from navexec.hardware.logs.bag import BagWriter
+from navexec.nav_stack.clock import SimClock
+from navexec.nav_stack.geometry import Pose2D
 
 log = logging.getLogger(__name__)
 

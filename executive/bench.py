@@ -25,16 +25,16 @@ import numpy as np
 
 #: Modules that define bench entries (imported lazily by :func:`registry`).
 ENTRY_MODULES: tuple[str, ...] = (
-    "executive.bench_entries",
-    "executive.bench_lidar",
-    "executive.bench_qr",
-    "executive.bench_sim",
-    "executive.bench_costmap",
-    "executive.bench_planner",
-    "executive.bench_amcl",
-    "executive.bench_dwa",
-    "executive.bench_slam",
-    "executive.bench_people",
+    "navexec.executive.bench_entries",
+    "navexec.executive.bench_lidar",
+    "navexec.executive.bench_qr",
+    "navexec.executive.bench_sim",
+    "navexec.executive.bench_costmap",
+    "navexec.executive.bench_planner",
+    "navexec.executive.bench_amcl",
+    "navexec.executive.bench_dwa",
+    "navexec.executive.bench_slam",
+    "navexec.executive.bench_people",
 )
 
 Setup = Callable[[], "Callable[[], Any] | tuple[Callable[[], Any], Callable[[], None]]"]

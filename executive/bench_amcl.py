@@ -17,14 +17,14 @@ from __future__ import annotations
 import math
 from typing import Any
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 _STEP = 0.25  # m between updates (> update_min_d 0.2)
 
 
 def _loop(x0: float, y0: float, length: float, width: float):
     """True poses around a rectangle: straight steps of _STEP, turns of 90° on the spot."""
-    from nav_stack.geometry import Pose2D
+    from navexec.nav_stack.geometry import Pose2D
 
     poses = []
     pose = Pose2D(x0, y0, 0.0)
@@ -43,12 +43,12 @@ def _setup(n: int):
 
 def _filter(n: int):
     """The filter on the lab loop, and a call that runs its next update."""
-    import missions
-    from hardware.sim.lidar_twin import LidarTwin
-    from hardware.sim.world import load_world
-    from nav_stack.amcl.filter import AmclFilter, AmclParams
-    from nav_stack.config import load_profile
-    from nav_stack.localisation import profile_mount
+    from navexec import missions
+    from navexec.hardware.sim.lidar_twin import LidarTwin
+    from navexec.hardware.sim.world import load_world
+    from navexec.nav_stack.amcl.filter import AmclFilter, AmclParams
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.localisation import profile_mount
 
     world = load_world(missions.path("worlds", "lab", "lab.yaml"))
     profile = load_profile(missions.path("robots", "reference.yaml"))
@@ -149,6 +149,6 @@ def _agreement_tracking():
     "unexplained, so most lines of sight traced (a lost robot's tick)",
 )
 def _agreement_lost():
-    from nav_stack.geometry import Pose2D
+    from navexec.nav_stack.geometry import Pose2D
 
     return _agreement_setup(Pose2D(0.0, 1.0, 0.3))

@@ -18,8 +18,8 @@ import math
 import cv2
 import numpy as np
 
-import missions
-from executive.bench import entry
+from navexec import missions
+from navexec.executive.bench import entry
 
 _WAREHOUSE = missions.path("maps", "warehouse.yaml")
 _LD06_MOUNT = (0.0958, 0.0, math.pi)
@@ -52,7 +52,7 @@ def _room_ranges(pose: tuple[float, float, float], angles: np.ndarray) -> np.nda
 
 def _room_map():
     """The room of :func:`_room_ranges` as a 0.05 m map (walls 0.1 m thick)."""
-    from nav_stack.maps import OccupancyGrid
+    from navexec.nav_stack.maps import OccupancyGrid
 
     res = 0.05
     xs = -3.2 + (np.arange(128) + 0.5) * res
@@ -70,11 +70,11 @@ def _room_map():
     "with the map placed through map -> odom)",
 )
 def _local_update():
-    import missions
-    from nav_stack.config import load_profile
-    from nav_stack.costmap.layered import LocalCostmap
-    from nav_stack.geometry import Pose2D
-    from nav_stack.scan import LaserScan
+    from navexec import missions
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.costmap.layered import LocalCostmap
+    from navexec.nav_stack.geometry import Pose2D
+    from navexec.nav_stack.scan import LaserScan
 
     profile = load_profile(missions.path("robots", "reference.yaml"))
     costmap = LocalCostmap.from_params(profile.nav.local_costmap, _room_map())
@@ -102,8 +102,8 @@ def _local_update():
 
 
 def _warehouse():
-    from nav_stack.errors import MapError
-    from nav_stack.maps import load_map
+    from navexec.nav_stack.errors import MapError
+    from navexec.nav_stack.maps import load_map
 
     if not _WAREHOUSE.exists():
         raise MapError(f"{_WAREHOUSE}: the warehouse map is needed (shipped in missions/maps)")
@@ -117,8 +117,8 @@ def _warehouse():
     description="ROS inflation of the warehouse map (1006 x 1674 cells, 1.0 m at 0.03 m)",
 )
 def _inflate_warehouse():
-    from nav_stack import footprint as fpt
-    from nav_stack.costmap.layers import StaticParams, inflate, interpret_map
+    from navexec.nav_stack import footprint as fpt
+    from navexec.nav_stack.costmap.layers import StaticParams, inflate, interpret_map
 
     grid = _warehouse()
     static = interpret_map(grid.data, StaticParams(track_unknown_space=True))
@@ -140,11 +140,11 @@ def _inflate_warehouse():
     description="one 450-point scan into the fixed warehouse global costmap (bounded update)",
 )
 def _global_scan_update():
-    import missions
-    from nav_stack.config import load_profile
-    from nav_stack.costmap.layered import GlobalCostmap
-    from nav_stack.geometry import Pose2D
-    from nav_stack.scan import LaserScan
+    from navexec import missions
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.costmap.layered import GlobalCostmap
+    from navexec.nav_stack.geometry import Pose2D
+    from navexec.nav_stack.scan import LaserScan
 
     grid = _warehouse()
     profile = load_profile(missions.path("robots", "reference.yaml"))
@@ -171,7 +171,7 @@ def _global_scan_update():
 
 
 def _reference_footprint() -> list[list[float]]:
-    import missions
-    from nav_stack.config import load_profile
+    from navexec import missions
+    from navexec.nav_stack.config import load_profile
 
     return load_profile(missions.path("robots", "reference.yaml")).footprint.tolist()

@@ -22,13 +22,13 @@ from __future__ import annotations
 
 import numpy as np
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 
 def _planner(**overrides):
-    import missions
-    from nav_stack.config import load_profile
-    from nav_stack.dwa.planner import DWAPlanner
+    from navexec import missions
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.dwa.planner import DWAPlanner
 
     return DWAPlanner.from_profile(
         load_profile(missions.path("robots", "reference.yaml")), **overrides
@@ -53,8 +53,8 @@ def _cycle(planner, pose, velocity, plan, costmap, goal):
     description="one DWA cycle, heavy set (861 samples, 4 s), cluttered room, 4 m local map",
 )
 def _dwa_heavy():
-    from nav_stack.dwa.scenes import cluttered_world
-    from nav_stack.geometry import Pose2D
+    from navexec.nav_stack.dwa.scenes import cluttered_world
+    from navexec.nav_stack.geometry import Pose2D
 
     planner = _planner()
     world = cluttered_world(seed=3, boxes=25, keep_clear=(0.0, 0.0, 1.0))
@@ -71,8 +71,8 @@ def _dwa_heavy():
     description="one DWA cycle, heavy set, inside a 0.95 m corridor (12 cm clearance a side)",
 )
 def _dwa_corridor():
-    from nav_stack.dwa.scenes import corridor_world
-    from nav_stack.geometry import Pose2D
+    from navexec.nav_stack.dwa.scenes import corridor_world
+    from navexec.nav_stack.geometry import Pose2D
 
     planner = _planner(plan_relative_obstacle_cost=True)
     world = corridor_world(width=0.95, length=3.0, margin=4.0)
@@ -91,10 +91,10 @@ def _dwa_corridor():
     "the walls, 1.5 s closed-loop rollout, footprint checks",
 )
 def _approach_passage():
-    from nav_stack.approach import Approach, axis_rollout, centre_line, follow_axis
-    from nav_stack.dwa.scenes import corridor_world
-    from nav_stack.geometry import Pose2D
-    from nav_stack.kinematics import arc_pose
+    from navexec.nav_stack.approach import Approach, axis_rollout, centre_line, follow_axis
+    from navexec.nav_stack.dwa.scenes import corridor_world
+    from navexec.nav_stack.geometry import Pose2D
+    from navexec.nav_stack.kinematics import arc_pose
 
     checker = _planner().checker
     world = corridor_world(width=0.95, length=3.0, margin=4.0)
@@ -123,8 +123,8 @@ def _approach_passage():
     "wall (escape_margin and its guard)",
 )
 def _dwa_escape():
-    from nav_stack.dwa.scenes import corridor_world
-    from nav_stack.geometry import Pose2D
+    from navexec.nav_stack.dwa.scenes import corridor_world
+    from navexec.nav_stack.geometry import Pose2D
 
     planner = _planner(plan_relative_obstacle_cost=True)
     world = corridor_world(width=0.95, length=3.0, margin=4.0)
@@ -145,7 +145,7 @@ def _dwa_escape():
     description="footprint cost/collision of 16 000 poses in a cluttered 4 m local map",
 )
 def _footprint_16k():
-    from nav_stack.dwa.scenes import cluttered_world
+    from navexec.nav_stack.dwa.scenes import cluttered_world
 
     planner = _planner()
     checker = planner.checker
@@ -163,8 +163,8 @@ def _pinch(wall_across: float | None = None):
     """The manoeuvre benches' scene: the reference robot 5 cm from the wall of a 1.1 m
     corridor, turned toward it, the path on the centre line; with ``wall_across``, a
     wall across the corridor there. Returns the start, the path and the checker."""
-    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-    from nav_stack.dwa.scenes import corridor_world
+    from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from navexec.nav_stack.dwa.scenes import corridor_world
 
     checker = _planner().checker
     world = corridor_world(width=1.1, length=4.0, margin=3.0)
@@ -191,7 +191,7 @@ def _pinch(wall_across: float | None = None):
     "5 cm from a wall and turned toward it, back onto the path 0.8 m on",
 )
 def _manoeuvre_corridor():
-    from nav_stack.manoeuvre import ManoeuvrePlanner
+    from navexec.nav_stack.manoeuvre import ManoeuvrePlanner
 
     start, path, checker = _pinch()
 
@@ -210,7 +210,7 @@ def _manoeuvre_corridor():
     "walled off 0.55 m ahead, so it expands its whole max_nodes budget and gives up",
 )
 def _manoeuvre_dead_end():
-    from nav_stack.manoeuvre import ManoeuvrePlanner
+    from navexec.nav_stack.manoeuvre import ManoeuvrePlanner
 
     start, path, checker = _pinch(wall_across=1.55)
 

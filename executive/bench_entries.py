@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 
 @entry(
@@ -12,10 +12,10 @@ from executive.bench import entry
     description="one PLC link cycle (sum write + sum read) over loopback ADS",
 )
 def _link_cycle():
-    from hardware.plc.ads_server import TwinAdsServer
-    from hardware.plc.link import PlcLink
-    from hardware.plc.transport import AdsTransport, quiet_adslib
-    from nav_stack.clock import WallClock
+    from navexec.hardware.plc.ads_server import TwinAdsServer
+    from navexec.hardware.plc.link import PlcLink
+    from navexec.hardware.plc.transport import AdsTransport, quiet_adslib
+    from navexec.nav_stack.clock import WallClock
 
     # a TCP port the OS picks: the ADS router's own (48898) may be taken by a real
     # router, a `navexec sim plc` or another bench

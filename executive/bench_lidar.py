@@ -2,14 +2,14 @@
 
 from __future__ import annotations
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 
 def _revolution(k: int = 0) -> bytes:
     """One 10 Hz turn of 456 points (38 packets) with a realistic mix of returns."""
     import numpy as np
 
-    from hardware.lidar.ld06 import encode_revolution
+    from navexec.hardware.lidar.ld06 import encode_revolution
 
     rng = np.random.default_rng(4)
     n = 456
@@ -26,7 +26,7 @@ def _revolution(k: int = 0) -> bytes:
     description="parse one revolution's bytes (38 LD06 packets, 1786 bytes)",
 )
 def _ld06_parse():
-    from hardware.lidar.ld06 import Ld06Parser
+    from navexec.hardware.lidar.ld06 import Ld06Parser
 
     data = _revolution()
     parser = Ld06Parser()
@@ -44,9 +44,9 @@ def _ld06_parse():
     description="bytes -> filtered scan: parse, assemble and self/blind filter one turn",
 )
 def _ld06_pipeline():
-    import missions
-    from hardware.lidar.assembler import Ld06Pipeline, mount_pose
-    from nav_stack.config import load_profile
+    from navexec import missions
+    from navexec.hardware.lidar.assembler import Ld06Pipeline, mount_pose
+    from navexec.nav_stack.config import load_profile
 
     profile = load_profile(missions.path("robots", "reference.yaml"))
     pipeline = Ld06Pipeline(

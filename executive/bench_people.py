@@ -23,7 +23,7 @@ from typing import Any
 
 import numpy as np
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 _HALF = 1.5  # the corridor's half width (m)
 _LENGTH = 20.0
@@ -34,7 +34,7 @@ _SCAN_DT = 0.1  # s
 
 def _corridor_map() -> Any:
     """The corridor as a static Costmap2D: free inside, lethal walls 0.1 m thick."""
-    from nav_stack.costmap.grid import FREE_SPACE, LETHAL_OBSTACLE, Costmap2D
+    from navexec.nav_stack.costmap.grid import FREE_SPACE, LETHAL_OBSTACLE, Costmap2D
 
     cm = Costmap2D.empty(_LENGTH, 2 * _HALF + 0.2, _RES, origin=(-2.0, -_HALF - 0.1),
                          value=FREE_SPACE)
@@ -64,10 +64,10 @@ def _ranges(pose: tuple[float, float, float], discs: np.ndarray) -> np.ndarray:
 
 def _scene() -> tuple[Any, Any, list[np.ndarray], Any]:
     """(reference profile, watch on the corridor map, 50 scans in base_link, pose)."""
-    import missions
-    from nav_stack.config import load_profile
-    from nav_stack.geometry import Pose2D
-    from nav_stack.unmapped import UnmappedWatch
+    from navexec import missions
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.geometry import Pose2D
+    from navexec.nav_stack.unmapped import UnmappedWatch
 
     profile = load_profile(missions.path("robots", "reference.yaml"))
     people = profile.navexec.people
@@ -95,8 +95,8 @@ def _scene() -> tuple[Any, Any, list[np.ndarray], Any]:
     description="one scan's unmapped points and the walker tracks (FollowPath, per tick)",
 )
 def _people_track():
-    from nav_stack.give_way import WayTrack
-    from nav_stack.unmapped import unmapped_in_scan
+    from navexec.nav_stack.give_way import WayTrack
+    from navexec.nav_stack.unmapped import unmapped_in_scan
 
     _, watch, scans, pose = _scene()
     track = WayTrack()
@@ -122,9 +122,9 @@ def _people_track():
     description="the warehouse costmap copied with room kept round the unmapped points",
 )
 def _people_keep_out():
-    from executive.bench_planner import _setup
-    from nav_stack.footprint import inscribed_radius
-    from nav_stack.unmapped import keep_out, unmapped_in_scan
+    from navexec.executive.bench_planner import _setup
+    from navexec.nav_stack.footprint import inscribed_radius
+    from navexec.nav_stack.unmapped import keep_out, unmapped_in_scan
 
     profile, watch, scans, pose = _scene()
     costmap, _, footprint = _setup()
@@ -151,8 +151,8 @@ def _people_keep_out():
     description="one collision monitor check with the people rule (people walking toward it)",
 )
 def _monitor_people():
-    from executive.tree import monitor_limits
-    from nav_stack.collision_monitor import CollisionRules
+    from navexec.executive.tree import monitor_limits
+    from navexec.nav_stack.collision_monitor import CollisionRules
 
     profile, watch, scans, pose = _scene()
     rules = CollisionRules(profile.footprint, **dict(profile.navexec.collision_monitor),

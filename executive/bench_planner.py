@@ -28,7 +28,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 CORNER_START = (-13.4, -23.4, 0.785)
 CORNER_GOAL = (13.5, 23.6, 0.785)
@@ -38,12 +38,12 @@ SHORT_GOAL = (3.0, 4.0, 0.0)
 
 def _setup() -> tuple[Any, Any, Any]:
 
-    import missions
-    from nav_stack import footprint as fpt
-    from nav_stack.config import load_profile
-    from nav_stack.costmap.layered import GlobalCostmap
-    from nav_stack.maps import load_map
-    from nav_stack.planner.global_planner import PlannerParams
+    from navexec import missions
+    from navexec.nav_stack import footprint as fpt
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.costmap.layered import GlobalCostmap
+    from navexec.nav_stack.maps import load_map
+    from navexec.nav_stack.planner.global_planner import PlannerParams
 
     profile = load_profile(missions.path("robots", "reference.yaml"))
     grid = load_map(missions.path("maps", "warehouse.yaml"))
@@ -55,7 +55,7 @@ def _setup() -> tuple[Any, Any, Any]:
 
 
 def _timed(planner_name: str, start: tuple, goal: tuple, cold: bool = False):
-    from nav_stack.planner.global_planner import GlobalPlanner
+    from navexec.nav_stack.planner.global_planner import GlobalPlanner
 
     costmap, params, footprint = _setup()
 

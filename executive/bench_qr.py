@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 
 @entry(
@@ -12,11 +12,11 @@ from executive.bench import entry
     description="QR detection in one 640 x 480 twin frame holding one 60 mm (74 px) code",
 )
 def _qr_detect():
-    from hardware.camera.detector import QrDetector
-    from hardware.sim.camera_twin import CameraTwin
-    from hardware.sim.world import FloorCode
-    from nav_stack.geometry import Pose2D
-    from nav_stack.qr import CameraModel
+    from navexec.hardware.camera.detector import QrDetector
+    from navexec.hardware.sim.camera_twin import CameraTwin
+    from navexec.hardware.sim.world import FloorCode
+    from navexec.nav_stack.geometry import Pose2D
+    from navexec.nav_stack.qr import CameraModel
 
     camera = CameraModel()
     code = FloorCode("initial_pos 1.25 -0.5 0.785", Pose2D(1.25, -0.5, 0.785), 0.060)

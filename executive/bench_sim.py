@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import math
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 _POSES = 64  # the timed calls cycle through this many seeded free poses
 
@@ -30,9 +30,9 @@ def _free_poses(world, n: int, seed: int):
 def _sim_raycast():
     import numpy as np
 
-    import missions
-    from hardware.sim.raycast import raycast
-    from hardware.sim.world import load_world
+    from navexec import missions
+    from navexec.hardware.sim.raycast import raycast
+    from navexec.hardware.sim.world import load_world
 
     world = load_world(missions.path("worlds", "depot", "depot_world.yaml"))
     poses = _free_poses(world, _POSES, seed=1)
@@ -55,9 +55,9 @@ def _sim_raycast():
     description="lidar twin: one turn of LD06 packets (450 points) in the lab, noise on",
 )
 def _sim_lidar_turn():
-    import missions
-    from hardware.sim.lidar_twin import LidarTwin
-    from hardware.sim.world import load_world
+    from navexec import missions
+    from navexec.hardware.sim.lidar_twin import LidarTwin
+    from navexec.hardware.sim.world import load_world
 
     world = load_world(missions.path("worlds", "lab", "lab.yaml"))
     twin = LidarTwin(world)
@@ -80,10 +80,10 @@ def _sim_lidar_turn():
     description="footprint clearance (1 m horizon) against the lab's cells and people",
 )
 def _sim_clearance():
-    import missions
-    from hardware.sim.world import load_world
-    from nav_stack.config import load_profile
-    from nav_stack.geometry import Pose2D
+    from navexec import missions
+    from navexec.hardware.sim.world import load_world
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.geometry import Pose2D
 
     world = load_world(missions.path("worlds", "lab", "lab.yaml"))
     footprint = load_profile(missions.path("robots", "reference.yaml")).footprint
@@ -99,7 +99,7 @@ def _sim_clearance():
 
 def _reference_session(seed: int = 0):
     """The reference mission in the lab world, ready to tick."""
-    from executive.runner import RunOptions, prepare
+    from navexec.executive.runner import RunOptions, prepare
 
     ses = prepare(RunOptions(seed=seed, progress=False))
     ses.robot.start()
@@ -125,7 +125,7 @@ def _tick_full():
         ses.robot.advance(ses.period)
         ses.bt.tick()
 
-    from nav_stack.worker import settle_due
+    from navexec.nav_stack.worker import settle_due
 
     def run() -> dict:
         ses.robot.advance(ses.period)
@@ -147,7 +147,7 @@ def _tick_full():
     "(quick: its first 30 s); median_ms is the wall time of the run",
 )
 def _sim_rtf(quick: bool = False):
-    from executive.runner import RunOptions, run
+    from navexec.executive.runner import RunOptions, run
 
     def go() -> dict:
         r = run(RunOptions(seed=0, progress=False, max_sim_time=30.0 if quick else None))

@@ -35,19 +35,19 @@ from typing import Any
 
 import numpy as np
 
-from executive.bench import entry
+from navexec.executive.bench import entry
 
 
 def _scan_match_setup():
-    import missions
-    from hardware.sim.lidar_twin import LidarTwin
-    from hardware.sim.world import load_world
-    from nav_stack.config import load_profile
-    from nav_stack.geometry import Pose2D
-    from nav_stack.localisation import profile_mount
-    from nav_stack.slam.field import build_match_grid
-    from nav_stack.slam.mapper import SlamParams
-    from nav_stack.slam.matcher import MatchParams, match_scan, voxel_filter
+    from navexec import missions
+    from navexec.hardware.sim.lidar_twin import LidarTwin
+    from navexec.hardware.sim.world import load_world
+    from navexec.nav_stack.config import load_profile
+    from navexec.nav_stack.geometry import Pose2D
+    from navexec.nav_stack.localisation import profile_mount
+    from navexec.nav_stack.slam.field import build_match_grid
+    from navexec.nav_stack.slam.mapper import SlamParams
+    from navexec.nav_stack.slam.matcher import MatchParams, match_scan, voxel_filter
 
     world = load_world(missions.path("worlds", "lab", "lab.yaml"))
     profile = load_profile(missions.path("robots", "reference.yaml"))
@@ -99,8 +99,8 @@ def _scan_match():
 
 
 def _graph_setup(n: int = 1000, lap: int = 200):
-    from nav_stack.geometry import compose_arrays
-    from nav_stack.slam.posegraph import PoseGraph, relative_pose
+    from navexec.nav_stack.geometry import compose_arrays
+    from navexec.nav_stack.slam.posegraph import PoseGraph, relative_pose
 
     rng = np.random.default_rng(7)
     step = np.array([0.5, 0.0, 2.0 * math.pi / lap])
@@ -179,11 +179,11 @@ def _fr079_setup(quick: bool = False):
     import shutil
     import tempfile
 
-    import missions
-    from hardware.logs import read_log
-    from nav_stack.slam import kernels
-    from nav_stack.slam.mapper import SlamParams, run_slam
-    from nav_stack.slam.relations import read_relations, score_relations
+    from navexec import missions
+    from navexec.hardware.logs import read_log
+    from navexec.nav_stack.slam import kernels
+    from navexec.nav_stack.slam.mapper import SlamParams, run_slam
+    from navexec.nav_stack.slam.relations import read_relations, score_relations
 
     excerpt = missions.path("logs", "fr079-raw-first500.log.gz")
     scratch = tempfile.mkdtemp(prefix="navexec-bench-fr079-")

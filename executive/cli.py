@@ -19,35 +19,35 @@ import os
 import sys
 from collections.abc import Sequence
 
-from nav_stack.bounds import COORDINATE_LIMIT, DURATION_LIMIT
-from nav_stack.errors import InputError
+from navexec.nav_stack.bounds import COORDINATE_LIMIT, DURATION_LIMIT
+from navexec.nav_stack.errors import InputError
 
 #: The sub-commands each module registers, so that a command line naming one imports
 #: that module alone (importing all of them, with the SLAM, the simulator and numba,
 #: takes seconds on a small computer). ``tests/test_cli_commands.py`` checks the table.
 COMMANDS: dict[str, str] = {
-    "run": "executive.commands.run_cmd",
-    "reset": "executive.commands.run_cmd",
-    "validate": "executive.commands.run_cmd",
-    "tree": "executive.commands.run_cmd",
-    "goto": "executive.commands.goto_cmd",
-    "serve": "executive.commands.serve_cmd",
-    "map": "executive.commands.map_cmd",
-    "calibrate": "executive.commands.calibrate_cmd",
-    "config": "executive.commands.config_cmd",
-    "plc": "executive.commands.plc_cmd",
-    "teleop": "executive.commands.teleop_cmd",
-    "lidar": "executive.commands.lidar_cmd",
-    "qr": "executive.commands.qr_cmd",
-    "sim": "executive.commands.sim_cmd",
-    "plan": "executive.commands.plan_cmd",
-    "bench": "executive.commands.bench_cmd",
-    "log": "executive.commands.log_cmd",
-    "record": "executive.commands.log_cmd",
-    "localise": "executive.commands.localise_cmd",
-    "scenarios": "executive.commands.scenarios_cmd",
-    "world": "executive.commands.world_cmd",
-    "worlds": "executive.commands.worlds_cmd",
+    "run": "navexec.executive.commands.run_cmd",
+    "reset": "navexec.executive.commands.run_cmd",
+    "validate": "navexec.executive.commands.run_cmd",
+    "tree": "navexec.executive.commands.run_cmd",
+    "goto": "navexec.executive.commands.goto_cmd",
+    "serve": "navexec.executive.commands.serve_cmd",
+    "map": "navexec.executive.commands.map_cmd",
+    "calibrate": "navexec.executive.commands.calibrate_cmd",
+    "config": "navexec.executive.commands.config_cmd",
+    "plc": "navexec.executive.commands.plc_cmd",
+    "teleop": "navexec.executive.commands.teleop_cmd",
+    "lidar": "navexec.executive.commands.lidar_cmd",
+    "qr": "navexec.executive.commands.qr_cmd",
+    "sim": "navexec.executive.commands.sim_cmd",
+    "plan": "navexec.executive.commands.plan_cmd",
+    "bench": "navexec.executive.commands.bench_cmd",
+    "log": "navexec.executive.commands.log_cmd",
+    "record": "navexec.executive.commands.log_cmd",
+    "localise": "navexec.executive.commands.localise_cmd",
+    "scenarios": "navexec.executive.commands.scenarios_cmd",
+    "world": "navexec.executive.commands.world_cmd",
+    "worlds": "navexec.executive.commands.worlds_cmd",
 }
 
 #: Modules that contribute sub-commands, in the order ``--help`` lists them.

@@ -43,12 +43,12 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-import missions
-from nav_stack.bounds import COORDINATE_LIMIT, DURATION_LIMIT, outside_map, pose_problem
-from nav_stack.config.ros import RECOVERY_KINDS
-from nav_stack.config.schema import show, suggest
-from nav_stack.config.yamlio import parse_yaml, read_yaml
-from nav_stack.errors import ConfigError, InputError
+from navexec import missions
+from navexec.nav_stack.bounds import COORDINATE_LIMIT, DURATION_LIMIT, outside_map, pose_problem
+from navexec.nav_stack.config.ros import RECOVERY_KINDS
+from navexec.nav_stack.config.schema import show, suggest
+from navexec.nav_stack.config.yamlio import parse_yaml, read_yaml
+from navexec.nav_stack.errors import ConfigError, InputError
 
 FRAMES = ("map", "odom", "base_link")
 RECOVERIES = RECOVERY_KINDS

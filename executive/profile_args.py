@@ -5,8 +5,8 @@ from __future__ import annotations
 import argparse
 import sys
 
-import missions
-from nav_stack.config import RobotProfile, load_config
+from navexec import missions
+from navexec.nav_stack.config import RobotProfile, load_config
 
 DEFAULT_PROFILE = missions.path("robots", "reference.yaml")
 
@@ -55,8 +55,8 @@ def port_arg(text: str) -> int:
 
 def host_arg(text: str) -> str:
     """argparse type of ``--ip``: the profile's own check of a PLC address."""
-    from nav_stack.config.profile import check_host
-    from nav_stack.config.schema import BadValueError
+    from navexec.nav_stack.config.profile import check_host
+    from navexec.nav_stack.config.schema import BadValueError
 
     try:
         return check_host(text)
@@ -66,8 +66,8 @@ def host_arg(text: str) -> str:
 
 def ams_net_id_arg(text: str) -> str:
     """argparse type of ``--ams-net-id``: the profile's own check of an AMS Net ID."""
-    from nav_stack.config.profile import check_ams_net_id
-    from nav_stack.config.schema import BadValueError
+    from navexec.nav_stack.config.profile import check_ams_net_id
+    from navexec.nav_stack.config.schema import BadValueError
 
     try:
         return check_ams_net_id(text)

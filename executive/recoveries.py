@@ -22,8 +22,8 @@ from __future__ import annotations
 import dataclasses
 from typing import Any
 
-from executive.mission import RecoveryPolicy
-from nav_stack.config.ros import RECOVERY_TYPES, ROTATING_RECOVERIES
+from navexec.executive.mission import RecoveryPolicy
+from navexec.nav_stack.config.ros import RECOVERY_TYPES, ROTATING_RECOVERIES
 
 
 def effective_policy(policy: RecoveryPolicy, move_base: Any) -> tuple[RecoveryPolicy, list[str]]:

@@ -75,12 +75,12 @@ import py_trees
 import rerun as rr
 from numpy.typing import NDArray
 
-from executive.blueprint import APPLICATION_ID, make_blueprint
-from nav_stack.costmap.grid import LETHAL_OBSTACLE
-from nav_stack.errors import InputError
-from nav_stack.footprint import circumscribed_radius, signed_distance
-from nav_stack.frames import BASE_LINK, CAMERA, LIDAR, MAP, ODOM
-from nav_stack.geometry import Pose2D
+from navexec.executive.blueprint import APPLICATION_ID, make_blueprint
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.footprint import circumscribed_radius, signed_distance
+from navexec.nav_stack.frames import BASE_LINK, CAMERA, LIDAR, MAP, ODOM
+from navexec.nav_stack.geometry import Pose2D
 
 log = logging.getLogger(__name__)
 
@@ -93,7 +93,7 @@ STATUS_COLOURS: dict[str, tuple[int, int, int]] = {
 }
 
 #: Loggers whose WARNING+ records go to the ``log`` entity.
-FORWARDED_LOGGERS: tuple[str, ...] = ("executive", "behaviours", "nav_stack", "hardware")
+FORWARDED_LOGGERS: tuple[str, ...] = ("navexec",)
 
 # Heights (m) that keep the layers of the map view apart when seen from above.
 Z_GLOBAL, Z_LOCAL, Z_PATH, Z_DWA, Z_PARTICLES, Z_SCAN, Z_ROBOT = (
@@ -939,7 +939,7 @@ class RerunLogger:
             self.stream.log("world/dwa/chosen", rr.Clear(recursive=False))
 
     def _log_people(self, stack: Any) -> None:
-        from hardware.sim.world import GONE
+        from navexec.hardware.sim.world import GONE
 
         world = getattr(getattr(stack, "robot", None), "world", None)  # simulation only
         if world is None or not getattr(world, "people", None):
@@ -983,7 +983,7 @@ class RerunLogger:
 
     def _camera_node(self) -> Any:
         if self._camera is None:
-            from behaviours.gather import CameraToBlackboard
+            from navexec.behaviours.gather import CameraToBlackboard
 
             for n in self._nodes:
                 if isinstance(n.behaviour, CameraToBlackboard):

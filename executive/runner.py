@@ -35,12 +35,12 @@ from typing import Any
 
 import py_trees
 
-import missions
-from executive.mission import Mission, load_mission
-from executive.tree import Stack, build_tree
-from nav_stack.config import RobotProfile, load_config
-from nav_stack.errors import InputError
-from nav_stack.outputs import write_atomic
+from navexec import missions
+from navexec.executive.mission import Mission, load_mission
+from navexec.executive.tree import Stack, build_tree
+from navexec.nav_stack.config import RobotProfile, load_config
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.outputs import write_atomic
 
 log = logging.getLogger(__name__)
 
@@ -248,19 +248,19 @@ def world_file(opts: RunOptions, mission: Mission) -> Path | None:
 
 def build_stack(robot, profile: RobotProfile, grid, seed: int) -> Stack:
     """The navigation modules for a robot on a map."""
-    from nav_stack import footprint as fpt
-    from nav_stack.costmap.layered import GlobalCostmap, LocalCostmap
-    from nav_stack.dwa.planner import DWAPlanner
-    from nav_stack.localisation import Localiser
-    from nav_stack.planner.global_planner import GlobalPlanner
+    from navexec.nav_stack import footprint as fpt
+    from navexec.nav_stack.costmap.layered import GlobalCostmap, LocalCostmap
+    from navexec.nav_stack.dwa.planner import DWAPlanner
+    from navexec.nav_stack.localisation import Localiser
+    from navexec.nav_stack.planner.global_planner import GlobalPlanner
 
     localiser = Localiser.from_profile(grid, profile, seed=seed)
     local = LocalCostmap.from_params(profile.nav.local_costmap, grid)
     # navexec plans on the whole static map (a rolling 8 m global window, as on the
     # first robot, cannot hold a goal farther than 4 m away: limitation 2).
-    from nav_stack.clock import SimClock
-    from nav_stack.costmap.server import SIM_COSTMAP_LATENCY, CostmapServer
-    from nav_stack.planner.server import SIM_PLAN_LATENCY, PlannerServer
+    from navexec.nav_stack.clock import SimClock
+    from navexec.nav_stack.costmap.server import SIM_COSTMAP_LATENCY, CostmapServer
+    from navexec.nav_stack.planner.server import SIM_PLAN_LATENCY, PlannerServer
 
     # plans, global costmap updates and QR decodes are made on threads of their own;
     # in lockstep simulation they come back after a modelled latency, on the robot
@@ -298,25 +298,25 @@ def prepare(opts: RunOptions) -> Session:
     py_trees.blackboard.Blackboard.clear()  # one mission per blackboard
     seed = mission.seed if opts.seed is None else opts.seed
     if opts.hardware:
-        from hardware.robot import HardwareRobot
-        from nav_stack.clock import WallClock
-        from nav_stack.maps import load_map
+        from navexec.hardware.robot import HardwareRobot
+        from navexec.nav_stack.clock import WallClock
+        from navexec.nav_stack.maps import load_map
 
         world_path = world_file(opts, mission)
         if world_path is None:
             raise ValueError("--hardware needs a map: give the mission a world or --world")
-        from hardware.sim.world import load_world
+        from navexec.hardware.sim.world import load_world
 
         world = load_world(world_path)
         robot = HardwareRobot(profile, WallClock())
-        from hardware.robot import HARDWARE_NICE, raise_priority
+        from navexec.hardware.robot import HARDWARE_NICE, raise_priority
 
         robot.priority_warning = raise_priority(HARDWARE_NICE if opts.nice is None
                                                 else opts.nice)
         grid = world.grid if world else load_map(world_path)
     else:
-        from hardware.sim.sim_robot import SimRobot
-        from hardware.sim.world import load_world
+        from navexec.hardware.sim.sim_robot import SimRobot
+        from navexec.hardware.sim.world import load_world
 
         world = opts.world_override or load_world(world_file(opts, mission)
                                                   or missions.path("worlds", "lab", "lab.yaml"))
@@ -327,7 +327,7 @@ def prepare(opts: RunOptions) -> Session:
     # too, so the ticks' wall times there are the robot's.
     sys.setswitchinterval(profile.executive["thread_switch_interval"])
     if opts.robot_map is not None:
-        from nav_stack.maps import load_map
+        from navexec.nav_stack.maps import load_map
 
         grid = load_map(opts.robot_map)  # the simulator keeps the world; the robot uses this
     stack = build_stack(robot, profile, grid, seed)
@@ -345,16 +345,16 @@ def run(opts: RunOptions) -> RunResult:
     max_time = opts.max_sim_time or mission.max_time
     bag = None
     if opts.record:
-        from executive.bag_record import BagRecorder
+        from navexec.executive.bag_record import BagRecorder
 
         bag = BagRecorder(opts.record, ros1=opts.record_format == "ros1", profile=profile)
     recorder = None
     if opts.rrd or opts.viewer:
-        from executive.rerun_log import RerunLogger
+        from navexec.executive.rerun_log import RerunLogger
 
         recorder = RerunLogger(opts.rrd, viewer=opts.viewer, world=world, profile=profile)
         recorder.static(stack, root)
-    from nav_stack.rate import RateLoop
+    from navexec.nav_stack.rate import RateLoop
 
     wall0 = time.perf_counter()
     next_progress = 0.0
@@ -440,7 +440,7 @@ def _advance(robot, opts: RunOptions, period: float):
     the robot."""
     if opts.hardware:
         return robot.advance
-    from nav_stack.worker import settle_due
+    from navexec.nav_stack.worker import settle_due
 
     if not opts.realtime:
         def step(dt: float) -> None:
@@ -463,7 +463,7 @@ def _advance(robot, opts: RunOptions, period: float):
 
 
 def _mission():
-    from behaviours.blackboard import MissionState
+    from navexec.behaviours.blackboard import MissionState
 
     m = py_trees.blackboard.Blackboard.storage.get("/mission")
     if m is None:

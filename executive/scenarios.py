@@ -52,11 +52,11 @@ from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
-import missions
+from navexec import missions
 
 if TYPE_CHECKING:
-    from executive.runner import RunOptions
-    from hardware.sim.world import World
+    from navexec.executive.runner import RunOptions
+    from navexec.hardware.sim.world import World
 
 Window = tuple[float, float]
 
@@ -282,7 +282,7 @@ def add_walkers(world: World, n: int, seed: int, keep_off: Sequence[tuple[float,
     every point is ``clearance`` from anything solid (walls, obstacles, timed ones
     too) and ``keep_off_m`` from each point of ``keep_off``. Fewer when the world has
     no room for ``n``. Vectorised rejection sampling over candidate segments."""
-    from hardware.sim.world import Person
+    from navexec.hardware.sim.world import Person
 
     if n <= 0:
         return world
@@ -320,8 +320,8 @@ def add_walkers(world: World, n: int, seed: int, keep_off: Sequence[tuple[float,
 def shift_goal_codes(world: World, offset: float) -> World:
     """``world`` with every ``goal`` code on the floor moved ``offset`` m forwards
     along its heading (the way the robot faces when it arrives to read it)."""
-    from hardware.sim.world import FloorCode
-    from nav_stack.geometry import Pose2D
+    from navexec.hardware.sim.world import FloorCode
+    from navexec.nav_stack.geometry import Pose2D
 
     codes = [FloorCode(c.text, c.pose @ Pose2D(offset, 0.0, 0.0), c.size)
              if c.text.split()[:1] == ["goal"] else c for c in world.codes]
@@ -330,11 +330,11 @@ def shift_goal_codes(world: World, offset: float) -> World:
 
 def _setup(job: Job) -> tuple[RunOptions, int]:
     """The run's options: the mission, its disturbances and (if changed) its world."""
-    from executive.mission import load_mission
-    from executive.runner import RunOptions
-    from hardware.plc.twin import WheelErrors
-    from hardware.sim.sim_robot import Disturbances
-    from hardware.sim.world import load_world
+    from navexec.executive.mission import load_mission
+    from navexec.executive.runner import RunOptions
+    from navexec.hardware.plc.twin import WheelErrors
+    from navexec.hardware.sim.sim_robot import Disturbances
+    from navexec.hardware.sim.world import load_world
 
     d = job.cell.disturbance
     dist = Disturbances(
@@ -432,7 +432,7 @@ def run_job(job: Job) -> dict[str, Any]:
     }
     wall0 = time.perf_counter()
     try:
-        from executive.runner import run
+        from navexec.executive.runner import run
 
         opts, rec["people_added"] = _setup(job)
         s = run(opts).summary
@@ -453,8 +453,9 @@ def _init_worker() -> None:
     logging.getLogger().setLevel(logging.ERROR)
 
 
-_PRELOAD = ["executive.runner", "executive.tree", "hardware.sim.sim_robot",
-            "hardware.sim.world", "nav_stack.planner.global_planner", "nav_stack.dwa.planner"]
+_PRELOAD = ["navexec.executive.runner", "navexec.executive.tree",
+            "navexec.hardware.sim.sim_robot", "navexec.hardware.sim.world",
+            "navexec.nav_stack.planner.global_planner", "navexec.nav_stack.dwa.planner"]
 
 
 def _stop_workers(pool: ProcessPoolExecutor) -> None:
@@ -646,7 +647,7 @@ def kernels_cached() -> bool:
     """Whether numba's disk cache holds navexec's compiled kernels (its ``*.nbi`` index
     files, in ``NUMBA_CACHE_DIR`` when set, else beside the sources). A cache made for
     older sources still counts: this tells a fresh install from a used one, no more."""
-    import nav_stack
+    from navexec import nav_stack
 
     where = os.environ.get("NUMBA_CACHE_DIR")
     root = Path(where) if where else Path(nav_stack.__file__).parent
@@ -673,7 +674,7 @@ def format_estimate(seconds: float) -> str:
 
 def run_matrix(matrix: Matrix, progress: bool = True) -> dict[str, Any]:
     """Run the matrix and return the report (the JSON object)."""
-    from executive.bench import machine_info
+    from navexec.executive.bench import machine_info
 
     wall0 = time.perf_counter()
     with tempfile.TemporaryDirectory(prefix="navexec-scenarios-") as folder:

@@ -25,8 +25,8 @@ from collections.abc import Callable, Iterator
 from dataclasses import dataclass
 from typing import Any
 
-from hardware.plc.link import PlcLink
-from nav_stack.clock import SimClock
+from navexec.hardware.plc.link import PlcLink
+from navexec.nav_stack.clock import SimClock
 
 KEYS_HELP = "w/↑ faster  s/↓ slower  a/← left  d/→ right  space stop  q quit"
 

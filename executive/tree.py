@@ -53,25 +53,25 @@ from typing import Any
 import py_trees
 from py_trees.common import ParallelPolicy
 
-from behaviours.base import StepTimer
-from behaviours.blackboard import MissionState
-from behaviours.command import CollisionMonitor, SendCommand
-from behaviours.costmaps import UpdateCostmaps
-from behaviours.gather import gather
-from behaviours.goals import CompleteLeg, FetchGoal, RepeatUntilTourDone, SetGoal
-from behaviours.leg import RetryLeg
-from behaviours.localise import LocaliseFromQR, RelocaliseFromCode, UpdateLocalisation
-from behaviours.navigate import navigate
-from behaviours.recovery_round_robin import RecoveryRoundRobin
-from behaviours.recovery_settle import SettleAfterMove
-from behaviours.watch import GuardLimits, LostTimeout, SafeStop
-from executive.mission import Mission, Step, check_use
-from executive.recoveries import effective_policy
-from nav_stack.controller.lineup import LineUpParams
-from nav_stack.localisation import scan_time_offset
-from nav_stack.recovery.params import RecoveryParams
-from nav_stack.route import RouteKeeper
-from nav_stack.unmapped import WaitParams
+from navexec.behaviours.base import StepTimer
+from navexec.behaviours.blackboard import MissionState
+from navexec.behaviours.command import CollisionMonitor, SendCommand
+from navexec.behaviours.costmaps import UpdateCostmaps
+from navexec.behaviours.gather import gather
+from navexec.behaviours.goals import CompleteLeg, FetchGoal, RepeatUntilTourDone, SetGoal
+from navexec.behaviours.leg import RetryLeg
+from navexec.behaviours.localise import LocaliseFromQR, RelocaliseFromCode, UpdateLocalisation
+from navexec.behaviours.navigate import navigate
+from navexec.behaviours.recovery_round_robin import RecoveryRoundRobin
+from navexec.behaviours.recovery_settle import SettleAfterMove
+from navexec.behaviours.watch import GuardLimits, LostTimeout, SafeStop
+from navexec.executive.mission import Mission, Step, check_use
+from navexec.executive.recoveries import effective_policy
+from navexec.nav_stack.controller.lineup import LineUpParams
+from navexec.nav_stack.localisation import scan_time_offset
+from navexec.nav_stack.recovery.params import RecoveryParams
+from navexec.nav_stack.route import RouteKeeper
+from navexec.nav_stack.unmapped import WaitParams
 
 
 @dataclass
@@ -143,8 +143,8 @@ def navigate_leg(stack: Stack, mission: Mission, timeout: float) -> py_trees.beh
     )
     checker = None
     if stack.local_costmap is not None:
-        from nav_stack import footprint as fpt
-        from nav_stack.footprint_check import FootprintChecker
+        from navexec.nav_stack import footprint as fpt
+        from navexec.nav_stack.footprint_check import FootprintChecker
 
         checker = FootprintChecker(fpt.from_params(p.nav.local_costmap),
                                    stack.local_costmap.costmap.resolution)
@@ -233,7 +233,7 @@ def monitor_limits(profile: Any) -> dict[str, float]:
     """The robot's braking for the collision monitor: the body's deceleration, the
     least of DWAPlannerROS.acc_lim_x and acc_lim_th at the body's farthest point
     (m/s²), and the latency before it begins, one control period (s)."""
-    from nav_stack.footprint import circumscribed_radius
+    from navexec.nav_stack.footprint import circumscribed_radius
 
     dwa = profile.nav.dwa
     reach = circumscribed_radius(profile.footprint)
@@ -244,7 +244,7 @@ def monitor_limits(profile: Any) -> dict[str, float]:
 def _monitor_inputs(stack: Stack) -> tuple[Any, dict[str, float]]:
     """What the collision monitor needs to tell people from the building (a watch on
     the map, or None) and the robot's braking (:func:`monitor_limits`)."""
-    from nav_stack.unmapped import UnmappedWatch
+    from navexec.nav_stack.unmapped import UnmappedWatch
 
     p = stack.profile
     limits = monitor_limits(p)
@@ -306,9 +306,9 @@ def describe_mission(mission: Mission, profile=None) -> py_trees.behaviour.Behav
     (for ``navexec tree``: the structure does not depend on them)."""
     from types import SimpleNamespace
 
-    import missions
-    from nav_stack.config import load_config
-    from nav_stack.geometry import Pose2D
+    from navexec import missions
+    from navexec.nav_stack.config import load_config
+    from navexec.nav_stack.geometry import Pose2D
 
     profile = profile or load_config([mission.robot or missions.path("robots", "reference.yaml"),
                                       *mission.params])

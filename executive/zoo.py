@@ -46,7 +46,7 @@ from typing import Any
 
 import numpy as np
 
-import missions
+from navexec import missions
 
 #: The robots, by name: their profiles under ``missions/``.
 ROBOTS: dict[str, str] = {
@@ -139,7 +139,7 @@ def buildings() -> list[str]:
 def cases(split: str = "report", seeds: int | None = None, full: bool = False,
           with_buildings: bool = True) -> list[ZooCase]:
     """The zoo's runs on a seed range (``seeds``: only its first N)."""
-    from hardware.sim.worldgen import KINDS
+    from navexec.hardware.sim.worldgen import KINDS
 
     if split not in SPLITS:
         raise ValueError(f"split must be one of {', '.join(SPLITS)}, got {split!r}")
@@ -171,7 +171,7 @@ def door_gap(footprint: np.ndarray, resolution: float) -> float:
     """How wide a door the robot certainly cannot pass (m): :data:`NARROW_FRACTION` of
     the diameter of the largest disc inside its body, and two map cells narrower than
     that disc (a map cannot show a gap finer than its cells)."""
-    from nav_stack.reachability import largest_inscribed_disc
+    from navexec.nav_stack.reachability import largest_inscribed_disc
 
     d = 2.0 * largest_inscribed_disc(footprint)[1]
     return max(0.0, min(NARROW_FRACTION * d, d - 2.0 * resolution))
@@ -180,7 +180,7 @@ def door_gap(footprint: np.ndarray, resolution: float) -> float:
 def narrow_door(world: Any, door: Any, gap: float) -> Any:
     """``world`` with ``door`` (a :class:`~hardware.sim.worldgen.Passage`) walled in on
     the map to a ``gap`` m opening in its middle (the robot's map and the world alike)."""
-    from nav_stack.maps import OccupancyGrid
+    from navexec.nav_stack.maps import OccupancyGrid
 
     grid = world.grid
     x0, y0, x1, y1 = door.rect
@@ -200,8 +200,8 @@ def _behind(before: Any, world: Any, door: Any, fp: np.ndarray, start: Any) -> A
     """A free goal pose just past ``door``, facing through it, that the world
     ``before`` connects to ``start`` and the narrowed ``world`` no longer does; None if
     neither side is one."""
-    from hardware.sim.worldgen import poses_connected
-    from nav_stack.geometry import Pose2D
+    from navexec.hardware.sim.worldgen import poses_connected
+    from navexec.nav_stack.geometry import Pose2D
 
     x0, y0, x1, y1 = door.rect
     cx, cy = 0.5 * (x0 + x1), 0.5 * (y0 + y1)
@@ -229,8 +229,8 @@ def _narrow_door_setup(case: ZooCase, folder: Path,
                        footprint: np.ndarray) -> tuple[Path, Any, Any, Any]:
     """The infeasible run's mission and world: a door narrowed below the robot's
     width, a goal behind it (returned too, with the start it is closed off from)."""
-    from hardware.sim import worldgen
-    from hardware.sim.world import load_world
+    from navexec.hardware.sim import worldgen
+    from navexec.hardware.sim.world import load_world
 
     gw = worldgen.generate(case.world, case.seed, folder)
     world = load_world(gw.world)
@@ -266,7 +266,7 @@ def _blocker(world: Any, gw: Any, seed: int) -> Any:
     when no door has such a way out.
     Walked through the door the other way (the robot coming from that side), the way
     is mirrored through the door (:meth:`hardware.sim.sim_robot.SimRobot`'s release)."""
-    from hardware.sim.world import Person
+    from navexec.hardware.sim.world import Person
 
     if not gw.doors:
         return None
@@ -308,7 +308,7 @@ def firm_people(world: Any, footprint: np.ndarray) -> frozenset[str]:
     who beside every point of their walk (every 10 cm) leave the robot its width
     (across base_link's y) and :data:`PASS_CLEARANCE` on both sides of it, on one
     side or the other, between their disc and the map's walls and obstacles."""
-    from hardware.sim.raycast import WorldCaster
+    from navexec.hardware.sim.raycast import WorldCaster
 
     fp = np.asarray(footprint, dtype=float)
     need = float(fp[:, 1].max() - fp[:, 1].min()) + 2.0 * PASS_CLEARANCE
@@ -356,7 +356,7 @@ NARROW_REASON = "cannot be reached on the map"
 
 def judge(case: ZooCase, rec: dict[str, Any]) -> tuple[bool, str]:
     """Whether a run met its case's expectation, and if not, why."""
-    from executive.scenarios import judge_run
+    from navexec.executive.scenarios import judge_run
 
     return judge_run(rec, case.feasible, NARROW_REASON, NARROW_FAIL_WITHIN)
 
@@ -367,12 +367,12 @@ def run_case(case: ZooCase, rrd: str | None = None) -> dict[str, Any]:
     rec = _record(case)
     wall0 = time.perf_counter()
     try:
-        from executive.runner import RunOptions, run
-        from executive.scenarios import crash_fields, summary_fields
-        from hardware.sim import worldgen
-        from hardware.sim.sim_robot import Disturbances
-        from hardware.sim.world import load_world
-        from nav_stack.config import load_profile
+        from navexec.executive.runner import RunOptions, run
+        from navexec.executive.scenarios import crash_fields, summary_fields
+        from navexec.hardware.sim import worldgen
+        from navexec.hardware.sim.sim_robot import Disturbances
+        from navexec.hardware.sim.world import load_world
+        from navexec.nav_stack.config import load_profile
 
         robot = missions.path(*ROBOTS[case.robot].split("/"))
         firm = case.people == "firm"
@@ -399,7 +399,7 @@ def run_case(case: ZooCase, rrd: str | None = None) -> dict[str, Any]:
             names = None
             if firm:
                 if world is None:
-                    from executive.mission import load_mission
+                    from navexec.executive.mission import load_mission
 
                     world = load_world(load_mission(mission).world)
                 fp = np.asarray(load_profile(robot).footprint, float)
@@ -466,7 +466,7 @@ def jobs_for(zoo_cases: Sequence[ZooCase], rrd_dir: Path | None = None) -> list[
 
 def summarise(records: Sequence[dict[str, Any]]) -> dict[str, Any]:
     """The report: per cell and per table entry (row x robot x people), and totals."""
-    from executive.scenarios import _mean
+    from navexec.executive.scenarios import _mean
 
     skipped = [r for r in records if r.get("skipped")]
     records = [r for r in records if not r.get("skipped")]
@@ -546,8 +546,8 @@ def format_table(report: dict[str, Any]) -> str:
 def run_zoo(zoo_cases: Sequence[ZooCase], workers: int, rrd_dir: Path | None = None,
             progress: bool = True) -> dict[str, Any]:
     """Run the cases on ``workers`` processes and return the report (JSON-ready)."""
-    from executive.bench import machine_info
-    from executive.scenarios import progress_line, run_jobs
+    from navexec.executive.bench import machine_info
+    from navexec.executive.scenarios import progress_line, run_jobs
 
     wall0 = time.perf_counter()
     records = run_jobs(jobs_for(zoo_cases, rrd_dir), workers,

@@ -16,13 +16,13 @@ from dataclasses import dataclass
 from pathlib import Path
 from typing import Protocol
 
-from hardware.camera.detector import Detection, QrDetector
-from hardware.camera.driver import Frame, describe_device
-from hardware.plc.link import PlcLink
-from nav_stack.clock import Clock
-from nav_stack.geometry import Pose2D
-from nav_stack.qr import CameraModel
-from nav_stack.scan import LaserScan
+from navexec.hardware.camera.detector import Detection, QrDetector
+from navexec.hardware.camera.driver import Frame, describe_device
+from navexec.hardware.plc.link import PlcLink
+from navexec.nav_stack.clock import Clock
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.qr import CameraModel
+from navexec.nav_stack.scan import LaserScan
 
 
 @dataclass(frozen=True)
@@ -124,10 +124,10 @@ class HardwareRobot:
     """
 
     def __init__(self, profile, clock: Clock, start_timeout: float | None = None) -> None:
-        from hardware.camera.driver import CameraDriver
-        from hardware.lidar.assembler import mount_pose
-        from hardware.lidar.serial_reader import SerialLidarReader
-        from hardware.plc.factory import link_from_profile
+        from navexec.hardware.camera.driver import CameraDriver
+        from navexec.hardware.lidar.assembler import mount_pose
+        from navexec.hardware.lidar.serial_reader import SerialLidarReader
+        from navexec.hardware.plc.factory import link_from_profile
 
         self.profile = profile
         self.clock = clock

@@ -38,12 +38,12 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-from nav_stack.costmap.layers import lethal_distance_sq
-from nav_stack.footprint import pad
-from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.kinematics import arc_pose
-from nav_stack.planner.footprint import FootprintRaster, check_path
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+from navexec.nav_stack.costmap.layers import lethal_distance_sq
+from navexec.nav_stack.footprint import pad
+from navexec.nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.kinematics import arc_pose
+from navexec.nav_stack.planner.footprint import FootprintRaster, check_path
 
 _RASTERS: dict[tuple[bytes, tuple[int, ...], float], FootprintRaster] = {}
 

@@ -27,7 +27,7 @@ import math
 from collections.abc import Sequence
 from dataclasses import dataclass
 
-from nav_stack.errors import InputError
+from navexec.nav_stack.errors import InputError
 
 
 @dataclass(frozen=True)

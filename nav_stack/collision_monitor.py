@@ -70,7 +70,7 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike
 
-from nav_stack.footprint import (
+from navexec.nav_stack.footprint import (
     as_polygon,
     circumscribed_radius,
     inscribed_radius,
@@ -78,9 +78,9 @@ from nav_stack.footprint import (
     polygon_contains,
     warm_up,
 )
-from nav_stack.geometry import inverse_arrays, transform_points_arrays
-from nav_stack.kinematics import arc_pose
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.geometry import inverse_arrays, transform_points_arrays
+from navexec.nav_stack.kinematics import arc_pose
+from navexec.nav_stack.planner.search import jit, once
 
 #: The reasons :meth:`CollisionRules.clamp` gives when it stops for want of points.
 NO_SCAN = "no scan: stopping"

@@ -21,8 +21,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.geometry import Pose2D
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.scan import LaserScan
 
 
 def _poses(values: Any, n: int, name: str) -> NDArray[np.float64]:

@@ -36,9 +36,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.planner.search import jit, once
 
 #: Points of the polygon costmap_2d makes for a round robot.
 RADIUS_POLYGON_POINTS = 16

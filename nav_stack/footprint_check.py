@@ -67,15 +67,15 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack import footprint as fpt
-from nav_stack.costmap.grid import (
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.costmap.grid import (
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,
     Costmap2D,
 )
-from nav_stack.errors import InputError
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.planner.search import jit, once
 
 #: ``costs()`` value of a pose whose footprint overlaps a lethal/unknown/off-map cell.
 COLLISION = -1.0

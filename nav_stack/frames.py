@@ -17,9 +17,9 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.clock import Clock
-from nav_stack.errors import FrameError
-from nav_stack.geometry import IDENTITY, Pose2D, interpolate
+from navexec.nav_stack.clock import Clock
+from navexec.nav_stack.errors import FrameError
+from navexec.nav_stack.geometry import IDENTITY, Pose2D, interpolate
 
 MAP = "map"
 ODOM = "odom"

@@ -31,7 +31,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.footprint import signed_distance
+from navexec.nav_stack.footprint import signed_distance
 
 #: ``costs(poses (K, 3)) -> (K,)``: the footprint's cost at each pose, negative in collision.
 CostFn = Callable[[NDArray[np.float64]], NDArray[np.float64]]

@@ -68,7 +68,7 @@ import stat
 from dataclasses import dataclass
 from typing import BinaryIO
 
-from nav_stack.errors import InputError
+from navexec.nav_stack.errors import InputError
 
 KiB = 1024
 MiB = 1024 * KiB

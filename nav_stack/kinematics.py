@@ -43,8 +43,8 @@ from dataclasses import dataclass, field
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.errors import InputError
-from nav_stack.geometry import angle_diff
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import angle_diff
 
 #: A planar pose ``(x [m], y [m], θ [rad])``.
 Pose = tuple[float, float, float]

@@ -60,11 +60,11 @@ from typing import Any, NamedTuple
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.amcl.filter import AmclFilter, AmclParams, check_covariance
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D, angle_diff, interpolate, wrap_angle
-from nav_stack.maps import OccupancyGrid
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.amcl.filter import AmclFilter, AmclParams, check_covariance
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D, angle_diff, interpolate, wrap_angle
+from navexec.nav_stack.maps import OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
 
 log = logging.getLogger(__name__)
 
@@ -196,7 +196,7 @@ class LocaliserParams:
         if self.qr_mode not in ("auto", "reinit"):
             problems.append(f"localiser.qr_mode: must be 'auto' or 'reinit', got {self.qr_mode!r}")
         if problems:
-            from nav_stack.errors import ConfigError
+            from navexec.nav_stack.errors import ConfigError
 
             raise ConfigError(problems, "localiser")
 
@@ -412,7 +412,7 @@ class Localiser:
 
     def _relocalise(self, scan: LaserScan, odom: Pose2D, stamp: float) -> None:
         """Re-initialise at a nearby pose that fits ``scan`` far better (module doc)."""
-        from nav_stack.amcl.fit import FitJudge, FitParams
+        from navexec.nav_stack.amcl.fit import FitJudge, FitParams
 
         s = self.settings
         if self._judge is None:
@@ -454,7 +454,7 @@ class Localiser:
         self._rest_points.append(scan.to_base_link(self.mount))
         if len(self._rest_points) < self.settings.refine_scans:
             return
-        from nav_stack.scan_refine import SignedDistanceField, refine_pose
+        from navexec.nav_stack.scan_refine import SignedDistanceField, refine_pose
 
         if self._sdf is None:
             self._sdf = SignedDistanceField(self.grid)
@@ -607,7 +607,7 @@ def _pose_error(a: Pose2D, b: Pose2D) -> NDArray[np.float64]:
 
 def profile_mount(profile: Any) -> Pose2D:
     """``base_link_T_lidar_frame`` from a profile's ``lidar.mount`` (yaw from the quaternion)."""
-    from nav_stack.geometry import quaternion_to_yaw
+    from navexec.nav_stack.geometry import quaternion_to_yaw
 
     m = profile.lidar.mount
     t = m["translation"]

@@ -39,8 +39,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.geometry import angle_diff, compose_arrays
-from nav_stack.kinematics import arc_pose
+from navexec.nav_stack.geometry import angle_diff, compose_arrays
+from navexec.nav_stack.kinematics import arc_pose
 
 #: The reason of a search to a goal pose that starts where the pose is taken already.
 ALREADY_THERE = "already at the goal pose, or free to turn to it"
@@ -324,7 +324,7 @@ class ManoeuvreDrive:
     while it would touch something."""
 
     def __init__(self, manoeuvre: Manoeuvre, pose: Any, now: float) -> None:
-        from nav_stack.kinematics import TurnCounter
+        from navexec.nav_stack.kinematics import TurnCounter
 
         self.manoeuvre = manoeuvre
         self.move = 0

@@ -65,8 +65,8 @@ import cv2
 import numpy as np
 import yaml
 
-from nav_stack.errors import MapError
-from nav_stack.inputs import (
+from navexec.nav_stack.errors import MapError
+from navexec.nav_stack.inputs import (
     MAX_MAP_CELLS,
     InputLimitError,
     image_size,
@@ -74,7 +74,7 @@ from nav_stack.inputs import (
     read_input_text,
     special_file_problem,
 )
-from nav_stack.outputs import write_atomic
+from navexec.nav_stack.outputs import write_atomic
 
 #: Map modes understood by map_server.
 MODES: tuple[str, ...] = ("trinary", "scale", "raw")

@@ -14,7 +14,7 @@ import os
 import tempfile
 from pathlib import Path
 
-from nav_stack.errors import InputError
+from navexec.nav_stack.errors import InputError
 
 
 class OutputPathError(InputError):

@@ -44,9 +44,9 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.bounds import pose_problem
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
+from navexec.nav_stack.bounds import pose_problem
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
 
 # --------------------------------------------------------------------------- grammar
 

@@ -24,7 +24,7 @@ import time
 from collections.abc import Callable
 from dataclasses import dataclass, field
 
-from nav_stack.clock import Clock
+from navexec.nav_stack.clock import Clock
 
 
 @dataclass

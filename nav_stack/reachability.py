@@ -29,9 +29,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-from nav_stack.footprint import as_polygon, polygon_contains, signed_distance
-from nav_stack.geometry import Pose2D
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+from navexec.nav_stack.footprint import as_polygon, polygon_contains, signed_distance
+from navexec.nav_stack.geometry import Pose2D
 
 #: Spacing of the points the largest inscribed disc is searched on (m).
 DISC_SEARCH_STEP = 0.005

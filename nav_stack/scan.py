@@ -33,8 +33,8 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.planner.search import jit
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.planner.search import jit
 
 LIDAR_FRAME = "lidar_frame"
 

@@ -43,8 +43,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.scan import LaserScan
 
 
 @dataclass(frozen=True)
@@ -91,7 +91,7 @@ class ScanOdometry:
         self._pose: Pose2D | None = None
 
     def _points(self, scan: LaserScan) -> NDArray[np.float64]:
-        from nav_stack.slam.matcher import voxel_filter
+        from navexec.nav_stack.slam.matcher import voxel_filter
 
         pts = self.mount.transform_points(scan.points())
         pts = pts[np.hypot(pts[:, 0], pts[:, 1]) < self.params.max_range]
@@ -100,8 +100,8 @@ class ScanOdometry:
     def _scan_motion(self, pts: NDArray[np.float64], wheels: Pose2D) -> Pose2D | None:
         """The motion from the previous scan to this one as the scans see it, or None
         when they do not match well."""
-        from nav_stack.slam.field import build_match_grid
-        from nav_stack.slam.matcher import MatchParams, match_scan
+        from navexec.nav_stack.slam.field import build_match_grid
+        from navexec.nav_stack.slam.matcher import MatchParams, match_scan
 
         p = self.params
         prev = self._prev_points
@@ -112,7 +112,7 @@ class ScanOdometry:
             return None  # too far apart to trust one match over the wheels
         grid = build_match_grid(prev, p.resolution, p.sigma, p.window_xy + p.resolution,
                                 levels=3)
-        from nav_stack.slam.matcher import score_at
+        from navexec.nav_stack.slam.matcher import score_at
 
         found = match_scan(grid, pts, wheels, MatchParams(
             window_xy=p.window_xy, window_theta=p.window_theta, levels=3))

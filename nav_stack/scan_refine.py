@@ -26,8 +26,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OccupancyGrid
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OccupancyGrid
 
 
 class SignedDistanceField:

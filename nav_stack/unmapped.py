@@ -30,15 +30,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import distance_transform_edt
 
-from nav_stack.costmap.grid import (
+from navexec.nav_stack.costmap.grid import (
     FREE_SPACE,
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     Costmap2D,
 )
-from nav_stack.footprint import as_polygon, signed_distance
-from nav_stack.geometry import Pose2D
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.footprint import as_polygon, signed_distance
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.planner.search import jit, once
 
 
 @jit

@@ -12,11 +12,11 @@ import math
 import numpy as np
 import pytest
 
-import missions
-from hardware.sim.raycast import RayCaster
-from nav_stack.amcl.filter import AmclFilter, AmclParams, check_covariance
-from nav_stack.amcl.motion import odometry_step, sample_motion, wrap_heading, wrap_headings
-from nav_stack.amcl.resample import (
+from navexec import missions
+from navexec.hardware.sim.raycast import RayCaster
+from navexec.nav_stack.amcl.filter import AmclFilter, AmclParams, check_covariance
+from navexec.nav_stack.amcl.motion import odometry_step, sample_motion, wrap_heading, wrap_headings
+from navexec.nav_stack.amcl.resample import (
     bin_indices,
     bin_keys,
     cluster_stats,
@@ -27,13 +27,13 @@ from nav_stack.amcl.resample import (
     label_bins,
     systematic_indices,
 )
-from nav_stack.amcl.sensor import LikelihoodField, beam_step, select_beams
-from nav_stack.config import load_profile
-from nav_stack.config.ros import AMCL
-from nav_stack.errors import ConfigError, FrameError, InputError
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.maps import FREE, OCCUPIED, OccupancyGrid
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.amcl.sensor import LikelihoodField, beam_step, select_beams
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.config.ros import AMCL
+from navexec.nav_stack.errors import ConfigError, FrameError, InputError
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.maps import FREE, OCCUPIED, OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
 
 PI = math.pi
 MOUNT = Pose2D(0.0958, 0.0, PI)

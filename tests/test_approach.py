@@ -6,7 +6,7 @@ import math
 
 import numpy as np
 
-from nav_stack.approach import (
+from navexec.nav_stack.approach import (
     Approach,
     axis_offsets,
     axis_rollout,
@@ -17,8 +17,8 @@ from nav_stack.approach import (
     follow_axis,
     lined_up,
 )
-from nav_stack.dwa.scenes import World, corridor_world
-from nav_stack.geometry import Pose2D
+from navexec.nav_stack.dwa.scenes import World, corridor_world
+from navexec.nav_stack.geometry import Pose2D
 
 BODY = np.array(
     [[0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325], [0.123, -0.1325],

@@ -23,14 +23,14 @@ import numpy as np
 import pytest
 from rosbags.highlevel import AnyReader
 
-from executive import cli
-from executive.bag_record import BagRecorder
-from executive.teleop import TeleopKeys, drive_robot
-from hardware.logs import log_info
-from hardware.logs.bag import BagWriter, read_bag, repair_bag
-from hardware.logs.errors import LogError
-from nav_stack.geometry import Pose2D
-from nav_stack.scan import LaserScan
+from navexec.executive import cli
+from navexec.executive.bag_record import BagRecorder
+from navexec.executive.teleop import TeleopKeys, drive_robot
+from navexec.hardware.logs import log_info
+from navexec.hardware.logs.bag import BagWriter, read_bag, repair_bag
+from navexec.hardware.logs.errors import LogError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.scan import LaserScan
 
 ANGLES = np.linspace(-np.pi, np.pi, 90, endpoint=False)
 FORMATS = [pytest.param(False, "mcap", id="mcap"), pytest.param(False, "sqlite3", id="sqlite3"),
@@ -65,7 +65,8 @@ def test_a_killed_mission_recording_keeps_all_but_its_last_seconds(tmp_path, rea
     """
     bag = tmp_path / "run"
     master, slave = os.openpty()  # the progress line is drawn on a terminal only
-    proc = subprocess.Popen([sys.executable, "-m", "executive.cli", "run", "--record", str(bag)],
+    proc = subprocess.Popen([sys.executable, "-m", "navexec.executive.cli", "run", "--record",
+                             str(bag)],
                             stdin=subprocess.DEVNULL, stdout=subprocess.DEVNULL, stderr=slave,
                             close_fds=True)
     os.close(slave)
@@ -211,10 +212,10 @@ def test_a_closed_bag_cut_short_is_repaired(tmp_path, capsys):
 def test_the_recorder_flushes_every_second(tmp_path, ros1, storage):
     """Through the recorder's own tick: what is in the file while it still records
     (what a kill would leave) reaches to within about a second of the last sample."""
-    import missions
-    from hardware.sim.sim_robot import SimRobot
-    from hardware.sim.world import load_world
-    from nav_stack.config import load_config
+    from navexec import missions
+    from navexec.hardware.sim.sim_robot import SimRobot
+    from navexec.hardware.sim.world import load_world
+    from navexec.nav_stack.config import load_config
 
     profile = load_config([missions.path("robots", "reference.yaml")])
     robot = SimRobot(load_world(missions.path("worlds", "lab", "lab.yaml")), profile, seed=0)

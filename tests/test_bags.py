@@ -22,12 +22,12 @@ import pytest
 from rosbags.highlevel import AnyReader
 from rosbags.typesys import Stores, get_typestore
 
-import missions
-from executive import cli
-from executive.bag_record import BagRecorder
-from executive.teleop import TeleopKeys, drive_robot
-from hardware.logs import log_info, read_log
-from hardware.logs.bag import (
+from navexec import missions
+from navexec.executive import cli
+from navexec.executive.bag_record import BagRecorder
+from navexec.executive.teleop import TeleopKeys, drive_robot
+from navexec.hardware.logs import log_info, read_log
+from navexec.hardware.logs.bag import (
     LASER_SCAN,
     ODOMETRY,
     TF_MESSAGE,
@@ -36,11 +36,11 @@ from hardware.logs.bag import (
     read_bag,
     scan_to_ros,
 )
-from hardware.logs.errors import LogError
-from nav_stack.config import load_config
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.scan import LaserScan
+from navexec.hardware.logs.errors import LogError
+from navexec.nav_stack.config import load_config
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.scan import LaserScan
 
 ANGLES = np.linspace(-math.pi, math.pi, 8, endpoint=False)
 RANGES = np.array([1.0, 2.0, np.nan, 3.5, 0.5, 11.0, np.nan, 4.25])
@@ -402,8 +402,8 @@ def profile():
 
 
 def _sim(profile, seed: int = 0):
-    from hardware.sim.sim_robot import SimRobot
-    from hardware.sim.world import load_world
+    from navexec.hardware.sim.sim_robot import SimRobot
+    from navexec.hardware.sim.world import load_world
 
     return SimRobot(load_world(missions.path("worlds", "lab", "lab.yaml")), profile,
                     seed=seed)
@@ -435,7 +435,7 @@ def test_recording_a_teleop_drive_in_the_simulator(tmp_path, profile):
 
 def test_a_mission_recorded_through_the_tick_loop(tmp_path):
     """The real runner with --record: a ROS 2 bag of the run."""
-    from executive import runner
+    from navexec.executive import runner
 
     bag = tmp_path / "mission"
     result = runner.run(runner.RunOptions(record=bag, max_sim_time=5.0, progress=False, seed=0))
@@ -477,7 +477,7 @@ def test_teleop_record_in_a_terminal(tmp_path, read_until):
     bag = tmp_path / "teleop"
     master, slave = os.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "executive.cli", "teleop", "--sim", "--record", str(bag),
+        [sys.executable, "-m", "navexec.executive.cli", "teleop", "--sim", "--record", str(bag),
          "--record-format", "ros1"],
         stdin=slave, stdout=slave, stderr=slave, close_fds=True,
     )
@@ -505,8 +505,8 @@ def test_the_recorder_writes_each_scan_the_robot_hands_over_once_in_stamp_order(
     written already is not written again."""
     import types
 
-    from nav_stack.clock import SimClock
-    from nav_stack.scan import LaserScan
+    from navexec.nav_stack.clock import SimClock
+    from navexec.nav_stack.scan import LaserScan
 
     listeners = []
     clock = SimClock()
@@ -533,9 +533,9 @@ def test_the_recorder_writes_each_scan_the_robot_hands_over_once_in_stamp_order(
 
 def test_the_real_robot_hands_every_scan_its_lidar_reader_completes_to_listeners():
     """On the robot the scans come from the reader's thread through its on_scan."""
-    from hardware.robot import HardwareRobot
-    from nav_stack.clock import WallClock
-    from nav_stack.config import load_config
+    from navexec.hardware.robot import HardwareRobot
+    from navexec.nav_stack.clock import WallClock
+    from navexec.nav_stack.config import load_config
 
     robot = HardwareRobot(load_config([missions.path("robots", "reference.yaml")]), WallClock())
     got: list = []

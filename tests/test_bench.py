@@ -6,7 +6,7 @@ import json
 
 import pytest
 
-from executive import bench, cli
+from navexec.executive import bench, cli
 
 REQUIRED = ("link.cycle", "ld06.parse", "sim.raycast", "qr.detect", "costmap.local_update",
             "costmap.inflate_warehouse", "plan.warehouse", "dwa.heavy", "amcl.5000x30",
@@ -51,7 +51,7 @@ def test_the_manoeuvre_entries_find_their_way_out_or_exhaust_the_budget(capsys) 
 def test_the_people_entries_time_a_scene_with_walkers(monkeypatch) -> None:
     """people.track tracks walkers that move; monitor.people's command is slowed by the
     people rule (not by a stop): each entry times the work its name says."""
-    monkeypatch.setattr(bench, "ENTRY_MODULES", ("executive.bench_people",))
+    monkeypatch.setattr(bench, "ENTRY_MODULES", ("navexec.executive.bench_people",))
     reg = bench.registry()
     track = reg["people.track"].setup()
     for _ in range(30):  # 3 s of scans: the tracks span their 2 s
@@ -67,9 +67,9 @@ def test_the_fr079_entry_runs_the_slam_on_the_shipped_excerpt(monkeypatch, tmp_p
     """slam.fr079 --quick: the SLAM over the shipped first 500 scans (no shared data
     needed), timed in CPU, scored on the excerpt's relations; without --quick and
     without the shared archive it falls back to the same excerpt."""
-    from executive import bench_slam
+    from navexec.executive import bench_slam
 
-    monkeypatch.setattr(bench, "ENTRY_MODULES", ("executive.bench_slam",))
+    monkeypatch.setattr(bench, "ENTRY_MODULES", ("navexec.executive.bench_slam",))
     row = bench.run_entry(bench.registry()["slam.fr079"], quick=True).as_dict()
     assert row["log"] == "fr079-raw-first500.log.gz" and row["scans"] == 500
     assert row["cpu_median_ms"] > 0.0 and row["median_ms"] > 0.0

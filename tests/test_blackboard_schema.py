@@ -10,9 +10,9 @@ import re
 from collections import defaultdict
 from pathlib import Path
 
-import behaviours
-from behaviours.base import NavBehaviour
-from behaviours.blackboard import KEYS
+from navexec import behaviours
+from navexec.behaviours.base import NavBehaviour
+from navexec.behaviours.blackboard import KEYS
 
 #: Readers outside the tree that the table may name.
 OUTSIDE = {"rerun", "summary"}
@@ -28,7 +28,7 @@ def _declared() -> tuple[dict[str, set[str]], dict[str, set[str]], list[type]]:
     reads: dict[str, set[str]] = defaultdict(set)
     classes = []
     for info in pkgutil.iter_modules(behaviours.__path__):
-        mod = importlib.import_module(f"behaviours.{info.name}")
+        mod = importlib.import_module(f"navexec.behaviours.{info.name}")
         for _, cls in inspect.getmembers(mod, inspect.isclass):
             if issubclass(cls, NavBehaviour) and cls.__module__ == mod.__name__:
                 classes.append(cls)
@@ -60,7 +60,7 @@ def test_the_schema_names_exactly_the_modules_that_declare_each_key():
 
 
 def test_the_rerun_log_reads_what_the_schema_says_it_does():
-    source = Path(importlib.import_module("executive.rerun_log").__file__).read_text()
+    source = Path(importlib.import_module("navexec.executive.rerun_log").__file__).read_text()
     read = set(re.findall(r'_bb\("([a-z_]+)"\)', source))
     named = {k for k, v in KEYS.items() if "rerun" in _names(v[2])}
     assert read == named, (sorted(read - named), sorted(named - read))

@@ -39,8 +39,8 @@ YAML_KIND = "YAML file (mission, world, robot profile or ROS parameters)"
 
 _CARMEN_SCRIPT = """
 import sys
-from hardware.logs.carmen import carmen_info, read_carmen
-from hardware.logs.errors import LogError
+from navexec.hardware.logs.carmen import carmen_info, read_carmen
+from navexec.hardware.logs.errors import LogError
 for read in (read_carmen, carmen_info):
     try:
         read(sys.argv[1])
@@ -75,7 +75,7 @@ def _run(cmd: list[str], timeout: float) -> tuple[int, str, float]:
 
 def navexec(*args: object, timeout: float = 60.0) -> tuple[int, str, float]:
     """Run the real ``navexec`` command line."""
-    cmd = [str(NAVEXEC)] if NAVEXEC.exists() else [sys.executable, "-m", "executive.cli"]
+    cmd = [str(NAVEXEC)] if NAVEXEC.exists() else [sys.executable, "-m", "navexec.executive.cli"]
     return _run([*cmd, *(str(a) for a in args)], timeout)
 
 
@@ -292,8 +292,8 @@ def test_a_png_bomb_is_refused_before_it_is_decoded(tmp_path: Path) -> None:
 
 
 def test_the_limits_are_one_documented_table() -> None:
-    import nav_stack.inputs as inputs
-    import nav_stack.maps as maps
+    import navexec.nav_stack.inputs as inputs
+    import navexec.nav_stack.maps as maps
 
     assert set(inputs.LIMITS) == {"yaml", "map_yaml", "map_image", "carmen_log",
                                   "carmen_line", "trajectory", "relations", "qr_image",
@@ -309,7 +309,7 @@ def test_the_limits_are_one_documented_table() -> None:
 def test_a_file_that_grows_while_read_is_still_bounded(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import nav_stack.inputs as inputs
+    import navexec.nav_stack.inputs as inputs
 
     kind = inputs.InputKind("test", "test file", 100)
     path = tmp_path / "growing.txt"
@@ -335,7 +335,7 @@ def test_a_file_that_grows_while_read_is_still_bounded(
 def test_open_decompressed_counts_the_decompressed_bytes(tmp_path: Path) -> None:
     import gzip
 
-    import nav_stack.inputs as inputs
+    import navexec.nav_stack.inputs as inputs
 
     kind = inputs.InputKind("test", "test log", 10_000)
     small = tmp_path / "small.gz"
@@ -356,7 +356,7 @@ def test_open_decompressed_counts_the_decompressed_bytes(tmp_path: Path) -> None
 
 
 def _grid(value: int) -> object:
-    from nav_stack.maps import OCCUPIED, OccupancyGrid
+    from navexec.nav_stack.maps import OCCUPIED, OccupancyGrid
 
     data = np.zeros((20, 30), dtype=np.int8)
     data[value % 20, :] = OCCUPIED
@@ -366,8 +366,8 @@ def _grid(value: int) -> object:
 def test_a_map_save_killed_between_its_renames_is_detected(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch
 ) -> None:
-    import nav_stack.maps as maps
-    from nav_stack.errors import MapError
+    import navexec.nav_stack.maps as maps
+    from navexec.nav_stack.errors import MapError
 
     out = tmp_path / "site.yaml"
     maps.save_map(_grid(3), out)
@@ -412,8 +412,8 @@ def test_an_interrupted_map_build_is_detected_by_map_info(tmp_path: Path) -> Non
     assert_refused(navexec("map", "info", out), "built.pgm", "built.yaml",
                    "does not belong to this YAML", "interrupted map build")
 
-    from nav_stack.errors import MapError
-    from nav_stack.maps import load_map
+    from navexec.nav_stack.errors import MapError
+    from navexec.nav_stack.maps import load_map
 
     with pytest.raises(MapError, match="interrupted map build"):
         load_map(out)
@@ -422,7 +422,7 @@ def test_an_interrupted_map_build_is_detected_by_map_info(tmp_path: Path) -> Non
 def test_image_size_reads_png_and_jpeg_headers() -> None:
     import cv2
 
-    from nav_stack.inputs import image_size
+    from navexec.nav_stack.inputs import image_size
 
     frame = np.zeros((48, 64, 3), dtype=np.uint8)
     for ext in (".png", ".jpg"):

@@ -8,9 +8,9 @@ import math
 import numpy as np
 import pytest
 
-from executive import cli
-from nav_stack.calibration import angular_calibration, linear_calibration
-from nav_stack.errors import InputError
+from navexec.executive import cli
+from navexec.nav_stack.calibration import angular_calibration, linear_calibration
+from navexec.nav_stack.errors import InputError
 
 SF = 0.015340  # mm per increment, the PLC's nominal value
 
@@ -135,7 +135,7 @@ def test_measurements_may_be_a_numpy_array():
 @pytest.fixture
 def navexec(monkeypatch):
     """``navexec`` with only the calibrate command; returns the exit code, even argparse's."""
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.calibrate_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.calibrate_cmd",))
 
     def run(*argv: str) -> int:
         try:

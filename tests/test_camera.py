@@ -12,15 +12,15 @@ import cv2
 import numpy as np
 import pytest
 
-from hardware.camera.detector import QrDetector, detect_codes, quiet_zone_visible
-from hardware.camera.driver import CameraDriver, CameraHealth, FrameSource
-from hardware.sim.camera_twin import REFERENCE_FREE_WINDOW, CameraTwin
-from hardware.sim.world import FloorCode
-from missions import path as mission_path
-from nav_stack.clock import SimClock, WallClock
-from nav_stack.config import load_profile
-from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.qr import CameraModel, code_pose_in_base_link
+from navexec.hardware.camera.detector import QrDetector, detect_codes, quiet_zone_visible
+from navexec.hardware.camera.driver import CameraDriver, CameraHealth, FrameSource
+from navexec.hardware.sim.camera_twin import REFERENCE_FREE_WINDOW, CameraTwin
+from navexec.hardware.sim.world import FloorCode
+from navexec.missions import path as mission_path
+from navexec.nav_stack.clock import SimClock, WallClock
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.qr import CameraModel, code_pose_in_base_link
 
 CAM = CameraModel()
 S = CAM.meters_per_pixel

@@ -9,10 +9,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.logs import is_carmen, log_info, read_log
-from hardware.logs.carmen import read_carmen
-from hardware.logs.errors import LogError
-from nav_stack.geometry import Pose2D
+from navexec.hardware.logs import is_carmen, log_info, read_log
+from navexec.hardware.logs.carmen import read_carmen
+from navexec.hardware.logs.errors import LogError
+from navexec.nav_stack.geometry import Pose2D
 
 RADISH = Path(__file__).parent / "data" / "radish"
 INTEL = RADISH / "intel-corrected-first150.log.gz"
@@ -216,10 +216,10 @@ def test_a_corrected_log_is_found_and_its_raw_odometry_rebuilt():
     j = np.flatnonzero(near.min(axis=1) < 1e-5 * np.maximum(1.0, t_cor))
     k = near[j].argmin(axis=1)
     assert len(j) >= 280  # the raw excerpt ends a few scans sooner
-    from nav_stack.slam.noise import relative_motions
+    from navexec.nav_stack.slam.noise import relative_motions
 
     rebuilt = relative_motions(corrected.odom[j])
-    from nav_stack.geometry import compose_arrays
+    from navexec.nav_stack.geometry import compose_arrays
 
     logged = relative_motions(compose_arrays(raw.odom[k], raw.mount.as_array()))
     assert np.abs(rebuilt - logged).max() < 1e-3
@@ -291,7 +291,7 @@ def test_log_stamps_that_go_backwards_are_kept_as_written(tmp_path):
 def test_log_info_prints_the_shipped_log_as_quantities_with_units(capsys) -> None:
     """``navexec log info`` on a CARMEN log: one row a quantity, each with its unit,
     the numbers those of the file's own FLASER lines."""
-    from executive import cli
+    from navexec.executive import cli
 
     path = Path(__file__).resolve().parents[1] / "missions/logs/fr079-raw-first500.log.gz"
     with gzip.open(path, "rt") as fh:

@@ -9,7 +9,7 @@ import sys
 
 import pytest
 
-from executive import cli
+from navexec.executive import cli
 
 
 def _registered(module: str) -> list[str]:
@@ -52,9 +52,9 @@ def test_a_named_command_builds_its_parser_alone_and_help_lists_every_command():
 
 
 def test_plan_on_the_command_line_imports_neither_the_slam_nor_the_simulator():
-    code = ("import sys; from executive.cli import main; main(['plan', '--help']); "
-            "print(sorted(m for m in sys.modules if m.startswith(('nav_stack.slam', "
-            "'hardware.sim', 'py_trees'))))")
+    code = ("import sys; from navexec.executive.cli import main; main(['plan', '--help']); "
+            "print(sorted(m for m in sys.modules if m.startswith(('navexec.nav_stack.slam', "
+            "'navexec.hardware.sim', 'py_trees'))))")
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True,
                          timeout=120)
     assert out.returncode == 0, out.stderr
@@ -62,7 +62,7 @@ def test_plan_on_the_command_line_imports_neither_the_slam_nor_the_simulator():
 
 
 def test_sim_help_names_every_sim_subcommand_even_one_added_later(monkeypatch, capsys):
-    from executive.commands import sim_cmd
+    from navexec.executive.commands import sim_cmd
 
     def add_extra(sub):
         sub.add_parser("extra", help="a twin added later")

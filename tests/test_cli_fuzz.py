@@ -31,8 +31,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import missions
-from executive import cli
+from navexec import missions
+from navexec.executive import cli
 
 pytestmark = pytest.mark.slow
 

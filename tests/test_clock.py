@@ -6,7 +6,7 @@ import threading
 
 import pytest
 
-from nav_stack.clock import Clock, SimClock, WallClock
+from navexec.nav_stack.clock import Clock, SimClock, WallClock
 
 
 def test_sim_clock_moves_only_when_told():

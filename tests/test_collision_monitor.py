@@ -8,10 +8,10 @@ import numpy as np
 import py_trees
 import pytest
 
-import missions
-from behaviours.command import CollisionMonitor
-from nav_stack.config import load_profile
-from nav_stack.footprint import pad
+from navexec import missions
+from navexec.behaviours.command import CollisionMonitor
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.footprint import pad
 
 FOOTPRINT = np.asarray(load_profile(missions.path("robots", "reference.yaml")).footprint, float)
 FRONT = 0.1835  # the bumper's x
@@ -187,7 +187,7 @@ def test_the_behaviour_sends_zero_without_a_scan_and_logs_it_once(caplog) -> Non
     node = CollisionMonitor(FOOTPRINT)
     py_trees.blackboard.Blackboard.set("/cmd_vel", (0.2, 0.0))
     py_trees.blackboard.Blackboard.set("/scan_base", None)  # before the lidar's first turn
-    with caplog.at_level(logging.WARNING, logger="behaviours.command"):
+    with caplog.at_level(logging.WARNING, logger="navexec.behaviours.command"):
         node.update()
         node.update()
     assert py_trees.blackboard.Blackboard.get("/cmd_out") == (0.0, 0.0)
@@ -229,7 +229,7 @@ def test_approaching_a_person_the_robot_keeps_to_a_speed_it_can_stop_from():
     """0.6 m ahead of the nose a person may walk toward the robot: the command is held
     to the speed the body stops from before they meet; a box there (the map's, or
     standing) leaves it alone, and so does driving away from the person."""
-    from nav_stack.collision_monitor import CollisionRules
+    from navexec.nav_stack.collision_monitor import CollisionRules
 
     rules = CollisionRules(FOOTPRINT, people_speed=0.5, braking=0.3, latency=0.2)
     pts = _person(0.1835 + 0.6)
@@ -260,7 +260,7 @@ def test_approaching_a_person_the_robot_keeps_to_a_speed_it_can_stop_from():
 
 
 def test_a_person_beside_the_body_while_it_drives_past_does_not_slow_it():
-    from nav_stack.collision_monitor import CollisionRules
+    from navexec.nav_stack.collision_monitor import CollisionRules
 
     rules = CollisionRules(FOOTPRINT, people_speed=0.5, braking=0.3, latency=0.2)
     side = np.column_stack([np.linspace(-0.5, 0.0, 8), np.full(8, 0.32 + 0.2)])
@@ -272,7 +272,7 @@ def test_a_stop_holds_against_the_same_motion_while_noise_empties_the_zone():
     points just outside the zone (noise): the same turn stays stopped for stop_hold,
     turning the other way or backing off is judged as ever, and after stop_hold the
     rules alone decide again."""
-    from nav_stack.collision_monitor import CollisionRules
+    from navexec.nav_stack.collision_monitor import CollisionRules
 
     rules = CollisionRules(FOOTPRINT, stop_hold=1.0)
     jamb = np.stack([np.linspace(-0.75, -0.45, 31), np.full(31, 0.32 + 0.02)], axis=1)
@@ -293,9 +293,9 @@ def test_the_monitor_tells_people_from_the_building_by_the_map():
     a wall (or with no pose yet)."""
     from types import SimpleNamespace
 
-    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-    from nav_stack.geometry import Pose2D
-    from nav_stack.unmapped import UnmappedWatch
+    from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from navexec.nav_stack.geometry import Pose2D
+    from navexec.nav_stack.unmapped import UnmappedWatch
 
     data = np.zeros((80, 160), np.uint8)
     wall = data.copy()

@@ -17,8 +17,8 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import executive.cli as cli
-from nav_stack.config import (
+import navexec.executive.cli as cli
+from navexec.nav_stack.config import (
     ROS_SECTIONS,
     load_config,
     load_profile,
@@ -30,9 +30,9 @@ from nav_stack.config import (
     parse_profile_text,
     ros,
 )
-from nav_stack.config import profile as profile_mod
-from nav_stack.config.schema import Group
-from nav_stack.errors import ConfigError, InputError
+from navexec.nav_stack.config import profile as profile_mod
+from navexec.nav_stack.config.schema import Group
+from navexec.nav_stack.errors import ConfigError, InputError
 
 ROOT = Path(__file__).resolve().parent.parent
 DATA = Path(__file__).resolve().parent / "data"
@@ -796,7 +796,7 @@ def test_source_in_common_listed_by_the_local_costmap_only():
 
 @pytest.fixture
 def only_config_command(monkeypatch):
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.config_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.config_cmd",))
 
 
 def test_cli_check_valid_file(only_config_command, capsys):
@@ -953,7 +953,7 @@ def test_values_that_would_wreck_a_run_are_refused(tmp_path, text, pattern, caps
 
 
 def test_the_reference_robots_rollout_is_within_the_budget():
-    from nav_stack.config.ros import DWA_MAX_ROLLOUT_POSES, dwa_rollout_poses
+    from navexec.nav_stack.config.ros import DWA_MAX_ROLLOUT_POSES, dwa_rollout_poses
 
     p = load_profile(REFERENCE_PROFILE)
     assert 10_000 < dwa_rollout_poses(p.nav.dwa) < DWA_MAX_ROLLOUT_POSES / 10

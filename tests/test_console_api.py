@@ -12,8 +12,8 @@ import numpy as np
 import pytest
 from starlette.testclient import TestClient
 
-from executive.console.app import create_app, is_loopback
-from executive.console.session import Console
+from navexec.executive.console.app import create_app, is_loopback
+from navexec.executive.console.session import Console
 
 pytestmark = pytest.mark.slow
 

@@ -44,7 +44,7 @@ def _state(url: str) -> dict:
 def server(tmp_path):
     port = _free_port()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "executive.cli", "serve", "--sim", "--speed", "5",
+        [sys.executable, "-m", "navexec.executive.cli", "serve", "--sim", "--speed", "5",
          "--port", str(port)], stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
         env={**os.environ, "PYTHONUNBUFFERED": "1"})
     url = f"http://127.0.0.1:{port}/"

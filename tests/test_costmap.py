@@ -8,17 +8,17 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import missions
-from nav_stack import footprint as fpt
-from nav_stack.config import load_profile
-from nav_stack.costmap.grid import (
+from navexec import missions
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.costmap.grid import (
     FREE_SPACE,
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,
 )
-from nav_stack.costmap.layered import GlobalCostmap, LayeredCostmap, LocalCostmap
-from nav_stack.costmap.layers import (
+from navexec.nav_stack.costmap.layered import GlobalCostmap, LayeredCostmap, LocalCostmap
+from navexec.nav_stack.costmap.layers import (
     InflationParams,
     ObservationSource,
     ObstacleLayer,
@@ -29,10 +29,10 @@ from nav_stack.costmap.layers import (
     lethal_distance_sq,
     shift_grid,
 )
-from nav_stack.errors import ConfigError, InputError, MapError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OccupancyGrid, load_map
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.errors import ConfigError, InputError, MapError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OccupancyGrid, load_map
+from navexec.nav_stack.scan import LaserScan
 
 ROBOT = np.array([
     [0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325],

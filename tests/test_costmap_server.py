@@ -6,14 +6,14 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-import missions
-from nav_stack.config import load_profile
-from nav_stack.costmap.grid import LETHAL_OBSTACLE
-from nav_stack.costmap.layered import GlobalCostmap
-from nav_stack.costmap.server import CostmapServer
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import load_map
-from nav_stack.scan import LaserScan
+from navexec import missions
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE
+from navexec.nav_stack.costmap.layered import GlobalCostmap
+from navexec.nav_stack.costmap.server import CostmapServer
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import load_map
+from navexec.nav_stack.scan import LaserScan
 
 PROFILE = load_profile(missions.path("robots", "reference.yaml"))
 ROBOT = Pose2D(-2.0, -0.5, 0.0)  # free in the sandbox map

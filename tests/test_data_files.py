@@ -8,11 +8,11 @@ import json
 
 import pytest
 
-import missions
-from executive import cli
-from executive.mission import load_mission, mission_warnings, parse_mission_text
-from executive.runner import RunOptions, find_file, load_setup, world_file
-from nav_stack.errors import InputError
+from navexec import missions
+from navexec.executive import cli
+from navexec.executive.mission import load_mission, mission_warnings, parse_mission_text
+from navexec.executive.runner import RunOptions, find_file, load_setup, world_file
+from navexec.nav_stack.errors import InputError
 
 LAB = missions.path("worlds", "lab", "lab.yaml")
 

@@ -20,20 +20,20 @@ from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
 from test_footprint_check import ROBOT, reference
 
-import missions
-from nav_stack.config import load_profile
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.dwa.escape import EscapeGuard
-from nav_stack.dwa.mapgrid import BLOCKED, OK, UNREACHABLE, MapGrid, densify, wavefront
-from nav_stack.dwa.planner import (
+from navexec import missions
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.dwa.escape import EscapeGuard
+from navexec.nav_stack.dwa.mapgrid import BLOCKED, OK, UNREACHABLE, MapGrid, densify, wavefront
+from navexec.nav_stack.dwa.planner import (
     COLLISION,
     OSCILLATION,
     SCORED,
     DWAParams,
     DWAPlanner,
 )
-from nav_stack.dwa.scenes import World, corridor_world
-from nav_stack.dwa.trajectories import (
+from navexec.nav_stack.dwa.scenes import World, corridor_world
+from navexec.nav_stack.dwa.trajectories import (
     dynamic_window,
     generated_mask,
     rollout,
@@ -41,9 +41,9 @@ from nav_stack.dwa.trajectories import (
     step_counts,
     velocity_values,
 )
-from nav_stack.errors import InputError
-from nav_stack.footprint_check import InflationCostModel, footprint_radii
-from nav_stack.geometry import Pose2D
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.footprint_check import InflationCostModel, footprint_radii
+from navexec.nav_stack.geometry import Pose2D
 
 DATA = Path(__file__).resolve().parent / "data"
 REF = yaml.safe_load((DATA / "reference_params.yaml").read_text())
@@ -705,9 +705,9 @@ def test_a_costmap_changed_in_place_is_seen_by_the_next_cycle():
 def test_a_cycle_never_compiles():
     """The kernels are compiled when the planner is built, for the arrays a cycle hands
     them, read-only costmaps (the layered costmap's view) and inputs included."""
-    from nav_stack import footprint_check
-    from nav_stack.dwa import escape, mapgrid, trajectories
-    from nav_stack.dwa import planner as dwa_planner
+    from navexec.nav_stack import footprint_check
+    from navexec.nav_stack.dwa import escape, mapgrid, trajectories
+    from navexec.nav_stack.dwa import planner as dwa_planner
 
     pl = planner(escape_margin=0.06, plan_relative_obstacle_cost=True, tail_point_distance=0.3)
     kernels = [
@@ -737,8 +737,8 @@ def test_a_cycle_never_compiles():
 def closed_loop(world, start, goal, plan, limit, **over):
     """DWA at 5 Hz driving the PLC twin through its link, in lockstep on a SimClock;
     the local costmap is the world's rolling window around the odometry pose."""
-    from hardware.plc.lockstep import LockstepPlc
-    from hardware.plc.twin import PlcTwin
+    from navexec.hardware.plc.lockstep import LockstepPlc
+    from navexec.hardware.plc.twin import PlcTwin
 
     world_cm = Costmap2D(
         np.where(world.lethal, LETHAL_OBSTACLE, 0).astype(np.uint8), RES, world.origin

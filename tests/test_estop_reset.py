@@ -17,9 +17,9 @@ from pathlib import Path
 
 import pytest
 
-from executive.runner import OperatorReset
+from navexec.executive.runner import OperatorReset
 
-NAVEXEC = [sys.executable, "-m", "executive.cli"]
+NAVEXEC = [sys.executable, "-m", "navexec.executive.cli"]
 
 
 def test_operator_reset_hands_each_request_over_once():

@@ -10,10 +10,10 @@ import numpy as np
 import py_trees
 from py_trees.common import Status
 
-from behaviours.blackboard import Goal, LegRecord, MissionState, PlanRecord
-from behaviours.follow_path import FollowPath
-from nav_stack.controller.lineup import ControlStep
-from nav_stack.geometry import Pose2D
+from navexec.behaviours.blackboard import Goal, LegRecord, MissionState, PlanRecord
+from navexec.behaviours.follow_path import FollowPath
+from navexec.nav_stack.controller.lineup import ControlStep
+from navexec.nav_stack.geometry import Pose2D
 
 GOAL = Goal(Pose2D(5.0, 0.0, 0.0), "test")
 

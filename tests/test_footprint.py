@@ -9,11 +9,11 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import missions
-from nav_stack import footprint as fpt
-from nav_stack.config import load_profile
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
+from navexec import missions
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
 
 ROBOT = np.array(
     [[0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325],
@@ -214,7 +214,7 @@ def test_rasterise_u_shape_is_not_filled_convexly() -> None:
 
 
 def test_rasterise_on_a_grid_clips_and_orders() -> None:
-    from nav_stack.costmap.grid import Costmap2D
+    from navexec.nav_stack.costmap.grid import Costmap2D
 
     grid = Costmap2D(np.zeros((8, 8), np.uint8), 0.5, origin=(0.0, 0.0))
     cells = fpt.rasterise(U_SHAPE + np.array([2.5, 2.5]), grid)  # partly off the 4 m x 4 m grid
@@ -285,7 +285,7 @@ def _edge_distance_numpy(poly, p):
 
 
 def test_the_compiled_edge_distance_equals_the_vectorised_formula_bit_for_bit():
-    from nav_stack.footprint import edge_distance
+    from navexec.nav_stack.footprint import edge_distance
 
     rng = np.random.default_rng(7)
     for k in range(400):

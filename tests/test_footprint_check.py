@@ -15,10 +15,10 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.dwa.scenes import inflate
-from nav_stack.errors import InputError
-from nav_stack.footprint_check import (
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.dwa.scenes import inflate
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.footprint_check import (
     COLLISION,
     OFF_MAP,
     FootprintChecker,

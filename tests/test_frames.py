@@ -7,10 +7,10 @@ import math
 import numpy as np
 import pytest
 
-from nav_stack.clock import SimClock
-from nav_stack.errors import FrameError
-from nav_stack.frames import FrameTree
-from nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.clock import SimClock
+from navexec.nav_stack.errors import FrameError
+from navexec.nav_stack.frames import FrameTree
+from navexec.nav_stack.geometry import Pose2D, angle_diff
 
 
 def make_tree(clock=None) -> FrameTree:

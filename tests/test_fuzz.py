@@ -42,15 +42,21 @@ import yaml
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import missions
-from executive.mission import STEP_SCHEMAS, Mission, MissionError, load_mission, parse_mission_text
-from hardware.lidar.assembler import Ld06Pipeline
-from hardware.lidar.ld06 import PACKET_SIZE, Packet, PacketError, crc8, decode_packet
-from nav_stack.config import RobotProfile, load_config, load_profile, parse_profile_text
-from nav_stack.config.yamlio import parse_yaml, read_yaml
-from nav_stack.errors import ConfigError, InputError, MapError
-from nav_stack.maps import MAX_MAP_CELLS, OccupancyGrid, load_map, parse_pgm, read_map_yaml
-from nav_stack.qr import (
+from navexec import missions
+from navexec.executive.mission import (
+    STEP_SCHEMAS,
+    Mission,
+    MissionError,
+    load_mission,
+    parse_mission_text,
+)
+from navexec.hardware.lidar.assembler import Ld06Pipeline
+from navexec.hardware.lidar.ld06 import PACKET_SIZE, Packet, PacketError, crc8, decode_packet
+from navexec.nav_stack.config import RobotProfile, load_config, load_profile, parse_profile_text
+from navexec.nav_stack.config.yamlio import parse_yaml, read_yaml
+from navexec.nav_stack.errors import ConfigError, InputError, MapError
+from navexec.nav_stack.maps import MAX_MAP_CELLS, OccupancyGrid, load_map, parse_pgm, read_map_yaml
+from navexec.nav_stack.qr import (
     GOAL_FRAMES,
     REASONS,
     CameraModel,

@@ -8,9 +8,9 @@ import numpy as np
 import py_trees
 import pytest
 
-from behaviours.gather import ScanToBlackboard
-from nav_stack.geometry import Pose2D
-from nav_stack.scan import LaserScan
+from navexec.behaviours.gather import ScanToBlackboard
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.scan import LaserScan
 
 OFFSET = -0.05  # half a 10 Hz turn
 

@@ -9,7 +9,7 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from nav_stack.geometry import (
+from navexec.nav_stack.geometry import (
     Pose2D,
     angle_diff,
     compose_arrays,

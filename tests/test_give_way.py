@@ -11,8 +11,8 @@ import math
 
 import numpy as np
 
-from nav_stack.geometry import Pose2D
-from nav_stack.give_way import WayTrack, aside_spots, room_beside
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.give_way import WayTrack, aside_spots, room_beside
 
 BOX = np.array([[0.2, 0.2], [-0.2, 0.2], [-0.2, -0.2], [0.2, -0.2]])  # a 0.4 m body
 

@@ -16,14 +16,14 @@ import py_trees
 import pytest
 from py_trees.common import Status
 
-from behaviours.recovery_round_robin import RecoveryRoundRobin
-from executive.mission import RecoveryPolicy
-from nav_stack.controller.lineup import ControlStep, LineUpController
-from nav_stack.dwa.planner import ROTATE_BLOCKED, DWAPlanner
-from nav_stack.dwa.scenes import corridor_world
-from nav_stack.footprint_check import InflationCostModel, footprint_radii
-from nav_stack.geometry import Pose2D
-from nav_stack.kinematics import arc_pose
+from navexec.behaviours.recovery_round_robin import RecoveryRoundRobin
+from navexec.executive.mission import RecoveryPolicy
+from navexec.nav_stack.controller.lineup import ControlStep, LineUpController
+from navexec.nav_stack.dwa.planner import ROTATE_BLOCKED, DWAPlanner
+from navexec.nav_stack.dwa.scenes import corridor_world
+from navexec.nav_stack.footprint_check import InflationCostModel, footprint_radii
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.kinematics import arc_pose
 from tests.test_dwa import PADDED, RES, line_plan, params
 
 PERIOD = 0.2  # s: the reference controller_frequency

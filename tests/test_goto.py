@@ -7,10 +7,10 @@ import math
 
 import pytest
 
-import missions
-from executive import cli
-from executive.commands.goto_cmd import goto_mission
-from executive.mission import parse_mission_text
+from navexec import missions
+from navexec.executive import cli
+from navexec.executive.commands.goto_cmd import goto_mission
+from navexec.executive.mission import parse_mission_text
 
 
 def test_the_goal_becomes_a_localise_then_goto_mission():

@@ -14,11 +14,11 @@ import numpy as np
 import pytest
 import yaml
 
-import missions
-from hardware.sim.hil import TruthBoard, TruthState
-from nav_stack.geometry import Pose2D
+from navexec import missions
+from navexec.hardware.sim.hil import TruthBoard, TruthState
+from navexec.nav_stack.geometry import Pose2D
 
-NAVEXEC = [sys.executable, "-m", "executive.cli"]
+NAVEXEC = [sys.executable, "-m", "navexec.executive.cli"]
 
 
 def test_the_truth_board_hands_a_snapshot_to_another_reader(tmp_path):

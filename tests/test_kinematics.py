@@ -9,8 +9,8 @@ import pytest
 from hypothesis import given
 from hypothesis import strategies as st
 
-from nav_stack.errors import InputError
-from nav_stack.kinematics import (
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.kinematics import (
     CALIBRATED_WHEEL_BASE,
     INCREMENTS_PER_REV,
     NOMINAL_WHEEL_DIAMETER,

@@ -8,9 +8,9 @@ from pathlib import Path
 
 import pytest
 
-from nav_stack.config import load_config, load_ros_params
-from nav_stack.config.launch_xml import is_launch_file, read_launch, roslaunch_value
-from nav_stack.errors import ConfigError
+from navexec.nav_stack.config import load_config, load_ros_params
+from navexec.nav_stack.config.launch_xml import is_launch_file, read_launch, roslaunch_value
+from navexec.nav_stack.errors import ConfigError
 
 AMCL_LAUNCH = """\
 <launch>
@@ -179,7 +179,7 @@ def test_a_node_navexec_does_not_run_is_reported_not_loaded(tmp_path, caplog):
           </node>
         </launch>
         """)
-    with caplog.at_level(logging.WARNING, logger="nav_stack.config"):
+    with caplog.at_level(logging.WARNING, logger="navexec.nav_stack.config"):
         nav = load_ros_params(path)
     assert nav.amcl.min_particles == 200
     text = "\n".join(nav.warnings)

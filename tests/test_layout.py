@@ -20,15 +20,43 @@ LAYERS = ["nav_stack", "hardware", "behaviours", "executive"]
 NAV_STACK_THIRD_PARTY = {"numpy", "scipy", "cv2", "yaml", "numba"}
 
 
+def _top(module: str) -> str:
+    """The layer or package a module belongs to: ``navexec.nav_stack.maps`` is in
+    ``nav_stack`` (the installed package's subpackages are the layers), ``numpy.linalg``
+    in ``numpy``."""
+    parts = module.split(".")
+    return parts[1] if parts[0] == "navexec" and len(parts) > 1 else parts[0]
+
+
 def _imports(path: Path) -> set[str]:
     tree = ast.parse(path.read_text(), filename=str(path))
     names: set[str] = set()
     for node in ast.walk(tree):
         if isinstance(node, ast.Import):
-            names.update(a.name.split(".")[0] for a in node.names)
+            names.update(_top(a.name) for a in node.names)
         elif isinstance(node, ast.ImportFrom) and node.level == 0 and node.module:
-            names.add(node.module.split(".")[0])
+            if node.module == "navexec":  # from navexec import missions
+                names.update(a.name for a in node.names)
+            else:
+                names.add(_top(node.module))
     return names
+
+
+def test_the_layers_are_imported_through_the_navexec_package():
+    """Every import of the project's own code names it as ``navexec.…``: a bare
+    ``import nav_stack`` works only from a checkout, never from an installed wheel."""
+    own = {*LAYERS, "missions"}
+    bad = []
+    for path in sorted(ROOT.glob("*/**/*.py")):
+        if path.parts[len(ROOT.parts)] in (".venv", "navexec") or "__pycache__" in path.parts:
+            continue
+        for node in ast.walk(ast.parse(path.read_text(), filename=str(path))):
+            mods = ([a.name for a in node.names] if isinstance(node, ast.Import) else
+                    [node.module] if isinstance(node, ast.ImportFrom) and node.level == 0
+                    and node.module else [])
+            bad += [f"{path.relative_to(ROOT)}:{node.lineno} imports {m}"
+                    for m in mods if m.split(".")[0] in own]
+    assert not bad, "\n".join(bad)
 
 
 @pytest.mark.parametrize("layer", LAYERS)

@@ -13,8 +13,8 @@ import pytest
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
-import executive.cli as cli
-from hardware.lidar.ld06 import (
+import navexec.executive.cli as cli
+from navexec.hardware.lidar.ld06 import (
     CRC_TABLE,
     MAX_SPAN_CDEG,
     PACKET_SIZE,
@@ -47,7 +47,7 @@ MANUAL_INTENSITIES = [228, 226, 229, 227, 228, 233, 228, 226, 233, 229, 229, 229
 @pytest.fixture(autouse=True)
 def only_lidar_command(monkeypatch: pytest.MonkeyPatch) -> None:
     """The CLI with the lidar command alone, independent of the other modules."""
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.lidar_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.lidar_cmd",))
 
 
 def gf2_crc(data: bytes, poly: int = 0x4D) -> int:
@@ -518,8 +518,8 @@ def test_cli_decode_unreadable_file_is_bad_input(tmp_path: Path, capsys) -> None
 
 
 def test_bench_entries_parse_one_revolution() -> None:
-    import executive.bench_lidar  # noqa: F401  (registers the entries)
-    from executive import bench
+    import navexec.executive.bench_lidar  # noqa: F401  # noqa: F401  (registers the entries)
+    from navexec.executive import bench
 
     reg = bench.registry()
     parse = bench.run_entry(reg["ld06.parse"], quick=True)

@@ -19,10 +19,10 @@ import serial
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import executive.cli as cli
-import missions
-from hardware.lidar import serial_reader
-from hardware.lidar.assembler import (
+import navexec.executive.cli as cli
+from navexec import missions
+from navexec.hardware.lidar import serial_reader
+from navexec.hardware.lidar.assembler import (
     REFERENCE_MOUNT,
     Ld06Pipeline,
     ScanAssembler,
@@ -32,12 +32,12 @@ from hardware.lidar.assembler import (
     self_filter,
     to_base_link,
 )
-from hardware.lidar.ld06 import Ld06Parser, encode_packet, encode_revolution
-from hardware.lidar.serial_reader import LidarHealth, SerialLidarReader
-from nav_stack.clock import SimClock, WallClock
-from nav_stack.config import load_profile, parse_profile
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.scan import LaserScan
+from navexec.hardware.lidar.ld06 import Ld06Parser, encode_packet, encode_revolution
+from navexec.hardware.lidar.serial_reader import LidarHealth, SerialLidarReader
+from navexec.nav_stack.clock import SimClock, WallClock
+from navexec.nav_stack.config import load_profile, parse_profile
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.scan import LaserScan
 
 PROFILE = load_profile(missions.path("robots", "reference.yaml"))
 FOOTPRINT = PROFILE.footprint
@@ -47,7 +47,7 @@ WAIT = 10.0  # generous wall-time bound for thread hand-offs (never asserted on)
 
 @pytest.fixture(autouse=True)
 def only_lidar_command(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.lidar_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.lidar_cmd",))
 
 
 def parse(data: bytes) -> list:

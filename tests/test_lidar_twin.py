@@ -17,18 +17,18 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import executive.cli as cli
-import missions
-from hardware.lidar.assembler import Ld06Pipeline, to_base_link
-from hardware.lidar.ld06 import PACKET_SIZE, TIMESTAMP_WRAP_MS, Ld06Parser
-from hardware.sim import raycast as raycast_module
-from hardware.sim.lidar_twin import LidarTwin, PtyLidar
-from hardware.sim.raycast import RayCaster, ray_disc_ranges, raycast
-from hardware.sim.world import Person, World, blocked_cells, load_world, rect_polygon
-from nav_stack.clock import SimClock, WallClock
-from nav_stack.config import load_profile
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OCCUPIED, OccupancyGrid
+import navexec.executive.cli as cli
+from navexec import missions
+from navexec.hardware.lidar.assembler import Ld06Pipeline, to_base_link
+from navexec.hardware.lidar.ld06 import PACKET_SIZE, TIMESTAMP_WRAP_MS, Ld06Parser
+from navexec.hardware.sim import raycast as raycast_module
+from navexec.hardware.sim.lidar_twin import LidarTwin, PtyLidar
+from navexec.hardware.sim.raycast import RayCaster, ray_disc_ranges, raycast
+from navexec.hardware.sim.world import Person, World, blocked_cells, load_world, rect_polygon
+from navexec.nav_stack.clock import SimClock, WallClock
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OCCUPIED, OccupancyGrid
 
 LAB = missions.path("worlds", "lab", "lab.yaml")
 PROFILE = load_profile(missions.path("robots", "reference.yaml"))
@@ -375,7 +375,7 @@ def test_impossible_settings_are_refused() -> None:
 
 def test_pty_lidar_into_the_real_serial_reader(still_lab: World) -> None:
     serial_reader = pytest.importorskip(
-        "hardware.lidar.serial_reader", reason="the LD06 serial reader is not written yet"
+        "navexec.hardware.lidar.serial_reader", reason="the LD06 serial reader is not written yet"
     )
     twin = LidarTwin(still_lab, noise_std=0.0)
     pose = still_lab.robot_start
@@ -437,14 +437,14 @@ def test_pty_lidar_drops_bytes_nobody_reads(still_lab: World) -> None:
 
 @pytest.fixture
 def sim_only(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.sim_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.sim_cmd",))
 
 
 @pytest.mark.slow
 def test_navexec_sim_lidar_serves_the_driver(sim_only, tmp_path: Path, capsys) -> None:
     """navexec sim lidar -> pty -> the real serial reader -> ray-cast ranges."""
     serial_reader = pytest.importorskip(
-        "hardware.lidar.serial_reader", reason="the LD06 serial reader is not written yet"
+        "navexec.hardware.lidar.serial_reader", reason="the LD06 serial reader is not written yet"
     )
     link = tmp_path / "ld06"
     argv = ["sim", "lidar", "--world", str(LAB), "--noise", "0", "--duration", "2.5"]
@@ -490,7 +490,7 @@ def test_navexec_sim_lidar_bad_input_exits_2(sim_only, tmp_path: Path, capsys) -
 
 
 def test_sim_subcommands_are_extensible(monkeypatch, sim_only, capsys) -> None:
-    from executive.commands import sim_cmd
+    from navexec.executive.commands import sim_cmd
 
     def add_echo(sub) -> None:
         p = sub.add_parser("echo")
@@ -505,9 +505,9 @@ def test_sim_subcommands_are_extensible(monkeypatch, sim_only, capsys) -> None:
 
 
 def test_bench_entries_run(monkeypatch) -> None:
-    from executive import bench
+    from navexec.executive import bench
 
-    monkeypatch.setattr(bench, "ENTRY_MODULES", ("executive.bench_sim",))
+    monkeypatch.setattr(bench, "ENTRY_MODULES", ("navexec.executive.bench_sim",))
     reg = bench.registry()
     assert {"sim.raycast", "sim.lidar_turn", "sim.clearance"} <= set(reg)
     for name in ("sim.raycast", "sim.lidar_turn", "sim.clearance"):

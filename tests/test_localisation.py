@@ -18,19 +18,19 @@ from collections.abc import Callable
 import numpy as np
 import pytest
 
-import missions
-from hardware.plc.lockstep import LockstepPlc
-from hardware.plc.twin import PlcTwin, WheelErrors
-from hardware.sim.lab_world import ROUTES
-from hardware.sim.lidar_twin import LidarTwin
-from hardware.sim.raycast import WorldCaster
-from hardware.sim.world import load_world
-from nav_stack.amcl.filter import AmclParams
-from nav_stack.config import load_profile
-from nav_stack.errors import ConfigError, InputError
-from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.localisation import Localiser, LocaliserParams, profile_mount
-from nav_stack.qr import robot_pose_from_code
+from navexec import missions
+from navexec.hardware.plc.lockstep import LockstepPlc
+from navexec.hardware.plc.twin import PlcTwin, WheelErrors
+from navexec.hardware.sim.lab_world import ROUTES
+from navexec.hardware.sim.lidar_twin import LidarTwin
+from navexec.hardware.sim.raycast import WorldCaster
+from navexec.hardware.sim.world import load_world
+from navexec.nav_stack.amcl.filter import AmclParams
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.errors import ConfigError, InputError
+from navexec.nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.localisation import Localiser, LocaliserParams, profile_mount
+from navexec.nav_stack.qr import robot_pose_from_code
 
 WORLD = load_world(missions.path("worlds", "lab", "lab.yaml"))
 PROFILE = load_profile(missions.path("robots", "reference.yaml"))
@@ -313,7 +313,7 @@ def test_initial_pos_code_reinitialises_a_wrong_filter(caplog):
     sim.hold(1.0)
     assert sim.error()[0] > 1.5
     assert not sim.loc.quality().ok
-    with caplog.at_level(logging.INFO, logger="nav_stack.localisation"):
+    with caplog.at_level(logging.INFO, logger="navexec.nav_stack.localisation"):
         reading_cov = np.diag([2e-4**2, 2e-4**2, 0.007**2])  # from the corner pixels
         jump = sim.loc.on_initial_pos(code_reading(sim.twin.true_pose), reading_cov, 1.0)
     assert jump.mode == "reinit"
@@ -570,7 +570,7 @@ def test_a_filter_sure_of_a_pose_a_little_off_relocalises_nearby(caplog):
     sim.loc.on_initial_pos(sim.twin.true_pose.compose(Pose2D(0.25, -0.15, 0.14)))
     sim.loc.settings = settings
     assert sim.error()[0] > 0.25
-    with caplog.at_level(logging.WARNING, logger="nav_stack.localisation"):
+    with caplog.at_level(logging.WARNING, logger="navexec.nav_stack.localisation"):
         sim.hold(1.0)
     assert len(sim.loc.relocalisations) >= 1
     assert sim.loc.relocalisations[0].mode == "relocalise"
@@ -595,10 +595,10 @@ def test_an_unsure_localisation_is_re_anchored_on_a_code_in_view():
     moving, it is left alone."""
     import py_trees
 
-    from behaviours.blackboard import Sighting
-    from behaviours.localise import RelocaliseFromCode
-    from hardware.plc.link import OdometrySample
-    from nav_stack.qr import QrReading, parse_qr_text
+    from navexec.behaviours.blackboard import Sighting
+    from navexec.behaviours.localise import RelocaliseFromCode
+    from navexec.hardware.plc.link import OdometrySample
+    from navexec.nav_stack.qr import QrReading, parse_qr_text
 
     start = WORLD.robot_start
     sim = Sim(start, seed=6, params=amcl(initial_pose_x=start.x, initial_pose_y=start.y,

@@ -8,21 +8,21 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import executive.cli as cli
-from hardware.logs import read_log
-from nav_stack.amcl.filter import AmclFilter, AmclParams
-from nav_stack.amcl.fit import FitJudge, FitParams, scan_fit
-from nav_stack.errors import ConfigError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import load_map
+import navexec.executive.cli as cli
+from navexec.hardware.logs import read_log
+from navexec.nav_stack.amcl.filter import AmclFilter, AmclParams
+from navexec.nav_stack.amcl.fit import FitJudge, FitParams, scan_fit
+from navexec.nav_stack.errors import ConfigError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import load_map
 
 FR079 = Path(__file__).parent / "data" / "radish" / "freiburg-079-corrected-first300.log.gz"
 
 
 @pytest.fixture(autouse=True)
 def only_these_commands(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.map_cmd",
-                                                 "executive.commands.localise_cmd"))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.map_cmd",
+                                                 "navexec.executive.commands.localise_cmd"))
 
 
 def run(args: list[object], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -34,8 +34,8 @@ def run(args: list[object], capsys: pytest.CaptureFixture[str]) -> tuple[int, st
 @pytest.fixture(scope="module")
 def fr079_map(tmp_path_factory: pytest.TempPathFactory) -> Path:
     """The map of the excerpt's corrected poses."""
-    from executive.commands.map_cmd import build_map_from_log
-    from nav_stack.maps import save_map
+    from navexec.executive.commands.map_cmd import build_map_from_log
+    from navexec.nav_stack.maps import save_map
 
     out = tmp_path_factory.mktemp("map") / "fr079.yaml"
     built = build_map_from_log(read_log(FR079), "truth")
@@ -93,15 +93,15 @@ def reference_file(tmp_path: Path) -> Path:
     """A trajectory file of the excerpt's corrected poses, stamped as the log."""
     log = read_log(FR079)
     traj = tmp_path / "truth.txt"
-    from nav_stack.slam.trajectory import write_trajectory
+    from navexec.nav_stack.slam.trajectory import write_trajectory
 
     write_trajectory(traj, log.log_stamps, log.truth)
     return traj
 
 
 def test_localise_tracks_says_lost_or_recovers(tmp_path, fr079_map, capsys, monkeypatch):
-    import executive.commands.localise_cmd as loc
-    from nav_stack.geometry import compose_arrays, inverse_arrays
+    import navexec.executive.commands.localise_cmd as loc
+    from navexec.nav_stack.geometry import compose_arrays, inverse_arrays
 
     traj = reference_file(tmp_path)
     rc, out, err = run(["localise", "--map", fr079_map, "--log", FR079, "--reference", traj,

@@ -6,11 +6,11 @@ import math
 
 import numpy as np
 
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-from nav_stack.footprint_check import FootprintChecker
-from nav_stack.geometry import angle_diff
-from nav_stack.kinematics import arc_pose
-from nav_stack.manoeuvre import ManoeuvrePlanner, primitives
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+from navexec.nav_stack.footprint_check import FootprintChecker
+from navexec.nav_stack.geometry import angle_diff
+from navexec.nav_stack.kinematics import arc_pose
+from navexec.nav_stack.manoeuvre import ManoeuvrePlanner, primitives
 
 # robot.md's footprint: base_link at the front, the tail 0.75 m behind.
 FOOTPRINT = [[0.123, 0.32], [0.123, 0.1325], [0.1835, 0.1325], [0.1835, -0.1325],

@@ -10,10 +10,10 @@ import numpy as np
 import pytest
 from rerun.chunk import RrdReader
 
-import executive.cli as cli
-from hardware.logs import read_log
-from nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, load_map, save_map
-from nav_stack.slam.trajectory import read_trajectory
+import navexec.executive.cli as cli
+from navexec.hardware.logs import read_log
+from navexec.nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, load_map, save_map
+from navexec.nav_stack.slam.trajectory import read_trajectory
 
 RADISH = Path(__file__).parent / "data" / "radish"
 INTEL = RADISH / "intel-corrected-first150.log.gz"
@@ -22,8 +22,8 @@ FR079 = RADISH / "freiburg-079-corrected-first300.log.gz"
 
 @pytest.fixture(autouse=True)
 def only_these_commands(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.map_cmd",
-                                                 "executive.commands.localise_cmd"))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.map_cmd",
+                                                 "navexec.executive.commands.localise_cmd"))
 
 
 def run(args: list[str], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:
@@ -51,7 +51,7 @@ def test_build_from_true_poses(tmp_path, capsys):
 
 
 def test_build_writes_a_png_when_asked(tmp_path, capsys):
-    from nav_stack.maps import read_map_yaml, read_png
+    from navexec.nav_stack.maps import read_map_yaml, read_png
 
     pgm, png = tmp_path / "a.yaml", tmp_path / "b.yaml"
     for out, extra in ((pgm, []), (png, ["--image", "png"])):

@@ -9,7 +9,7 @@ import numpy as np
 import pytest
 import yaml
 
-import executive.cli as cli
+import navexec.executive.cli as cli
 
 MAPS_DIR = Path(__file__).parent / "data" / "maps"
 MAP_NAMES = ["depot", "smoothers_world", "tb3_sandbox", "warehouse"]
@@ -19,7 +19,7 @@ MAP_NAMES = ["depot", "smoothers_world", "tb3_sandbox", "warehouse"]
 def only_map_command(monkeypatch: pytest.MonkeyPatch) -> None:
     """Build the CLI with the map command alone, so these tests do not depend on the
     other sub-command modules."""
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.map_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.map_cmd",))
 
 
 def expected_info(name: str) -> dict:

@@ -13,12 +13,12 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-import missions
-from executive import cli
-from executive.runner import RunOptions, run
-from hardware.plc.twin import WheelErrors
-from hardware.sim.sim_robot import Disturbances
-from nav_stack.maps import load_map
+from navexec import missions
+from navexec.executive import cli
+from navexec.executive.runner import RunOptions, run
+from navexec.hardware.plc.twin import WheelErrors
+from navexec.hardware.sim.sim_robot import Disturbances
+from navexec.nav_stack.maps import load_map
 
 pytestmark = pytest.mark.slow
 

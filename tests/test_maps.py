@@ -17,8 +17,8 @@ from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 from hypothesis.extra import numpy as hnp
 
-from nav_stack.errors import InputError, MapError
-from nav_stack.maps import (
+from navexec.nav_stack.errors import InputError, MapError
+from navexec.nav_stack.maps import (
     MAX_RESOLUTION,
     MIN_RESOLUTION,
     OccupancyGrid,

@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import pytest
 
-import missions
-from executive import cli
-from executive.mission import MissionError, load_mission, parse_mission_text
+from navexec import missions
+from navexec.executive import cli
+from navexec.executive.mission import MissionError, load_mission, parse_mission_text
 
 SHIPPED = sorted(missions.ROOT.glob("*.yaml"))
 

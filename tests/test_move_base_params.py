@@ -14,14 +14,14 @@ import numpy as np
 import pytest
 from py_trees.common import Status
 
-import missions
-from behaviours.compute_path import ComputePath
-from behaviours.recovery import ClearCostmapRecovery, SpinRecovery
-from behaviours.recovery_round_robin import RecoveryRoundRobin
-from executive.mission import load_mission
-from executive.recoveries import effective_policy
-from executive.tree import describe, describe_mission
-from nav_stack.config import load_config, parse_profile_text
+from navexec import missions
+from navexec.behaviours.compute_path import ComputePath
+from navexec.behaviours.recovery import ClearCostmapRecovery, SpinRecovery
+from navexec.behaviours.recovery_round_robin import RecoveryRoundRobin
+from navexec.executive.mission import load_mission
+from navexec.executive.recoveries import effective_policy
+from navexec.executive.tree import describe, describe_mission
+from navexec.nav_stack.config import load_config, parse_profile_text
 
 REFERENCE = missions.path("robots", "reference.yaml")
 
@@ -169,7 +169,7 @@ def test_oscillation_timeout_is_the_no_progress_check_and_0_turns_it_off(timeout
 
 
 def test_the_tree_takes_the_progress_check_from_move_base(tmp_path):
-    from behaviours.follow_path import FollowPath
+    from navexec.behaviours.follow_path import FollowPath
 
     profile = _profile(tmp_path, "move_base: {oscillation_timeout: 7.5, "
                                  "oscillation_distance: 0.4}\n")
@@ -192,7 +192,7 @@ def test_planner_frequency_0_plans_only_for_a_new_goal_or_when_asked(tmp_path):
 
 
 def test_the_loaders_own_recovery_namespaces_key_cannot_be_written():
-    from nav_stack.errors import ConfigError
+    from navexec.nav_stack.errors import ConfigError
 
     with pytest.raises(ConfigError, match="recovery_namespaces: is filled in by the loader"):
         parse_profile_text("move_base: {recovery_namespaces: {0: null}}\n")

@@ -7,9 +7,9 @@ from types import SimpleNamespace
 
 import numpy as np
 
-from nav_stack.approach import Approach
-from nav_stack.controller.lineup import LineUpController, LineUpParams, same_passage
-from nav_stack.geometry import Pose2D
+from navexec.nav_stack.approach import Approach
+from navexec.nav_stack.controller.lineup import LineUpController, LineUpParams, same_passage
+from navexec.nav_stack.geometry import Pose2D
 
 LINE_UP_PATIENCE = LineUpParams().patience
 
@@ -80,8 +80,8 @@ def test_a_kept_passage_approach_takes_the_axis_the_new_path_shows():
     faces into the passage at a slant; the next plan runs straight through the same
     mouth, and the approach is replaced by one on the passage's axis. Kept as it was,
     the robot lined up at the slant and wedged itself in the passage."""
-    from nav_stack.approach import find_approach
-    from nav_stack.dwa.scenes import corridor_world
+    from navexec.nav_stack.approach import find_approach
+    from navexec.nav_stack.dwa.scenes import corridor_world
 
     costmap = corridor_world(width=0.95, length=6.0, resolution=0.05).local_costmap(
         (3.0, 0.0), 12.0)

@@ -17,14 +17,14 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import executive.cli as cli
+import navexec.executive.cli as cli
 
 ROOT = Path(__file__).resolve().parents[1]
 DATA = Path(__file__).resolve().parent / "data"
 INTEL = DATA / "radish" / "intel-corrected-first150.log.gz"
 FR079 = DATA / "radish" / "freiburg-079-corrected-first300.log.gz"
 MAP = DATA / "maps" / "depot.yaml"
-NAVEXEC = [sys.executable, "-m", "executive.cli"]
+NAVEXEC = [sys.executable, "-m", "navexec.executive.cli"]
 
 #: Seconds a command may take to refuse a bad output path: its start-up (imports, 1-3 s
 #: on an idle machine, much more on a loaded CI one), never the work itself.
@@ -116,7 +116,7 @@ def only_the_old_file(path: Path, old: str) -> None:
 
 
 def test_the_run_summary_is_written_atomically(tmp_path, replace_fails):
-    from executive.runner import write_summary
+    from navexec.executive.runner import write_summary
 
     out = tmp_path / "s.json"
     out.write_text("old summary\n")
@@ -127,7 +127,7 @@ def test_the_run_summary_is_written_atomically(tmp_path, replace_fails):
 
 def test_the_bench_results_are_written_atomically(tmp_path, monkeypatch, capsys,
                                                   replace_fails):
-    from executive import bench
+    from navexec.executive import bench
 
     monkeypatch.setattr(bench, "run", lambda names, quick=False: [])
     out = tmp_path / "bench.json"
@@ -139,7 +139,7 @@ def test_the_bench_results_are_written_atomically(tmp_path, monkeypatch, capsys,
 
 def test_the_scenario_report_is_written_atomically(tmp_path, monkeypatch, capsys,
                                                    replace_fails):
-    from executive import scenarios
+    from navexec.executive import scenarios
 
     report = {"ok": True, "seeds": 1, "jobs": 1, "cells": [], "runs": [],
               "totals": {"cells": 0, "cells_ok": 0, "runs": 0, "wall_time_s": 0.0}}
@@ -162,8 +162,8 @@ def test_the_qr_sheet_is_written_atomically(tmp_path, capsys, replace_fails):
 
 
 def test_trajectories_are_written_atomically(tmp_path, replace_fails):
-    from executive.commands.map_cmd import write_trajectory_atomic
-    from nav_stack.errors import InputError
+    from navexec.executive.commands.map_cmd import write_trajectory_atomic
+    from navexec.nav_stack.errors import InputError
 
     out = tmp_path / "t.txt"
     out.write_text("old trajectory\n")
@@ -173,8 +173,8 @@ def test_trajectories_are_written_atomically(tmp_path, replace_fails):
 
 
 def test_trajectories_written_atomically_read_back(tmp_path):
-    from executive.commands.map_cmd import write_trajectory_atomic
-    from nav_stack.slam.trajectory import read_trajectory
+    from navexec.executive.commands.map_cmd import write_trajectory_atomic
+    from navexec.nav_stack.slam.trajectory import read_trajectory
 
     out = tmp_path / "t.txt"
     out.write_text("old trajectory\n")

@@ -8,8 +8,8 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import executive.cli as cli
-from nav_stack.maps import load_map
+import navexec.executive.cli as cli
+from navexec.nav_stack.maps import load_map
 
 MAPS = Path(__file__).parent / "data" / "maps"
 DEPOT = str(MAPS / "depot.yaml")
@@ -18,7 +18,7 @@ KEYS = {"found", "length_m", "cost", "expansions", "time_ms", "path"}
 
 @pytest.fixture(autouse=True)
 def only_plan_command(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.plan_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.plan_cmd",))
 
 
 def plan(capsys: pytest.CaptureFixture[str], *args: str) -> tuple[int, str, str]:

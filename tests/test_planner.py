@@ -16,16 +16,16 @@ from hypothesis import strategies as st
 from scipy import ndimage
 from scipy.sparse import csgraph
 
-import missions
-from nav_stack.config import load_profile
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import load_map
-from nav_stack.planner import footprint as planner_footprint
-from nav_stack.planner import search as planner_search
-from nav_stack.planner.footprint import FootprintRaster, blocked_cells, check_path, fit_maps
-from nav_stack.planner.global_planner import (
+from navexec import missions
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import load_map
+from navexec.nav_stack.planner import footprint as planner_footprint
+from navexec.nav_stack.planner import search as planner_search
+from navexec.nav_stack.planner.footprint import FootprintRaster, blocked_cells, check_path, fit_maps
+from navexec.nav_stack.planner.global_planner import (
     BACKWARD,
     FORWARD,
     FORWARDTHENINTERPOLATE,
@@ -37,7 +37,7 @@ from nav_stack.planner.global_planner import (
     PlannerParams,
     orient_path,
 )
-from nav_stack.planner.graph import MOVE_HEADING, MOVES
+from navexec.nav_stack.planner.graph import MOVE_HEADING, MOVES
 
 MAPS = Path(__file__).parent / "data" / "maps"
 FOOTPRINT = np.array(
@@ -796,7 +796,7 @@ def test_once_runs_a_warm_up_once_waits_for_it_and_retries_after_a_failure():
     from inside returns at once, and a run that raised runs again next time."""
     import threading
 
-    from nav_stack.planner.search import once
+    from navexec.nav_stack.planner.search import once
 
     runs: list[str] = []
     fail = [True]
@@ -826,3 +826,4 @@ def test_once_runs_a_warm_up_once_waits_for_it_and_retries_after_a_failure():
     assert len(runs) == 2 and finished == ["done"] * 4  # the failed try and one more
     warm()
     assert len(runs) == 2 and warm.done()
+

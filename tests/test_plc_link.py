@@ -9,12 +9,12 @@ import time
 
 import pytest
 
-from hardware.plc.ads_server import TwinAdsServer
-from hardware.plc.link import LinkHealth, PlcLink
-from hardware.plc.lockstep import LockstepPlc
-from hardware.plc.transport import AdsTransport
-from hardware.plc.twin import PlcTwin
-from nav_stack.clock import WallClock
+from navexec.hardware.plc.ads_server import TwinAdsServer
+from navexec.hardware.plc.link import LinkHealth, PlcLink
+from navexec.hardware.plc.lockstep import LockstepPlc
+from navexec.hardware.plc.transport import AdsTransport
+from navexec.hardware.plc.twin import PlcTwin
+from navexec.nav_stack.clock import WallClock
 
 pytestmark = pytest.mark.xdist_group("ads")  # one ADS port: never two of these at once
 
@@ -216,7 +216,7 @@ def test_stop_sends_zero_then_clears_ros_start():
 
 def test_same_seed_same_run():
     def run() -> tuple[float, float, float]:
-        from hardware.plc.twin import WheelErrors
+        from navexec.hardware.plc.twin import WheelErrors
 
         plc = LockstepPlc(PlcTwin(errors=WheelErrors(slip_std=0.01), seed=3))
         plc.run_until_ready()

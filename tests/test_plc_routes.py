@@ -17,12 +17,12 @@ from pathlib import Path
 import pytest
 import yaml
 
-import missions
-from hardware.plc.ads_server import LOOPBACK_CLIENT_NET_ID, TwinAdsServer, twin_net_id
-from hardware.plc.factory import ads_transport, link_from_profile, twin_from_profile
-from hardware.plc.transport import AdsTransport, LinkError
-from nav_stack.clock import WallClock
-from nav_stack.config import load_profile, parse_profile
+from navexec import missions
+from navexec.hardware.plc.ads_server import LOOPBACK_CLIENT_NET_ID, TwinAdsServer, twin_net_id
+from navexec.hardware.plc.factory import ads_transport, link_from_profile, twin_from_profile
+from navexec.hardware.plc.transport import AdsTransport, LinkError
+from navexec.nav_stack.clock import WallClock
+from navexec.nav_stack.config import load_profile, parse_profile
 
 pytestmark = pytest.mark.xdist_group("ads")
 
@@ -135,9 +135,9 @@ def test_another_net_id_is_refused_with_a_clear_message(served):
     code = f"""
 import time, pyads
 pyads.open_port(); pyads.set_local_address({FOREIGN!r}); pyads.close_port()
-from hardware.plc.link import PlcLink
-from hardware.plc.transport import AdsTransport
-from nav_stack.clock import WallClock
+from navexec.hardware.plc.link import PlcLink
+from navexec.hardware.plc.transport import AdsTransport
+from navexec.nav_stack.clock import WallClock
 link = PlcLink(lambda: AdsTransport("{ip}.1.1", "{ip}"), WallClock())
 link.begin()
 t0 = time.monotonic()

@@ -13,9 +13,9 @@ import time
 
 import pytest
 
-from executive import cli
-from executive.teleop import TeleopKeys, split_keys
-from hardware.plc.ads_server import TwinAdsServer
+from navexec.executive import cli
+from navexec.executive.teleop import TeleopKeys, split_keys
+from navexec.hardware.plc.ads_server import TwinAdsServer
 
 pytestmark = pytest.mark.xdist_group("ads")  # one ADS port: never two of these at once
 
@@ -135,7 +135,7 @@ def test_teleop_keys_respect_limits():
 
 def test_teleop_without_terminal_says_so():
     res = subprocess.run(
-        [sys.executable, "-m", "executive.cli", "teleop", "--sim"],
+        [sys.executable, "-m", "navexec.executive.cli", "teleop", "--sim"],
         stdin=subprocess.DEVNULL, capture_output=True, text=True, timeout=60,
     )
     assert res.returncode == 2
@@ -146,7 +146,7 @@ def test_teleop_without_terminal_says_so():
 def test_teleop_drives_the_simulated_robot_in_a_terminal(read_until):
     master, slave = os.openpty()
     proc = subprocess.Popen(
-        [sys.executable, "-m", "executive.cli", "teleop", "--sim", "--ip", "127.0.0.11"],
+        [sys.executable, "-m", "navexec.executive.cli", "teleop", "--sim", "--ip", "127.0.0.11"],
         stdin=slave, stdout=slave, stderr=slave, close_fds=True,
     )
     os.close(slave)
@@ -182,12 +182,12 @@ def test_bench_link_cycle_json(tmp_path, capsys):
 @pytest.mark.slow
 def test_sim_plc_serves_a_drivable_twin():
     """`navexec sim plc` in its own process; our link drives it over real ADS."""
-    from hardware.plc.link import PlcLink
-    from hardware.plc.transport import AdsTransport
-    from nav_stack.clock import WallClock
+    from navexec.hardware.plc.link import PlcLink
+    from navexec.hardware.plc.transport import AdsTransport
+    from navexec.nav_stack.clock import WallClock
 
     proc = subprocess.Popen(
-        [sys.executable, "-m", "executive.cli", "sim", "plc", "--ip", "127.0.0.13",
+        [sys.executable, "-m", "navexec.executive.cli", "sim", "plc", "--ip", "127.0.0.13",
          "--duration", "6"],
         stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
     )

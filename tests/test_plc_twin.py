@@ -9,10 +9,10 @@ import pytest
 from scipy.integrate import quad
 from scipy.special import fresnel
 
-from hardware.plc.symbols import READ_SYMBOLS, SYMBOLS, WRITE_SYMBOLS, Symbol
-from hardware.plc.twin import PlcTwin, WheelErrors
-from nav_stack.geometry import Pose2D
-from nav_stack.kinematics import CALIBRATED_WHEEL_BASE, PLC_SCALING_FACTOR, arc_pose
+from navexec.hardware.plc.symbols import READ_SYMBOLS, SYMBOLS, WRITE_SYMBOLS, Symbol
+from navexec.hardware.plc.twin import PlcTwin, WheelErrors
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.kinematics import CALIBRATED_WHEEL_BASE, PLC_SCALING_FACTOR, arc_pose
 
 B = CALIBRATED_WHEEL_BASE
 SF = PLC_SCALING_FACTOR

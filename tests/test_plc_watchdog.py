@@ -15,10 +15,10 @@ import time
 
 import pytest
 
-from hardware.plc.ads_server import TwinAdsServer
-from hardware.plc.transport import AdsTransport
-from hardware.plc.twin import PlcTwin
-from nav_stack.errors import InputError
+from navexec.hardware.plc.ads_server import TwinAdsServer
+from navexec.hardware.plc.transport import AdsTransport
+from navexec.hardware.plc.twin import PlcTwin
+from navexec.nav_stack.errors import InputError
 
 US = 1_000_000  # microseconds per second
 LINE_US = 150_000  # the spec: zero within 150 ms of the last heartbeat edge

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from executive.runner import RunOptions, activity, prepare
+from navexec.executive.runner import RunOptions, activity, prepare
 
 
 def test_the_progress_line_shows_the_missions_running_leaf():

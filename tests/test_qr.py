@@ -15,17 +15,17 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-import executive.cli as cli
-from executive.commands.qr_cmd import make_code_sheet, png_resolution, png_with_resolution
-from hardware.camera.detector import QrDetector
-from hardware.sim.camera_twin import CameraTwin
-from hardware.sim.world import FloorCode
-from missions import path as mission_path
-from nav_stack.bounds import COORDINATE_LIMIT, HEADING_LIMIT
-from nav_stack.config import load_profile
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.qr import (
+import navexec.executive.cli as cli
+from navexec.executive.commands.qr_cmd import make_code_sheet, png_resolution, png_with_resolution
+from navexec.hardware.camera.detector import QrDetector
+from navexec.hardware.sim.camera_twin import CameraTwin
+from navexec.hardware.sim.world import FloorCode
+from navexec.missions import path as mission_path
+from navexec.nav_stack.bounds import COORDINATE_LIMIT, HEADING_LIMIT
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.qr import (
     FORMAT_WORDS,
     REASON_EMPTY,
     REASON_FIELD_COUNT,
@@ -61,7 +61,7 @@ DATA = Path(__file__).parent / "data" / "qr"
 @pytest.fixture(autouse=True)
 def only_qr_command(monkeypatch: pytest.MonkeyPatch) -> None:
     """Build the CLI with the qr command alone."""
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.qr_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.qr_cmd",))
 
 
 def square(u: float, v: float, side: float, theta: float = 0.0) -> np.ndarray:

@@ -6,11 +6,11 @@ import time
 
 import pytest
 
-from hardware.plc.link import PlcLink
-from hardware.plc.transport import TwinTransport
-from hardware.plc.twin import PlcTwin
-from nav_stack.clock import SimClock, WallClock
-from nav_stack.rate import RateLoop
+from navexec.hardware.plc.link import PlcLink
+from navexec.hardware.plc.transport import TwinTransport
+from navexec.hardware.plc.twin import PlcTwin
+from navexec.nav_stack.clock import SimClock, WallClock
+from navexec.nav_stack.rate import RateLoop
 
 
 class CostlyClock(SimClock):

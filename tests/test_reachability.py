@@ -1,13 +1,13 @@
-"""nav_stack.reachability: a certain answer to "can the body get there on this map"."""
+"""navexec.nav_stack.reachability: a certain answer to "can the body get there on this map"."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-from nav_stack.geometry import Pose2D
-from nav_stack.reachability import DiscReach, largest_inscribed_disc
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.reachability import DiscReach, largest_inscribed_disc
 
 RES = 0.05
 BOX = np.array([[0.2, 0.3], [0.2, -0.3], [-0.6, -0.3], [-0.6, 0.3]])  # 0.6 m wide
@@ -73,7 +73,7 @@ def test_a_two_cell_slot_closes_the_far_side_for_a_small_robot():
 
 def test_unknown_space_does_not_close_a_way():
     """Cells the map does not know (255) may be free: a way through them stays open."""
-    from nav_stack.costmap.grid import NO_INFORMATION
+    from navexec.nav_stack.costmap.grid import NO_INFORMATION
 
     cm = _wall_with_door(1.0)
     data = cm.data.copy()

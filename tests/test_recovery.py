@@ -13,17 +13,17 @@ import py_trees
 import pytest
 from py_trees.common import Access, Status
 
-from behaviours.blackboard import Goal, LegRecord, MissionState, PoseEstimate
-from behaviours.recovery_round_robin import RecoveryRoundRobin
-from behaviours.recovery_settle import SettleAfterMove
-from executive.mission import RecoveryPolicy
-from nav_stack import footprint as fpt
-from nav_stack.config import load_profile
-from nav_stack.costmap.layered import LocalCostmap, ObstacleParams
-from nav_stack.footprint_check import FootprintChecker
-from nav_stack.geometry import Pose2D
-from nav_stack.kinematics import arc_pose
-from nav_stack.recovery import (
+from navexec.behaviours.blackboard import Goal, LegRecord, MissionState, PoseEstimate
+from navexec.behaviours.recovery_round_robin import RecoveryRoundRobin
+from navexec.behaviours.recovery_settle import SettleAfterMove
+from navexec.executive.mission import RecoveryPolicy
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.costmap.layered import LocalCostmap, ObstacleParams
+from navexec.nav_stack.footprint_check import FootprintChecker
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.kinematics import arc_pose
+from navexec.nav_stack.recovery import (
     SETTLE_TIME,
     BackUp,
     ClosestReachable,
@@ -140,8 +140,8 @@ def test_wait_holds_still_for_its_time():
 
 
 def test_the_closest_reachable_point_is_in_the_robots_region_nearest_the_goal():
-    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-    from nav_stack.recovery.closest import closest_reachable
+    from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from navexec.nav_stack.recovery.closest import closest_reachable
 
     cm = Costmap2D.empty(6.0, 4.0, 0.05, origin=(0.0, 0.0))
     cm.data[:, 60:64] = LETHAL_OBSTACLE  # a wall at x = 3.0-3.2 m: the goal beyond it
@@ -156,8 +156,8 @@ def test_closest_reachable_drives_there_then_looks_round_within_its_own_time():
     """With a point to go to, it drives there (DWA calls it reached here at once),
     then turns in place; wheels that do not turn give the look up after
     closest_look_timeout (40 s), not after a plain spin's twice-the-time-plus-5 s (36.4 s)."""
-    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-    from nav_stack.recovery import RecoveryParams
+    from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from navexec.nav_stack.recovery import RecoveryParams
 
     LOOK_TIMEOUT = RecoveryParams().closest_look_timeout
 
@@ -244,9 +244,9 @@ def test_a_recovery_without_room_is_skipped_and_not_settled():
 
 
 def test_navexec_tree_shows_each_recovery_as_its_own_node():
-    import missions
-    from executive.mission import load_mission
-    from executive.tree import describe, describe_mission
+    from navexec import missions
+    from navexec.executive.mission import load_mission
+    from navexec.executive.tree import describe, describe_mission
 
     m = load_mission(missions.path("recoveries.yaml"))
     text = describe(describe_mission(m))
@@ -260,7 +260,7 @@ def drive_manoeuvre(start) -> tuple:
     the path on its centre line) from ``start``, integrating its commands as odometry
     at 10 Hz; returns the status, the poses driven (start first), the events and a
     footprint checker on the walls."""
-    from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+    from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
 
     footprint = fpt.from_params(PROFILE.nav.local_costmap)
     local = LocalCostmap.from_params(PROFILE.nav.local_costmap)
@@ -379,8 +379,8 @@ def test_the_manoeuvre_search_is_spread_over_ticks_with_the_robot_held_still(mon
     """No tick runs more than SEARCH_BATCHES batches of the search (the control loop
     keeps its period), the whole search is never run in one call, and the robot is
     commanded to stand still until the manoeuvre is found."""
-    import nav_stack.recovery.manoeuvre as manoeuvre
-    from nav_stack.manoeuvre import ManoeuvrePlanner
+    import navexec.nav_stack.recovery.manoeuvre as manoeuvre
+    from navexec.nav_stack.manoeuvre import ManoeuvrePlanner
 
     monkeypatch.setattr(manoeuvre, "SEARCH_BATCHES", 1)
     calls = []

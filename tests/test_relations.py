@@ -9,11 +9,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import executive.cli as cli
-from hardware.logs import read_log
-from nav_stack.errors import InputError
-from nav_stack.geometry import compose_arrays, inverse_arrays
-from nav_stack.slam.relations import (
+import navexec.executive.cli as cli
+from navexec.hardware.logs import read_log
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import compose_arrays, inverse_arrays
+from navexec.nav_stack.slam.relations import (
     Relations,
     match_stamps,
     read_relations,
@@ -28,7 +28,7 @@ RELATIONS = DATA / "fr079-first300.relations"
 
 @pytest.fixture(autouse=True)
 def only_map(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.map_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.map_cmd",))
 
 
 def run(args: list[object], capsys: pytest.CaptureFixture[str]) -> tuple[int, str, str]:

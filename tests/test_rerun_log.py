@@ -21,10 +21,10 @@ import rerun.blueprint as rrb
 from py_trees.common import Status
 from rerun.chunk import RrdReader
 
-from behaviours.blackboard import Goal, MissionState, PoseEstimate, SafetyState
-from behaviours.gather import CameraToBlackboard
-from executive.blueprint import make_blueprint, save_blueprint
-from executive.rerun_log import (
+from navexec.behaviours.blackboard import Goal, MissionState, PoseEstimate, SafetyState
+from navexec.behaviours.gather import CameraToBlackboard
+from navexec.executive.blueprint import make_blueprint, save_blueprint
+from navexec.executive.rerun_log import (
     CLEARANCE_CAP,
     SERIES,
     STATUS_COLOURS,
@@ -35,18 +35,18 @@ from executive.rerun_log import (
     tree_nodes,
     viewer_plan,
 )
-from hardware.camera.driver import Frame
-from hardware.plc.link import OdometrySample
-from hardware.sim.world import Person, World
-from nav_stack.clock import SimClock
-from nav_stack.costmap.grid import Costmap2D
-from nav_stack.dwa.planner import DWAResult
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.localisation import LocalisationQuality
-from nav_stack.maps import OccupancyGrid
-from nav_stack.qr import CameraModel, QrReading
-from nav_stack.scan import LaserScan
+from navexec.hardware.camera.driver import Frame
+from navexec.hardware.plc.link import OdometrySample
+from navexec.hardware.sim.world import Person, World
+from navexec.nav_stack.clock import SimClock
+from navexec.nav_stack.costmap.grid import Costmap2D
+from navexec.nav_stack.dwa.planner import DWAResult
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.localisation import LocalisationQuality
+from navexec.nav_stack.maps import OccupancyGrid
+from navexec.nav_stack.qr import CameraModel, QrReading
+from navexec.nav_stack.scan import LaserScan
 
 # --------------------------------------------------------------------------- reading back
 
@@ -244,7 +244,7 @@ def world() -> World:
 def recorded(tmp_path, world):
     """A 3 s run of the small tree; returns (rows by entity, the Run, the logger)."""
     run = Run(world)
-    warnings_logger = logging.getLogger("nav_stack.test_rerun")
+    warnings_logger = logging.getLogger("navexec.nav_stack.test_rerun")
     rec = RerunLogger(tmp_path / "small.rrd", world=world, costmap_period=1.0,
                       camera_fps=2.0, max_particles=1000, max_candidates=5)
     mission = MissionState(phase="localising", events=[(0.0, "mission started")])
@@ -565,7 +565,7 @@ def test_log_has_each_event_once_and_navexec_warnings(recorded):
     assert sum("goal from shown code" in t for t in texts) == 1
     assert sum("safe stop: lidar silent" in t for t in texts) == 1
     (hiccup,) = [r for r in rows["log"] if "lidar hiccup" in r["TextLog:text"][0]]
-    assert hiccup["TextLog:text"] == ["nav_stack.test_rerun: lidar hiccup"]
+    assert hiccup["TextLog:text"] == ["navexec.nav_stack.test_rerun: lidar hiccup"]
     # logged between ticks 5 and 6: it carries the time of the latest tick
     assert hiccup["TextLog:level"] == ["WARN"] and hiccup["tick"] == 5
     assert texts[-1] == "mission small: SUCCESS"
@@ -585,7 +585,7 @@ def test_blackboard_summary_and_blueprint(recorded, tmp_path):
 
 def test_finish_detaches_from_the_loggers(recorded):
     _, _, rec = recorded
-    for name in ("executive", "behaviours", "nav_stack", "hardware"):
+    for name in ("navexec", "navexec.executive", "navexec.nav_stack"):
         assert rec._handler not in logging.getLogger(name).handlers
 
 
@@ -638,7 +638,7 @@ def test_two_runs_in_one_process_do_not_mix(tmp_path, world):
 def real_run(tmp_path_factory):
     """10 s of the default mission in simulation (it reads its goal, then drives),
     recorded: (rows by entity, RunResult)."""
-    from executive.runner import RunOptions, run
+    from navexec.executive.runner import RunOptions, run
 
     rrd = tmp_path_factory.mktemp("real") / "run.rrd"
     result = run(RunOptions(max_sim_time=10.0, rrd=rrd, progress=False))
@@ -689,7 +689,7 @@ def test_a_short_real_run_records_the_frame_tree(real_run):
 
 @pytest.mark.slow
 def test_a_short_real_run_plots_velocity_clearance_and_spread(real_run):
-    from executive.runner import RunOptions, load_setup
+    from navexec.executive.runner import RunOptions, load_setup
 
     rows, result = real_run
     dwa = load_setup(RunOptions())[1].nav.dwa

@@ -22,24 +22,24 @@ import numpy as np
 import pytest
 from py_trees.common import Status
 
-import missions
-from behaviours.follow_path import FollowPath
-from behaviours.recovery import ClearCostmapRecovery
-from behaviours.recovery_round_robin import RecoveryRoundRobin
-from executive.mission import load_mission
-from executive.tree import describe_mission
-from nav_stack import footprint as fpt
-from nav_stack.amcl.filter import AmclFilter, AmclParams
-from nav_stack.config import load_config, load_profile, merge, parse_profile_text
-from nav_stack.controller.lineup import ControlStep
-from nav_stack.costmap.grid import FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.costmap.layered import GlobalCostmap, LocalCostmap
-from nav_stack.dwa.planner import COLLISION, OSCILLATION, SCORED, DWAPlanner
-from nav_stack.dwa.scenes import World
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import FREE, OCCUPIED, OccupancyGrid
-from nav_stack.planner.global_planner import GlobalPlanner
-from nav_stack.scan import LaserScan
+from navexec import missions
+from navexec.behaviours.follow_path import FollowPath
+from navexec.behaviours.recovery import ClearCostmapRecovery
+from navexec.behaviours.recovery_round_robin import RecoveryRoundRobin
+from navexec.executive.mission import load_mission
+from navexec.executive.tree import describe_mission
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.amcl.filter import AmclFilter, AmclParams
+from navexec.nav_stack.config import load_config, load_profile, merge, parse_profile_text
+from navexec.nav_stack.controller.lineup import ControlStep
+from navexec.nav_stack.costmap.grid import FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.costmap.layered import GlobalCostmap, LocalCostmap
+from navexec.nav_stack.dwa.planner import COLLISION, OSCILLATION, SCORED, DWAPlanner
+from navexec.nav_stack.dwa.scenes import World
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import FREE, OCCUPIED, OccupancyGrid
+from navexec.nav_stack.planner.global_planner import GlobalPlanner
+from navexec.nav_stack.scan import LaserScan
 
 REFERENCE = missions.path("robots", "reference.yaml")
 REF_PROFILE = load_profile(REFERENCE)

@@ -13,10 +13,10 @@ import re
 import numpy as np
 import pytest
 
-from executive import cli
-from nav_stack.config import parse_profile_text, ros
-from nav_stack.config.schema import asks_unsupported
-from nav_stack.errors import ConfigError
+from navexec.executive import cli
+from navexec.nav_stack.config import parse_profile_text, ros
+from navexec.nav_stack.config.schema import asks_unsupported
+from navexec.nav_stack.errors import ConfigError
 
 TABLES = {
     "costmap_common": ros.COSTMAP, "GlobalPlanner": ros.GLOBAL_PLANNER,
@@ -138,8 +138,8 @@ local_costmap:
 
 
 def test_an_empty_source_list_is_warned_about_and_the_layer_stays_empty():
-    from nav_stack.costmap.layered import LocalCostmap
-    from nav_stack.scan import LaserScan
+    from navexec.nav_stack.costmap.layered import LocalCostmap
+    from navexec.nav_stack.scan import LaserScan
 
     p = parse_profile_text("local_costmap: {observation_sources: '', static_map: false}\n")
     assert any("observation_sources: is empty" in w for w in p.warnings)

@@ -9,10 +9,10 @@ import numpy as np
 import py_trees
 import pytest
 
-from behaviours.blackboard import Goal
-from behaviours.compute_path import ComputePath
-from nav_stack.geometry import Pose2D
-from nav_stack.route import RouteKeeper, is_detour, rest_of_path
+from navexec.behaviours.blackboard import Goal
+from navexec.behaviours.compute_path import ComputePath
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.route import RouteKeeper, is_detour, rest_of_path
 
 WEST = np.column_stack([np.linspace(9.0, 0.0, 181), np.full(181, 5.0)])  # 9 m due west
 
@@ -118,7 +118,7 @@ def test_the_navigator_holds_still_until_the_servers_first_plan_then_follows_the
     """Plans come from the planner server's thread a while after the request (0.5 s
     here, simulated): no plan on the blackboard before the first one (the controller
     holds still); afterwards the newest path stays there while the next is made."""
-    from nav_stack.planner.server import PlannerServer
+    from navexec.nav_stack.planner.server import PlannerServer
 
     nav, planner, bb = _navigator()
     server = PlannerServer(planner, latency=0.5)
@@ -150,7 +150,7 @@ def test_max_planning_retries_fails_the_leg_after_that_many_failed_plans():
     nav, planner, bb = _navigator()
     nav.max_planning_retries = 2
     planner.make_plan = lambda cm, s, g: SimpleNamespace(found=False, reason="blocked")
-    from behaviours.base import mission_state
+    from navexec.behaviours.base import mission_state
 
     bb.now = 0.0
     nav.update()

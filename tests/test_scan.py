@@ -7,7 +7,7 @@ import math
 import numpy as np
 import pytest
 
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.scan import LaserScan
 
 
 def reference(r: np.ndarray, window: int, min_valid: int) -> np.ndarray:
@@ -51,7 +51,7 @@ def test_a_lone_outlier_goes_and_an_edge_keeps_its_range():
 def test_points_are_the_valid_returns_through_the_pose_bit_for_bit():
     """points() and points_in() (one compiled pass, cos/sin kept per scan) give what
     the numpy formula and Pose2D.transform_points give, and a filtered copy too."""
-    from nav_stack.geometry import Pose2D
+    from navexec.nav_stack.geometry import Pose2D
 
     rng = np.random.default_rng(7)
     n = 450

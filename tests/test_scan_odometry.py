@@ -7,10 +7,10 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.logs import read_log
-from nav_stack.geometry import Pose2D, compose_arrays, inverse_arrays
-from nav_stack.scan_odometry import ScanOdometryParams, checked_odometry
-from nav_stack.slam.noise import chain, relative_motions
+from navexec.hardware.logs import read_log
+from navexec.nav_stack.geometry import Pose2D, compose_arrays, inverse_arrays
+from navexec.nav_stack.scan_odometry import ScanOdometryParams, checked_odometry
+from navexec.nav_stack.slam.noise import chain, relative_motions
 
 DATA = Path(__file__).parent / "data"
 FR079 = DATA / "radish" / "freiburg-079-corrected-first300.log.gz"

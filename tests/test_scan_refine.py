@@ -7,12 +7,12 @@ import math
 import numpy as np
 import pytest
 
-import missions
-from hardware.lidar.assembler import REFERENCE_MOUNT
-from hardware.sim.lidar_twin import LidarTwin
-from hardware.sim.world import load_world
-from nav_stack.geometry import Pose2D
-from nav_stack.scan_refine import SignedDistanceField, refine_pose
+from navexec import missions
+from navexec.hardware.lidar.assembler import REFERENCE_MOUNT
+from navexec.hardware.sim.lidar_twin import LidarTwin
+from navexec.hardware.sim.world import load_world
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.scan_refine import SignedDistanceField, refine_pose
 
 WORLD = load_world(missions.path("worlds", "lab", "lab.yaml"))
 SDF = SignedDistanceField(WORLD.grid)

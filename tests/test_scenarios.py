@@ -14,11 +14,11 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import missions
-from executive.runner import RunOptions, run
-from hardware.sim.sim_robot import Disturbances
-from hardware.sim.world import FloorCode, load_world
-from nav_stack.geometry import Pose2D
+from navexec import missions
+from navexec.executive.runner import RunOptions, run
+from navexec.hardware.sim.sim_robot import Disturbances
+from navexec.hardware.sim.world import FloorCode, load_world
+from navexec.nav_stack.geometry import Pose2D
 
 pytestmark = pytest.mark.slow
 
@@ -277,7 +277,7 @@ WALLED_GOAL = (9.3, 2.55)
 
 def _walled_in_lab(half: float = 0.3):
     """The lab with an unmapped box on ``WALLED_GOAL``."""
-    from hardware.sim.world import rect_polygon
+    from navexec.hardware.sim.world import rect_polygon
 
     x, y = WALLED_GOAL
     world = load_world(missions.path("worlds", "lab", "lab.yaml"))
@@ -353,7 +353,7 @@ def test_closest_reachable_drives_up_to_the_unreachable_goal_then_gives_up(tmp_p
 
 
 def test_the_estimate_deals_the_runs_longest_first_and_never_beats_the_longest_run():
-    from executive.scenarios import RUN_OVERHEAD_S, estimate_wall_s
+    from navexec.executive.scenarios import RUN_OVERHEAD_S, estimate_wall_s
 
     each = RUN_OVERHEAD_S
     # the longest run bounds it, however many processes
@@ -367,7 +367,7 @@ def test_the_estimate_deals_the_runs_longest_first_and_never_beats_the_longest_r
 
 
 def test_the_matrix_estimate_counts_every_seed_and_is_said_as_a_rough_figure():
-    from executive.scenarios import RUN_OVERHEAD_S, Matrix, cells, format_estimate
+    from navexec.executive.scenarios import RUN_OVERHEAD_S, Matrix, cells, format_estimate
 
     quick = cells(quick=True)
     m = Matrix(quick, seeds=3, jobs=1)
@@ -379,7 +379,12 @@ def test_the_matrix_estimate_counts_every_seed_and_is_said_as_a_rough_figure():
 
 
 def test_an_empty_kernel_cache_adds_the_compile_time_and_says_so(tmp_path, monkeypatch):
-    from executive.scenarios import COMPILE_S, estimate_message, estimate_wall_s, format_estimate
+    from navexec.executive.scenarios import (
+        COMPILE_S,
+        estimate_message,
+        estimate_wall_s,
+        format_estimate,
+    )
 
     monkeypatch.setenv("NUMBA_CACHE_DIR", str(tmp_path))
     walls = [6.0, 3.0]

@@ -21,9 +21,9 @@ import numpy as np
 import pytest
 from scipy.ndimage import distance_transform_edt
 
-import missions
-from executive import cli, scenarios
-from executive.scenarios import (
+from navexec import missions
+from navexec.executive import cli, scenarios
+from navexec.executive.scenarios import (
     DISTURBANCES,
     MATRIX,
     MISSIONS,
@@ -34,8 +34,8 @@ from executive.scenarios import (
     shift_goal_codes,
     summarise_cell,
 )
-from hardware.sim.world import load_world
-from nav_stack.qr import CameraModel
+from navexec.hardware.sim.world import load_world
+from navexec.nav_stack.qr import CameraModel
 
 LAB = missions.path("worlds", "lab", "lab.yaml")
 
@@ -240,7 +240,7 @@ def test_a_terminated_matrix_stops_its_runs_too() -> None:
     """SIGTERM to ``navexec scenarios`` (a kill, a CI timeout) exits 130 and stops the
     worker processes under way: none is left running the mission to its end."""
     proc = subprocess.Popen(
-        [sys.executable, "-m", "executive.cli", "scenarios", "--only", "depot_patrol/none",
+        [sys.executable, "-m", "navexec.executive.cli", "scenarios", "--only", "depot_patrol/none",
          "--seeds", "2", "--jobs", "2"], start_new_session=True,
         stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     try:

@@ -15,13 +15,13 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import missions
-from executive.runner import RunOptions, run
-from hardware.plc.factory import twin_from_profile
-from nav_stack.config import load_config, load_profile, parse_profile_text
-from nav_stack.controller.lineup import LineUpController
-from nav_stack.dwa.planner import DWAPlanner
-from nav_stack.errors import ConfigError
+from navexec import missions
+from navexec.executive.runner import RunOptions, run
+from navexec.hardware.plc.factory import twin_from_profile
+from navexec.nav_stack.config import load_config, load_profile, parse_profile_text
+from navexec.nav_stack.controller.lineup import LineUpController
+from navexec.nav_stack.dwa.planner import DWAPlanner
+from navexec.nav_stack.errors import ConfigError
 
 BURGER = missions.path("robots", "turtlebot3_burger.yaml")
 TB3 = missions.path("robots", "turtlebot3_burger")
@@ -141,7 +141,7 @@ def _first_legs(tmp_path: Path, legs: int) -> Path:
 def test_sim_all_copies_the_profile_with_its_ros_files_still_found(tmp_path, burger):
     """``navexec sim all`` writes the profile elsewhere (its devices pointed at the
     twins); the ROS files it lists must still be the Burger's."""
-    from executive.commands.sim_all_cmd import write_profile
+    from navexec.executive.commands.sim_all_cmd import write_profile
 
     out = tmp_path / "elsewhere" / "robot.yaml"
     out.parent.mkdir()

@@ -1,4 +1,4 @@
-"""nav_stack.slam: matching, pose graph, log-odds grid, noise, RPE, cleaning, trajectories,
+"""navexec.nav_stack.slam: matching, pose graph, log-odds grid, noise, RPE, cleaning, trajectories,
 and the whole SLAM on a trimmed Radish log."""
 
 from __future__ import annotations
@@ -9,20 +9,20 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-from hardware.logs import read_log
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D, compose_arrays
-from nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from nav_stack.scan import LaserScan
-from nav_stack.slam.clean import erase_polygons, read_polygons, remove_specks
-from nav_stack.slam.evaluate import absolute_errors, pairs_at, relative_errors
-from nav_stack.slam.field import build_match_grid
-from nav_stack.slam.grid import GridParams, build_log_odds
-from nav_stack.slam.mapper import SlamParams, run_slam
-from nav_stack.slam.matcher import MatchParams, _Search, match_scan, voxel_filter
-from nav_stack.slam.noise import OdometryNoise, chain, noisy_odometry, relative_motions
-from nav_stack.slam.posegraph import PoseGraph, _errors, relative_pose
-from nav_stack.slam.trajectory import associate, read_trajectory, write_trajectory
+from navexec.hardware.logs import read_log
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D, compose_arrays
+from navexec.nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
+from navexec.nav_stack.slam.clean import erase_polygons, read_polygons, remove_specks
+from navexec.nav_stack.slam.evaluate import absolute_errors, pairs_at, relative_errors
+from navexec.nav_stack.slam.field import build_match_grid
+from navexec.nav_stack.slam.grid import GridParams, build_log_odds
+from navexec.nav_stack.slam.mapper import SlamParams, run_slam
+from navexec.nav_stack.slam.matcher import MatchParams, _Search, match_scan, voxel_filter
+from navexec.nav_stack.slam.noise import OdometryNoise, chain, noisy_odometry, relative_motions
+from navexec.nav_stack.slam.posegraph import PoseGraph, _errors, relative_pose
+from navexec.nav_stack.slam.trajectory import associate, read_trajectory, write_trajectory
 
 RADISH = Path(__file__).parent / "data" / "radish"
 INTEL = RADISH / "intel-corrected-first150.log.gz"

@@ -14,22 +14,22 @@ import inspect
 import numpy as np
 import pytest
 
-import missions
-from behaviours.command import CollisionMonitor
-from behaviours.compute_path import ComputePath
-from behaviours.follow_path import FollowPath
-from behaviours.recovery import ClosestReachableRecovery, ManoeuvreRecovery
-from behaviours.recovery_settle import SettleAfterMove
-from behaviours.watch import GuardLimits, SafeStop
-from executive.mission import load_mission
-from executive.tree import describe_mission
-from nav_stack.collision_monitor import CollisionRules
-from nav_stack.config import load_config
-from nav_stack.config.tuning import NAVEXEC
-from nav_stack.controller.lineup import LineUpController, LineUpParams
-from nav_stack.recovery import RecoveryParams
-from nav_stack.route import RouteKeeper
-from nav_stack.unmapped import WaitParams
+from navexec import missions
+from navexec.behaviours.command import CollisionMonitor
+from navexec.behaviours.compute_path import ComputePath
+from navexec.behaviours.follow_path import FollowPath
+from navexec.behaviours.recovery import ClosestReachableRecovery, ManoeuvreRecovery
+from navexec.behaviours.recovery_settle import SettleAfterMove
+from navexec.behaviours.watch import GuardLimits, SafeStop
+from navexec.executive.mission import load_mission
+from navexec.executive.tree import describe_mission
+from navexec.nav_stack.collision_monitor import CollisionRules
+from navexec.nav_stack.config import load_config
+from navexec.nav_stack.config.tuning import NAVEXEC
+from navexec.nav_stack.controller.lineup import LineUpController, LineUpParams
+from navexec.nav_stack.recovery import RecoveryParams
+from navexec.nav_stack.route import RouteKeeper
+from navexec.nav_stack.unmapped import WaitParams
 
 REFERENCE = missions.path("robots", "reference.yaml")
 ROUTE_FIELDS = {"patience": "patience", "detour_ratio": "ratio", "detour_margin": "margin"}
@@ -110,8 +110,8 @@ def test_each_parameter_reaches_the_tree(tmp_path, group, key, param):
 def test_each_localiser_parameter_reaches_the_localiser(tmp_path, group, key, param):
     import numpy as np
 
-    from nav_stack.localisation import Localiser
-    from nav_stack.maps import OccupancyGrid
+    from navexec.nav_stack.localisation import Localiser
+    from navexec.nav_stack.maps import OccupancyGrid
 
     grid = OccupancyGrid(np.zeros((20, 20), np.int8), 0.1)
 
@@ -136,7 +136,7 @@ def test_the_modules_defaults_are_the_tables():
     assert defaults(LineUpParams) == table("line_up")
     assert defaults(RecoveryParams) == table("recovery")
     assert defaults(GuardLimits) == table("guards")
-    from nav_stack.localisation import LocaliserParams
+    from navexec.nav_stack.localisation import LocaliserParams
 
     loc = defaults(LocaliserParams)
     assert {k: loc[k] for k in table("localiser")} == table("localiser")
@@ -167,7 +167,7 @@ SMALL = np.array([[0.2, 0.2], [-0.2, 0.2], [-0.2, -0.2], [0.2, -0.2]])  # a 0.4 
 
 
 def test_a_passage_is_tight_relative_to_the_body_not_to_a_width(tmp_path):
-    from nav_stack.dwa.scenes import corridor_world
+    from navexec.nav_stack.dwa.scenes import corridor_world
 
     reference = np.asarray(load_config([REFERENCE]).footprint)
     corridor = corridor_world(width=1.2, length=6.0, resolution=0.05).local_costmap(

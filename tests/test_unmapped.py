@@ -11,11 +11,11 @@ import pytest
 from py_trees.common import Status
 from test_follow_path import GOAL, _setup
 
-from behaviours.blackboard import PlanRecord
-from nav_stack.controller.lineup import ControlStep
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.geometry import Pose2D
-from nav_stack.unmapped import UnmappedWatch, WaitParams
+from navexec.behaviours.blackboard import PlanRecord
+from navexec.nav_stack.controller.lineup import ControlStep
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.unmapped import UnmappedWatch, WaitParams
 
 BOX = np.array([[0.3, 0.2], [-0.3, 0.2], [-0.3, -0.2], [0.3, -0.2]])
 
@@ -180,8 +180,8 @@ def test_a_person_the_plan_goes_round_with_room_is_no_reason_to_wait():
 
 
 def test_keep_out_marks_the_gap_lethal_and_the_inscribed_ring_beyond():
-    from nav_stack.costmap.grid import FREE_SPACE, INSCRIBED_INFLATED_OBSTACLE
-    from nav_stack.unmapped import keep_out
+    from navexec.nav_stack.costmap.grid import FREE_SPACE, INSCRIBED_INFLATED_OBSTACLE
+    from navexec.nav_stack.unmapped import keep_out
 
     cm = Costmap2D.empty(80, 80, 0.05)
     pts = np.array([[2.0, 2.0], [1.0, 1.0]])
@@ -198,9 +198,9 @@ def test_a_plan_made_round_a_person_keeps_the_gap_a_plain_one_does_not():
     """global_planner's cost is capped below lethal, so on the inflated costmap the
     plan passes a person's scan points at the inscribed radius; on keep_out's copy it
     keeps pass_gap more (the Burger's inflation and planner defaults)."""
-    from nav_stack.costmap.layers import inflate
-    from nav_stack.planner.global_planner import GlobalPlanner, PlannerParams
-    from nav_stack.unmapped import keep_out
+    from navexec.nav_stack.costmap.layers import inflate
+    from navexec.nav_stack.planner.global_planner import GlobalPlanner, PlannerParams
+    from navexec.nav_stack.unmapped import keep_out
 
     res, inscribed, gap = 0.05, 0.105, 0.1
     data = np.zeros((40, 160), np.uint8)
@@ -244,8 +244,8 @@ class _RoomPlanner:
 def test_with_no_way_round_with_room_the_plan_is_made_as_it_is_at_once():
     import py_trees
 
-    from behaviours.blackboard import Goal
-    from behaviours.compute_path import ComputePath
+    from navexec.behaviours.blackboard import Goal
+    from navexec.behaviours.compute_path import ComputePath
 
     py_trees.blackboard.Blackboard.clear()
     cm = _map()

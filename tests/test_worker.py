@@ -8,11 +8,11 @@ import time
 import numpy as np
 import pytest
 
-from nav_stack.costmap.grid import Costmap2D
-from nav_stack.geometry import Pose2D
-from nav_stack.planner.global_planner import GlobalPlanner, PlannerParams
-from nav_stack.planner.server import PlannerServer, SyncPlanner, as_server
-from nav_stack.worker import Worker, settle_due
+from navexec.nav_stack.costmap.grid import Costmap2D
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.planner.global_planner import GlobalPlanner, PlannerParams
+from navexec.nav_stack.planner.server import PlannerServer, SyncPlanner, as_server
+from navexec.nav_stack.worker import Worker, settle_due
 
 
 def wait_result(w: Worker, now: float, timeout: float = 5.0):

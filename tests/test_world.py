@@ -15,10 +15,10 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from scipy.ndimage import distance_transform_edt
 
-import executive.cli as cli
-import missions
-from hardware.sim import lab_world
-from hardware.sim.world import (
+import navexec.executive.cli as cli
+from navexec import missions
+from navexec.hardware.sim import lab_world
+from navexec.hardware.sim.world import (
     FloorCode,
     Person,
     World,
@@ -29,10 +29,10 @@ from hardware.sim.world import (
     rasterise_polygons,
     rect_polygon,
 )
-from nav_stack.config import load_profile
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OCCUPIED, OccupancyGrid, load_map, read_map_yaml
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OCCUPIED, OccupancyGrid, load_map, read_map_yaml
 
 LAB = missions.path("worlds", "lab", "lab.yaml")
 DEPOT = missions.path("worlds", "depot", "depot_world.yaml")
@@ -623,11 +623,12 @@ def test_depot_world_loads_with_its_start_in_free_space() -> None:
 
 @pytest.fixture
 def sim_only(monkeypatch: pytest.MonkeyPatch) -> None:
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.sim_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.sim_cmd",))
 
 
 def test_sim_camera_saves_frames(sim_only, tmp_path: Path, capsys) -> None:
-    pytest.importorskip("hardware.sim.camera_twin", reason="the camera twin is not written yet")
+    pytest.importorskip("navexec.hardware.sim.camera_twin",
+                        reason="the camera twin is not written yet")
     out = tmp_path / "frames"
     rc = cli.main(["sim", "camera", "--world", str(LAB), "--out", str(out), "--count", "2"])
     text = capsys.readouterr().out
@@ -660,7 +661,7 @@ def test_sim_without_a_twin_prints_help_and_exits_2(sim_only, capsys) -> None:
 @pytest.mark.parametrize("mode, path", [("pingpong", [[0.0, 0.0], [4.0, 0.0]]),
                                         ("loop", [[0.0, 0.0], [4.0, 0.0], [4.0, 3.0]])])
 def test_a_person_turned_back_walks_the_other_way_from_where_they_are(mode, path) -> None:
-    from hardware.sim.world import Person
+    from navexec.hardware.sim.world import Person
 
     p = Person("x", 0.25, 1.0, np.array(path), mode, start_delay=1.0)
     t = 10.3
@@ -677,8 +678,8 @@ def test_sim_robot_casts_each_plc_cycle_from_its_own_pose():
     the PLC cycle that sent it, with the people as they were then: the bytes and the
     stamps fed to the driver are those of casting cycle by cycle, while a person waits
     for the robot too."""
-    from hardware.sim.sim_robot import SimRobot
-    from hardware.sim.world import Person, load_world
+    from navexec.hardware.sim.sim_robot import SimRobot
+    from navexec.hardware.sim.world import Person, load_world
 
     world = load_world(LAB)
     # a person walking at the robot, who will stop and wait for it
@@ -718,8 +719,8 @@ def test_people_far_from_the_robot_skip_the_yield_test_without_changing_anything
     """The simulator looks at people far from the robot again only when they could have
     come within reach: walkers that wait for the robot do so exactly as when every
     person is tested every PLC cycle."""
-    from hardware.sim.sim_robot import SimRobot
-    from hardware.sim.world import Person, load_world
+    from navexec.hardware.sim.sim_robot import SimRobot
+    from navexec.hardware.sim.world import Person, load_world
 
     start = load_world(LAB).robot_start
     walkers = [Person("dan", 0.25, 0.8, ((start.x + 4.0, start.y), (start.x - 3.0, start.y))),
@@ -751,9 +752,9 @@ def test_a_person_the_robot_blocks_at_the_end_of_their_line_steps_aside_and_come
     """A person at the end of their line with the robot across it cannot turn back
     (that leads into the robot again): they step a metre square to the robot's heading,
     stand there, come back and go on with their walk, never touching the robot."""
-    from hardware.sim import step_aside
-    from hardware.sim.sim_robot import SimRobot
-    from hardware.sim.world import Person, load_world, signed_distance_to_polygon
+    from navexec.hardware.sim import step_aside
+    from navexec.hardware.sim.sim_robot import SimRobot
+    from navexec.hardware.sim.world import Person, load_world, signed_distance_to_polygon
 
     world = load_world(LAB)
     start = world.robot_start
@@ -783,8 +784,8 @@ def test_a_person_the_robot_blocks_at_the_end_of_their_line_steps_aside_and_come
 def test_the_way_home_from_a_second_step_aside_runs_back_the_way_the_person_came():
     """Stepping aside again on the way out or on the way home: the new leg starts where
     they stand, and the way home runs back through there along the floor walked."""
-    from hardware.sim import step_aside
-    from hardware.sim.world import Person
+    from navexec.hardware.sim import step_aside
+    from navexec.hardware.sim.world import Person
 
     walk = Person("gus", 0.25, 0.5, ((0.0, 0.0), (4.0, 0.0)))
     out, aside = step_aside.leave(walk, 2.0, (1.0, 1.0))  # at (1, 0) at t = 2: out to (1, 1)
@@ -810,9 +811,9 @@ def test_a_person_the_robot_comes_up_to_while_they_step_aside_steps_aside_again(
     up to them) does not wait there for good: after ``TURN_BACK_AFTER`` s they step
     aside again, away from the robot, come home the way they went and walk on, never
     touching it."""
-    from hardware.sim import step_aside
-    from hardware.sim.sim_robot import SimRobot
-    from hardware.sim.world import Person, load_world, signed_distance_to_polygon
+    from navexec.hardware.sim import step_aside
+    from navexec.hardware.sim.sim_robot import SimRobot
+    from navexec.hardware.sim.world import Person, load_world, signed_distance_to_polygon
 
     world = load_world(LAB)
     start = world.robot_start
@@ -839,8 +840,8 @@ def test_a_person_the_robot_comes_up_to_while_they_step_aside_steps_aside_again(
 
 def _walk_at_robot(firm: bool, seconds: float, blockers=None, person=None, firm_names=None):
     """A person walking straight at the robot's nose, the robot standing still."""
-    from hardware.sim.sim_robot import Disturbances, SimRobot
-    from hardware.sim.world import Person, load_world
+    from navexec.hardware.sim.sim_robot import Disturbances, SimRobot
+    from navexec.hardware.sim.world import Person, load_world
 
     world = load_world(LAB)
     start = world.robot_start
@@ -861,7 +862,7 @@ def _walk_at_robot(firm: bool, seconds: float, blockers=None, person=None, firm_
 
 
 def _gaps(robot, start, seen):
-    from hardware.sim.world import signed_distance_to_polygon
+    from navexec.hardware.sim.world import signed_distance_to_polygon
 
     body = start.transform_points(robot.footprint)
     return np.array([signed_distance_to_polygon(xy[None, :], body)[0] - 0.25 for _, xy in seen])
@@ -871,7 +872,7 @@ def test_firm_people_walk_up_to_the_robot_and_stand_there_instead_of_giving_way(
     """A firm person keeps walking until a hand's breadth from the body (polite ones keep
     a quarter metre and turn back within seconds), never touches it, and after standing
     FIRM.turn_back_after s in front of a robot that does not move goes back."""
-    from hardware.sim.sim_robot import FIRM, POLITE
+    from navexec.hardware.sim.sim_robot import FIRM, POLITE
 
     robot, start, seen = _walk_at_robot(True, FIRM.turn_back_after + 12.0)
     gaps = _gaps(robot, start, seen)
@@ -894,7 +895,7 @@ def test_a_blocker_stands_until_the_robot_comes_near_then_holds_and_walks_on():
     """A blocker (a person chatting in a doorway) stands at their first point however
     long the robot is away; once the robot is near they stand ``hold`` s more and walk
     their path once."""
-    from hardware.sim.world import Person, load_world
+    from navexec.hardware.sim.world import Person, load_world
 
     start = load_world(LAB).robot_start
     a, b = start.transform_points(np.array([[1.6, 0.0], [1.6, 3.0]]))
@@ -915,7 +916,7 @@ def test_a_blocker_stands_until_the_robot_comes_near_then_holds_and_walks_on():
 
 
 def test_a_person_walking_once_stays_at_the_end_and_turns_back_the_way_they_came():
-    from hardware.sim.world import Person
+    from navexec.hardware.sim.world import Person
 
     p = Person("lu", 0.25, 1.0, ((0.0, 0.0), (2.0, 0.0), (2.0, 2.0)), mode="once")
     assert np.allclose(p.positions_at([1.0, 3.0, 10.0]), [[1.0, 0.0], [2.0, 1.0], [2.0, 2.0]])
@@ -926,7 +927,7 @@ def test_a_person_walking_once_stays_at_the_end_and_turns_back_the_way_they_came
 
 
 def test_a_person_who_leaves_is_gone_for_the_lidar_and_for_collisions() -> None:
-    from hardware.sim.raycast import WorldCaster
+    from navexec.hardware.sim.raycast import WorldCaster
 
     p = Person("ed", 0.25, 1.0, ((2.0, 5.0), (6.0, 5.0)), mode="leave", start_delay=1.0)
     assert np.allclose(p.positions_at([0.0, 3.0, 5.0]), [[2.0, 5.0], [4.0, 5.0], [6.0, 5.0]])
@@ -963,7 +964,7 @@ def test_a_person_shows_the_codes_again_to_a_robot_that_took_none() -> None:
     """A robot standing still through the whole showing (slow to start: the real
     drivers on a busy computer) gets the shown codes again; one that drives off after
     a code gets no repeat."""
-    from hardware.sim.sim_robot import Disturbances, SimRobot
+    from navexec.hardware.sim.sim_robot import Disturbances, SimRobot
 
     world = load_world(LAB)
     profile = load_profile(missions.path("robots", "reference.yaml"))
@@ -983,7 +984,7 @@ def test_a_person_shows_the_codes_again_to_a_robot_that_took_none() -> None:
 
 
 def test_a_robot_that_drives_off_after_the_code_is_shown_it_no_more() -> None:
-    from hardware.sim.sim_robot import Disturbances, SimRobot
+    from navexec.hardware.sim.sim_robot import Disturbances, SimRobot
 
     world = load_world(LAB)
     profile = load_profile(missions.path("robots", "reference.yaml"))

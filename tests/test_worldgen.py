@@ -17,14 +17,14 @@ import numpy as np
 import pytest
 from scipy import ndimage
 
-import missions
-from executive.mission import load_mission, use_problems
-from hardware.sim import worldgen
-from hardware.sim.world import blocked_cells, load_world
-from nav_stack.errors import InputError, MapError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import load_map, read_png
-from nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
+from navexec import missions
+from navexec.executive.mission import load_mission, use_problems
+from navexec.hardware.sim import worldgen
+from navexec.hardware.sim.world import blocked_cells, load_world
+from navexec.nav_stack.errors import InputError, MapError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import load_map, read_png
+from navexec.nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
 
 SEEDS = (0, 1, 2)
 CASES = list(itertools.product(worldgen.KINDS, SEEDS))
@@ -362,7 +362,7 @@ def test_from_map_can_write_the_map_as_png(tmp_path):
 def _hall_with_windows(tmp_path: Path) -> Path:
     """A 30 x 12 m hall: walls on the map round its west 22 m, windows round the rest
     (no wall on the map: the unknown the lidar saw through, as in freiburg-101)."""
-    from nav_stack.maps import OCCUPIED, UNKNOWN, OccupancyGrid, save_map
+    from navexec.nav_stack.maps import OCCUPIED, UNKNOWN, OccupancyGrid, save_map
 
     res, m = 0.05, 10
     w, h = round(30 / res), round(12 / res)
@@ -376,7 +376,7 @@ def test_from_map_keeps_the_tour_where_the_lidar_sees_the_map(tmp_path):
     """Beams that end on unknown cells (solid for the simulator, no wall in AMCL's map)
     are not explained; poses and routes there stop the robot (localisation not
     confident), so the tour stays where most beams end on mapped walls."""
-    from hardware.sim.world import BLOCKING_VALUE
+    from navexec.hardware.sim.world import BLOCKING_VALUE
 
     src = _hall_with_windows(tmp_path)
     grid = load_map(src)
@@ -396,7 +396,7 @@ def test_from_map_keeps_the_tour_where_the_lidar_sees_the_map(tmp_path):
 
 
 def test_from_map_says_when_the_lidar_sees_too_little_anywhere(tmp_path):
-    from nav_stack.maps import UNKNOWN, OccupancyGrid, save_map
+    from navexec.nav_stack.maps import UNKNOWN, OccupancyGrid, save_map
 
     data = np.full((260, 460), UNKNOWN, np.int8)
     data[10:250, 10:450] = 0  # a 22 x 12 m hall seen only through windows
@@ -425,14 +425,14 @@ def test_from_map_of_a_broken_map(tmp_path):
 @pytest.fixture
 def cli():
     """``executive.cli.main`` (the world command is one of its sub-commands)."""
-    import executive.cli as cli_mod
+    import navexec.executive.cli as cli_mod
 
-    assert "executive.commands.world_cmd" in cli_mod.COMMAND_MODULES
+    assert "navexec.executive.commands.world_cmd" in cli_mod.COMMAND_MODULES
     return cli_mod.main
 
 
 def test_command_constants_match_the_generator():
-    from executive.commands import world_cmd
+    from navexec.executive.commands import world_cmd
 
     assert world_cmd.KINDS == worldgen.KINDS
     assert world_cmd.CORRIDOR_WIDTH == worldgen.CORRIDOR_WIDTH
@@ -528,7 +528,7 @@ def test_shipped_files_are_not_overwritten_without_force(cli, tmp_path, capsys):
 
 @pytest.mark.slow
 def test_generated_office_tour_runs_through_the_executive(tmp_path):
-    from executive.runner import RunOptions, run
+    from navexec.executive.runner import RunOptions, run
 
     g = worldgen.generate("office", SLOW_OFFICE_SEED, tmp_path)
     result = run(RunOptions(mission=g.mission, seed=0, progress=False))

@@ -9,11 +9,11 @@ from collections import Counter
 import numpy as np
 import pytest
 
-import missions
-from executive import cli, zoo
-from hardware.sim import worldgen
-from hardware.sim.world import load_world
-from nav_stack.config import load_profile
+from navexec import missions
+from navexec.executive import cli, zoo
+from navexec.hardware.sim import worldgen
+from navexec.hardware.sim.world import load_world
+from navexec.nav_stack.config import load_profile
 
 
 def test_fifty_report_seeds_cover_every_kind_robot_and_people_and_never_the_tune_range():
@@ -54,8 +54,8 @@ def test_a_narrowed_door_closes_off_the_goal_behind_it_for_that_robot(robot, tmp
     assert (narrowed.grid.data != gw_world.grid.data).sum() > 0
     gap = zoo.door_gap(fp, narrowed.resolution)
     assert gap < np.ptp(fp[:, 1]) and gap < np.ptp(fp[:, 0])  # narrower than the body
-    from nav_stack.costmap.grid import Costmap2D
-    from nav_stack.reachability import DiscReach
+    from navexec.nav_stack.costmap.grid import Costmap2D
+    from navexec.nav_stack.reachability import DiscReach
 
     reach = DiscReach(Costmap2D(np.where(narrowed.grid.data == 100, 254, 0).astype(np.uint8),
                                 narrowed.resolution, narrowed.grid.origin[:2], "map"), fp)
@@ -155,8 +155,8 @@ def test_the_doorway_blocker_steps_out_and_leaves_along_the_hall_clear_of_walls(
 
 def _corridor(width: float):
     """A 12 m corridor ``width`` wide along x, a person pacing its centre line."""
-    from hardware.sim.world import Person, World
-    from nav_stack.maps import OCCUPIED, OccupancyGrid
+    from navexec.hardware.sim.world import Person, World
+    from navexec.nav_stack.maps import OCCUPIED, OccupancyGrid
 
     res = 0.05
     data = np.full((round((width + 0.2) / res), round(12.0 / res)), 0, dtype=np.int8)

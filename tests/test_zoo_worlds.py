@@ -19,12 +19,12 @@ from pathlib import Path
 import numpy as np
 import pytest
 
-import missions
-from executive.mission import load_mission, use_problems
-from hardware.sim import worldgen
-from hardware.sim.world import load_world
-from nav_stack.maps import load_map, read_map_yaml, read_png
-from nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
+from navexec import missions
+from navexec.executive.mission import load_mission, use_problems
+from navexec.hardware.sim import worldgen
+from navexec.hardware.sim.world import load_world
+from navexec.nav_stack.maps import load_map, read_map_yaml, read_png
+from navexec.nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
 
 ZOO = missions.path("worlds", "zoo")
 NAMES = ("aces", "fhw", "csail", "freiburg-079", "freiburg-101")
@@ -102,9 +102,10 @@ def test_shipped_files_are_small(name):
 
 
 def test_zoo_files_are_package_data():
-    """Every shipped file matches a package-data glob of ``missions`` (pyproject.toml)."""
+    """Every shipped file matches a package-data glob of ``navexec.missions``
+    (pyproject.toml)."""
     conf = tomllib.loads((REPO / "pyproject.toml").read_text(encoding="utf-8"))
-    globs = conf["tool"]["setuptools"]["package-data"]["missions"]
+    globs = conf["tool"]["setuptools"]["package-data"]["navexec.missions"]
     for name in NAMES:
         for p in files(name).values():
             rel = p.relative_to(missions.ROOT).as_posix()
@@ -131,7 +132,7 @@ def test_readme_records_the_commands(name):
 def test_a_world_is_made_again_byte_for_byte(tmp_path, monkeypatch):
     """``navexec world from-map`` as the README records it, on the map ``map build``
     made (the shipped copy, under the name it had), gives the shipped bytes."""
-    import executive.cli as cli
+    import navexec.executive.cli as cli
 
     f = files(REMADE)
     build, make = readme_commands(REMADE)
@@ -144,7 +145,7 @@ def test_a_world_is_made_again_byte_for_byte(tmp_path, monkeypatch):
     out = tmp_path / "out"
     args = [str(src) if a == str(built) else a for a in make[1:]]
     args[args.index("--out") + 1] = str(out)
-    monkeypatch.setattr(cli, "COMMAND_MODULES", ("executive.commands.world_cmd",))
+    monkeypatch.setattr(cli, "COMMAND_MODULES", ("navexec.executive.commands.world_cmd",))
     assert cli.main(args) == 0
     for key, p in f.items():
         assert (out / p.name).read_bytes() == p.read_bytes(), key

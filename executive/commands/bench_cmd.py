@@ -5,9 +5,9 @@ from __future__ import annotations
 import argparse
 import sys
 
-from executive import bench
-from nav_stack.errors import InputError
-from nav_stack.outputs import check_output_path, write_atomic
+from navexec.executive import bench
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.outputs import check_output_path, write_atomic
 
 
 def register(sub: argparse._SubParsersAction) -> None:

@@ -15,8 +15,8 @@ import json
 import math
 from typing import Any
 
-from nav_stack.calibration import CalibrationResult, angular_calibration, linear_calibration
-from nav_stack.kinematics import INCREMENTS_PER_REV, diameter_from_scaling_factor
+from navexec.nav_stack.calibration import CalibrationResult, angular_calibration, linear_calibration
+from navexec.nav_stack.kinematics import INCREMENTS_PER_REV, diameter_from_scaling_factor
 
 EXIT_OK = 0
 

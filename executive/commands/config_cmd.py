@@ -24,8 +24,8 @@ from collections.abc import Iterator
 from contextlib import contextmanager
 from typing import Any
 
-from nav_stack.config import ROS_SECTIONS, load_config
-from nav_stack.errors import ConfigError
+from navexec.nav_stack.config import ROS_SECTIONS, load_config
+from navexec.nav_stack.errors import ConfigError
 
 EXIT_OK = 0
 EXIT_BAD_INPUT = 2
@@ -34,7 +34,7 @@ EXIT_BAD_INPUT = 2
 @contextmanager
 def _own_warnings() -> Iterator[None]:
     """Keep the loader's log quiet: this command prints the warnings itself."""
-    logger = logging.getLogger("nav_stack.config")
+    logger = logging.getLogger("navexec.nav_stack.config")
     old = logger.disabled
     logger.disabled = True
     try:
@@ -93,9 +93,9 @@ def _run_check(args: argparse.Namespace) -> int:
 def parameter_rows(section: str | None = None) -> list[tuple[str, str, str, str]]:
     """``(name, default, meaning, support)`` of every parameter, or of one section's
     (a ROS section, ``navexec`` or ``navexec.<group>``); support is empty when it acts."""
-    from nav_stack.config import ros
-    from nav_stack.config.schema import ANY, Group
-    from nav_stack.config.tuning import NAVEXEC
+    from navexec.nav_stack.config import ros
+    from navexec.nav_stack.config.schema import ANY, Group
+    from navexec.nav_stack.config.tuning import NAVEXEC
 
     tables: dict[str, Any] = {
         "costmap": ros.COSTMAP, "static_layer": ros.STATIC_LAYER,

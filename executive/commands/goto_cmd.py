@@ -14,8 +14,8 @@ import argparse
 import tempfile
 from pathlib import Path
 
-from executive.commands.run_cmd import add_run_options, run_mission
-from nav_stack.errors import InputError
+from navexec.executive.commands.run_cmd import add_run_options, run_mission
+from navexec.nav_stack.errors import InputError
 
 #: The localisation step's timeout (s): as the reference mission's.
 LOCALISE_TIMEOUT = 60.0
@@ -65,7 +65,7 @@ def goto_mission(x: float, y: float, th: float, frame: str = "map", timeout: flo
 
 
 def _goto(args: argparse.Namespace) -> int:
-    import missions
+    from navexec import missions
 
     # the simulator's default world; on the robot the map must be named (--world)
     world = None if args.world or args.hardware else missions.path("worlds", "lab", "lab.yaml")

@@ -24,9 +24,9 @@ from collections.abc import Iterator
 from pathlib import Path
 from typing import IO, Any
 
-from executive.profile_args import add_robot_argument, deprecated_alias, load_robot
-from nav_stack.errors import InputError
-from nav_stack.inputs import open_input
+from navexec.executive.profile_args import add_robot_argument, deprecated_alias, load_robot
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.inputs import open_input
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -88,7 +88,7 @@ def _chunks(stream: IO[bytes]) -> Iterator[bytes]:
 
 def decode_stream(stream: IO[bytes], out: IO[str]) -> dict[str, int]:
     """Write one JSON line per valid packet of ``stream`` to ``out``; the counters."""
-    from hardware.lidar.ld06 import Ld06Parser
+    from navexec.hardware.lidar.ld06 import Ld06Parser
 
     parser = Ld06Parser()
     for chunk in _chunks(stream):
@@ -137,8 +137,8 @@ def _format_line(d: dict[str, Any]) -> str:
 
 
 def _run_scan(args: argparse.Namespace) -> int:
-    from hardware.lidar.serial_reader import SerialLidarReader
-    from nav_stack.clock import WallClock
+    from navexec.hardware.lidar.serial_reader import SerialLidarReader
+    from navexec.nav_stack.clock import WallClock
 
     # --count and --timeout are range-checked as parsed (cli.FLAG_RANGES)
     profile = load_robot(args)

@@ -46,15 +46,15 @@ from typing import Any
 
 import numpy as np
 
-from executive.commands.map_cmd import (
+from navexec.executive.commands.map_cmd import (
     add_log_arguments,
     noisy_from_truth,
     read_recording,
     write_log_trajectory,
 )
-from executive.profile_args import add_robot_argument, load_robot
-from nav_stack.errors import InputError
-from nav_stack.outputs import check_output_path
+from navexec.executive.profile_args import add_robot_argument, load_robot
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.outputs import check_output_path
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -78,9 +78,9 @@ def replay(
     lost (:mod:`nav_stack.amcl.fit`), and ``doubted``: the scans that are not
     tracking (lost, or ones a nearby pose fitted far better, each with the run of
     poorly fitting scans that led up to it: the estimate was already going wrong)."""
-    from nav_stack.amcl.filter import AmclFilter
-    from nav_stack.amcl.fit import FitJudge
-    from nav_stack.geometry import Pose2D
+    from navexec.nav_stack.amcl.filter import AmclFilter
+    from navexec.nav_stack.amcl.fit import FitJudge
+    from navexec.nav_stack.geometry import Pose2D
 
     frame = log.scans[0].frame_id if len(log) else "lidar_frame"
     amcl = AmclFilter(grid, params, log.mount, seed, laser_frame=frame)
@@ -133,8 +133,8 @@ def spells(mask: np.ndarray) -> list[tuple[int, int]]:
 def _reference(path: str, log: Any) -> tuple[np.ndarray, np.ndarray]:
     """Poses of a reference trajectory at the log's scans, matched by equal stamps
     (NaN rows where the file has no pose), and the mask of matched scans."""
-    from nav_stack.slam.relations import match_stamps
-    from nav_stack.slam.trajectory import read_trajectory
+    from navexec.nav_stack.slam.relations import match_stamps
+    from navexec.nav_stack.slam.trajectory import read_trajectory
 
     t, p = read_trajectory(path)
     k = match_stamps(t, log.log_stamps)
@@ -149,7 +149,7 @@ def _reference(path: str, log: Any) -> tuple[np.ndarray, np.ndarray]:
 
 
 def _errors(poses: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> dict[str, Any]:
-    from nav_stack.slam.evaluate import absolute_errors
+    from navexec.nav_stack.slam.evaluate import absolute_errors
 
     if not mask.any():
         return {"scans": 0}
@@ -166,8 +166,8 @@ def _errors(poses: np.ndarray, truth: np.ndarray, mask: np.ndarray) -> dict[str,
 
 
 def _run(args: argparse.Namespace) -> int:
-    from nav_stack.amcl.filter import AmclParams
-    from nav_stack.maps import load_map
+    from navexec.nav_stack.amcl.filter import AmclParams
+    from navexec.nav_stack.maps import load_map
 
     # --converged-std and --initial are range-checked as parsed (cli.FLAG_RANGES)
     if args.trajectory:  # before the replay: a typo must not cost it
@@ -185,7 +185,7 @@ def _run(args: argparse.Namespace) -> int:
     if args.worse_odometry is not None:
         if args.noisy_odometry is not None:
             raise InputError("give --noisy-odometry or --worse-odometry, not both")
-        from nav_stack.slam.noise import noisy_odometry
+        from navexec.nav_stack.slam.noise import noisy_odometry
 
         odom = noisy_odometry(log.odom, args.worse_odometry)
     if args.noisy_odometry is not None:
@@ -202,7 +202,7 @@ def _run(args: argparse.Namespace) -> int:
     t0 = time.perf_counter()
     checked = None
     if args.scan_odometry:
-        from nav_stack.scan_odometry import checked_odometry
+        from navexec.nav_stack.scan_odometry import checked_odometry
 
         odom, checked = checked_odometry(log.scans, odom, log.mount)
     run = replay(grid, log, params, odom, args.seed, initial,  # type: ignore[arg-type]

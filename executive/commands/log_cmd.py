@@ -104,7 +104,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 # -- log info --------------------------------------------------------------------------
 def _info(args: argparse.Namespace) -> int:
-    from hardware.logs import log_info
+    from navexec.hardware.logs import log_info
 
     info = log_info(args.path)
     if args.json:
@@ -116,8 +116,8 @@ def _info(args: argparse.Namespace) -> int:
 
 # -- log repair ------------------------------------------------------------------------
 def _repair(args: argparse.Namespace) -> int:
-    from hardware.logs import check_recording
-    from hardware.logs.bag import repair_bag
+    from navexec.hardware.logs import check_recording
+    from navexec.hardware.logs.bag import repair_bag
 
     check_recording(args.path)
 
@@ -247,11 +247,11 @@ def format_info(info: dict[str, Any]) -> str:
 
 # -- record ----------------------------------------------------------------------------
 def _record(args: argparse.Namespace) -> int:
-    import missions
-    from executive.bag_record import BagRecorder
-    from executive.teleop import TeleopKeys, drive_robot
-    from nav_stack.config import load_config
-    from nav_stack.errors import InputError
+    from navexec import missions
+    from navexec.executive.bag_record import BagRecorder
+    from navexec.executive.teleop import TeleopKeys, drive_robot
+    from navexec.nav_stack.config import load_config
+    from navexec.nav_stack.errors import InputError
 
     # --duration and --rate are range-checked as parsed (cli.FLAG_RANGES)
     profile = load_config([args.robot or missions.path("robots", "reference.yaml"),
@@ -259,13 +259,13 @@ def _record(args: argparse.Namespace) -> int:
     if args.hardware:
         if args.world:
             raise InputError("--world is for the simulator; leave it out with --hardware")
-        from hardware.robot import HardwareRobot
-        from nav_stack.clock import WallClock
+        from navexec.hardware.robot import HardwareRobot
+        from navexec.nav_stack.clock import WallClock
 
         robot = HardwareRobot(profile, WallClock())
     else:
-        from hardware.sim.sim_robot import SimRobot
-        from hardware.sim.world import load_world
+        from navexec.hardware.sim.sim_robot import SimRobot
+        from navexec.hardware.sim.world import load_world
 
         world = load_world(args.world or missions.path("worlds", "lab", "lab.yaml"))
         robot = SimRobot(world, profile, seed=args.seed)

@@ -40,9 +40,9 @@ from typing import Any
 
 import numpy as np
 
-from nav_stack.errors import InputError
-from nav_stack.maps import load_map, read_map_yaml, save_map
-from nav_stack.outputs import check_output_path, write_atomic
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.maps import load_map, read_map_yaml, save_map
+from navexec.nav_stack.outputs import check_output_path, write_atomic
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -125,7 +125,7 @@ def _register_info(sub: Any) -> None:
 
 def _is_recording(path: str) -> bool:
     """True for a CARMEN log or a ROS bag (file or folder), False for a trajectory file."""
-    from hardware.logs import is_carmen
+    from navexec.hardware.logs import is_carmen
 
     p = Path(path)
     return is_carmen(p) or p.is_dir() or p.suffix.lower() in (".bag", ".mcap", ".db3")
@@ -134,7 +134,7 @@ def _is_recording(path: str) -> bool:
 def add_log_arguments(p: argparse.ArgumentParser) -> None:
     """``--log-kind`` and ``--log-odometry``: how a CARMEN log is read
     (:mod:`hardware.logs.carmen`); ignored for bags."""
-    from hardware.logs.carmen import KINDS, ODOMETRY_SOURCES
+    from navexec.hardware.logs.carmen import KINDS, ODOMETRY_SOURCES
 
     p.add_argument("--log-kind", choices=KINDS, default="auto",
                    help="CARMEN logs: corrected (its poses are a SLAM result, the truth) or "
@@ -147,8 +147,8 @@ def add_log_arguments(p: argparse.ArgumentParser) -> None:
 def read_recording(path: str, args: argparse.Namespace | None = None) -> Any:
     """:func:`hardware.logs.read_log` with its errors as :class:`InputError` (exit 2);
     ``args`` with :func:`add_log_arguments`' options says how to read a CARMEN log."""
-    from hardware.logs import is_carmen, read_log
-    from hardware.logs.errors import LogError
+    from navexec.hardware.logs import is_carmen, read_log
+    from navexec.hardware.logs.errors import LogError
 
     if not os.path.exists(path):
         raise InputError(f"{path}: no such file or folder")
@@ -179,7 +179,7 @@ def write_trajectory_atomic(path: str | os.PathLike[str], stamps: Any, poses: An
     and a rename (:func:`nav_stack.outputs.write_atomic`): a crash leaves the old file
     or the new one, never half of one. An :class:`OSError` becomes an
     :class:`InputError` naming ``what``."""
-    from nav_stack.slam.trajectory import write_trajectory
+    from navexec.nav_stack.slam.trajectory import write_trajectory
 
     with tempfile.TemporaryDirectory(prefix="navexec-trajectory-") as scratch:
         draft = write_trajectory(Path(scratch) / "trajectory.txt", stamps, poses, comment,
@@ -195,7 +195,7 @@ def noisy_from_truth(truth: np.ndarray | None, seed: int, where: str,
     """True poses (one per scan) made into noisy odometry (:mod:`nav_stack.slam.noise`);
     InputError naming ``where`` and what was ``needs``-ed when there are none, or when
     some scans have none (NaN rows of a reference matched by stamp)."""
-    from nav_stack.slam.noise import noisy_odometry
+    from navexec.nav_stack.slam.noise import noisy_odometry
 
     if truth is None:
         raise InputError(f"{where}: --noisy-odometry needs {needs}")
@@ -206,7 +206,7 @@ def noisy_from_truth(truth: np.ndarray | None, seed: int, where: str,
 
 def _rpe_rows(est: np.ndarray, ref: np.ndarray, separations: list[float],
               by: str) -> list[dict[str, Any]]:
-    from nav_stack.slam.evaluate import relative_errors
+    from navexec.nav_stack.slam.evaluate import relative_errors
 
     return [e.as_dict() for e in relative_errors(est, ref, separations, by)]
 
@@ -243,8 +243,8 @@ class _BuildRecorder:
     def __init__(self, path: str) -> None:
         import rerun as rr
 
-        from executive.blueprint import APPLICATION_ID
-        from executive.rerun_log import check_rrd_path
+        from navexec.executive.blueprint import APPLICATION_ID
+        from navexec.executive.rerun_log import check_rrd_path
 
         self.rr = rr
         self.path = check_rrd_path(Path(path))
@@ -259,7 +259,7 @@ class _BuildRecorder:
         """The map view (from above when the map's ``bounds`` are known) and a summary."""
         import rerun.blueprint as rrb
 
-        from executive.blueprint import map_eye
+        from navexec.executive.blueprint import map_eye
 
         return rrb.Blueprint(
             rrb.Horizontal(
@@ -284,8 +284,8 @@ class _BuildRecorder:
 
     def final(self, grid: Any, trajectories: dict[str, np.ndarray], loops: list[Any],
               poses: np.ndarray, summary: str) -> None:
-        from executive.rerun_log import _grid_map
-        from nav_stack.geometry import Pose2D
+        from navexec.executive.rerun_log import _grid_map
+        from navexec.nav_stack.geometry import Pose2D
 
         rr = self.rr
         corners = grid.cell_to_world(np.array([[0, 0], [grid.width - 1, grid.height - 1]]))
@@ -318,8 +318,8 @@ def _anchor_to_estimate(log: Any, poses: Any) -> Any:
     the robot localises from a code first)."""
     import numpy as np
 
-    from nav_stack.geometry import compose_arrays
-    from nav_stack.slam.trajectory import align_rigid
+    from navexec.nav_stack.geometry import compose_arrays
+    from navexec.nav_stack.slam.trajectory import align_rigid
 
     est = log.extras.get("amcl_pose")
     if not est or len(est[0]) < 2:
@@ -347,8 +347,8 @@ def build_map_from_log(
 ) -> dict[str, Any]:
     """Poses (truth, odometry or SLAM) and the log-odds map of a DriveLog; returns a dict
     with ``grid``, ``poses``, ``slam`` (the SlamResult or None) and timings."""
-    from nav_stack.slam.grid import GridParams, build_log_odds
-    from nav_stack.slam.mapper import SlamParams, run_slam
+    from navexec.nav_stack.slam.grid import GridParams, build_log_odds
+    from navexec.nav_stack.slam.mapper import SlamParams, run_slam
 
     say = progress or (lambda _msg: None)
     o = log.odom if odom is None else odom
@@ -369,7 +369,7 @@ def build_map_from_log(
         def tick(k: int, total: int, slam: Any) -> None:
             if recorder is not None:
                 pose = slam.frontend[-1]
-                from nav_stack.geometry import Pose2D
+                from navexec.nav_stack.geometry import Pose2D
 
                 pts = Pose2D(*pose).transform_points(slam.nodes[-1].match_points)
                 recorder.scan(k, float(log.scans[k].stamp), pose, pts)
@@ -382,7 +382,7 @@ def build_map_from_log(
         used = result.poses
     t_poses = time.perf_counter() - t0
     if recorder is not None and result is None:
-        from nav_stack.geometry import Pose2D
+        from navexec.nav_stack.geometry import Pose2D
 
         for k, scan in enumerate(log.scans):
             pts = Pose2D(*used[k]).compose(log.mount).transform_points(scan.points())
@@ -540,7 +540,7 @@ def _register_build(sub: Any) -> None:
 
 
 def _run_clean(args: argparse.Namespace) -> int:
-    from nav_stack.slam.clean import erase_polygons, read_polygons, remove_specks
+    from navexec.nav_stack.slam.clean import erase_polygons, read_polygons, remove_specks
 
     if args.min_speck is not None and args.min_speck < 1:
         raise InputError(f"--min-speck must be at least 1 cell, got {args.min_speck}")
@@ -600,7 +600,7 @@ def _trajectory_of(path: str, role: str, seed: int | None, args: argparse.Namesp
     """(stamps, poses, what) of a trajectory file or a recording (module docstring);
     a recording's stamps are its scans' (``"scan"``, always increasing) or the ones the
     log wrote (``"log"``: the ipc timestamps of a CARMEN log)."""
-    from nav_stack.slam.trajectory import read_trajectory
+    from navexec.nav_stack.slam.trajectory import read_trajectory
 
     if _is_recording(path):
         log = read_recording(path, args)
@@ -641,7 +641,7 @@ def _format_relations(score: dict[str, Any]) -> str:
 
 
 def _run_relations(args: argparse.Namespace) -> int:
-    from nav_stack.slam.relations import read_relations, score_relations
+    from navexec.nav_stack.slam.relations import read_relations, score_relations
 
     if args.reference is not None:
         raise InputError("give a REFERENCE or --relations, not both")
@@ -665,7 +665,7 @@ def _run_relations(args: argparse.Namespace) -> int:
 
 
 def _run_eval(args: argparse.Namespace) -> int:
-    from nav_stack.slam.trajectory import associate
+    from navexec.nav_stack.slam.trajectory import associate
 
     if args.relations is not None:
         return _run_relations(args)

@@ -26,15 +26,15 @@ import math
 import sys
 from typing import Any
 
-from executive.profile_args import add_robot_argument, load_robot
-from nav_stack import footprint as fpt
-from nav_stack.bounds import pose_problem
-from nav_stack.costmap.grid import Costmap2D
-from nav_stack.costmap.layered import GlobalCostmap
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import load_map
-from nav_stack.planner.global_planner import (
+from navexec.executive.profile_args import add_robot_argument, load_robot
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.bounds import pose_problem
+from navexec.nav_stack.costmap.grid import Costmap2D
+from navexec.nav_stack.costmap.layered import GlobalCostmap
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import load_map
+from navexec.nav_stack.planner.global_planner import (
     FOOTPRINT_MODES,
     PLANNERS,
     GlobalPlanner,

@@ -14,7 +14,7 @@ import sys
 import time
 from typing import Any
 
-from executive.profile_args import (
+from navexec.executive.profile_args import (
     add_robot_argument,
     ams_net_id_arg,
     deprecated_alias,
@@ -22,8 +22,8 @@ from executive.profile_args import (
     load_robot,
     port_arg,
 )
-from hardware.plc.symbols import SYMBOLS
-from hardware.plc.transport import (
+from navexec.hardware.plc.symbols import SYMBOLS
+from navexec.hardware.plc.transport import (
     ADS_TCP_PORT,
     AdsTransport,
     LinkError,
@@ -177,8 +177,8 @@ def register_sim(sim_sub: argparse._SubParsersAction) -> None:
 
 
 def _sim_plc(args: argparse.Namespace) -> int:
-    from hardware.plc.ads_server import TwinAdsServer
-    from hardware.plc.factory import twin_from_profile
+    from navexec.hardware.plc.ads_server import TwinAdsServer
+    from navexec.hardware.plc.factory import twin_from_profile
 
     profile = load_robot(args)
     twin = twin_from_profile(profile, seed=args.seed)

@@ -34,11 +34,11 @@ from typing import Any
 import cv2
 import numpy as np
 
-from hardware.camera.detector import Detection, QrDetector
-from nav_stack.config import load_profile
-from nav_stack.errors import InputError
-from nav_stack.inputs import QR_MAX_PIXELS, image_size, read_input_bytes
-from nav_stack.qr import (
+from navexec.hardware.camera.detector import Detection, QrDetector
+from navexec.nav_stack.config import load_profile
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.inputs import QR_MAX_PIXELS, image_size, read_input_bytes
+from navexec.nav_stack.qr import (
     CORRECTION_LEVELS,
     CameraModel,
     QrReading,
@@ -147,7 +147,7 @@ def make_code_sheet(
 
 
 def _run_make(args: argparse.Namespace) -> int:
-    from nav_stack.outputs import check_output_path, write_atomic
+    from navexec.nav_stack.outputs import check_output_path, write_atomic
 
     text = args.text
     try:
@@ -290,7 +290,7 @@ def _run_decode(args: argparse.Namespace) -> int:
 
 
 def _default_profile() -> Path:
-    import missions
+    from navexec import missions
 
     return missions.path("robots", "reference.yaml")
 

@@ -12,8 +12,8 @@ import argparse
 import sys
 from pathlib import Path
 
-from nav_stack.errors import InputError
-from nav_stack.outputs import OutputPathError, check_output_path
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.outputs import OutputPathError, check_output_path
 
 
 def _nice(text: str) -> int:
@@ -127,7 +127,7 @@ def _run(args: argparse.Namespace) -> int:
 def run_mission(args: argparse.Namespace, mission: Path | None) -> int:
     """Run ``mission`` (None: the reference) with ``args``' run options (see
     :func:`add_run_options`), print the summary; the exit code."""
-    from executive.runner import (
+    from navexec.executive.runner import (
         DEFAULT_MISSION,
         RunOptions,
         format_summary,
@@ -155,7 +155,7 @@ def run_mission(args: argparse.Namespace, mission: Path | None) -> int:
         nice=args.nice,
         progress=not args.quiet and sys.stderr.isatty(),
     )
-    from hardware.robot import DeviceError
+    from navexec.hardware.robot import DeviceError
 
     # SIGINT / SIGTERM end the run at its next tick; the summary below still comes
     with operator_stop() as stop, operator_reset() as reset:
@@ -183,7 +183,7 @@ def _reset(args: argparse.Namespace) -> int:
     import os
     import signal
 
-    from executive.runner import runtime_dir
+    from navexec.executive.runner import runtime_dir
 
     pid = args.pid
     if pid is None:
@@ -205,7 +205,7 @@ def _reset(args: argparse.Namespace) -> int:
     if cmdline is None:
         print(f"navexec reset: no process {pid} (the run has ended)", file=sys.stderr)
         return 1
-    if not (b"navexec" in cmdline or b"executive.cli" in cmdline) or b" run" not in cmdline:
+    if not (b"navexec" in cmdline or b"navexec.executive.cli" in cmdline) or b" run" not in cmdline:
         print(f"navexec reset: process {pid} is not a navexec run "
               f"({cmdline.decode(errors='replace').strip()[:80]!r})", file=sys.stderr)
         return 1
@@ -222,8 +222,8 @@ def _reset(args: argparse.Namespace) -> int:
 
 
 def _validate(args: argparse.Namespace) -> int:
-    import missions
-    from executive.mission import load_mission, mission_warnings
+    from navexec import missions
+    from navexec.executive.mission import load_mission, mission_warnings
 
     m = load_mission(missions.resolve(args.mission, "mission") or args.mission)
     profile = _check_use(m)
@@ -231,7 +231,7 @@ def _validate(args: argparse.Namespace) -> int:
     print(f"{args.mission}: valid mission {m.name!r} ({len(m.steps)} steps: {kinds})")
     for warning in mission_warnings(m):
         print(f"  warning: {warning}")
-    from executive.recoveries import effective_policy
+    from navexec.executive.recoveries import effective_policy
 
     for note in effective_policy(m.recovery, profile.nav.move_base)[1]:
         print(f"  recovery: {note}")
@@ -241,10 +241,10 @@ def _validate(args: argparse.Namespace) -> int:
 def _check_use(m):
     """The checks ``run`` applies when it builds the tree: goals on the world's map,
     recovery speeds within the robot profile's limits. Returns the profile."""
-    import missions
-    from executive.mission import check_use
-    from hardware.sim.world import load_world
-    from nav_stack.config import load_config
+    from navexec import missions
+    from navexec.executive.mission import check_use
+    from navexec.hardware.sim.world import load_world
+    from navexec.nav_stack.config import load_config
 
     profile = load_config([m.robot or missions.path("robots", "reference.yaml"), *m.params])
     grid = load_world(m.world).grid if m.world else None
@@ -253,11 +253,11 @@ def _check_use(m):
 
 
 def _tree(args: argparse.Namespace) -> int:
-    import missions
-    from behaviours.blackboard import schema_table
-    from executive.mission import load_mission
-    from executive.runner import DEFAULT_MISSION
-    from executive.tree import describe, describe_mission
+    from navexec import missions
+    from navexec.behaviours.blackboard import schema_table
+    from navexec.executive.mission import load_mission
+    from navexec.executive.runner import DEFAULT_MISSION
+    from navexec.executive.tree import describe, describe_mission
 
     name = args.mission or DEFAULT_MISSION
     m = load_mission(missions.resolve(name, "mission") or name)

@@ -20,8 +20,8 @@ import sys
 from collections.abc import Callable
 from typing import Any
 
-from nav_stack.errors import InputError
-from nav_stack.outputs import check_output_path, write_atomic
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.outputs import check_output_path, write_atomic
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -71,7 +71,7 @@ def _interrupt(signum: int, frame: object) -> None:
 def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
     from pathlib import Path
 
-    from executive import scenarios, zoo
+    from navexec.executive import scenarios, zoo
 
     if args.quick or args.only or args.first_seed:
         raise InputError("--suite zoo: --quick, --only and --first-seed are for the matrix; "
@@ -111,7 +111,7 @@ def _emit(json_path: str | None, report: dict[str, Any],
     """The report as JSON on standard output (``-``), or as its table and, with a path,
     JSON written there (temporary file + rename: an old report stays whole until
     replaced); the exit code."""
-    from executive import scenarios
+    from navexec.executive import scenarios
 
     text = json.dumps(scenarios.finite_json(report), indent=2, default=str, allow_nan=False)
     if json_path == "-":
@@ -128,7 +128,7 @@ def _emit(json_path: str | None, report: dict[str, Any],
 
 
 def _run(args: argparse.Namespace) -> int:
-    from executive import scenarios
+    from navexec.executive import scenarios
 
     # --seeds, --first-seed and --jobs are range-checked as parsed (cli.FLAG_RANGES)
     jobs = args.jobs if args.jobs is not None else (os.cpu_count() or 1)

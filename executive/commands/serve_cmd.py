@@ -51,9 +51,9 @@ def register(sub: argparse._SubParsersAction) -> None:
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
-    from executive.console.app import create_app, is_loopback
-    from executive.console.session import Console
-    from nav_stack.errors import InputError
+    from navexec.executive.console.app import create_app, is_loopback
+    from navexec.executive.console.session import Console
+    from navexec.nav_stack.errors import InputError
 
     hardware = args.robot is not None and args.sim is None
     if args.world and args.sim:

@@ -29,9 +29,9 @@ from typing import Any
 
 import yaml
 
-import missions
-from executive.profile_args import DEFAULT_PROFILE, host_arg
-from nav_stack.errors import InputError
+from navexec import missions
+from navexec.executive.profile_args import DEFAULT_PROFILE, host_arg
+from navexec.nav_stack.errors import InputError
 
 START_TIMEOUT = 30.0  # s for the three processes to come up (map loading, imports)
 
@@ -62,7 +62,7 @@ def register_sim(sim_sub: Any) -> None:
 def _world(args: argparse.Namespace) -> Path:
     if args.world:
         return Path(args.world)
-    from executive.mission import load_mission
+    from navexec.executive.mission import load_mission
 
     mission = load_mission(missions.path("reference.yaml"))
     return Path(mission.world or missions.path("worlds", "lab", "lab.yaml"))
@@ -70,7 +70,7 @@ def _world(args: argparse.Namespace) -> Path:
 
 def write_profile(src: Path, out: Path, ip: str, lidar_port: str, camera_url: str) -> None:
     """``src`` with its PLC, lidar and camera pointed at the twins, written to ``out``."""
-    from nav_stack.config.yamlio import read_yaml  # bounded (nav_stack.inputs)
+    from navexec.nav_stack.config.yamlio import read_yaml  # bounded (nav_stack.inputs)
     doc = read_yaml(src)[0] or {}
     if not isinstance(doc, dict):
         raise InputError(f"{src}: a robot profile is a mapping")
@@ -106,7 +106,7 @@ def _run(args: argparse.Namespace) -> int:
     for f, what in ((world, "--world"), (robot, "--robot")):
         if not f.is_file():
             raise InputError(f"{what}: no such file: {f}")
-    from nav_stack.outputs import check_output_path
+    from navexec.nav_stack.outputs import check_output_path
 
     out = check_output_path(args.profile_out, "--profile-out")
     run_dir = Path(args.dir) if args.dir else Path(tempfile.mkdtemp(prefix="navexec-sim-"))
@@ -124,7 +124,7 @@ def _run(args: argparse.Namespace) -> int:
     common = ["--world", str(world), "--robot", str(robot), "--board", str(board)]
     if args.seed is not None:
         common += ["--seed", str(args.seed)]
-    py = [sys.executable, "-m", "hardware.sim.hil"]
+    py = [sys.executable, "-m", "navexec.hardware.sim.hil"]
     procs: list[subprocess.Popen] = []
     stop = {"now": False}
 

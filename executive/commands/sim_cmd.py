@@ -31,11 +31,11 @@ from collections.abc import Callable
 from pathlib import Path
 from typing import Any
 
-from executive.profile_args import add_robot_argument, load_robot
-from hardware.sim.world import World, load_world
-from nav_stack.clock import WallClock
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
+from navexec.executive.profile_args import add_robot_argument, load_robot
+from navexec.hardware.sim.world import World, load_world
+from navexec.nav_stack.clock import WallClock
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
 
 EXIT_OK = 0
 EXIT_FAILED = 1
@@ -91,7 +91,7 @@ def _add_lidar(sub: Any) -> None:
 
 
 def _run_lidar(args: argparse.Namespace) -> int:
-    from hardware.sim.lidar_twin import LidarTwin, PtyLidar
+    from navexec.hardware.sim.lidar_twin import LidarTwin, PtyLidar
 
     world, pose = _world_and_pose(args)
     profile = load_robot(args)
@@ -171,7 +171,7 @@ def _add_camera(sub: Any) -> None:
 def _run_camera(args: argparse.Namespace) -> int:
     import cv2
 
-    from nav_stack.outputs import write_atomic
+    from navexec.nav_stack.outputs import write_atomic
 
     world, pose = _world_and_pose(args)
     if args.count < 1:
@@ -185,8 +185,8 @@ def _run_camera(args: argparse.Namespace) -> int:
         raise InputError(f"--out {out}: cannot create the folder: {exc.strerror or exc}") from None
     profile = load_robot(args)
     try:
-        from hardware.sim.camera_twin import CameraTwin
-        from nav_stack.qr import CameraModel
+        from navexec.hardware.sim.camera_twin import CameraTwin
+        from navexec.nav_stack.qr import CameraModel
     except ImportError as exc:  # the camera twin is its own module
         print(f"navexec: sim camera: the camera twin is not available ({exc})", file=sys.stderr)
         return EXIT_FAILED
@@ -216,7 +216,8 @@ def _run_camera(args: argparse.Namespace) -> int:
 SIM_SUBCOMMANDS: list[Callable[[Any], None]] = [_add_lidar, _add_camera]
 
 #: Modules whose ``register_sim(sim_subparsers)`` adds more sub-commands (e.g. sim plc).
-SIM_MODULES: tuple[str, ...] = ("executive.commands.plc_cmd", "executive.commands.sim_all_cmd")
+SIM_MODULES: tuple[str, ...] = ("navexec.executive.commands.plc_cmd",
+                               "navexec.executive.commands.sim_all_cmd")
 
 
 def register_sim(sim_subparsers: Any) -> None:

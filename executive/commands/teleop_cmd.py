@@ -5,7 +5,7 @@ from __future__ import annotations
 import argparse
 import sys
 
-from executive.profile_args import add_robot_argument, ams_net_id_arg, host_arg, load_robot
+from navexec.executive.profile_args import add_robot_argument, ams_net_id_arg, host_arg, load_robot
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -39,9 +39,9 @@ def _teleop(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
         return 2
-    from executive.teleop import TeleopKeys, run_teleop
-    from hardware.plc.factory import ads_transport, link_from_profile, twin_from_profile
-    from nav_stack.clock import WallClock
+    from navexec.executive.teleop import TeleopKeys, run_teleop
+    from navexec.hardware.plc.factory import ads_transport, link_from_profile, twin_from_profile
+    from navexec.nav_stack.clock import WallClock
 
     profile = load_robot(args)
     if args.record:
@@ -53,7 +53,7 @@ def _teleop(args: argparse.Namespace) -> int:
     server = None
     ip, net_id = args.ip, args.ams_net_id
     if args.sim:
-        from hardware.plc.ads_server import TwinAdsServer
+        from navexec.hardware.plc.ads_server import TwinAdsServer
 
         ip = ip or "127.0.0.1"
         net_id = net_id or f"{ip}.1.1"
@@ -73,13 +73,13 @@ def _teleop(args: argparse.Namespace) -> int:
 def _teleop_record(args: argparse.Namespace, profile) -> int:
     """Teleop on a whole robot (the simulator in real time, or the real PLC, lidar and
     camera) with every cycle recorded into a bag."""
-    from executive.bag_record import BagRecorder
-    from executive.teleop import TeleopKeys, run_teleop_robot
+    from navexec.executive.bag_record import BagRecorder
+    from navexec.executive.teleop import TeleopKeys, run_teleop_robot
 
     if args.sim:
-        import missions
-        from hardware.sim.sim_robot import SimRobot
-        from hardware.sim.world import load_world
+        from navexec import missions
+        from navexec.hardware.sim.sim_robot import SimRobot
+        from navexec.hardware.sim.world import load_world
 
         world = load_world(args.world or missions.path("worlds", "lab", "lab.yaml"))
         robot = SimRobot(world, profile, seed=0)
@@ -87,9 +87,9 @@ def _teleop_record(args: argparse.Namespace, profile) -> int:
         if args.world:
             print("navexec teleop: --world needs --sim", file=sys.stderr)
             return 2
-        from hardware.plc.factory import ads_transport, link_from_profile
-        from hardware.robot import HardwareRobot
-        from nav_stack.clock import WallClock
+        from navexec.hardware.plc.factory import ads_transport, link_from_profile
+        from navexec.hardware.robot import HardwareRobot
+        from navexec.nav_stack.clock import WallClock
 
         robot = HardwareRobot(profile, WallClock())
         if args.ip or args.ams_net_id:

@@ -44,9 +44,9 @@ IMAGES = ("pgm", "png")
 def guard_outputs(paths: tuple[Path, ...], force: bool) -> None:
     """Check that every output file can be written (:func:`nav_stack.outputs.
     check_output_path`) and is not a shipped file under ``missions/`` (unless ``force``)."""
-    import missions
-    from nav_stack.errors import InputError
-    from nav_stack.outputs import check_output_path
+    from navexec import missions
+    from navexec.nav_stack.errors import InputError
+    from navexec.nav_stack.outputs import check_output_path
 
     root = missions.ROOT.resolve()
     for p in paths:
@@ -60,7 +60,7 @@ def guard_outputs(paths: tuple[Path, ...], force: bool) -> None:
 
 
 def _out_dir(text: str) -> Path:
-    from nav_stack.errors import InputError
+    from navexec.nav_stack.errors import InputError
 
     if str(text) == "":
         raise InputError("--out: the path is empty")
@@ -86,7 +86,7 @@ def _report(result: Any) -> None:
 
 def run_generate(args: argparse.Namespace) -> int:
     """``world generate``: draw a building and write its map, world and mission."""
-    from hardware.sim import worldgen
+    from navexec.hardware.sim import worldgen
 
     out = _out_dir(args.out)
     name = f"{args.kind}_{args.seed}"
@@ -99,9 +99,9 @@ def run_generate(args: argparse.Namespace) -> int:
 
 def run_from_map(args: argparse.Namespace) -> int:
     """``world from-map``: a tour, people and obstacles on an existing map."""
-    from hardware.sim import worldgen
-    from nav_stack.errors import InputError
-    from nav_stack.maps import load_map, read_map_yaml
+    from navexec.hardware.sim import worldgen
+    from navexec.nav_stack.errors import InputError
+    from navexec.nav_stack.maps import load_map, read_map_yaml
 
     out = _out_dir(args.out)
     if not 1 <= args.goals <= 20:

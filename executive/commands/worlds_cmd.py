@@ -29,7 +29,7 @@ def register(sub: argparse._SubParsersAction) -> None:
 
 
 def _worlds(args: argparse.Namespace) -> int:
-    import missions
+    from navexec import missions
 
     shipped = missions.catalogue()
     if args.json:

@@ -43,7 +43,7 @@ from starlette.routing import Mount, Route, WebSocketRoute
 from starlette.staticfiles import StaticFiles
 from starlette.websockets import WebSocket, WebSocketDisconnect
 
-from executive.console.session import CommandError, Console
+from navexec.executive.console.session import CommandError, Console
 
 STATIC = Path(__file__).resolve().parent / "static"
 

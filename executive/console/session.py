@@ -46,13 +46,13 @@ from typing import Any
 import numpy as np
 import py_trees
 
-import missions
-from executive.mission import Mission, check_use, load_mission, parse_mission_text
-from executive.runner import RunOptions, activity, find_file, prepare, summarise
-from executive.tree import build_tree
-from nav_stack.bounds import DURATION_LIMIT
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
+from navexec import missions
+from navexec.executive.mission import Mission, check_use, load_mission, parse_mission_text
+from navexec.executive.runner import RunOptions, activity, find_file, prepare, summarise
+from navexec.executive.tree import build_tree
+from navexec.nav_stack.bounds import DURATION_LIMIT
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
 
 log = logging.getLogger(__name__)
 
@@ -193,7 +193,7 @@ class Console:
         return {"goal": [x, y, th]}
 
     def _pose(self, x: float, y: float, th: float) -> dict[str, Any]:
-        from nav_stack.bounds import outside_map
+        from navexec.nav_stack.bounds import outside_map
 
         off = outside_map(x, y, self.grid, "the pose")
         if off:
@@ -310,8 +310,8 @@ class Console:
     # ------------------------------------------------------------------ the loop
 
     def _run(self) -> None:
-        from nav_stack.rate import RateLoop
-        from nav_stack.worker import settle_due
+        from navexec.nav_stack.rate import RateLoop
+        from navexec.nav_stack.worker import settle_due
 
         robot, period = self.ses.robot, self.ses.period
         if self.hardware:

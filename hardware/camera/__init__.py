@@ -10,8 +10,14 @@
 
 from __future__ import annotations
 
-from hardware.camera.detector import Detection, QrDetector, detect_codes
-from hardware.camera.driver import CameraDriver, CameraHealth, CameraStatus, Frame, FrameSource
+from navexec.hardware.camera.detector import Detection, QrDetector, detect_codes
+from navexec.hardware.camera.driver import (
+    CameraDriver,
+    CameraHealth,
+    CameraStatus,
+    Frame,
+    FrameSource,
+)
 
 __all__ = [
     "CameraDriver",

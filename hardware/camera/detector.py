@@ -35,7 +35,7 @@ from typing import Any
 import cv2
 import numpy as np
 
-from nav_stack.qr import CameraModel, QrReading, read_code, symbol_is_mirrored
+from navexec.nav_stack.qr import CameraModel, QrReading, read_code, symbol_is_mirrored
 
 log = logging.getLogger(__name__)
 

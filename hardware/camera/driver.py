@@ -29,7 +29,7 @@ from typing import Any, Protocol, runtime_checkable
 
 import numpy as np
 
-from nav_stack.clock import Clock
+from navexec.nav_stack.clock import Clock
 
 log = logging.getLogger(__name__)
 

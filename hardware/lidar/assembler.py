@@ -39,7 +39,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.lidar.ld06 import (
+from navexec.hardware.lidar.ld06 import (
     MAX_STEP_DEG,
     POINTS_PER_PACKET,
     TIMESTAMP_WRAP_MS,
@@ -47,9 +47,9 @@ from hardware.lidar.ld06 import (
     Packet,
     packet_angles_deg,
 )
-from nav_stack.geometry import Pose2D, quaternion_to_yaw, wrap_angle
-from nav_stack.planner.search import jit
-from nav_stack.scan import LIDAR_FRAME, LaserScan
+from navexec.nav_stack.geometry import Pose2D, quaternion_to_yaw, wrap_angle
+from navexec.nav_stack.planner.search import jit
+from navexec.nav_stack.scan import LIDAR_FRAME, LaserScan
 
 TWO_PI = 2.0 * math.pi
 

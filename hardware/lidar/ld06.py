@@ -41,7 +41,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.planner.search import jit
+from navexec.nav_stack.planner.search import jit
 
 HEADER = 0x54
 VER_LEN = 0x2C

@@ -35,9 +35,9 @@ from typing import Any, Protocol
 
 import serial
 
-from hardware.lidar.assembler import Ld06Pipeline
-from nav_stack.clock import Clock
-from nav_stack.scan import LaserScan
+from navexec.hardware.lidar.assembler import Ld06Pipeline
+from navexec.nav_stack.clock import Clock
+from navexec.nav_stack.scan import LaserScan
 
 log = logging.getLogger(__name__)
 

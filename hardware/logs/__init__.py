@@ -12,7 +12,7 @@ import os
 from pathlib import Path
 from typing import Any
 
-from nav_stack.drivelog import DriveLog
+from navexec.nav_stack.drivelog import DriveLog
 
 CARMEN_SUFFIXES = (".log", ".clf", ".log.gz", ".clf.gz", ".gz")
 
@@ -27,7 +27,7 @@ def check_recording(path: str | os.PathLike[str]) -> None:
     """Refuse a recording that is a device, FIFO or socket, or holds one, before any
     reader opens it (a FIFO would block it for ever); InputError naming the file. A
     missing path is left to the readers' own messages."""
-    from nav_stack.inputs import check_input_file
+    from navexec.nav_stack.inputs import check_input_file
 
     p = Path(path)
     kind = "carmen_log" if p.name.lower().endswith(CARMEN_SUFFIXES) else "bag"
@@ -49,10 +49,10 @@ def read_log(path: str | os.PathLike[str], **options: Any) -> DriveLog:
     """
     check_recording(path)
     if is_carmen(path):
-        from hardware.logs.carmen import read_carmen
+        from navexec.hardware.logs.carmen import read_carmen
 
         return read_carmen(path, **options)
-    from hardware.logs.bag import read_bag
+    from navexec.hardware.logs.bag import read_bag
 
     return read_bag(path, **options)
 
@@ -61,9 +61,9 @@ def log_info(path: str | os.PathLike[str]) -> dict[str, Any]:
     """What a recording holds: streams, message counts, time span."""
     check_recording(path)
     if is_carmen(path):
-        from hardware.logs.carmen import carmen_info
+        from navexec.hardware.logs.carmen import carmen_info
 
         return carmen_info(path)
-    from hardware.logs.bag import bag_info
+    from navexec.hardware.logs.bag import bag_info
 
     return bag_info(path)

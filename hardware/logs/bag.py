@@ -75,10 +75,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.logs.errors import LogError
-from nav_stack.drivelog import DriveLog
-from nav_stack.geometry import Pose2D, compose_arrays, inverse_arrays, wrap_angle
-from nav_stack.scan import LaserScan
+from navexec.hardware.logs.errors import LogError
+from navexec.nav_stack.drivelog import DriveLog
+from navexec.nav_stack.geometry import Pose2D, compose_arrays, inverse_arrays, wrap_angle
+from navexec.nav_stack.scan import LaserScan
 
 log = logging.getLogger(__name__)
 
@@ -2215,7 +2215,7 @@ def _put_in_place(new: Path, data: Path, folder: Path | None, backup: bool) -> l
     _fsync(new)
     os.replace(new, data)
     if meta is not None:
-        from nav_stack.outputs import write_atomic
+        from navexec.nav_stack.outputs import write_atomic
 
         write_atomic(meta, (new.parent / "metadata.yaml").read_bytes())
     return kept

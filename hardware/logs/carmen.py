@@ -103,13 +103,13 @@ from typing import Any
 
 import numpy as np
 
-from hardware.logs.errors import LogError
-from nav_stack.drivelog import DriveLog
-from nav_stack.errors import finite_floats
-from nav_stack.geometry import Pose2D, angle_diff, compose_arrays, inverse_arrays
-from nav_stack.inputs import InputLimitError, open_decompressed, read_line
-from nav_stack.scan import LaserScan
-from nav_stack.slam.noise import chain
+from navexec.hardware.logs.errors import LogError
+from navexec.nav_stack.drivelog import DriveLog
+from navexec.nav_stack.errors import finite_floats
+from navexec.nav_stack.geometry import Pose2D, angle_diff, compose_arrays, inverse_arrays
+from navexec.nav_stack.inputs import InputLimitError, open_decompressed, read_line
+from navexec.nav_stack.scan import LaserScan
+from navexec.nav_stack.slam.noise import chain
 
 #: Laser messages per laser: the old and the new format.
 LASER_MESSAGES: dict[str, tuple[str, ...]] = {

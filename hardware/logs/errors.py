@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from nav_stack.errors import InputError
+from navexec.nav_stack.errors import InputError
 
 
 class LogError(InputError):

@@ -54,9 +54,9 @@ from pyads.testserver import AdsTestServer, AdvancedHandler, PLCVariable
 from pyads.testserver.handler import AmsPacket, AmsResponseData
 from pyads.testserver.testserver import AdsClientConnection
 
-from hardware.plc.symbols import SYMBOLS
-from hardware.plc.transport import ADS_TCP_PORT
-from hardware.plc.twin import PlcTwin
+from navexec.hardware.plc.symbols import SYMBOLS
+from navexec.hardware.plc.transport import ADS_TCP_PORT
+from navexec.hardware.plc.twin import PlcTwin
 
 log = logging.getLogger(__name__)
 

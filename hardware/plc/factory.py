@@ -2,12 +2,12 @@
 
 from __future__ import annotations
 
-from hardware.plc.link import PlcLink
-from hardware.plc.transport import AdsTransport, Transport
-from hardware.plc.twin import PlcTwin, WheelErrors
-from nav_stack.clock import Clock
-from nav_stack.config import RobotProfile
-from nav_stack.geometry import Pose2D
+from navexec.hardware.plc.link import PlcLink
+from navexec.hardware.plc.transport import AdsTransport, Transport
+from navexec.hardware.plc.twin import PlcTwin, WheelErrors
+from navexec.nav_stack.clock import Clock
+from navexec.nav_stack.config import RobotProfile
+from navexec.nav_stack.geometry import Pose2D
 
 
 def ads_transport(profile: RobotProfile, ip: str | None = None, ams_net_id: str | None = None):

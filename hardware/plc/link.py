@@ -42,10 +42,10 @@ from collections import deque
 from collections.abc import Callable
 from dataclasses import dataclass
 
-from hardware.plc.symbols import READ_SYMBOLS
-from hardware.plc.transport import LinkError, Transport
-from nav_stack.clock import Clock
-from nav_stack.geometry import Pose2D
+from navexec.hardware.plc.symbols import READ_SYMBOLS
+from navexec.hardware.plc.transport import LinkError, Transport
+from navexec.nav_stack.clock import Clock
+from navexec.nav_stack.geometry import Pose2D
 
 log = logging.getLogger(__name__)
 

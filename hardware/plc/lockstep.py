@@ -10,10 +10,10 @@ from __future__ import annotations
 
 from collections.abc import Callable
 
-from hardware.plc.link import PlcLink
-from hardware.plc.transport import TwinTransport
-from hardware.plc.twin import PlcTwin
-from nav_stack.clock import SimClock
+from navexec.hardware.plc.link import PlcLink
+from navexec.hardware.plc.transport import TwinTransport
+from navexec.hardware.plc.twin import PlcTwin
+from navexec.nav_stack.clock import SimClock
 
 
 class LockstepPlc:

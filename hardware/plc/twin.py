@@ -63,11 +63,11 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from hardware.plc.symbols import SYMBOLS
-from nav_stack import kinematics
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.kinematics import CALIBRATED_WHEEL_BASE, PLC_SCALING_FACTOR, Encoder
+from navexec.hardware.plc.symbols import SYMBOLS
+from navexec.nav_stack import kinematics
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.kinematics import CALIBRATED_WHEEL_BASE, PLC_SCALING_FACTOR, Encoder
 
 Value = float | bool
 

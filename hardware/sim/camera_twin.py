@@ -44,10 +44,10 @@ from typing import Protocol, runtime_checkable
 import cv2
 import numpy as np
 
-from hardware.camera.driver import CameraHealth, Frame
-from nav_stack.clock import Clock
-from nav_stack.geometry import Pose2D
-from nav_stack.qr import CameraModel, qr_modules
+from navexec.hardware.camera.driver import CameraHealth, Frame
+from navexec.nav_stack.clock import Clock
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.qr import CameraModel, qr_modules
 
 QUIET_ZONE_MODULES = 4
 _SUPERSAMPLE = 2.0

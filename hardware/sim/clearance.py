@@ -24,7 +24,7 @@ import math
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.planner.search import jit, once
 
 
 def square_clearance(

@@ -47,9 +47,9 @@ from typing import Any
 
 import numpy as np
 
-from nav_stack.clock import SimClock, WallClock
-from nav_stack.geometry import Pose2D
-from nav_stack.rate import RateLoop
+from navexec.nav_stack.clock import SimClock, WallClock
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.rate import RateLoop
 
 MAX_PEOPLE = 32
 TEXT_BYTES = 256
@@ -146,7 +146,7 @@ class _ServedPlc:
     """The PLC twin behind real ADS, cycled by the world's loop (not its own thread)."""
 
     def __init__(self, twin, clock: SimClock, ip: str) -> None:
-        from hardware.plc.ads_server import TwinAdsServer
+        from navexec.hardware.plc.ads_server import TwinAdsServer
 
         self.clock = clock
         self.server = TwinAdsServer(twin, ip=ip)
@@ -196,9 +196,9 @@ def run_world(world_path: str, profile_path: str, board_path: str, ip: str = "12
               seed: int | None = None, duration: float | None = None,
               ready_file: str | None = None) -> int:
     """The world and the PLC twin over ADS, stepped every 10 ms of the wall clock."""
-    from hardware.sim.sim_robot import SimRobot
-    from hardware.sim.world import load_world
-    from nav_stack.config import load_config
+    from navexec.hardware.sim.sim_robot import SimRobot
+    from navexec.hardware.sim.world import load_world
+    from navexec.nav_stack.config import load_config
 
     world = load_world(world_path)
     profile = load_config([profile_path])
@@ -262,9 +262,9 @@ def run_world(world_path: str, profile_path: str, board_path: str, ip: str = "12
 def run_lidar(world_path: str, profile_path: str, board_path: str, link: str,
               seed: int | None = None) -> int:
     """The LD06 twin on a pty, cast from the board's pose and people."""
-    from hardware.sim.lidar_twin import LidarTwin, PtyLidar
-    from hardware.sim.world import Person, load_world
-    from nav_stack.config import load_config
+    from navexec.hardware.sim.lidar_twin import LidarTwin, PtyLidar
+    from navexec.hardware.sim.world import Person, load_world
+    from navexec.nav_stack.config import load_config
 
     world = load_world(world_path)
     profile = load_config([profile_path])
@@ -326,10 +326,10 @@ def run_camera(world_path: str, profile_path: str, board_path: str, port_file: s
     """The floor-camera twin as an MJPEG stream over HTTP (``/stream.mjpg``)."""
     import cv2
 
-    from hardware.sim.camera_twin import CameraTwin
-    from hardware.sim.world import FloorCode, load_world
-    from nav_stack.config import load_config
-    from nav_stack.qr import CameraModel
+    from navexec.hardware.sim.camera_twin import CameraTwin
+    from navexec.hardware.sim.world import FloorCode, load_world
+    from navexec.nav_stack.config import load_config
+    from navexec.nav_stack.qr import CameraModel
 
     world = load_world(world_path)
     profile = load_config([profile_path])

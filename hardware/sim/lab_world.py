@@ -27,9 +27,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.sim.world import rasterise_polygons, rect_polygon
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, save_map
+from navexec.hardware.sim.world import rasterise_polygons, rect_polygon
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid, save_map
 
 RESOLUTION = 0.05
 INTERIOR = (12.0, 9.0)  # x, y extent inside the walls (m)

@@ -52,20 +52,20 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.lidar.assembler import REFERENCE_MOUNT, blind_sector_mask, mount_pose
-from hardware.lidar.ld06 import (
+from navexec.hardware.lidar.assembler import REFERENCE_MOUNT, blind_sector_mask, mount_pose
+from navexec.hardware.lidar.ld06 import (
     PACKET_SIZE,
     POINTS_PER_PACKET,
     TIMESTAMP_WRAP_MS,
     encode_packets,
     packet_angles_deg,
 )
-from hardware.sim.raycast import WorldCaster
-from hardware.sim.world import World
-from nav_stack.clock import Clock, SimClock, WallClock
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.planner.search import jit, once
-from nav_stack.scan import LIDAR_FRAME, LaserScan
+from navexec.hardware.sim.raycast import WorldCaster
+from navexec.hardware.sim.world import World
+from navexec.nav_stack.clock import Clock, SimClock, WallClock
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.planner.search import jit, once
+from navexec.nav_stack.scan import LIDAR_FRAME, LaserScan
 
 PosePath = Callable[[float], Pose2D]
 

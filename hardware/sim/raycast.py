@@ -43,8 +43,8 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.ndimage import binary_dilation, distance_transform_edt
 
-from nav_stack.maps import OccupancyGrid
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.maps import OccupancyGrid
+from navexec.nav_stack.planner.search import jit, once
 
 _STRUCT = np.ones((3, 3), dtype=bool)
 
@@ -91,7 +91,7 @@ class RayCaster:
     ) -> RayCaster:
         """A caster for ``grid``: ``blocked`` defaults to its occupied and unknown cells;
         ``obstacles`` (polygons, map frame) are drawn in as well."""
-        from hardware.sim.world import blocked_cells, rasterise_polygons
+        from navexec.hardware.sim.world import blocked_cells, rasterise_polygons
 
         mask = blocked_cells(grid) if blocked is None else np.asarray(blocked, dtype=bool)
         if len(obstacles):
@@ -350,7 +350,7 @@ def raycast(
     ``people`` (P, 3) ``[x, y, radius]`` discs. ``inf`` where nothing is within
     ``max_range``. Preparing a caster costs a distance transform: reuse one.
     """
-    from hardware.sim.world import World
+    from navexec.hardware.sim.world import World
 
     if isinstance(target, World):
         target = WorldCaster.of(target)

@@ -20,24 +20,24 @@ from dataclasses import dataclass, field, replace
 
 import numpy as np
 
-from hardware.camera.detector import Detection, QrDetector
-from hardware.camera.driver import CameraHealth, Frame
-from hardware.lidar.assembler import Ld06Pipeline
-from hardware.lidar.ld06 import PACKET_SIZE
-from hardware.plc.factory import link_kwargs, twin_from_profile
-from hardware.plc.lockstep import LockstepPlc
-from hardware.plc.twin import WheelErrors
-from hardware.robot import DeviceHealth, device_health
-from hardware.sim import step_aside
-from hardware.sim.camera_twin import CameraTwin
-from hardware.sim.lidar_twin import LidarTwin
-from hardware.sim.world import FloorCode, Person, World, signed_distance_to_polygon
-from nav_stack import footprint as fpt
-from nav_stack.clock import SimClock
-from nav_stack.geometry import Pose2D
-from nav_stack.kinematics import body_twist
-from nav_stack.qr import CameraModel
-from nav_stack.scan import LaserScan
+from navexec.hardware.camera.detector import Detection, QrDetector
+from navexec.hardware.camera.driver import CameraHealth, Frame
+from navexec.hardware.lidar.assembler import Ld06Pipeline
+from navexec.hardware.lidar.ld06 import PACKET_SIZE
+from navexec.hardware.plc.factory import link_kwargs, twin_from_profile
+from navexec.hardware.plc.lockstep import LockstepPlc
+from navexec.hardware.plc.twin import WheelErrors
+from navexec.hardware.robot import DeviceHealth, device_health
+from navexec.hardware.sim import step_aside
+from navexec.hardware.sim.camera_twin import CameraTwin
+from navexec.hardware.sim.lidar_twin import LidarTwin
+from navexec.hardware.sim.world import FloorCode, Person, World, signed_distance_to_polygon
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.clock import SimClock
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.kinematics import body_twist
+from navexec.nav_stack.qr import CameraModel
+from navexec.nav_stack.scan import LaserScan
 
 Window = tuple[float, float]
 

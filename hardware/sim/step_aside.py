@@ -23,8 +23,8 @@ from dataclasses import dataclass, replace
 import numpy as np
 from numpy.typing import NDArray
 
-from hardware.sim.world import Person, World, signed_distance_to_polygon
-from nav_stack.geometry import Pose2D
+from navexec.hardware.sim.world import Person, World, signed_distance_to_polygon
+from navexec.nav_stack.geometry import Pose2D
 
 STEP = 1.0  # m: how far a person steps aside
 STAND = 10.0  # s: how long they stand there

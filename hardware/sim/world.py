@@ -51,19 +51,19 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from hardware.sim.clearance import (
+from navexec.hardware.sim.clearance import (
     disc_clearance,
     map_square_clearance,
     point_in_outline,
     square_clearance,
 )
-from nav_stack import footprint as fpt
-from nav_stack.bounds import DURATION_LIMIT, on_map
-from nav_stack.config.yamlio import read_yaml
-from nav_stack.errors import ConfigError, MapError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OCCUPIED, OccupancyGrid, load_map
-from nav_stack.planner.search import jit
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.bounds import DURATION_LIMIT, on_map
+from navexec.nav_stack.config.yamlio import read_yaml
+from navexec.nav_stack.errors import ConfigError, MapError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OCCUPIED, OccupancyGrid, load_map
+from navexec.nav_stack.planner.search import jit
 
 #: Cells with this value or more (or negative: unknown) block the robot and the rays.
 BLOCKING_VALUE = 50

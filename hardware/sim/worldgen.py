@@ -107,16 +107,16 @@ from scipy import ndimage
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components, dijkstra
 
-from hardware.sim.world import (
+from navexec.hardware.sim.world import (
     BLOCKING_VALUE,
     World,
     blocked_cells,
     load_world,
     signed_distance_to_polygon,
 )
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import (
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import (
     FREE,
     IMAGE_RECORD_PREFIX,
     OCCUPIED,
@@ -128,8 +128,8 @@ from nav_stack.maps import (
     read_map_yaml,
     save_map,
 )
-from nav_stack.outputs import write_atomic
-from nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
+from navexec.nav_stack.outputs import write_atomic
+from navexec.nav_stack.qr import QrGoal, QrInitialPose, parse_qr_text
 
 #: The kinds of building :func:`generate` draws.
 KINDS: tuple[str, ...] = ("office", "warehouse", "corridors")
@@ -257,8 +257,8 @@ class GeneratedWorld:
 
 def reference_footprint() -> NDArray[np.float64]:
     """The reference robot's footprint (base_link frame), from its shipped profile."""
-    import missions
-    from nav_stack.config import load_profile
+    from navexec import missions
+    from navexec.nav_stack.config import load_profile
 
     return np.asarray(load_profile(missions.path("robots", "reference.yaml")).footprint, float)
 
@@ -266,7 +266,7 @@ def reference_footprint() -> NDArray[np.float64]:
 def _footprint(footprint: ArrayLike | None) -> NDArray[np.float64]:
     if footprint is None:
         return reference_footprint()
-    from nav_stack.footprint import as_polygon
+    from navexec.nav_stack.footprint import as_polygon
 
     return np.array(as_polygon(footprint), dtype=float)
 

@@ -78,13 +78,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.amcl.motion import MOTION_MODELS, sample_motion, wrap_heading
-from nav_stack.amcl.resample import ClusterStats, HeadingTrig, cluster_stats, kld_resample_indexed
-from nav_stack.amcl.sensor import FIELD_SOURCES, BeamSet, LikelihoodField, select_beams
-from nav_stack.errors import ConfigError, FrameError, InputError
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.maps import FREE, OccupancyGrid
-from nav_stack.scan import LIDAR_FRAME, LaserScan
+from navexec.nav_stack.amcl.motion import MOTION_MODELS, sample_motion, wrap_heading
+from navexec.nav_stack.amcl.resample import (
+    ClusterStats,
+    HeadingTrig,
+    cluster_stats,
+    kld_resample_indexed,
+)
+from navexec.nav_stack.amcl.sensor import FIELD_SOURCES, BeamSet, LikelihoodField, select_beams
+from navexec.nav_stack.errors import ConfigError, FrameError, InputError
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.maps import FREE, OccupancyGrid
+from navexec.nav_stack.scan import LIDAR_FRAME, LaserScan
 
 #: Sensor models implemented (ROS ``laser_model_type``).
 LASER_MODELS: tuple[str, ...] = ("likelihood_field",)

@@ -48,11 +48,11 @@ from typing import Any
 
 import numpy as np
 
-from nav_stack.amcl.sensor import LikelihoodField, select_beams
-from nav_stack.errors import ConfigError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OCCUPIED, OccupancyGrid
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.amcl.sensor import LikelihoodField, select_beams
+from navexec.nav_stack.errors import ConfigError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OCCUPIED, OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
 
 
 @dataclass(frozen=True)
@@ -161,8 +161,8 @@ class FitJudge:
 
     def _nearby_best(self, points: np.ndarray, pose: Pose2D) -> Pose2D:
         """The pose near ``pose`` whose view of ``points`` best fits the map."""
-        from nav_stack.slam.field import build_match_grid
-        from nav_stack.slam.matcher import MatchParams, match_scan, voxel_filter
+        from navexec.nav_stack.slam.field import build_match_grid
+        from navexec.nav_stack.slam.matcher import MatchParams, match_scan, voxel_filter
 
         p = self.params
         if self._match_grid is None:

@@ -37,7 +37,7 @@ from typing import NamedTuple
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
 
 #: Motion models supported, by their ROS ``odom_model_type`` names.
 MOTION_MODELS: tuple[str, ...] = ("diff", "diff-corrected")

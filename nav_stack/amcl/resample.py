@@ -58,7 +58,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.amcl.motion import wrap_headings
+from navexec.nav_stack.amcl.motion import wrap_headings
 
 #: pf_kdtree's bin size: 0.5 m, 0.5 m, 10 degrees.
 BIN_SIZE: tuple[float, float, float] = (0.5, 0.5, math.radians(10.0))

@@ -44,10 +44,10 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy import ndimage
 
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OCCUPIED, OccupancyGrid
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OCCUPIED, OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
 
 #: Largest distance field built (cells; float32, so 4 bytes each).
 MAX_FIELD_CELLS = 64_000_000

@@ -12,7 +12,7 @@ key probably meant.
 
 from __future__ import annotations
 
-from nav_stack.config.profile import (
+from navexec.nav_stack.config.profile import (
     PLC_WATCHDOG_S,
     RobotProfile,
     load_config,
@@ -22,14 +22,14 @@ from nav_stack.config.profile import (
     parse_profile,
     parse_profile_text,
 )
-from nav_stack.config.ros import (
+from navexec.nav_stack.config.ros import (
     ROS_SECTIONS,
     CostmapParams,
     NavParams,
     param_table,
     parse_footprint_string,
 )
-from nav_stack.config.schema import Param, Section
+from navexec.nav_stack.config.schema import Param, Section
 
 __all__ = [
     "PLC_WATCHDOG_S",

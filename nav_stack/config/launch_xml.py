@@ -39,9 +39,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
 
-from nav_stack.config.yamlio import Lines, parse_yaml
-from nav_stack.errors import ConfigError
-from nav_stack.inputs import InputLimitError, read_input_text
+from navexec.nav_stack.config.yamlio import Lines, parse_yaml
+from navexec.nav_stack.errors import ConfigError
+from navexec.nav_stack.inputs import InputLimitError, read_input_text
 
 #: File names the profile loader reads as launch files.
 LAUNCH_SUFFIXES: tuple[str, ...] = (".launch", ".launch.xml", ".xml")

@@ -37,9 +37,9 @@ from typing import Any
 
 import numpy as np
 
-from nav_stack.config import ros
-from nav_stack.config.launch_xml import is_launch_file, read_launch
-from nav_stack.config.schema import (
+from navexec.nav_stack.config import ros
+from navexec.nav_stack.config.launch_xml import is_launch_file, read_launch
+from navexec.nav_stack.config.schema import (
     BadValueError,
     Checked,
     Ctx,
@@ -62,11 +62,11 @@ from nav_stack.config.schema import (
     suggest,
     thaw,
 )
-from nav_stack.config.tuning import NAVEXEC
-from nav_stack.config.yamlio import parse_yaml, read_yaml
-from nav_stack.errors import ConfigError
+from navexec.nav_stack.config.tuning import NAVEXEC
+from navexec.nav_stack.config.yamlio import parse_yaml, read_yaml
+from navexec.nav_stack.errors import ConfigError
 
-log = logging.getLogger("nav_stack.config")
+log = logging.getLogger("navexec.nav_stack.config")
 
 #: The PLC forces the velocity to zero when ``ros_coms`` has not risen for this long (s).
 PLC_WATCHDOG_S = 0.150

@@ -27,7 +27,7 @@ from typing import Any
 
 import numpy as np
 
-from nav_stack.config.schema import (
+from navexec.nav_stack.config.schema import (
     ANY,
     BadValueError,
     Checked,

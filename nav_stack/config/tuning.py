@@ -17,7 +17,7 @@ defaults (``tests/test_tuning.py`` holds them equal), so it can be used on its o
 
 from __future__ import annotations
 
-from nav_stack.config.schema import Group, Table, boolean, integer, real
+from navexec.nav_stack.config.schema import Group, Table, boolean, integer, real
 
 LINE_UP: Table = {
     "tight_margin": real(

@@ -15,8 +15,8 @@ from typing import Any
 
 import yaml
 
-from nav_stack.errors import ConfigError
-from nav_stack.inputs import InputLimitError, read_input_text
+from navexec.nav_stack.errors import ConfigError
+from navexec.nav_stack.inputs import InputLimitError, read_input_text
 
 
 class _Loader(yaml.SafeLoader):

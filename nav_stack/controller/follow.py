@@ -14,7 +14,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike
 
-from nav_stack.geometry import Pose2D, compose_arrays
+from navexec.nav_stack.geometry import Pose2D, compose_arrays
 
 
 def dwa_step(dwa: Any, map_to_odom: Pose2D, odo: Any, path_map: ArrayLike, goal_map: Pose2D,

@@ -43,7 +43,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.approach import (
+from navexec.nav_stack.approach import (
     Approach,
     axis_offsets,
     axis_rollout,
@@ -54,11 +54,11 @@ from nav_stack.approach import (
     lined_up,
     prepare_rasters,
 )
-from nav_stack.controller.follow import dwa_step
-from nav_stack.dwa.planner import ROTATE_BLOCKED
-from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.kinematics import arc_pose
-from nav_stack.manoeuvre import ALREADY_THERE, ManoeuvreDrive, ManoeuvrePlanner, primitives
+from navexec.nav_stack.controller.follow import dwa_step
+from navexec.nav_stack.dwa.planner import ROTATE_BLOCKED
+from navexec.nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.kinematics import arc_pose
+from navexec.nav_stack.manoeuvre import ALREADY_THERE, ManoeuvreDrive, ManoeuvrePlanner, primitives
 
 #: Manoeuvres to the goal pose tried per leg before it is called impossible.
 POSE_TRIES = 2
@@ -288,7 +288,7 @@ class LineUpController:
         s = self.state
         if self.footprint is None or s.aside_search is not None or s.aside_drive is not None:
             return False
-        from nav_stack.give_way import aside_spots
+        from navexec.nav_stack.give_way import aside_spots
 
         checker = self.dwa.checker
         checker.prepare(local)
@@ -455,7 +455,7 @@ class LineUpController:
 
     def _static_checker(self) -> Any:
         """A footprint checker like DWA's, at the map's resolution (made once)."""
-        from nav_stack.footprint_check import FootprintChecker
+        from navexec.nav_stack.footprint_check import FootprintChecker
 
         res = self.static_map.resolution
         if self._static is None or self._static.resolution != res:
@@ -628,7 +628,7 @@ def _turn_free(costs: Any) -> Any:
 
 def _window(costmap: Any, centre: Any, half: float) -> Any:
     """The part of ``costmap`` within ``half`` m of ``centre`` (a square), as a costmap."""
-    from nav_stack.costmap.grid import Costmap2D
+    from navexec.nav_stack.costmap.grid import Costmap2D
 
     res, (ox, oy) = costmap.resolution, costmap.origin
     h, w = costmap.data.shape

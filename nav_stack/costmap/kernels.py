@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.planner.search import jit, once
 
 _FREE = 0
 _LETHAL = 254
@@ -606,7 +606,7 @@ def warm_up() -> None:
     The scan's median filter (:mod:`nav_stack.scan`) is warmed here too: every scan
     that feeds the costmaps is filtered, and the costmaps are made before the control
     loop runs."""
-    from nav_stack import scan
+    from navexec.nav_stack import scan
 
     scan.warm_up()
     data = np.zeros((6, 6), np.uint8)

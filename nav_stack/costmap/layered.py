@@ -35,10 +35,10 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack import footprint as fpt
-from nav_stack.config.ros import LAYER_TYPES
-from nav_stack.costmap.grid import FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.costmap.layers import (
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.config.ros import LAYER_TYPES
+from navexec.nav_stack.costmap.grid import FREE_SPACE, LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.costmap.layers import (
     Box,
     InflationLayer,
     InflationParams,
@@ -55,10 +55,10 @@ from nav_stack.costmap.layers import (
     shift_grid,
     union_box,
 )
-from nav_stack.errors import ConfigError, InputError, MapError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OccupancyGrid
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.errors import ConfigError, InputError, MapError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
 
 __all__ = [
     "GlobalCostmap",

@@ -63,18 +63,18 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
-from nav_stack import footprint as fpt
-from nav_stack.costmap import kernels
-from nav_stack.costmap.grid import (
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.costmap import kernels
+from navexec.nav_stack.costmap.grid import (
     FREE_SPACE,
     INSCRIBED_INFLATED_OBSTACLE,
     LETHAL_OBSTACLE,
     NO_INFORMATION,
 )
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import OccupancyGrid
-from nav_stack.scan import LaserScan
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
 
 #: A half-open cell box ``(col0, row0, col1, row1)``.
 Box = tuple[int, int, int, int]

@@ -20,8 +20,8 @@ import dataclasses
 import math
 from typing import Any
 
-from nav_stack.costmap.grid import Costmap2D
-from nav_stack.worker import Worker
+from navexec.nav_stack.costmap.grid import Costmap2D
+from navexec.nav_stack.worker import Worker
 
 #: Seconds of simulated time from an update's start to its grid's hand-over in
 #: lockstep simulation: under one control period, so the grid of a scan is what the

@@ -27,11 +27,11 @@ import math
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack import footprint as fpt
-from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
-from nav_stack.footprint_check import kernel_array
-from nav_stack.geometry import Pose2D
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack import footprint as fpt
+from navexec.nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, LETHAL_OBSTACLE, Costmap2D
+from navexec.nav_stack.footprint_check import kernel_array
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.planner.search import jit, once
 
 #: Spacing of the distance field in base_link (metres).
 FIELD_RESOLUTION = 0.002

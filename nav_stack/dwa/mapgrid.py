@@ -39,9 +39,9 @@ import cv2
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.footprint_check import kernel_array
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.footprint_check import kernel_array
+from navexec.nav_stack.planner.search import jit, once
 
 #: failure codes of :meth:`DistanceField.failures` (ROS's critic return values)
 OK = 0

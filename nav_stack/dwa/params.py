@@ -25,7 +25,7 @@ from collections.abc import Mapping
 from dataclasses import dataclass, fields
 from typing import Any
 
-from nav_stack.errors import InputError
+from navexec.nav_stack.errors import InputError
 
 INTEGRATIONS = ("euler", "arc")
 GOAL_ROTATION_CHECKS = ("sim_time", "heading_error")

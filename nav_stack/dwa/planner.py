@@ -118,23 +118,23 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
-from nav_stack.dwa.escape import EscapeGuard, escape_costmap
-from nav_stack.dwa.escape import warm_up as escape_warm_up
-from nav_stack.dwa.mapgrid import DistanceField, MapGrid
-from nav_stack.dwa.mapgrid import warm_up as mapgrid_warm_up
-from nav_stack.dwa.params import DWAParams
-from nav_stack.dwa.trajectories import dynamic_window, rollout, sample_grid
-from nav_stack.dwa.trajectories import warm_up as trajectories_warm_up
-from nav_stack.errors import InputError
-from nav_stack.footprint_check import (
+from navexec.nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE, Costmap2D
+from navexec.nav_stack.dwa.escape import EscapeGuard, escape_costmap
+from navexec.nav_stack.dwa.escape import warm_up as escape_warm_up
+from navexec.nav_stack.dwa.mapgrid import DistanceField, MapGrid
+from navexec.nav_stack.dwa.mapgrid import warm_up as mapgrid_warm_up
+from navexec.nav_stack.dwa.params import DWAParams
+from navexec.nav_stack.dwa.trajectories import dynamic_window, rollout, sample_grid
+from navexec.nav_stack.dwa.trajectories import warm_up as trajectories_warm_up
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.footprint_check import (
     FootprintChecker,
     InflationCostModel,
     footprint_radii,
     kernel_array,
 )
-from nav_stack.geometry import Pose2D, angle_diff
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.geometry import Pose2D, angle_diff
+from navexec.nav_stack.planner.search import jit, once
 
 __all__ = [
     "REASONS",

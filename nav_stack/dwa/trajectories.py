@@ -44,8 +44,8 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.dwa.params import DWAParams
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.dwa.params import DWAParams
+from navexec.nav_stack.planner.search import jit, once
 
 _EPS = 1e-4  # SimpleTrajectoryGenerator's tolerance on the velocity limits
 

@@ -31,9 +31,9 @@ import cv2
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, NO_INFORMATION, Costmap2D
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.planner.search import jit, once
 
 
 class FootprintConflict(NamedTuple):

@@ -85,18 +85,18 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
-from nav_stack.errors import InputError
-from nav_stack.geometry import Pose2D, angle_diff, wrap_angle
-from nav_stack.planner import footprint as planner_footprint
-from nav_stack.planner.footprint import (
+from navexec.nav_stack.costmap.grid import LETHAL_OBSTACLE, Costmap2D
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.geometry import Pose2D, angle_diff, wrap_angle
+from navexec.nav_stack.planner import footprint as planner_footprint
+from navexec.nav_stack.planner.footprint import (
     FootprintConflict,
     FootprintRaster,
     blocked_cells,
     check_path,
     fit_maps,
 )
-from nav_stack.planner.graph import (
+from navexec.nav_stack.planner.graph import (
     MOVE_HEADING,
     SQRT2,
     cells_of,
@@ -106,7 +106,7 @@ from nav_stack.planner.graph import (
     octile,
     padded_grid,
 )
-from nav_stack.planner.search import ASTAR_SCALE, SearchSpace, search, walk, warm_up
+from navexec.nav_stack.planner.search import ASTAR_SCALE, SearchSpace, search, walk, warm_up
 
 PLANNERS: tuple[str, ...] = ("dijkstra", "astar")
 

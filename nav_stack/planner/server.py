@@ -20,8 +20,8 @@ import dataclasses
 import threading
 from typing import Any
 
-from nav_stack.costmap.grid import Costmap2D
-from nav_stack.worker import Done, Worker
+from navexec.nav_stack.costmap.grid import Costmap2D
+from navexec.nav_stack.worker import Done, Worker
 
 #: Seconds of simulated time from a plan request to its result in lockstep simulation:
 #: one control period at the reference robot's 5 Hz. A plan on the lab map takes a few

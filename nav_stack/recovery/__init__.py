@@ -18,15 +18,15 @@ One action per module, each with :meth:`~nav_stack.recovery.action.RecoveryActio
 * :mod:`~nav_stack.recovery.params` — their thresholds (:class:`RecoveryParams`).
 """
 
-from nav_stack.recovery.action import STOP, RecoveryAction, RecoveryContext
-from nav_stack.recovery.back_up import BackUp
-from nav_stack.recovery.clear import ClearCostmaps
-from nav_stack.recovery.closest import ClosestReachable
-from nav_stack.recovery.manoeuvre import ManoeuvreOut
-from nav_stack.recovery.params import RecoveryParams
-from nav_stack.recovery.settle import SETTLE_TIME, Settle
-from nav_stack.recovery.spin import Spin
-from nav_stack.recovery.wait import Wait
+from navexec.nav_stack.recovery.action import STOP, RecoveryAction, RecoveryContext
+from navexec.nav_stack.recovery.back_up import BackUp
+from navexec.nav_stack.recovery.clear import ClearCostmaps
+from navexec.nav_stack.recovery.closest import ClosestReachable
+from navexec.nav_stack.recovery.manoeuvre import ManoeuvreOut
+from navexec.nav_stack.recovery.params import RecoveryParams
+from navexec.nav_stack.recovery.settle import SETTLE_TIME, Settle
+from navexec.nav_stack.recovery.spin import Spin
+from navexec.nav_stack.recovery.wait import Wait
 
 __all__ = ["SETTLE_TIME", "STOP", "BackUp", "ClearCostmaps", "ClosestReachable", "ManoeuvreOut",
            "RecoveryAction", "RecoveryContext", "RecoveryParams", "Settle", "Spin", "Wait"]

@@ -12,7 +12,7 @@ from typing import Any, ClassVar
 
 from numpy.typing import NDArray
 
-from nav_stack.geometry import Pose2D
+from navexec.nav_stack.geometry import Pose2D
 
 #: A velocity command ``(v, ω)`` (m/s, rad/s).
 Cmd = tuple[float, float]

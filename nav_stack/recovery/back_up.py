@@ -2,9 +2,9 @@
 
 from __future__ import annotations
 
-from nav_stack.geometry import Pose2D
-from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
-from nav_stack.recovery.room import backup_room
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from navexec.nav_stack.recovery.room import backup_room
 
 
 class BackUp(RecoveryAction):

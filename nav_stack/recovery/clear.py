@@ -5,7 +5,7 @@ from __future__ import annotations
 
 from typing import Any
 
-from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from navexec.nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
 
 
 class ClearCostmaps(RecoveryAction):

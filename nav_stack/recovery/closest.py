@@ -14,12 +14,12 @@ from typing import Any
 import numpy as np
 from scipy import ndimage
 
-from nav_stack.controller.follow import dwa_step
-from nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE
-from nav_stack.geometry import Pose2D
-from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
-from nav_stack.recovery.params import RecoveryParams
-from nav_stack.recovery.spin import Spin
+from navexec.nav_stack.controller.follow import dwa_step
+from navexec.nav_stack.costmap.grid import INSCRIBED_INFLATED_OBSTACLE
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from navexec.nav_stack.recovery.params import RecoveryParams
+from navexec.nav_stack.recovery.spin import Spin
 
 
 def closest_reachable(costmap: Any, here: Pose2D, goal: Pose2D,

@@ -16,12 +16,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.dwa.escape import EscapeGuard, escape_costmap
-from nav_stack.footprint_check import FootprintChecker
-from nav_stack.geometry import compose_arrays
-from nav_stack.manoeuvre import ManoeuvreDrive, ManoeuvrePlanner
-from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
-from nav_stack.recovery.params import RecoveryParams
+from navexec.nav_stack.dwa.escape import EscapeGuard, escape_costmap
+from navexec.nav_stack.footprint_check import FootprintChecker
+from navexec.nav_stack.geometry import compose_arrays
+from navexec.nav_stack.manoeuvre import ManoeuvreDrive, ManoeuvrePlanner
+from navexec.nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from navexec.nav_stack.recovery.params import RecoveryParams
 
 #: Batches of the search run per cycle (:meth:`ManoeuvrePlanner.step`; about 8 ms
 #: each here), the robot held still meanwhile: the worst case, its whole ``max_nodes``

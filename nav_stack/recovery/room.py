@@ -13,7 +13,7 @@ from typing import Any
 
 import numpy as np
 
-from nav_stack.geometry import Pose2D
+from navexec.nav_stack.geometry import Pose2D
 
 NO_ROOM_TO_TURN = "no room to turn in place"
 NO_ROOM_BEHIND = "no room behind the robot"

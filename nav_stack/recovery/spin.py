@@ -4,9 +4,9 @@ from __future__ import annotations
 
 import math
 
-from nav_stack.kinematics import TurnCounter
-from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
-from nav_stack.recovery.room import turn_room
+from navexec.nav_stack.kinematics import TurnCounter
+from navexec.nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from navexec.nav_stack.recovery.room import turn_room
 
 #: The spins a mission's policy may name, and their angles (rad).
 ANGLES = {"spin_90": math.pi / 2, "spin_360": 2 * math.pi}

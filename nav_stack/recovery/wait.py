@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
+from navexec.nav_stack.recovery.action import STOP, Cmd, RecoveryAction, RecoveryContext
 
 
 class Wait(RecoveryAction):

@@ -37,11 +37,11 @@ and scipy — the library used here — is as well kept. So gtsam is not a depen
 
 from __future__ import annotations
 
-from nav_stack.slam.evaluate import ErrorStats, absolute_errors, relative_errors
-from nav_stack.slam.grid import GridParams, LogOddsGrid, build_log_odds, build_map
-from nav_stack.slam.mapper import GraphSlam, SlamParams, SlamResult, run_slam
-from nav_stack.slam.noise import OdometryNoise, noisy_odometry
-from nav_stack.slam.posegraph import PoseGraph
+from navexec.nav_stack.slam.evaluate import ErrorStats, absolute_errors, relative_errors
+from navexec.nav_stack.slam.grid import GridParams, LogOddsGrid, build_log_odds, build_map
+from navexec.nav_stack.slam.mapper import GraphSlam, SlamParams, SlamResult, run_slam
+from navexec.nav_stack.slam.noise import OdometryNoise, noisy_odometry
+from navexec.nav_stack.slam.posegraph import PoseGraph
 
 __all__ = [
     "ErrorStats",

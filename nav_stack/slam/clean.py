@@ -31,9 +31,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy import ndimage
 
-from nav_stack.config.yamlio import read_yaml
-from nav_stack.errors import InputError
-from nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from navexec.nav_stack.config.yamlio import read_yaml
+from navexec.nav_stack.errors import InputError
+from navexec.nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
 
 VALUES: dict[str, int] = {"free": FREE, "unknown": UNKNOWN, "occupied": OCCUPIED}
 

@@ -36,7 +36,7 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.slam.kernels import capped_distance, surface_cells, surfaces_near
+from navexec.nav_stack.slam.kernels import capped_distance, surface_cells, surfaces_near
 
 #: Largest grid built (cells), to fail clearly instead of exhausting memory.
 MAX_CELLS = 40_000_000

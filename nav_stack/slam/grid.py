@@ -28,10 +28,10 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.geometry import Pose2D
-from nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
-from nav_stack.scan import LaserScan
-from nav_stack.slam.kernels import log_odds_counts
+from navexec.nav_stack.geometry import Pose2D
+from navexec.nav_stack.maps import FREE, OCCUPIED, UNKNOWN, OccupancyGrid
+from navexec.nav_stack.scan import LaserScan
+from navexec.nav_stack.slam.kernels import log_odds_counts
 
 #: Largest map built (cells).
 MAX_CELLS = 100_000_000

@@ -27,7 +27,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.planner.search import jit, once
+from navexec.nav_stack.planner.search import jit, once
 
 F32 = NDArray[np.float32]
 F64 = NDArray[np.float64]

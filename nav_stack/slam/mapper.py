@@ -54,12 +54,12 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from nav_stack.drivelog import DriveLog
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.scan import LaserScan
-from nav_stack.slam.field import build_match_grid
-from nav_stack.slam.matcher import MatchParams, MatchResult, match_scan, voxel_filter
-from nav_stack.slam.posegraph import KERNELS, OptimiseResult, PoseGraph, relative_pose
+from navexec.nav_stack.drivelog import DriveLog
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.scan import LaserScan
+from navexec.nav_stack.slam.field import build_match_grid
+from navexec.nav_stack.slam.matcher import MatchParams, MatchResult, match_scan, voxel_filter
+from navexec.nav_stack.slam.posegraph import KERNELS, OptimiseResult, PoseGraph, relative_pose
 
 
 @dataclass(frozen=True)

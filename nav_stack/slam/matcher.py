@@ -37,9 +37,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.geometry import Pose2D, wrap_angle
-from nav_stack.slam.field import MatchGrid
-from nav_stack.slam.kernels import refine_system, score_blocks
+from navexec.nav_stack.geometry import Pose2D, wrap_angle
+from navexec.nav_stack.slam.field import MatchGrid
+from navexec.nav_stack.slam.kernels import refine_system, score_blocks
 
 
 @dataclass(frozen=True)

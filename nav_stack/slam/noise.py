@@ -32,7 +32,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.geometry import compose_arrays, inverse_arrays, wrap_angle
+from navexec.nav_stack.geometry import compose_arrays, inverse_arrays, wrap_angle
 
 
 @dataclass(frozen=True)

@@ -35,8 +35,8 @@ from numpy.typing import ArrayLike, NDArray
 from scipy import sparse
 from scipy.sparse.linalg import splu
 
-from nav_stack.geometry import wrap_angle
-from nav_stack.slam.kernels import edge_errors, graph_system
+from navexec.nav_stack.geometry import wrap_angle
+from navexec.nav_stack.slam.kernels import edge_errors, graph_system
 
 KERNELS: tuple[str, ...] = ("none", "huber", "cauchy", "dcs")
 

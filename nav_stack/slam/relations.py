@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.errors import InputError, finite_floats
-from nav_stack.geometry import compose_arrays, inverse_arrays, wrap_angle
-from nav_stack.slam.trajectory import read_text
+from navexec.nav_stack.errors import InputError, finite_floats
+from navexec.nav_stack.geometry import compose_arrays, inverse_arrays, wrap_angle
+from navexec.nav_stack.slam.trajectory import read_text
 
 #: Stamps equal within this, s: both files print microseconds.
 STAMP_MATCH = 0.5e-6 + 1e-9

@@ -29,9 +29,9 @@ from pathlib import Path
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
-from nav_stack.errors import InputError, finite_floats
-from nav_stack.geometry import quaternion_to_yaw
-from nav_stack.inputs import read_input_text
+from navexec.nav_stack.errors import InputError, finite_floats
+from navexec.nav_stack.geometry import quaternion_to_yaw
+from navexec.nav_stack.inputs import read_input_text
 
 HEADER = "# navexec trajectory: t x y theta (s, m, m, rad), map_T_base_link"
 HEADER_5 = ("# navexec trajectory: t x y theta logger_t (s, m, m, rad, s), map_T_base_link; "
