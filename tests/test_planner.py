@@ -827,3 +827,38 @@ def test_once_runs_a_warm_up_once_waits_for_it_and_retries_after_a_failure():
     warm()
     assert len(runs) == 2 and warm.done()
 
+
+def test_a_kernel_cache_numba_cannot_load_is_dropped_and_compiled_anew():
+    """A disk cache written under another module layout (an older navexec's
+    ``nav_stack.planner.search``) fails to load with an ImportError: the kernel's cache
+    is flushed and the call made again, once."""
+    from navexec.nav_stack.planner.search import jit
+
+    flushed = []
+
+    class Cache:
+        def flush(self) -> None:
+            flushed.append(True)
+
+    class Dispatcher:
+        _cache = Cache()
+        calls = 0
+
+        def __call__(self, x):
+            Dispatcher.calls += 1
+            if Dispatcher.calls == 1:
+                raise ModuleNotFoundError("No module named 'nav_stack'")
+            return x + 1
+
+    k = jit(lambda x: x + 1)
+    k._compiled = Dispatcher()
+    assert k(1) == 2 and flushed == [True]
+
+    class Broken(Dispatcher):
+        def __call__(self, x):
+            raise ModuleNotFoundError("No module named 'nav_stack'")
+
+    k = jit(lambda x: x + 1)
+    k._compiled = Broken()
+    with pytest.raises(ModuleNotFoundError):  # a second failure is not hidden
+        k(1)

@@ -96,7 +96,17 @@ class jit:  # noqa: N801 (used as a decorator)
         compiled = self._compiled
         if compiled is None:
             compiled = self.dispatcher
-        return compiled(*args)
+        try:
+            return compiled(*args)
+        except ImportError:
+            # a disk cache numba cannot load: written by another layout of the package
+            # (an older navexec's modules); dropped, and the kernel compiled anew
+            cache = getattr(compiled, "_cache", None)
+            if cache is None or getattr(self, "_flushed", False):
+                raise
+            self._flushed = True
+            cache.flush()
+            return compiled(*args)
 
     @property
     def _numba_type_(self) -> Any:
