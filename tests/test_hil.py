@@ -62,7 +62,7 @@ def test_run_hardware_with_nothing_connected_names_each_device_and_exits_1(tmp_p
     err = res.stderr
     assert "did not answer" in err and "Traceback" not in err
     assert "PLC at 127.0.0.29 (AMS Net ID 127.0.0.29.1.1" in err
-    assert "nothing answers at 127.0.0.29:48898" in err
+    assert "nothing answered at 127.0.0.29:48898" in err
     assert f"lidar on {tmp_path / 'no-tty'}" in err
     assert f"camera '{tmp_path / 'no-camera'}'" in err
     assert "Socket(): connect failed" not in err  # pyads' C library is not asked

@@ -129,7 +129,7 @@ def test_the_bench_results_are_written_atomically(tmp_path, monkeypatch, capsys,
                                                   replace_fails):
     from navexec.executive import bench
 
-    monkeypatch.setattr(bench, "run", lambda names, quick=False: [])
+    monkeypatch.setattr(bench, "run", lambda names, quick=False, progress=None: [])
     out = tmp_path / "bench.json"
     out.write_text("old results\n")
     assert cli.main(["bench", "--json", str(out)]) == 2
