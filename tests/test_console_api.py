@@ -13,7 +13,7 @@ import pytest
 from starlette.testclient import TestClient
 
 from navexec.executive.console.app import create_app, is_loopback
-from navexec.executive.console.session import Console
+from navexec.executive.console.session import SCAN_POINTS, Console
 
 pytestmark = pytest.mark.slow
 
@@ -57,7 +57,7 @@ def test_info_map_and_stream(client, console):
     with client.websocket_connect("/api/ws") as ws:
         a, b = ws.receive_json(), ws.receive_json()
     assert b["t"] > a["t"] and a["status"] == "idle" and not a["localised"]
-    assert a["scan"] is None or len(a["scan"]) <= 400
+    assert a["scan"] is None or len(a["scan"]) <= SCAN_POINTS
 
 
 def test_a_goal_needs_a_pose_then_is_reached(client):

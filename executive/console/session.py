@@ -445,7 +445,7 @@ class Console:
                       float(math.sqrt(max(cov[2, 2], 0.0)))]
             pts = st.get("/scan_base")
             if pts is not None and len(pts):
-                pts = np.asarray(pts)[:: max(1, len(pts) // SCAN_POINTS)]
+                pts = np.asarray(pts)[:: max(1, -(-len(pts) // SCAN_POINTS))]  # ceil
                 scan = p.transform_points(pts).round(3).tolist()
         path = st.get("/path")
         plan = st.get("/global_plan")
