@@ -410,14 +410,45 @@ def crash_fields(exc: Exception) -> dict[str, Any]:
             "traceback": traceback.format_exc(limit=8)}
 
 
-def progress_line(rec: dict[str, Any], done: int, total: int) -> None:
+def progress_line(rec: dict[str, Any], done: int, total: int, tail: str = "") -> None:
     """One finished run on standard error: its outcome and whether it met its cell's."""
     state = ("skipped" if rec.get("skipped") else
              "ok" if rec["met"] else f"NOT MET ({rec['why']})")
     result = "success" if rec["success"] else f"failed: {rec['reason']}"
     sys.stderr.write(f"[{done}/{total}] {rec['cell']} seed {rec['seed']}: {result} "
-                     f"({_fmt(rec['wall_time_s'])} s wall) {state}\n")
+                     f"({_fmt(rec['wall_time_s'])} s wall) {state}{tail}\n")
     sys.stderr.flush()
+
+
+class Progress:
+    """The progress of a suite: a line per finished run with the runs not met so far
+    and the time left, estimated from the finished runs themselves (their wall time
+    since the start, scaled by the runs left) rather than from a fixed table."""
+
+    def __init__(self, total: int, already: int = 0, show: bool = True) -> None:
+        self.total = total
+        self.already = already  # done before this process started (--resume)
+        self.show = show
+        self.failed = 0
+        self.t0 = time.perf_counter()
+
+    def left_s(self, done: int) -> float | None:
+        """Seconds left by the pace so far, after ``done`` of this process's runs."""
+        todo = self.total - self.already
+        if done <= 0 or done >= todo:
+            return None
+        return (time.perf_counter() - self.t0) / done * (todo - done)
+
+    def __call__(self, rec: dict[str, Any], done: int, total: int) -> None:
+        if not rec.get("met", True):
+            self.failed += 1
+        if not self.show:
+            return
+        left = self.left_s(done)
+        tail = f"; {self.failed} not met so far" if self.failed else ""
+        if left is not None:
+            tail += f"; about {format_estimate(left).removeprefix('roughly ')} left"
+        progress_line(rec, self.already + done, self.total, tail)
 
 
 def run_job(job: Job) -> dict[str, Any]:
@@ -471,9 +502,11 @@ def _run_one(job: Any) -> dict[str, Any]:
 
 def run_jobs(jobs: Sequence[Any], workers: int,
              on_done: Callable[[dict[str, Any], int, int], None] | None = None,
-             ) -> list[dict[str, Any]]:
+             cluster: str | None = None) -> list[dict[str, Any]]:
     """Run every job in a pool of ``workers`` processes, one fresh process per job
     (forked from a server that has imported the stack once). Long missions first.
+    With ``cluster`` (a Dask scheduler's address) the jobs are tasks on that cluster
+    instead (:mod:`navexec.executive.cluster`), each in a fresh process on a worker.
 
     A job has a ``name`` and a ``seed`` (together unique), a rough ``wall_s``,
     ``run()`` (in the worker: its record, never raising) and ``crashed(why)`` (the
@@ -482,6 +515,10 @@ def run_jobs(jobs: Sequence[Any], workers: int,
     As in any multiprocessing program, a calling script's ``__main__`` must be safe to
     import (``if __name__ == "__main__":``): each worker imports it again.
     """
+    if cluster is not None:
+        from navexec.executive.cluster import run_jobs_on_cluster
+
+        return run_jobs_on_cluster(jobs, cluster, on_done)
     ctx = multiprocessing.get_context("forkserver")
     ctx.set_forkserver_preload(_PRELOAD)
     order = sorted(jobs, key=lambda j: -j.wall_s)
@@ -672,24 +709,71 @@ def format_estimate(seconds: float) -> str:
     return f"roughly {max(2, round(seconds / 60)):.0f} min"
 
 
-def run_matrix(matrix: Matrix, progress: bool = True) -> dict[str, Any]:
-    """Run the matrix and return the report (the JSON object)."""
-    from navexec.executive.bench import machine_info
+def run_matrix(matrix: Matrix, progress: bool = True, json_path: str | Path | None = None,
+               resume: dict[str, Any] | None = None,
+               cluster: str | None = None) -> dict[str, Any]:
+    """Run the matrix and return the report (the JSON object).
 
+    With ``json_path`` the report is written there after every finished run (whole
+    and valid each time, ``"complete": false`` until the last), so a stopped suite
+    leaves what it has done. ``resume`` (such a report) supplies the runs it holds:
+    only the missing ones are run. ``cluster``: a Dask scheduler's address
+    (:func:`run_jobs`)."""
     wall0 = time.perf_counter()
+    known = {(r["cell"], r["seed"]): r for r in (resume or {}).get("runs", [])}
     with tempfile.TemporaryDirectory(prefix="navexec-scenarios-") as folder:
         paths = {m.name: str(mission_file(m, Path(folder)))
                  for m in {c.mission.name: c.mission for c in matrix.cells}.values()}
         jobs = [Job(c, s, paths[c.mission.name]) for c in matrix.cells
                 for s in range(matrix.first_seed, matrix.first_seed + matrix.seeds)]
-        records = run_jobs(jobs, matrix.jobs, progress_line if progress else None)
+        done = [known[(j.name, j.seed)] for j in jobs if (j.name, j.seed) in known]
+        todo = [j for j in jobs if (j.name, j.seed) not in known]
+        shown = Progress(len(jobs), len(done), show=progress)
+
+        def on_done(rec: dict[str, Any], n: int, total: int) -> None:
+            done.append(rec)
+            shown(rec, n, total)
+            if json_path is not None:
+                _write_report(json_path, matrix_report(matrix, jobs, done, wall0))
+
+        if json_path is not None and done:
+            _write_report(json_path, matrix_report(matrix, jobs, done, wall0))
+        run_jobs(todo, matrix.jobs, on_done, cluster=cluster)
+    report = matrix_report(matrix, jobs, done, wall0)
+    report["resumed_runs"] = len(jobs) - len(todo)
+    if cluster is not None:
+        report["cluster"] = cluster
+    return report
+
+
+def _write_report(path: str | Path, report: dict[str, Any]) -> None:
+    """The report as JSON at ``path``, atomically (a reader never sees half of it)."""
+    import json
+
+    from navexec.nav_stack.outputs import write_atomic
+
+    write_atomic(path, json.dumps(finite_json(report), indent=2, default=str,
+                                  allow_nan=False) + "\n")
+
+
+def matrix_report(matrix: Matrix, jobs: Sequence[Job], done: Sequence[dict[str, Any]],
+                  wall0: float) -> dict[str, Any]:
+    """The report of the runs ``done`` so far of ``jobs`` (complete when all are)."""
+    from navexec.executive.bench import machine_info
+
+    order = {(j.name, j.seed): i for i, j in enumerate(jobs)}
+    records = sorted((r for r in done if (r["cell"], r["seed"]) in order),
+                     key=lambda r: order[(r["cell"], r["seed"])])
     by_cell: dict[str, list[dict[str, Any]]] = {c.name: [] for c in matrix.cells}
     for r in records:
         by_cell[r["cell"]].append(r)
     cell_reports = [summarise_cell(c, by_cell[c.name]) for c in matrix.cells]
-    ok = bool(cell_reports) and all(c["ok"] for c in cell_reports)
+    complete = len(records) == len(jobs)
+    ok = complete and bool(cell_reports) and all(c["ok"] for c in cell_reports)
     return {
         "ok": ok,
+        "complete": complete,
+        "missing": len(jobs) - len(records),
         "seeds": matrix.seeds,
         "first_seed": matrix.first_seed,
         "jobs": matrix.jobs,

@@ -544,14 +544,15 @@ def format_table(report: dict[str, Any]) -> str:
 
 
 def run_zoo(zoo_cases: Sequence[ZooCase], workers: int, rrd_dir: Path | None = None,
-            progress: bool = True) -> dict[str, Any]:
-    """Run the cases on ``workers`` processes and return the report (JSON-ready)."""
+            progress: bool = True, cluster: str | None = None) -> dict[str, Any]:
+    """Run the cases on ``workers`` processes (or as tasks on the Dask cluster at
+    ``cluster``) and return the report (JSON-ready)."""
     from navexec.executive.bench import machine_info
     from navexec.executive.scenarios import progress_line, run_jobs
 
     wall0 = time.perf_counter()
     records = run_jobs(jobs_for(zoo_cases, rrd_dir), workers,
-                       progress_line if progress else None)
+                       progress_line if progress else None, cluster=cluster)
     report = summarise(records)
     report.update(suite="zoo", jobs=workers, machine=machine_info(), runs=records)
     report["totals"]["wall_time_s"] = time.perf_counter() - wall0

@@ -61,6 +61,13 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="zoo: generated worlds only")
     p.add_argument("--rrd-dir", metavar="DIR",
                    help="zoo: write a Rerun recording of the first run of each world kind here")
+    p.add_argument("--cluster", metavar="ADDRESS",
+                   help="run each run as a task on the Dask cluster whose scheduler is at "
+                        "ADDRESS (tcp://host:8786; pip install 'navexec[cluster]')")
+    p.add_argument("--resume", metavar="REPORT",
+                   help="take the runs a report (--json of a stopped or finished suite) "
+                        "holds and run only the missing ones; the report is rewritten "
+                        "unless --json names another")
     p.set_defaults(func=_run)
 
 
@@ -73,9 +80,10 @@ def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
 
     from navexec.executive import scenarios, zoo
 
-    if args.quick or args.only or args.first_seed:
-        raise InputError("--suite zoo: --quick, --only and --first-seed are for the matrix; "
-                         "choose the worlds with --split, --seeds, --full, --no-buildings")
+    if args.quick or args.only or args.first_seed or args.resume:
+        raise InputError("--suite zoo: --quick, --only, --first-seed and --resume are for "
+                         "the matrix; choose the worlds with --split, --seeds, --full, "
+                         "--no-buildings")
     cases = zoo.cases(args.split, args.seeds, full=args.full,
                       with_buildings=not args.no_buildings)
     if args.list:
@@ -88,10 +96,13 @@ def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
     rrd_dir = Path(args.rrd_dir) if args.rrd_dir else None
     if rrd_dir is not None:
         rrd_dir.mkdir(parents=True, exist_ok=True)
+    where = f"{jobs} processes"
+    if args.cluster:
+        jobs, where = _cluster_workers(args.cluster)
     est = scenarios.estimate_message([c.wall_s for c in cases], jobs)
     sys.stderr.write(f"navexec scenarios --suite zoo ({args.split} seeds): {len(cases)} runs "
-                     f"on {jobs} processes, {est}\n")
-    report = _terminable(lambda: zoo.run_zoo(cases, jobs, rrd_dir))
+                     f"on {where}, {est}\n")
+    report = _terminable(lambda: zoo.run_zoo(cases, jobs, rrd_dir, cluster=args.cluster))
     report["split"] = args.split
     return _emit(args.json, report, zoo.format_table)
 
@@ -147,11 +158,52 @@ def _run(args: argparse.Namespace) -> int:
             print(f"{c.name:<30} {kind:<10} {c.mission.description}; "
                   f"{c.disturbance.description}")
         return 0
-    if args.json and args.json != "-":  # before the matrix: a typo must not cost its hours
-        check_output_path(args.json, "--json")
+    resume = _load_resume(args.resume) if args.resume else None
+    json_path = args.json or args.resume
+    if json_path and json_path != "-":  # before the matrix: a typo must not cost its hours
+        check_output_path(json_path, "--json")
+    where = f"{jobs} processes"
+    if args.cluster:
+        jobs, where = _cluster_workers(args.cluster)
     matrix = scenarios.Matrix(cells, seeds=seeds, jobs=jobs, first_seed=args.first_seed)
+    held = len(resume["runs"]) if resume else 0
     sys.stderr.write(f"navexec scenarios: {len(cells)} cells x {seeds} seeds = "
-                     f"{len(cells) * seeds} runs on {jobs} processes, "
-                     f"{scenarios.estimate_message(matrix.walls(), jobs)}\n")
-    report = _terminable(lambda: scenarios.run_matrix(matrix, progress=True))
-    return _emit(args.json, report, scenarios.format_table)
+                     f"{len(cells) * seeds} runs on {where}, "
+                     f"{scenarios.estimate_message(matrix.walls(), jobs)}"
+                     + (f"; {held} runs taken from {args.resume}" if resume else "") + "\n")
+    stream = json_path if json_path and json_path != "-" else None
+    report = _terminable(lambda: scenarios.run_matrix(
+        matrix, progress=True, json_path=stream, resume=resume, cluster=args.cluster))
+    return _emit(json_path, report, scenarios.format_table)
+
+
+def _load_resume(path: str) -> dict[str, Any]:
+    """The report ``--resume`` names: a scenarios report with its runs."""
+    try:
+        with open(path, encoding="utf-8") as f:
+            report = json.load(f)
+    except OSError as exc:
+        raise InputError(f"--resume {path}: cannot read it: {exc.strerror or exc}") from None
+    except ValueError as exc:
+        raise InputError(f"--resume {path}: not a JSON report ({exc})") from None
+    runs = report.get("runs") if isinstance(report, dict) else None
+    if not isinstance(runs, list) or not all(
+            isinstance(r, dict) and "cell" in r and "seed" in r for r in runs):
+        raise InputError(f"--resume {path}: not a navexec scenarios report (no runs list "
+                         "with cell and seed)")
+    return report
+
+
+def _cluster_workers(address: str) -> tuple[int, str]:
+    """The runs the cluster at ``address`` runs at once, and how to say where."""
+    from navexec.executive.cluster import ClusterError, connect, workers_of
+
+    try:
+        client = connect(address)
+    except ClusterError as exc:
+        raise InputError(str(exc)) from None
+    try:
+        n = workers_of(client)
+    finally:
+        client.close()
+    return n, f"the cluster at {address} ({n} at once)"
