@@ -46,6 +46,7 @@ COMMANDS: dict[str, str] = {
     "record": "navexec.executive.commands.log_cmd",
     "localise": "navexec.executive.commands.localise_cmd",
     "scenarios": "navexec.executive.commands.scenarios_cmd",
+    "tune": "navexec.executive.commands.tune_cmd",
     "world": "navexec.executive.commands.world_cmd",
     "worlds": "navexec.executive.commands.worlds_cmd",
 }

@@ -88,6 +88,16 @@ def workers_of(client: Any) -> int:
     return max(1, sum(client.nthreads().values()))
 
 
+def cluster_size(address: str) -> int:
+    """How many runs the cluster at ``address`` runs at once (:class:`ClusterError`
+    when it cannot be reached)."""
+    client = connect(address)
+    try:
+        return workers_of(client)
+    finally:
+        client.close()
+
+
 def run_jobs_on_cluster(jobs: Sequence[Any], address: str,
                         on_done: Callable[[dict[str, Any], int, int], None] | None = None,
                         client: Any = None) -> list[dict[str, Any]]:

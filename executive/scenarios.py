@@ -218,11 +218,15 @@ def cells(only: Sequence[str] | None = None, quick: bool = False) -> list[Cell]:
 
 @dataclass(frozen=True)
 class Job:
-    """One run: a cell and a seed (``mission_path``: the file to load)."""
+    """One run: a cell and a seed (``mission_path``: the file to load, where it is not
+    there on the machine that runs it, as on a cluster's worker, the cell's mission is
+    written again there); ``params_text``: a ROS parameter file's text laid over the
+    robot's profile (``navexec tune``'s trials)."""
 
     cell: Cell
     seed: int
     mission_path: str
+    params_text: str = ""
 
     @property
     def name(self) -> str:
@@ -328,14 +332,19 @@ def shift_goal_codes(world: World, offset: float) -> World:
     return world.with_changes(codes=codes)
 
 
-def _setup(job: Job) -> tuple[RunOptions, int]:
-    """The run's options: the mission, its disturbances and (if changed) its world."""
+def _setup(job: Job, folder: Path | None = None) -> tuple[RunOptions, int]:
+    """The run's options: the mission, its disturbances and (if changed) its world;
+    ``folder`` takes the files the run needs that are not on this machine (its
+    mission, its parameters)."""
     from navexec.executive.mission import load_mission
     from navexec.executive.runner import RunOptions
     from navexec.hardware.plc.twin import WheelErrors
     from navexec.hardware.sim.sim_robot import Disturbances
     from navexec.hardware.sim.world import load_world
 
+    mission_path = Path(job.mission_path)
+    if not mission_path.is_file() and folder is not None:
+        mission_path = mission_file(job.cell.mission, folder)
     d = job.cell.disturbance
     dist = Disturbances(
         link_drops=[tuple(w) for w in d.link_drops],
@@ -345,7 +354,7 @@ def _setup(job: Job) -> tuple[RunOptions, int]:
     world = None
     people_added = 0
     if d.extra_people or d.code_offset:
-        mission = load_mission(job.mission_path)
+        mission = load_mission(mission_path)
         world = load_world(mission.world or missions.path("worlds", "lab", "lab.yaml"))
         if d.code_offset:
             world = shift_goal_codes(world, d.code_offset)
@@ -357,7 +366,13 @@ def _setup(job: Job) -> tuple[RunOptions, int]:
             before = len(world.people)
             world = add_walkers(world, d.extra_people, job.seed, keep)
             people_added = len(world.people) - before
-    opts = RunOptions(mission=Path(job.mission_path), seed=job.seed, progress=False,
+    params: tuple[Path, ...] = ()
+    if job.params_text:
+        if folder is None:
+            raise ValueError("a job with parameters needs a folder to write them to")
+        (folder / "params.yaml").write_text(job.params_text)
+        params = (folder / "params.yaml",)
+    opts = RunOptions(mission=mission_path, seed=job.seed, progress=False, params=params,
                       disturbances=dist, world_override=world)
     return opts, people_added
 
@@ -465,8 +480,9 @@ def run_job(job: Job) -> dict[str, Any]:
     try:
         from navexec.executive.runner import run
 
-        opts, rec["people_added"] = _setup(job)
-        s = run(opts).summary
+        with tempfile.TemporaryDirectory(prefix="navexec-run-") as folder:
+            opts, rec["people_added"] = _setup(job, Path(folder))
+            s = run(opts).summary
         rec.update(summary_fields(s))
     except Exception as exc:  # a crash is a result too: it is reported, not raised
         rec.update(crash_fields(exc))

@@ -11,8 +11,9 @@ other than 0/1/2 fails the example.
 
 Left out of the random walk, each for a reason: the servers that run until stopped
 (``sim plc`` and ``sim lidar`` without ``--duration``, ``sim all``, ``teleop``,
-``lidar scan``, ``serve``), and the flags that reach for hardware (``--hardware``, ``--viewer``,
-``--realtime``: wall-clock work). The servers' own argument errors are covered by
+``lidar scan``, ``serve``), ``tune`` (every call runs suites of missions), and the
+flags that reach for hardware (``--hardware``, ``--viewer``, ``--realtime``:
+wall-clock work). The servers' own argument errors are covered by
 the fixed cases below.
 """
 
@@ -229,7 +230,7 @@ def edge_scratch(tmp_path_factory) -> Path:
 
 
 def test_every_subcommand_has_a_fuzz_base():
-    servers = {("sim", "all"), ("teleop",), ("lidar", "scan"), ("serve",)}
+    servers = {("sim", "all"), ("teleop",), ("lidar", "scan"), ("serve",), ("tune",)}
     assert set(PARSERS) - set(BASES) == servers
 
 
@@ -262,6 +263,10 @@ EDGES = [
     (["lidar", "scan", "--port", "/dev/null", "--timeout", "nan"], "--timeout"),
     (["scenarios", "--seeds", "0", "--list"], "--seeds: must be in [1, 100000]"),
     (["serve", "--port", "0"], "--port: must be in [1, 65535]"),
+    (["tune", "--space", "{tmp}/none.yaml", "--suite", "x", "--out", "{tmp}/b.yaml",
+      "--tune-seeds", "9-3"], "--tune-seeds: a seed range is A-B with A <= B"),
+    (["tune", "--space", "{tmp}/none.yaml", "--suite", "depot_short/none", "--out",
+      "{tmp}/b.yaml"], "none.yaml"),
     (["serve", "--sim", "atlantis"], "--sim: file not found: atlantis"),
     (["serve", "--robot", "{robot}"], "give --world WORLD"),
     (["map", "build", "{log}", "--out", "{tmp}/x.yaml", "--resolution", "1e-300"],

@@ -196,14 +196,10 @@ def _load_resume(path: str) -> dict[str, Any]:
 
 def _cluster_workers(address: str) -> tuple[int, str]:
     """The runs the cluster at ``address`` runs at once, and how to say where."""
-    from navexec.executive.cluster import ClusterError, connect, workers_of
+    from navexec.executive.cluster import ClusterError, cluster_size
 
     try:
-        client = connect(address)
+        n = cluster_size(address)
     except ClusterError as exc:
         raise InputError(str(exc)) from None
-    try:
-        n = workers_of(client)
-    finally:
-        client.close()
     return n, f"the cluster at {address} ({n} at once)"
