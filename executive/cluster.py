@@ -6,12 +6,14 @@ The engine is Dask distributed (the ``cluster`` extra: ``pip install
 dask-jobqueue or dask-kubernetes); navexec is only a client of the scheduler at
 ``ADDRESS`` (``tcp://host:8786``). Every worker needs the same navexec installed.
 
-**One run, one task, one fresh process.** A task runs its job in a new Python process
-on the worker (``python -m navexec.executive.cluster``: the job pickled on standard
-input, the record pickled back on standard output), as the local pool runs each job
-in a process of its own. A run leaves global state behind (the blackboard, the
-interpreter's switch interval), so two runs never share an interpreter, and each
-record is the one a local run of the same seed gives.
+**One run, one task, one fresh process.** A task runs its job in a process of its
+own, as the local pool does: forked from a run server on the worker
+(``python -m navexec.executive.cluster --serve``, one a worker thread, started with
+the first task; the job and its record go over its pipes, pickled), which imported
+the stack once, so a run costs the cluster no more start-up than a local one. A run
+leaves global state behind (the blackboard, the interpreter's switch interval), so
+two runs never share an interpreter, and each record is the one a local run of the
+same seed gives.
 
 **Lost workers.** A worker that dies mid-run (killed, out of memory, its machine
 gone) has its tasks given to the other workers by the scheduler, up to
@@ -25,8 +27,12 @@ from __future__ import annotations
 import contextlib
 import os
 import pickle
+import select
+import struct
 import subprocess
 import sys
+import threading
+import time
 import uuid
 from collections.abc import Callable, Sequence
 from typing import Any
@@ -40,32 +46,145 @@ class ClusterError(RuntimeError):
 
 
 def run_isolated(job: Any, timeout: float = RUN_TIMEOUT_S) -> dict[str, Any]:
-    """``job.run()`` in a fresh Python process (the module docstring); its record, or
-    ``job.crashed(why)`` when the process died. Never raises."""
+    """``job.run()`` in a fresh process (the module docstring): forked from this
+    thread's run server, which imported the stack once; its record, or
+    ``job.crashed(why)`` when the run's process died. Never raises."""
+    server = getattr(_LOCAL, "server", None)
+    for attempt in (1, 2):
+        if server is None or server.poll() is not None:
+            try:
+                server = _LOCAL.server = _RunServer()
+            except OSError as exc:
+                return job.crashed(f"cannot start a run server: {exc}")
+        try:
+            return server.run(job, timeout)
+        except (OSError, EOFError, pickle.UnpicklingError) as exc:
+            server.kill()  # the server itself died: a new one, and the run once more
+            if attempt == 2:
+                return job.crashed(f"the run server died twice: {exc}")
+    raise AssertionError("unreachable")
+
+
+#: Each worker thread's run server (a Dask worker may run tasks on several threads).
+_LOCAL = threading.local()
+
+
+class _RunServer:
+    """``python -m navexec.executive.cluster --serve``: a process that has imported the
+    stack (the local pool's preload) and forks a fresh process for each job it is
+    sent, as a forkserver does. (A Dask worker is a daemonic process, which
+    multiprocessing does not let have children; a plain subprocess it may.)"""
+
+    def __init__(self) -> None:
+        self.proc = subprocess.Popen([sys.executable, "-m", "navexec.executive.cluster",
+                                      "--serve"], stdin=subprocess.PIPE,
+                                     stdout=subprocess.PIPE, env=run_environment())
+
+    def poll(self) -> int | None:
+        return self.proc.poll()
+
+    def kill(self) -> None:
+        with contextlib.suppress(OSError):
+            self.proc.kill()
+        self.proc.wait()
+
+    def run(self, job: Any, timeout: float) -> dict[str, Any]:
+        _send(self.proc.stdin, pickle.dumps((job, timeout)))
+        return pickle.loads(_receive(self.proc.stdout))
+
+
+def run_environment(environ: dict[str, str] | None = None) -> dict[str, str]:
+    """The environment runs get on a worker: the worker's, without what Dask's nanny
+    set for its own process (``distributed.nanny.pre-spawn-environ``: a malloc trim
+    threshold and one-thread BLAS). With the trim threshold a run took a third longer
+    here; without them a run behaves and is timed as a local one."""
+    env = dict(os.environ if environ is None else environ)
     try:
-        done = subprocess.run([sys.executable, "-m", "navexec.executive.cluster"],
-                              input=pickle.dumps(job), capture_output=True,
-                              timeout=timeout, check=False)
-    except subprocess.TimeoutExpired:
-        return job.crashed(f"the run took over {timeout:.0f} s on {os.uname().nodename}")
-    except OSError as exc:
-        return job.crashed(f"cannot start a run process: {exc}")
-    if done.returncode != 0 or not done.stdout:
-        tail = done.stderr.decode(errors="replace").strip().splitlines()[-3:]
-        return job.crashed(f"the run process exited with {done.returncode}: "
-                           + " | ".join(tail))
-    return pickle.loads(done.stdout)
+        import dask
+
+        preset = dask.config.get("distributed.nanny.pre-spawn-environ", default={}) or {}
+    except ImportError:
+        preset = {}
+    for key, value in preset.items():
+        if env.get(key) == str(value):
+            del env[key]
+    return env
 
 
-def _main() -> int:
-    """The run process: a pickled job on standard input, its pickled record out."""
-    out = sys.stdout.buffer
-    job = pickle.loads(sys.stdin.buffer.read())
-    with contextlib.redirect_stdout(sys.stderr):  # only the record goes to stdout
-        rec = job.run()
-    out.write(pickle.dumps(rec))
-    out.flush()
-    return 0
+def _send(stream: Any, data: bytes) -> None:
+    stream.write(struct.pack("<Q", len(data)) + data)
+    stream.flush()
+
+
+def _receive(stream: Any) -> bytes:
+    head = stream.read(8)
+    if len(head) < 8:
+        raise EOFError("the run server closed its output")
+    (n,) = struct.unpack("<Q", head)
+    data = stream.read(n)
+    if len(data) < n:
+        raise EOFError("the run server closed its output mid-record")
+    return data
+
+
+def _serve() -> int:
+    """The run server's loop: a framed pickled (job, timeout) in, its record out; each
+    job runs in a child forked from this process, so no two runs share an interpreter."""
+    import importlib
+    import signal
+
+    from navexec.executive.scenarios import _PRELOAD, _init_worker
+
+    _init_worker()  # quiet, as the local pool's workers: warnings end in the records
+    for name in _PRELOAD:
+        importlib.import_module(name)
+    proto_in = sys.stdin.buffer
+    proto_out = os.fdopen(os.dup(1), "wb")
+    os.dup2(2, 1)  # whatever a run prints goes to standard error, never into the records
+    while True:
+        try:
+            job, timeout = pickle.loads(_receive(proto_in))
+        except EOFError:
+            return 0
+        r, w = os.pipe()
+        pid = os.fork()
+        if pid == 0:  # the run's own process
+            os.close(r)
+            try:
+                data = pickle.dumps(job.run())
+                with os.fdopen(w, "wb") as out:
+                    out.write(data)
+            finally:
+                os._exit(0)
+        os.close(w)
+        with os.fdopen(r, "rb") as result:
+            deadline = time.monotonic() + timeout
+            data = b""
+            while True:
+                left = deadline - time.monotonic()
+                ready = select.select([result], [], [], max(0.0, left))[0]
+                if not ready:
+                    os.kill(pid, signal.SIGKILL)
+                    break
+                chunk = os.read(result.fileno(), 1 << 20)
+                if not chunk:
+                    break
+                data += chunk
+        _, status = os.waitpid(pid, 0)
+        if data:
+            _send(proto_out, data)
+        elif time.monotonic() >= deadline:
+            _send(proto_out, pickle.dumps(job.crashed(f"the run took over {timeout:.0f} s on "
+                                                      f"{os.uname().nodename}")))
+        else:
+            _send(proto_out, pickle.dumps(job.crashed(
+                f"the run's process died ({_status(status)}) on {os.uname().nodename}")))
+
+
+def _status(status: int) -> str:
+    if os.WIFSIGNALED(status):
+        return f"signal {os.WTERMSIG(status)}"
+    return f"exit {os.WEXITSTATUS(status)}"
 
 
 def connect(address: str, timeout: float = 30.0) -> Any:
@@ -137,4 +256,7 @@ def run_jobs_on_cluster(jobs: Sequence[Any], address: str,
 
 
 if __name__ == "__main__":
-    raise SystemExit(_main())
+    if sys.argv[1:] != ["--serve"]:
+        raise SystemExit("python -m navexec.executive.cluster --serve: the run server "
+                         "(navexec scenarios --cluster starts it on each worker)")
+    raise SystemExit(_serve())

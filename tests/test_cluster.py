@@ -129,3 +129,13 @@ def test_resume_after_a_killed_driver_runs_only_the_missing_runs(tmp_path):
     assert len(final["runs"]) == 6 and len({(r["cell"], r["seed"]) for r in final["runs"]}) == 6
     ran = [line for line in done.stderr.splitlines() if line.startswith("[")]
     assert len(ran) == 6 - len(held)  # only the missing ones were run
+
+
+def test_runs_do_not_get_the_nannys_own_settings():
+    """Dask's nanny sets a malloc trim threshold and one-thread BLAS for its worker; a
+    run gets the environment without them (what the worker's own shell set stays)."""
+    from navexec.executive.cluster import run_environment
+
+    env = run_environment({"MALLOC_TRIM_THRESHOLD_": "65536", "OMP_NUM_THREADS": "1",
+                           "OPENBLAS_NUM_THREADS": "4", "PATH": "/usr/bin"})
+    assert env == {"OPENBLAS_NUM_THREADS": "4", "PATH": "/usr/bin"}
