@@ -283,6 +283,7 @@ def report_markdown(report: dict[str, Any]) -> str:
 def _plot(report: dict[str, Any], path: Path) -> None:
     """Objective over the trials (and the best so far), and the importances."""
     import matplotlib
+    import matplotlib.ticker
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
@@ -295,8 +296,10 @@ def _plot(report: dict[str, Any], path: Path) -> None:
     a.step(xs, best, where="post", color="#2e7d32", label="best so far")
     ref = report["reference_unseen"]["objective"]
     a.axhline(ref, color="#c62828", ls="--", lw=1, label="reference (unseen seeds)")
+    a.set_yscale("log")  # a failed run adds 10^4 / runs: the scale spans both
+    a.xaxis.set_major_locator(matplotlib.ticker.MaxNLocator(integer=True))
     a.set_xlabel("trial")
-    a.set_ylabel("objective (lower is better)")
+    a.set_ylabel("objective (lower is better, log)")
     a.legend(fontsize=8)
     imp = report["importance"]
     if imp:
