@@ -18,7 +18,8 @@ import pytest
 
 pytest.importorskip("distributed")
 
-pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("cluster")]
+# many processes at once: never beside the wall-clock hardware-in-the-loop tests
+pytestmark = [pytest.mark.slow, pytest.mark.xdist_group("hil")]
 
 SLICE = ["--only", "depot_short/link_drops", "unreachable/none", "--seeds", "3"]  # 6 runs
 DASK = Path(sys.executable).with_name("dask")
@@ -79,15 +80,12 @@ def _same(a: list[dict], b: list[dict]) -> bool:
 
 
 def test_the_cluster_gives_the_local_records_and_survives_a_lost_worker(cluster, tmp_path):
+    """One suite on the cluster, a worker killed after its first result: every run
+    arrives once, and every record is the local run's."""
     address, procs = cluster
     local = tmp_path / "local.json"
     subprocess.run([*NAVEXEC, "scenarios", *SLICE, "--jobs", "2", "--json", str(local)],
                    check=True, capture_output=True, timeout=900)
-
-    on_cluster = tmp_path / "cluster.json"
-    subprocess.run([*NAVEXEC, "scenarios", *SLICE, "--cluster", address, "--json",
-                    str(on_cluster)], check=True, capture_output=True, timeout=900)
-    assert _same(_runs(on_cluster), _runs(local))
 
     lost = tmp_path / "lost.json"
     driver = subprocess.Popen([*NAVEXEC, "scenarios", *SLICE, "--cluster", address, "--json",

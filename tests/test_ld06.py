@@ -94,6 +94,7 @@ def test_crc_table_spot_values_and_definition() -> None:
     assert [gf2_crc(bytes((b,))) for b in range(256)] == list(CRC_TABLE)
 
 
+@settings(deadline=None)  # a property of the values; CI's load must not fail it
 @given(st.lists(st.binary(min_size=46, max_size=46), min_size=1, max_size=20))
 def test_vectorised_crc_equals_bytewise(rows: list[bytes]) -> None:
     arr = np.frombuffer(b"".join(rows), np.uint8).reshape(-1, 46)

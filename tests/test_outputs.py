@@ -143,7 +143,7 @@ def test_the_scenario_report_is_written_atomically(tmp_path, monkeypatch, capsys
 
     report = {"ok": True, "seeds": 1, "jobs": 1, "cells": [], "runs": [],
               "totals": {"cells": 0, "cells_ok": 0, "runs": 0, "wall_time_s": 0.0}}
-    monkeypatch.setattr(scenarios, "run_matrix", lambda matrix, progress=True: report)
+    monkeypatch.setattr(scenarios, "run_matrix", lambda matrix, progress=True, **kw: report)
     out = tmp_path / "report.json"
     out.write_text("old report\n")
     code = cli.main(["scenarios", "--only", "depot_short/link_drops", "--seeds", "1",
