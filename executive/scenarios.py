@@ -495,9 +495,14 @@ def run_job(job: Job) -> dict[str, Any]:
 
 
 def _init_worker() -> None:
-    """Workers stay quiet: their warnings (recoveries, ...) end in the records."""
+    """Workers stay quiet: their warnings (recoveries, ...) end in the records. Their
+    simulations run the servers' jobs inline (:func:`navexec.nav_stack.worker.run_inline`):
+    one core a run, the same runs."""
+    from navexec.nav_stack.worker import run_inline
+
     logging.getLogger().addHandler(logging.NullHandler())
     logging.getLogger().setLevel(logging.ERROR)
+    run_inline(True)
 
 
 _PRELOAD = ["navexec.executive.runner", "navexec.executive.tree",

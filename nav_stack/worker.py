@@ -60,6 +60,19 @@ def _lower_priority(levels: int) -> None:
 #: Every live worker with a modelled latency (what :func:`settle_due` waits for).
 _MODELLED: weakref.WeakSet[Worker] = weakref.WeakSet()
 
+#: Whether modelled-latency jobs run at once on the caller's thread (:func:`run_inline`).
+_INLINE = [False]
+
+
+def run_inline(flag: bool = True) -> None:
+    """Run every modelled-latency job (lockstep simulation) at once, on the thread that
+    submits it, instead of on the worker's thread. The hand-over is unchanged (at
+    ``submitted + latency`` of the caller's clock), and a job works on its own inputs,
+    so a run is the same to the last bit; it just uses one core. A suite running one
+    simulation per core (``navexec scenarios``) sets it: the servers' threads would
+    only compete with the other runs for the cores."""
+    _INLINE[0] = bool(flag)
+
 
 def settle_due(now: float) -> int:
     """Wait for every modelled-latency job whose hand-over is due at clock time ``now``
@@ -108,7 +121,15 @@ class Worker:
             value = fn(*args)
             return value, time.perf_counter() - t0
 
-        self._future = self._pool.submit(timed)
+        if _INLINE[0] and self.latency is not None:
+            done: Future = Future()  # lockstep, one core: the job now, on this thread
+            try:
+                done.set_result(timed())
+            except Exception as exc:  # a job's failure is poll's to report, as on a thread
+                done.set_exception(exc)
+            self._future = done
+        else:
+            self._future = self._pool.submit(timed)
         self._submitted, self._tag = now, tag
         self.jobs += 1
         return True

@@ -155,3 +155,24 @@ def test_any_make_plan_becomes_a_server_that_plans_at_the_request():
     server = PlannerServer(P())
     assert as_server(server) is server
     server.close()
+
+
+def test_inline_a_modelled_job_runs_at_submit_on_the_callers_thread(monkeypatch):
+    """``run_inline``: the job runs inside submit(), on the submitting thread, and is
+    handed over exactly when a threaded one would be (so a run is the same)."""
+    from navexec.nav_stack import worker
+
+    monkeypatch.setattr(worker, "_INLINE", [False])
+    worker.run_inline(True)
+    threads = []
+    w = Worker("t", latency=0.2)
+    w.submit(1.0, lambda: threads.append(threading.current_thread()) or "v")
+    assert threads == [threading.current_thread()]  # already ran, here
+    assert w.poll(1.19) is None and w.poll(1.2).value == "v"
+    w.submit(2.0, lambda: 1 / 0)
+    assert isinstance(w.poll(2.2).error, ZeroDivisionError)  # reported, not raised
+    real = Worker("r")  # a real-time worker keeps its thread
+    real.submit(0.0, lambda: threads.append(threading.current_thread()))
+    assert wait_result(real, 0.0) is not None and threads[-1] is not threading.current_thread()
+    w.close()
+    real.close()
