@@ -444,6 +444,30 @@ def parse_mission_text(text: str, source: str = "<mission>", base: Path | None =
     return parse_mission(data, lines, source, base, check_files)
 
 
+#: ``goto_mission``'s localisation step timeout (s): as the reference mission's.
+LOCALISE_TIMEOUT = 60.0
+
+
+def goto_mission(x: float, y: float, th: float, frame: str = "map", timeout: float = 300.0,
+                 localise: bool = True, world: Path | None = None, name: str = "goto",
+                 description: str | None = None) -> str:
+    """The mission YAML text of one goal: localise from the code under the robot (unless
+    ``localise`` is False), then drive to ``(x, y, th)`` in ``frame`` within ``timeout``
+    s (``navexec goto``, the web console's goals)."""
+    steps = []
+    if localise:
+        steps.append(f"  - localise_qr: {{timeout: {LOCALISE_TIMEOUT:g}}}")
+    steps.append(f"  - goto: {{pose: [{x!r}, {y!r}, {th!r}], frame: {frame}, "
+                 f"timeout: {timeout!r}}}")
+    max_time = timeout + (LOCALISE_TIMEOUT if localise else 0.0) + 30.0
+    lines = [f"mission: {name}",
+             f"description: {description or f'drive to {x:g} {y:g} {th:g} ({frame})'}"]
+    if world is not None:
+        lines.append(f"world: {str(world)!r}")
+    lines += [f"max_time: {max_time!r}", "steps:", *steps]
+    return "\n".join(lines) + "\n"
+
+
 def _walk(steps: tuple[Step, ...]):
     for s in steps:
         yield s

@@ -257,6 +257,15 @@ def mission_file(spec: MissionSpec, folder: Path) -> Path:
     return path
 
 
+def make_jobs(cells: Sequence[Cell], seeds: Iterable[int], folder: str | Path,
+              params_text: str = "") -> list[Job]:
+    """Every cell on every seed, the missions' files written to ``folder`` where they
+    are inline text; ``params_text``: a ROS parameter file laid over each run's profile."""
+    seeds = list(seeds)
+    paths = {c.mission.name: str(mission_file(c.mission, Path(folder))) for c in cells}
+    return [Job(c, s, paths[c.mission.name], params_text) for c in cells for s in seeds]
+
+
 def _goal_points(steps: Iterable[Any]) -> list[tuple[float, float]]:
     """Map-frame goal positions named in a mission's steps (goto, waypoints)."""
     out: list[tuple[float, float]] = []
@@ -743,10 +752,8 @@ def run_matrix(matrix: Matrix, progress: bool = True, json_path: str | Path | No
     wall0 = time.perf_counter()
     known = {(r["cell"], r["seed"]): r for r in (resume or {}).get("runs", [])}
     with tempfile.TemporaryDirectory(prefix="navexec-scenarios-") as folder:
-        paths = {m.name: str(mission_file(m, Path(folder)))
-                 for m in {c.mission.name: c.mission for c in matrix.cells}.values()}
-        jobs = [Job(c, s, paths[c.mission.name]) for c in matrix.cells
-                for s in range(matrix.first_seed, matrix.first_seed + matrix.seeds)]
+        jobs = make_jobs(matrix.cells,
+                         range(matrix.first_seed, matrix.first_seed + matrix.seeds), folder)
         done = [known[(j.name, j.seed)] for j in jobs if (j.name, j.seed) in known]
         todo = [j for j in jobs if (j.name, j.seed) not in known]
         shown = Progress(len(jobs), len(done), show=progress)

@@ -176,12 +176,11 @@ def run_suite(cells: Sequence[Any], seeds: Sequence[int], text: str, jobs: int,
     """Every cell on every seed with the parameter file ``text`` laid over the profile."""
     import tempfile
 
-    from navexec.executive.scenarios import Job, mission_file, run_jobs
+    from navexec.executive.scenarios import make_jobs, run_jobs
 
     with tempfile.TemporaryDirectory(prefix="navexec-tune-") as folder:
-        paths = {c.mission.name: str(mission_file(c.mission, Path(folder))) for c in cells}
-        batch = [Job(c, s, paths[c.mission.name], text) for c in cells for s in seeds]
-        return run_jobs(batch, jobs, on_done, cluster=cluster)
+        return run_jobs(make_jobs(cells, seeds, folder, text), jobs, on_done,
+                        cluster=cluster)
 
 
 def draw_seeds(rng: random.Random, tune_range: range, n: int) -> list[int]:

@@ -35,6 +35,7 @@ class Shipped:
     name: str
     path: Path
     description: str = ""
+    own_name: str = ""  # the ``name:`` the file gives itself (a world: "depot")
 
 
 def _top_keys(p: Path) -> dict[str, str]:
@@ -72,7 +73,8 @@ def catalogue() -> list[Shipped]:
         kind = _kind(p, keys)
         if kind is None:
             continue
-        out.append(Shipped(kind, p.stem, p, keys.get("description", "")))
+        out.append(Shipped(kind, p.stem, p, keys.get("description", ""),
+                           keys.get("name", "")))
     out.sort(key=lambda s: (KINDS.index(s.kind), s.name))
     return out
 
@@ -88,12 +90,13 @@ def by_name(kind: str, name: str) -> Path | None:
     stem = name[:-5] if name.endswith(".yaml") else name
     if not stem or "/" in stem or "\\" in stem:
         return None
-    for s in catalogue():
-        if s.kind == kind and s.name == stem:
+    same_kind = [s for s in catalogue() if s.kind == kind]
+    for s in same_kind:
+        if s.name == stem:
             return s.path
     if kind == "world":  # the name a world gives itself (depot_world.yaml: "depot")
-        for s in catalogue():
-            if s.kind == "world" and _top_keys(s.path).get("name") == stem:
+        for s in same_kind:
+            if s.own_name == stem:
                 return s.path
     return None
 

@@ -15,10 +15,8 @@ import tempfile
 from pathlib import Path
 
 from navexec.executive.commands.run_cmd import add_run_options, run_mission
+from navexec.executive.mission import goto_mission
 from navexec.nav_stack.errors import InputError
-
-#: The localisation step's timeout (s): as the reference mission's.
-LOCALISE_TIMEOUT = 60.0
 
 
 def register(sub: argparse._SubParsersAction) -> None:
@@ -43,25 +41,6 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="no QR localisation first: start from the profile's AMCL initial pose")
     add_run_options(g)
     g.set_defaults(func=_goto)
-
-
-def goto_mission(x: float, y: float, th: float, frame: str = "map", timeout: float = 300.0,
-                 localise: bool = True, world: Path | None = None) -> str:
-    """The mission YAML text of one goal (the module docstring)."""
-    steps = []
-    if localise:
-        steps.append(f"  - localise_qr: {{timeout: {LOCALISE_TIMEOUT:g}}}")
-    steps.append(f"  - goto: {{pose: [{x!r}, {y!r}, {th!r}], frame: {frame}, "
-                 f"timeout: {timeout!r}}}")
-    max_time = timeout + (LOCALISE_TIMEOUT if localise else 0.0) + 30.0
-    lines = [
-        "mission: goto",
-        f"description: drive to {x:g} {y:g} {th:g} ({frame})",
-    ]
-    if world is not None:
-        lines.append(f"world: {str(world)!r}")
-    lines += [f"max_time: {max_time!r}", "steps:", *steps]
-    return "\n".join(lines) + "\n"
 
 
 def _goto(args: argparse.Namespace) -> int:

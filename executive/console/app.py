@@ -126,7 +126,7 @@ def create_app(console: Console, token: str | None = None) -> Starlette:
             out[key] = float(v)
         return out
 
-    def command(name: str, args: Any = None):
+    def command(name: str, args: Any = None, path: str | None = None) -> Route:
         async def handler(request: Request) -> Response:
             if not allowed(request, moves=True):
                 return _error(401, "this command needs the console's token "
@@ -145,7 +145,7 @@ def create_app(console: Console, token: str | None = None) -> Starlette:
             except Exception as exc:  # MissionError and the like: the reason, not a 500
                 return _error(409, str(exc))
             return JSONResponse({"ok": True, **done})
-        return Route(f"/api/{name}", handler, methods=["POST"])
+        return Route(path or f"/api/{name}", handler, methods=["POST"])
 
     def _mission_args(data: dict[str, Any]) -> dict[str, Any]:
         name = data.get("name")
@@ -183,8 +183,7 @@ def create_app(console: Console, token: str | None = None) -> Starlette:
         command("pose", _pose_args),
         command("pause"), command("resume"), command("abort"), command("reset"),
         command("estop", _estop_args),
+        command("start", _mission_args, path="/api/mission"),
         Mount("/static", StaticFiles(directory=STATIC), name="static"),
     ]
-    start = command("start", _mission_args)
-    routes.append(Route("/api/mission", start.endpoint, methods=["POST"]))
     return Starlette(routes=routes)

@@ -47,7 +47,13 @@ import numpy as np
 import py_trees
 
 from navexec import missions
-from navexec.executive.mission import Mission, check_use, load_mission, parse_mission_text
+from navexec.executive.mission import (
+    Mission,
+    check_use,
+    goto_mission,
+    load_mission,
+    parse_mission_text,
+)
 from navexec.executive.runner import RunOptions, activity, find_file, prepare, summarise
 from navexec.executive.tree import build_tree
 from navexec.nav_stack.bounds import DURATION_LIMIT
@@ -187,8 +193,8 @@ class Console:
 
     def _goal(self, x: float, y: float, th: float) -> dict[str, Any]:
         self._need_localised("a goal")
-        text = (f"mission: goal\ndescription: the operator's goal\nworld: {str(self.world_path)!r}"
-                f"\nsteps:\n  - goto: {{pose: [{x!r}, {y!r}, {th!r}], frame: map}}\n")
+        text = goto_mission(x, y, th, localise=False, world=self.world_path, name="goal",
+                            description="the operator's goal")
         self._switch(self._parse(text), "goal")
         return {"goal": [x, y, th]}
 
