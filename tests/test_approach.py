@@ -16,6 +16,7 @@ from navexec.nav_stack.approach import (
     find_pivot,
     follow_axis,
     lined_up,
+    passage_here,
 )
 from navexec.nav_stack.dwa.scenes import World, corridor_world
 from navexec.nav_stack.geometry import Pose2D
@@ -71,6 +72,24 @@ def test_no_approach_without_a_passage_or_from_inside_one():
     far = np.column_stack([np.linspace(-2.9, 6.5, 189), np.zeros(189)])
     assert find_approach(far, cm, BODY, tight=TIGHT, horizon=2.0) is None  # mouth 2.7 m on
     assert find_approach(far, cm, BODY, tight=TIGHT) is not None
+
+
+def test_a_path_starting_inside_a_passage_has_its_axis_from_there():
+    """Inside (as where a drive ends at a bend): the axis from the path's first point,
+    its straight part to where the path bends; outside or too short: none."""
+    cm = passage()
+    bend = np.vstack([np.column_stack([np.linspace(1.0, 4.0, 61), np.zeros(61)]),
+                      np.column_stack([np.linspace(4.05, 6.5, 50), np.linspace(0.0, 0.3, 50)])])
+    a = passage_here(bend, cm, tight=TIGHT)
+    assert a is not None and a.index == 0 and a.kind == "passage"
+    assert (a.pose.x, a.pose.y) == (1.0, 0.0) and abs(a.pose.theta) < 1e-9
+    assert 3.0 < a.length < 3.5  # to the bend at x 4, within 5 cm of the axis
+    assert passage_here(bent_path(), cm, tight=TIGHT) is None  # starts in the room
+    out = np.column_stack([np.linspace(5.7, 7.5, 37), np.zeros(37)])
+    near_end = passage_here(out, cm, tight=TIGHT)  # the last 0.3 m and the walls' ends
+    assert near_end is not None and near_end.length < 0.6
+    assert passage_here(out, cm, tight=TIGHT, min_run=1.0) is None  # less than min_run
+    assert passage_here(bend, cm, tight=0.2) is None  # nothing that tight
 
 
 def test_a_mouth_with_no_room_before_it_has_no_approach():
