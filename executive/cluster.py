@@ -9,7 +9,8 @@ dask-jobqueue or dask-kubernetes); navexec is only a client of the scheduler at
 **One run, one task, one fresh process.** A task runs its job in a process of its
 own, as the local pool does: forked from a run server on the worker
 (``python -m navexec.executive.cluster --serve``, one a worker thread, started with
-the first task; the job and its record go over its pipes, pickled), which imported
+the worker by ``--preload navexec.executive.cluster`` or else with its first task;
+the job and its record go over its pipes, pickled), which imported
 the stack once, so a run costs the cluster no more start-up than a local one. A run
 leaves global state behind (the blackboard, the interpreter's switch interval), so
 two runs never share an interpreter, and each record is the one a local run of the
@@ -46,27 +47,54 @@ class ClusterError(RuntimeError):
 
 
 def run_isolated(job: Any, timeout: float = RUN_TIMEOUT_S) -> dict[str, Any]:
-    """``job.run()`` in a fresh process (the module docstring): forked from this
-    thread's run server, which imported the stack once; its record, or
+    """``job.run()`` in a fresh process (the module docstring): forked from an idle run
+    server of this worker, which imported the stack once; its record, or
     ``job.crashed(why)`` when the run's process died. Never raises."""
-    server = getattr(_LOCAL, "server", None)
     for attempt in (1, 2):
-        if server is None or server.poll() is not None:
-            try:
-                server = _LOCAL.server = _RunServer()
-            except OSError as exc:
-                return job.crashed(f"cannot start a run server: {exc}")
         try:
-            return server.run(job, timeout)
+            server = _take_server()
+        except OSError as exc:
+            return job.crashed(f"cannot start a run server: {exc}")
+        try:
+            record = server.run(job, timeout)
         except (OSError, EOFError, pickle.UnpicklingError) as exc:
             server.kill()  # the server itself died: a new one, and the run once more
             if attempt == 2:
                 return job.crashed(f"the run server died twice: {exc}")
+            continue
+        _give_server(server)
+        return record
     raise AssertionError("unreachable")
 
 
-#: Each worker thread's run server (a Dask worker may run tasks on several threads).
-_LOCAL = threading.local()
+#: This worker's idle run servers (a Dask worker may run tasks on several threads:
+#: each takes one for its run and gives it back).
+_IDLE: list[_RunServer] = []
+_IDLE_LOCK = threading.Lock()
+
+
+def _take_server() -> _RunServer:
+    with _IDLE_LOCK:
+        while _IDLE:
+            server = _IDLE.pop()
+            if server.poll() is None:
+                return server
+    return _RunServer()
+
+
+def _give_server(server: _RunServer) -> None:
+    with _IDLE_LOCK:
+        _IDLE.append(server)
+
+
+def dask_setup(worker: Any) -> None:
+    """Dask's preload hook (``dask worker ADDRESS --preload navexec.executive.cluster``):
+    a run server for each of the worker's threads, started with the worker, so the
+    first runs of a suite do not wait for the stack's import (about 1–2 s a worker;
+    without the preload each is started with the worker's first run)."""
+    n = int(getattr(getattr(worker, "state", worker), "nthreads", 1) or 1)
+    for _ in range(n):
+        _give_server(_RunServer())
 
 
 class _RunServer:

@@ -49,9 +49,10 @@ def cluster(tmp_path):
     address = f"tcp://127.0.0.1:{port}"
     procs = [_start([str(DASK), "scheduler", "--host", "127.0.0.1", "--port", str(port),
                      "--no-dashboard"], tmp_path / "scheduler.log")]
-    for i in (1, 2):
+    for i in (1, 2):  # the first starts its run server with it, the second with a run
+        preload = ["--preload", "navexec.executive.cluster"] if i == 1 else []
         procs.append(_start([str(DASK), "worker", address, "--nworkers", "1", "--nthreads",
-                             "1", "--no-dashboard", "--name", f"w{i}"],
+                             "1", "--no-dashboard", "--name", f"w{i}", *preload],
                             tmp_path / f"worker{i}.log"))
     from distributed import Client
 
@@ -137,3 +138,22 @@ def test_runs_do_not_get_the_nannys_own_settings():
     env = run_environment({"MALLOC_TRIM_THRESHOLD_": "65536", "OMP_NUM_THREADS": "1",
                            "OPENBLAS_NUM_THREADS": "4", "PATH": "/usr/bin"})
     assert env == {"OPENBLAS_NUM_THREADS": "4", "PATH": "/usr/bin"}
+
+
+def test_the_preload_starts_a_run_server_for_each_worker_thread():
+    """``--preload navexec.executive.cluster``: the worker's threads find their run
+    servers already started (importing the stack) when the first runs come."""
+    from types import SimpleNamespace
+
+    from navexec.executive import cluster as cl
+
+    cl.dask_setup(SimpleNamespace(state=SimpleNamespace(nthreads=2)))
+    started = list(cl._IDLE)
+    try:
+        assert len(started) == 2 and all(s.poll() is None for s in started)
+        taken = [cl._take_server(), cl._take_server()]
+        assert sorted(map(id, taken)) == sorted(map(id, started))  # none started anew
+    finally:
+        for server in started:
+            server.kill()
+        cl._IDLE.clear()
