@@ -67,6 +67,10 @@ def run_isolated(job: Any, timeout: float = RUN_TIMEOUT_S) -> dict[str, Any]:
     raise AssertionError("unreachable")
 
 
+#: The Dask worker's periodic callbacks of its statistical profiler, which the
+#: preload stops.
+PROFILER_CALLBACKS = ("profile", "profile-cycle")
+
 #: This worker's idle run servers (a Dask worker may run tasks on several threads:
 #: each takes one for its run and gives it back).
 _IDLE: list[_RunServer] = []
@@ -91,10 +95,18 @@ def dask_setup(worker: Any) -> None:
     """Dask's preload hook (``dask worker ADDRESS --preload navexec.executive.cluster``):
     a run server for each of the worker's threads, started with the worker, so the
     first runs of a suite do not wait for the stack's import (about 1–2 s a worker;
-    without the preload each is started with the worker's first run)."""
+    without the preload each is started with the worker's first run); and the
+    worker's profiler off."""
     n = int(getattr(getattr(worker, "state", worker), "nthreads", 1) or 1)
     for _ in range(n):
         _give_server(_RunServer())
+    # A task here only waits on its run server's pipe: the worker's statistical
+    # profiler, sampling that wait every 10 ms, is a few per cent of a core taken from
+    # the runs beside it (distributed.worker.profile.enabled: False does the same).
+    for name in PROFILER_CALLBACKS:
+        callback = getattr(worker, "periodic_callbacks", {}).pop(name, None)
+        if callback is not None:
+            callback.stop()
 
 
 class _RunServer:

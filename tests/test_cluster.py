@@ -142,12 +142,18 @@ def test_runs_do_not_get_the_nannys_own_settings():
 
 def test_the_preload_starts_a_run_server_for_each_worker_thread():
     """``--preload navexec.executive.cluster``: the worker's threads find their run
-    servers already started (importing the stack) when the first runs come."""
+    servers already started (importing the stack) when the first runs come, and the
+    worker's profiler is off."""
     from types import SimpleNamespace
 
     from navexec.executive import cluster as cl
 
-    cl.dask_setup(SimpleNamespace(state=SimpleNamespace(nthreads=2)))
+    stopped = []
+    callbacks = {name: SimpleNamespace(stop=lambda name=name: stopped.append(name))
+                 for name in ("profile", "profile-cycle", "heartbeat")}
+    cl.dask_setup(SimpleNamespace(state=SimpleNamespace(nthreads=2),
+                                  periodic_callbacks=callbacks))
+    assert stopped == ["profile", "profile-cycle"] and list(callbacks) == ["heartbeat"]
     started = list(cl._IDLE)
     try:
         assert len(started) == 2 and all(s.poll() is None for s in started)
