@@ -230,19 +230,15 @@ class _Once(py_trees.decorators.Decorator):
 
 
 def monitor_limits(profile: Any) -> dict[str, float]:
-    """The robot's limits for the collision monitor: its braking, the body's
-    deceleration, the least of DWAPlannerROS.acc_lim_x and acc_lim_th at the body's
-    farthest point (m/s²); the latency before it begins, one control period (s); and
-    the top speeds its slow-down is a fraction of, max_vel_x (or -min_vel_x, the
-    larger) and max_vel_theta (m/s, rad/s)."""
+    """The robot's braking for the collision monitor: the body's deceleration, the
+    least of DWAPlannerROS.acc_lim_x and acc_lim_th at the body's farthest point
+    (m/s²), and the latency before it begins, one control period (s)."""
     from navexec.nav_stack.footprint import circumscribed_radius
 
     dwa = profile.nav.dwa
     reach = circumscribed_radius(profile.footprint)
     return {"braking": float(min(dwa.acc_lim_x, dwa.acc_lim_th * reach)),
-            "latency": 1.0 / float(dwa.controller_frequency),
-            "top_speed": float(max(dwa.max_vel_x, -dwa.min_vel_x)),
-            "top_turn": float(dwa.max_vel_theta)}
+            "latency": 1.0 / float(dwa.controller_frequency)}
 
 
 def _monitor_inputs(stack: Stack) -> tuple[Any, dict[str, float]]:

@@ -1,12 +1,12 @@
 """The collision monitor's rules: the last check of a command against the raw scan.
 
 As Nav2's collision monitor: on the scan points in ``base_link``, stop when a point
-is inside the stop polygon (the footprint grown by ``stop_margin``), slow down when
-one is inside the slow-down polygon (grown by ``slow_margin``), and scale the command
-by the predicted time to collision when the footprint, driven at the command for
-``time_horizon`` seconds, would bring points into the stop polygon (Nav2's approach
-model with ``time_before_collision = time_horizon``: the command is scaled by
-``t_collision / time_horizon``). A rule acts only when at least
+is inside the stop polygon (the footprint grown by ``stop_margin``), slow to
+``slow_ratio`` when one is inside the slow-down polygon (grown by ``slow_margin``),
+and scale the command by the predicted time to collision when the footprint, driven
+at the command for ``time_horizon`` seconds, would bring points into the stop
+polygon (Nav2's approach model with ``time_before_collision = time_horizon``: the
+command is scaled by ``t_collision / time_horizon``). A rule acts only when at least
 ``min_points`` points are inside (one noisy return does not stop the robot in a
 tight passage). With no scan points at all (no scan yet, or none valid) it stops and
 says so, as Nav2 stops for a source without data (here an empty scan too: a lidar
@@ -14,7 +14,7 @@ that sees nothing in range is more likely blind than in open space); a scan gone
 stale is the lidar guard's (:class:`behaviours.watch.SafeStop`, ``scan_max_age``, as
 Nav2's ``source_timeout``), whose safe stop the caller obeys.
 
-Unlike Nav2's, a stop lets through (slowed down as in the slow-down zone) a command that takes
+Unlike Nav2's, a stop lets through (slowed to ``slow_ratio``) a command that takes
 the body away from the points in the stop zone (``escape``: along the whole horizon
 none of them comes nearer the body than it is now, and some are out of the zone at
 its end), so a person or a wall that came close cannot pin the robot, and one that
@@ -31,16 +31,6 @@ exception (``escape+approach``, ``along+approach`` when that is the lower limit)
 wall beside the robot slides through the zone without coming nearer, so driving
 along it is not slowed further; a wall the turn swings the body toward is, whatever
 else is in the zone. It only ever lowers a command.
-
-Slowing down is a speed limit, as a safety scanner's reduced-speed field: the command
-is scaled (keeping its arc) to at most ``slow_ratio`` of the robot's top speeds
-(``top_speed``, ``top_turn``: DWA's ``max_vel_x`` and ``max_vel_theta``), and one
-already slower passes as it is. Nav2 multiplies the command by the ratio instead; with
-a controller whose next command is bounded by the measured velocity plus one period's
-acceleration, as DWA's window is, that product settles at a creep of
-``acc·period·ratio/(1 − ratio)`` (3 cm/s for the reference robot) for as long as a
-wall is in the zone, which along a corridor with little to spare is the whole
-corridor. Without top speeds the command is multiplied, as Nav2 does.
 
 The arc is sampled at ``steps`` times or more, so that no point of the stop polygon
 moves more than ``sample_spacing`` (by default ``stop_margin``) between two samples:
@@ -102,11 +92,10 @@ class CollisionRules:
     """The stop, slow-down and approach rules for a footprint (see the module docstring).
 
     ``stop_margin``, ``slow_margin`` (m): how far the stop and slow-down polygons reach
-    beyond the footprint; ``slow_ratio``: the fraction of ``top_speed`` (m/s) and
-    ``top_turn`` (rad/s) a command keeps in the slow-down zone and when excepted from a
-    stop (0 top speeds: the fraction of the command); ``time_horizon`` (s): how far
-    ahead the arc is checked, for the time to collision and for the exceptions;
-    ``steps``: the fewest samples along it; ``min_points``: the points a rule needs (at least 1);
+    beyond the footprint; ``slow_ratio``: the speed factor in the slow-down zone and
+    for an excepted command; ``time_horizon`` (s): how far ahead the arc is checked,
+    for the time to collision and for the exceptions; ``steps``: the fewest samples
+    along it; ``min_points``: the points a rule needs (at least 1);
     ``sample_spacing`` (m): the most any point of the stop polygon moves between two
     samples (None: the stop margin, or a tenth of the footprint's inscribed radius
     without one); ``obstacle_gap`` (m): scan points nearer each other than this are
@@ -123,21 +112,18 @@ class CollisionRules:
                  time_horizon: float = 1.0, steps: int = 10, min_points: int = 2,
                  sample_spacing: float | None = None, obstacle_gap: float = 0.05,
                  people_speed: float = 0.5, stop_hold: float = 1.0,
-                 braking: float = 0.0, latency: float = 0.0, top_speed: float = 0.0,
-                 top_turn: float = 0.0) -> None:
+                 braking: float = 0.0, latency: float = 0.0) -> None:
         self.min_points = max(1, int(min_points))
         if not (math.isfinite(stop_hold) and stop_hold >= 0.0):
             raise ValueError(f"stop_hold: must be a number >= 0 (s), got {stop_hold}")
         self.stop_hold = float(stop_hold)
         self._stopped: tuple[float, float, float] | None = None  # when, sign v, sign w
         for name, value in (("people_speed", people_speed), ("braking", braking),
-                            ("latency", latency), ("top_speed", top_speed),
-                            ("top_turn", top_turn)):
+                            ("latency", latency)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name}: must be a number >= 0, got {value}")
         self.people_speed, self.braking = float(people_speed), float(braking)
         self.latency = float(latency)
-        self.top_speed, self.top_turn = float(top_speed), float(top_turn)
         fp = np.ascontiguousarray(as_polygon(footprint))
         self.footprint = fp
         self._edges = _edges(fp)
@@ -160,18 +146,6 @@ class CollisionRules:
         depth = float(np.max(self._distance(self.stop_poly)))
         self._reach0 = max(self._stop_reach, circumscribed_radius(fp) + max(depth, 0.0))
         warm_up()  # the point-in-polygon kernel, before the first tick
-
-    def slow_scale(self, v: float, w: float) -> float:
-        """The factor (<= 1) that brings ``(v, w)`` down to ``slow_ratio`` of the top
-        speeds, keeping its arc (``slow_ratio`` itself without top speeds)."""
-        if self.top_speed <= 0.0 and self.top_turn <= 0.0:
-            return float(self.slow_ratio)
-        scale = 1.0
-        if self.top_speed > 0.0 and abs(v) > 0.0:
-            scale = min(scale, self.slow_ratio * self.top_speed / abs(v))
-        if self.top_turn > 0.0 and abs(w) > 0.0:
-            scale = min(scale, self.slow_ratio * self.top_turn / abs(w))
-        return scale
 
     def sample_times(self, v: float, w: float) -> np.ndarray:
         """The times (s) along ``(0, time_horizon]`` the arc is checked at: ``steps`` or
@@ -291,9 +265,8 @@ class CollisionRules:
         if scale < 1.0:
             action = "approach"
         slow = np.count_nonzero(polygon_contains(self.slow_poly, pts)) >= k
-        limit = self.slow_scale(v, w)
-        if slow and scale > limit:
-            scale, action = limit, "slow"
+        if slow and scale > self.slow_ratio:
+            scale, action = self.slow_ratio, "slow"
         return (v * scale, w * scale), action
 
     def _approach_scale(self, hit_at: np.ndarray, times: np.ndarray) -> float:
@@ -336,10 +309,9 @@ class CollisionRules:
         approached = (d_arc < floor[labels] - tol).any(axis=0) & ~inside
         scale = self._approach_scale(
             np.count_nonzero(hit[:, approached], axis=1) >= self.min_points, times)
-        limit = self.slow_scale(v, w)
-        if scale < limit:
+        if scale < self.slow_ratio:
             action += "+approach"
-        scale = min(scale, limit)
+        scale = min(scale, self.slow_ratio)
         return (v * scale, w * scale), action
 
     def _keeps_distance(self, pts: np.ndarray, d_now: np.ndarray, d_arc: np.ndarray,

@@ -10,7 +10,6 @@ import pytest
 
 from navexec import missions
 from navexec.behaviours.command import CollisionMonitor
-from navexec.nav_stack.collision_monitor import CollisionRules
 from navexec.nav_stack.config import load_profile
 from navexec.nav_stack.footprint import pad
 
@@ -316,24 +315,3 @@ def test_the_monitor_tells_people_from_the_building_by_the_map():
         seen[name] = (py_trees.blackboard.Blackboard.get("/cmd_out")[0], node.last_action)
     assert seen["free"][1] == "people" and seen["free"][0] < 0.3
     assert seen["wall"] == (0.3, "none") and seen["no pose"] == (0.3, "none")
-
-
-def test_the_slow_zone_is_a_speed_limit_of_the_top_speeds_not_a_product():
-    """With top speeds the slow-down holds a command to slow_ratio of them, keeping its
-    arc; a command already slower passes as it is. (As a product, DWA's window, the
-    measured speed plus one period's acceleration, settles at a creep: 0.03 m/s for
-    the reference robot beside a wall.)"""
-    rules = CollisionRules(FOOTPRINT, slow_ratio=0.5, top_speed=0.3, top_turn=0.5)
-    beside = np.stack([np.linspace(-0.6, 0.1, 30), np.full(30, -0.3675 - 0.04)], axis=1)
-    assert rules.clamp((0.3, 0.0), beside) == (pytest.approx((0.15, 0.0)), "slow")
-    assert rules.clamp((0.06, 0.0), beside) == ((0.06, 0.0), "none")
-    assert rules.slow_scale(0.3, 0.1) == pytest.approx(0.5)  # both scaled: the same arc
-    assert rules.slow_scale(0.1, 0.4) == pytest.approx(0.625)  # the turn's limit rules
-    product = CollisionRules(FOOTPRINT, slow_ratio=0.5)
-    assert product.clamp((0.06, 0.0), beside) == (pytest.approx((0.03, 0.0)), "slow")
-    # DWA's window on the measured speed: the limit lets it climb, the product does not
-    for r, settles in ((rules, 0.15), (product, 0.03)):
-        v = 0.0
-        for _ in range(50):
-            v = r.clamp((min(0.3, v + 0.03), 0.0), beside)[0][0]
-        assert v == pytest.approx(settles)

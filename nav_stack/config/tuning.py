@@ -77,10 +77,7 @@ COLLISION_MONITOR: Table = {
     "slow_margin": real(
         0.05, "within this of a point (beyond stop_margin) the command slows (m)", ge=0,
         le=1),
-    "slow_ratio": real(
-        0.5, "near a point a command is held to this fraction of the top speeds, "
-        "DWAPlannerROS.max_vel_x and max_vel_theta (a slower one passes as it is)", gt=0,
-        le=1),
+    "slow_ratio": real(0.5, "the speed kept near a point (fraction)", gt=0, le=1),
     "time_horizon": real(
         1.0, "how far ahead a command's motion is checked (s)", gt=0, le=10),
     "steps": integer(10, "poses checked along that motion", ge=1, le=200),
