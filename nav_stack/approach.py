@@ -8,7 +8,9 @@ some way before its mouth and facing into it: stopping there and turning first, 
 robot drives in straight.
 
 A path point is *tight* where its clearance (distance to the nearest lethal cell) is
-below ``tight``; a *passage* is a run of tight points at least ``min_run`` long. The
+below ``tight`` and the free width across the path there (:func:`width_across`) is
+below twice that: walls on both sides, not one the path runs beside. A *passage* is a
+run of tight points at least ``min_run`` long. The
 axis is the direction of the path over its first ``axis_length`` inside. The pose is
 checked with the footprint, together with the straight way from it to the mouth.
 
@@ -156,16 +158,49 @@ def find_approach(
     return None
 
 
+def width_across(costmap: Costmap2D, path: ArrayLike, limit: float,
+                 at: ArrayLike | None = None) -> NDArray[np.float64]:
+    """The free width (m) across the path ``(N, 2)`` at its points ``at`` (indices; all
+    by default): the distance to the first lethal cell to the left plus that to the
+    right, along the normal of the path's direction there, each side looked along up
+    to ``limit`` m (``inf`` beyond, and off the costmap)."""
+    pts = np.asarray(path, dtype=float).reshape(-1, 2)
+    t = np.gradient(pts, axis=0) if len(pts) > 1 else np.array([[1.0, 0.0]])
+    idx = np.arange(len(pts)) if at is None else np.asarray(at, dtype=np.int64)
+    xy, t = pts[idx], t[idx]
+    n = np.column_stack([-t[:, 1], t[:, 0]])
+    n /= np.maximum(np.hypot(n[:, 0], n[:, 1]), 1e-12)[:, None]
+    res = costmap.resolution
+    steps = np.arange(0.0, limit + 1e-9, 0.5 * res)  # half a cell: no wall slips between
+    lethal = costmap.data == LETHAL_OBSTACLE
+    width = np.zeros(len(xy))
+    for side in (1.0, -1.0):
+        probe = xy[:, None, :] + side * steps[None, :, None] * n[:, None, :]  # (N, K, 2)
+        c = costmap.world_to_cell(probe)
+        inside = (c[..., 0] >= 0) & (c[..., 0] < costmap.width) & (c[..., 1] >= 0) & (
+            c[..., 1] < costmap.height)
+        c = np.clip(c, 0, [costmap.width - 1, costmap.height - 1])
+        hit = lethal[c[..., 1], c[..., 0]] & inside
+        first = np.where(hit.any(axis=1), steps[np.argmax(hit, axis=1)], np.inf)
+        width += first
+    return width
+
+
 def _along(path: ArrayLike, costmap: Costmap2D, tight: float
            ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None:
-    """A path's points ``(N, 2)``, their distance along it and which are tight; None
-    for fewer than three points."""
+    """A path's points ``(N, 2)``, their distance along it and which are tight (within
+    ``tight`` of an obstacle, with less than twice ``tight`` across the path: walls on
+    both sides, not one wall the path runs beside); None for fewer than three points."""
     pts = np.asarray(path, dtype=float)
     if pts.ndim != 2 or len(pts) < 3:
         return None
     xy = pts[:, :2]
     arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-    return xy, arc, clearance(costmap, xy) < tight
+    narrow = clearance(costmap, xy) < tight
+    idx = np.flatnonzero(narrow)
+    if idx.size:
+        narrow[idx] = width_across(costmap, xy, 2.0 * tight, at=idx) < 2.0 * tight
+    return xy, arc, narrow
 
 
 def _axis(xy: NDArray[np.float64], arc: NDArray[np.float64], i: int, end: int,
