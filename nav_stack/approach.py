@@ -8,9 +8,7 @@ some way before its mouth and facing into it: stopping there and turning first, 
 robot drives in straight.
 
 A path point is *tight* where its clearance (distance to the nearest lethal cell) is
-below ``tight`` and the free width across the path there (:func:`width_across`) is
-below twice that: walls on both sides, not one the path runs beside. A *passage* is a
-run of tight points at least ``min_run`` long. The
+below ``tight``; a *passage* is a run of tight points at least ``min_run`` long. The
 axis is the direction of the path over its first ``axis_length`` inside. The pose is
 checked with the footprint, together with the straight way from it to the mouth.
 
@@ -28,9 +26,7 @@ the path's straight legs meet, facing the way out, which is then driven the same
 Driving it, :func:`centre_line` takes the line from the walls the lidar sees (the
 map → odom estimate may be centimetres off in a passage with centimetres to spare),
 and :func:`axis_rollout` gives the poses of the law in closed loop, to be checked
-with the footprint before each command. :func:`passage_here` gives the axis of a
-passage the robot is in already (a drive through one passage that ends in the next,
-a corridor entered round a bend): the law settles the offset it has there.
+with the footprint before each command.
 """
 
 from __future__ import annotations
@@ -130,10 +126,12 @@ def find_approach(
     after the path's first point and within ``horizon`` metres of it; None if there is
     none, or no pose in ``distances`` (m before the mouth) where the body fits with a
     straight way in."""
-    along = _along(path, costmap, tight)
-    if along is None:
+    pts = np.asarray(path, dtype=float)
+    if pts.ndim != 2 or len(pts) < 3:
         return None
-    xy, arc, narrow = along
+    xy = pts[:, :2]
+    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
+    narrow = clearance(costmap, xy) < tight
     starts = np.flatnonzero(narrow[1:] & ~narrow[:-1]) + 1
     for i in starts:
         if arc[i] > horizon:
@@ -141,10 +139,16 @@ def find_approach(
         end = i + int(np.argmax(~narrow[i:])) if (~narrow[i:]).any() else len(xy) - 1
         if arc[end] - arc[i] < min_run:
             continue
-        axis = _axis(xy, arc, i, end, axis_length, straight_tolerance)
-        if axis is None:
+        j = min(int(np.searchsorted(arc, arc[i] + axis_length)), end)
+        d = xy[j] - xy[i]
+        if not np.any(d):
             continue
-        h, u, straight = axis
+        h = math.atan2(d[1], d[0])
+        u = np.array([math.cos(h), math.sin(h)])
+        rel = xy[i : end + 1] - xy[i]
+        off = np.abs(rel[:, 1] * u[0] - rel[:, 0] * u[1]) > straight_tolerance
+        k = int(np.argmax(off)) - 1 if off.any() else len(rel) - 1
+        straight = float(rel[max(k, 0)] @ u)
         for dist in distances:
             s = np.arange(0.0, dist + 1e-9, costmap.resolution)
             way = xy[i] - (dist - s)[:, None] * u
@@ -156,103 +160,6 @@ def find_approach(
                                 (float(xy[i, 0]), float(xy[i, 1])), int(i), dist + straight)
         return None
     return None
-
-
-def width_across(costmap: Costmap2D, path: ArrayLike, limit: float,
-                 at: ArrayLike | None = None) -> NDArray[np.float64]:
-    """The free width (m) across the path ``(N, 2)`` at its points ``at`` (indices; all
-    by default): the distance to the first lethal cell to the left plus that to the
-    right, along the normal of the path's direction there, each side looked along up
-    to ``limit`` m (``inf`` beyond, and off the costmap)."""
-    pts = np.asarray(path, dtype=float).reshape(-1, 2)
-    t = np.gradient(pts, axis=0) if len(pts) > 1 else np.array([[1.0, 0.0]])
-    idx = np.arange(len(pts)) if at is None else np.asarray(at, dtype=np.int64)
-    xy, t = pts[idx], t[idx]
-    n = np.column_stack([-t[:, 1], t[:, 0]])
-    n /= np.maximum(np.hypot(n[:, 0], n[:, 1]), 1e-12)[:, None]
-    res = costmap.resolution
-    steps = np.arange(0.0, limit + 1e-9, 0.5 * res)  # half a cell: no wall slips between
-    lethal = costmap.data == LETHAL_OBSTACLE
-    width = np.zeros(len(xy))
-    for side in (1.0, -1.0):
-        probe = xy[:, None, :] + side * steps[None, :, None] * n[:, None, :]  # (N, K, 2)
-        c = costmap.world_to_cell(probe)
-        inside = (c[..., 0] >= 0) & (c[..., 0] < costmap.width) & (c[..., 1] >= 0) & (
-            c[..., 1] < costmap.height)
-        c = np.clip(c, 0, [costmap.width - 1, costmap.height - 1])
-        hit = lethal[c[..., 1], c[..., 0]] & inside
-        first = np.where(hit.any(axis=1), steps[np.argmax(hit, axis=1)], np.inf)
-        width += first
-    return width
-
-
-def _along(path: ArrayLike, costmap: Costmap2D, tight: float
-           ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.bool_]] | None:
-    """A path's points ``(N, 2)``, their distance along it and which are tight (within
-    ``tight`` of an obstacle, with less than twice ``tight`` across the path: walls on
-    both sides, not one wall the path runs beside); None for fewer than three points."""
-    pts = np.asarray(path, dtype=float)
-    if pts.ndim != 2 or len(pts) < 3:
-        return None
-    xy = pts[:, :2]
-    arc = np.concatenate([[0.0], np.cumsum(np.hypot(*np.diff(xy, axis=0).T))])
-    narrow = clearance(costmap, xy) < tight
-    idx = np.flatnonzero(narrow)
-    if idx.size:
-        narrow[idx] = width_across(costmap, xy, 2.0 * tight, at=idx) < 2.0 * tight
-    return xy, arc, narrow
-
-
-def _axis(xy: NDArray[np.float64], arc: NDArray[np.float64], i: int, end: int,
-          axis_length: float, tolerance: float
-          ) -> tuple[float, NDArray[np.float64], float] | None:
-    """The axis of the passage from path point ``i`` (to ``end``): its heading along the
-    path's first ``axis_length`` m, its unit vector, and how far along it the path
-    stays within ``tolerance`` of it (the straight part); None for no direction."""
-    j = min(int(np.searchsorted(arc, arc[i] + axis_length)), end)
-    d = xy[j] - xy[i]
-    if not np.any(d):
-        return None
-    h = math.atan2(d[1], d[0])
-    u = np.array([math.cos(h), math.sin(h)])
-    rel = xy[i : end + 1] - xy[i]
-    off = np.abs(rel[:, 1] * u[0] - rel[:, 0] * u[1]) > tolerance
-    k = int(np.argmax(off)) - 1 if off.any() else len(rel) - 1
-    return h, u, float(rel[max(k, 0)] @ u)
-
-
-def passage_here(
-    path: ArrayLike,
-    costmap: Costmap2D,
-    *,
-    tight: float,
-    min_run: float = 0.5,
-    axis_length: float = 0.5,
-    straight_tolerance: float = 0.05,
-) -> Approach | None:
-    """The passage ``path`` ``(N, 2+)`` starts in: where its first point is already
-    tight (the robot is inside, as when a drive through one passage ends in the next,
-    or a plan starts inside a corridor), the axis from that point along the path's
-    first ``axis_length``, standing there, and the length of the straight part ahead.
-    None when the path does not start tight, or neither the tight run nor its straight
-    part is ``min_run`` long."""
-    along = _along(path, costmap, tight)
-    if along is None:
-        return None
-    xy, arc, narrow = along
-    if not narrow[0]:
-        return None
-    end = int(np.argmax(~narrow)) if (~narrow).any() else len(xy) - 1
-    if arc[end] < min_run:
-        return None
-    axis = _axis(xy, arc, 0, end, axis_length, straight_tolerance)
-    if axis is None:
-        return None
-    h, _, straight = axis
-    if straight < min_run:
-        return None
-    return Approach(Pose2D(float(xy[0, 0]), float(xy[0, 1]), h),
-                    (float(xy[0, 0]), float(xy[0, 1])), 0, straight)
 
 
 def find_pivot(

@@ -16,8 +16,6 @@ from navexec.nav_stack.approach import (
     find_pivot,
     follow_axis,
     lined_up,
-    passage_here,
-    width_across,
 )
 from navexec.nav_stack.dwa.scenes import World, corridor_world
 from navexec.nav_stack.geometry import Pose2D
@@ -45,22 +43,6 @@ def bent_path():
     return np.vstack([down, turn, along])
 
 
-def test_a_path_beside_one_wall_is_not_a_passage():
-    """Within ``tight`` of a wall but with open floor on the other side: not tight (the
-    width across is what makes a passage), where the same clearance between two walls
-    is."""
-    world = corridor_world(width=0.95, length=6.0, resolution=0.05)
-    world.lethal[world.lethal.shape[0] // 2 + 1 :, :] = False  # the north wall gone
-    cm = world.local_costmap((3.0, 0.0), 12.0)
-    beside = np.column_stack([np.linspace(-0.5, 6.5, 141), np.full(141, -0.1)])
-    assert clearance(cm, [[3.0, -0.1]])[0] < TIGHT
-    assert find_approach(np.vstack([[[-2.0, -0.1]], beside]), cm, BODY, tight=TIGHT) is None
-    assert passage_here(beside[40:], cm, tight=TIGHT) is None
-    assert passage_here(beside[40:], passage(), tight=TIGHT) is not None  # both walls
-    w = width_across(passage(), [[2.0, 0.0], [2.5, 0.0], [3.0, 0.0]], 2.0)
-    assert np.allclose(w, 0.95, atol=0.05)
-
-
 def test_clearance_is_the_distance_to_the_nearest_wall():
     cm = passage()
     c = clearance(cm, [[3.0, 0.0], [3.0, 0.2], [-2.0, 0.0]])
@@ -72,7 +54,7 @@ def test_the_approach_stands_on_the_axis_before_the_mouth_facing_in():
     cm = passage()
     a = find_approach(bent_path(), cm, BODY, tight=TIGHT)
     assert a is not None
-    assert -0.35 < a.entry[0] <= 0.05 and abs(a.entry[1]) < 0.03  # the mouth
+    assert -0.35 < a.entry[0] < 0.0 and abs(a.entry[1]) < 0.03  # the mouth
     assert abs(a.pose.theta) < 0.05 and abs(a.pose.y) < 0.03  # on the axis, facing in
     assert 0.9 < a.entry[0] - a.pose.x < 1.1  # 1 m before it: the body has room to turn
     assert not lined_up(Pose2D(-0.8, 0.6, -math.pi / 2), a)  # coming down from the north
@@ -89,23 +71,6 @@ def test_no_approach_without_a_passage_or_from_inside_one():
     far = np.column_stack([np.linspace(-2.9, 6.5, 189), np.zeros(189)])
     assert find_approach(far, cm, BODY, tight=TIGHT, horizon=2.0) is None  # mouth 2.7 m on
     assert find_approach(far, cm, BODY, tight=TIGHT) is not None
-
-
-def test_a_path_starting_inside_a_passage_has_its_axis_from_there():
-    """Inside (as where a drive ends at a bend): the axis from the path's first point,
-    its straight part to where the path bends; outside or too short: none."""
-    cm = passage()
-    bend = np.vstack([np.column_stack([np.linspace(1.0, 4.0, 61), np.zeros(61)]),
-                      np.column_stack([np.linspace(4.05, 6.5, 50), np.linspace(0.0, 0.3, 50)])])
-    a = passage_here(bend, cm, tight=TIGHT)
-    assert a is not None and a.index == 0 and a.kind == "passage"
-    assert (a.pose.x, a.pose.y) == (1.0, 0.0) and abs(a.pose.theta) < 1e-9
-    assert 3.0 < a.length < 3.5  # to the bend at x 4, within 5 cm of the axis
-    assert passage_here(bent_path(), cm, tight=TIGHT) is None  # starts in the room
-    out = np.column_stack([np.linspace(5.7, 7.5, 37), np.zeros(37)])
-    assert passage_here(out, cm, tight=TIGHT) is None  # 0.3 m of it left: under min_run
-    assert passage_here(out, cm, tight=TIGHT, min_run=0.25) is not None
-    assert passage_here(bend, cm, tight=0.2) is None  # nothing that tight
 
 
 def test_a_mouth_with_no_room_before_it_has_no_approach():

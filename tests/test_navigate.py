@@ -22,7 +22,7 @@ FAR_GOAL = Pose2D(20.0, 20.0, 0.0)  # off every axis: it does not end a drive
 
 
 def navigator() -> LineUpController:
-    dwa = SimpleNamespace(reset=lambda: None, new_plan=lambda: None)
+    dwa = SimpleNamespace(reset=lambda: None)
     return LineUpController(dwa, None, BODY)
 
 
@@ -101,42 +101,3 @@ def test_a_kept_passage_approach_takes_the_axis_the_new_path_shows():
     nav._plan_approach(Pose2D(-0.8, 1.5, -math.pi / 2), costmap, 5.0)
     assert nav.state.approach is not None and abs(nav.state.approach.pose.theta) < 0.05
     assert nav.state.approach_path is not None
-
-
-def test_a_plan_that_starts_inside_a_tight_corridor_is_driven_on_its_axis_from_there():
-    """Inside a 1.1 m corridor, 8 cm off its centre line and 4 degrees off its axis (a
-    corridor entered round a bend), the controller drives the axis from where it
-    stands rather than leave the trailing body to DWA; too far off the axis's heading
-    it does not."""
-    from navexec.nav_stack.dwa.scenes import corridor_world
-
-    cm = corridor_world(width=1.1, length=6.0, resolution=0.05).local_costmap((3.0, 0.0), 12.0)
-    path = np.column_stack([np.linspace(1.0, 6.5, 111), np.zeros(111)])
-    nav = navigator()
-    nav.set_path(path, Pose2D(1.0, -0.08, -0.07), cm, 5.0)
-    a = nav.state.traverse
-    assert a is not None and a.kind == "passage" and abs(a.pose.theta) < 1e-9
-    assert nav.state.approach_path is None
-    (t, text), = nav.events
-    assert t == 5.0 and text.startswith("in a tight passage at 1.00 -0.08")
-    swung = navigator()
-    swung.set_path(path, Pose2D(1.0, -0.08, -0.5), cm, 5.0)  # 29 degrees off: beyond tight_swing
-    assert swung.state.traverse is None
-
-
-def test_a_drive_past_its_straight_part_takes_the_axis_of_the_passage_it_bends_into():
-    """The tail still in the passage, the axle past its straight part where the path
-    bends 10 degrees into the next tight stretch: the drive goes on along the new axis
-    (not on along the old one into that stretch's side)."""
-    from navexec.nav_stack.dwa.scenes import corridor_world
-
-    h = math.radians(10.0)
-    world = corridor_world(width=1.1, length=12.0, resolution=0.05)
-    cm = world.local_costmap((3.0, 0.0), 16.0)
-    nav = driving("passage", STRAIGHT)  # the drive's axis: +x, straight part 1.5 m
-    s = np.linspace(0.0, 3.0, 61)
-    nav.path = np.column_stack([2.0 + s * math.cos(h), s * math.sin(h)])  # bent: 10 deg
-    nav._costmap = cm
-    assert nav._traversing(Pose2D(2.0, 0.0, 0.1), FAR_GOAL, 7.0)
-    a = nav.state.traverse
-    assert abs(a.pose.theta - h) < 0.02 and (a.pose.x, a.pose.y) == (2.0, 0.0)

@@ -175,8 +175,7 @@ def test_a_passage_is_tight_relative_to_the_body_not_to_a_width(tmp_path):
     path = np.column_stack([np.linspace(-2.0, 6.5, 171), np.zeros(171)])
 
     def approach(footprint, margin):
-        params = LineUpParams(tight_margin=margin, tight_swing=0.0)
-        ctl = LineUpController(None, None, footprint, params)
+        ctl = LineUpController(None, None, footprint, LineUpParams(tight_margin=margin))
         return ctl.tight, ctl._find_approach(path, corridor)
 
     tight, a = approach(reference, 0.12)  # 0.37 m half-width + 0.12 < 0.6 m to the walls
@@ -185,33 +184,6 @@ def test_a_passage_is_tight_relative_to_the_body_not_to_a_width(tmp_path):
     assert tight == pytest.approx(0.6675) and a is not None
     tight, a = approach(SMALL, 0.30)  # the small robot has room to spare there
     assert tight == pytest.approx(0.5) and a is None
-
-
-def test_a_passage_is_tight_where_the_tail_cannot_swing():
-    """A 1.15 m corridor leaves the long robot 0.2 m either side: straight, that is more
-    than tight_margin, but 23 degrees off its axis the tail sweeps past the walls, so
-    it is tight at tight_swing 0.4 rad; the small box, turning about its centre,
-    sweeps less than its half-width plus the margin."""
-    from navexec.nav_stack.dwa.scenes import corridor_world
-
-    reference = np.asarray(load_config([REFERENCE]).footprint)
-    corridor = corridor_world(width=1.15, length=6.0, resolution=0.025).local_costmap(
-        (3.0, 0.0), 12.0)
-    path = np.column_stack([np.linspace(-2.0, 6.5, 341), np.zeros(341)])
-
-    def approach(footprint, swing):
-        params = LineUpParams(tight_margin=0.12, tight_swing=swing)
-        ctl = LineUpController(None, None, footprint, params)
-        return ctl.tight, ctl._find_approach(path, corridor)
-
-    tight, a = approach(reference, 0.0)
-    assert tight == pytest.approx(0.4875) and a is None
-    tight, a = approach(reference, 0.4)  # 0.662 m sin 0.4 + 0.3675 m cos 0.4
-    assert tight == pytest.approx(0.662 * np.sin(0.4) + 0.3675 * np.cos(0.4))
-    assert a is not None
-    tight, a = approach(SMALL, 0.4)  # turned 23 degrees it sweeps 0.26 m: the margin rules
-    assert tight == pytest.approx(0.2 + 0.12)
-    assert a is None
 
 
 def test_a_corner_is_tight_within_the_bodys_reach_plus_the_margin():

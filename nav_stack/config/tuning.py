@@ -23,11 +23,6 @@ LINE_UP: Table = {
     "tight_margin": real(
         0.12, "a passage is tight (driven straight along its axis) where the path leaves "
         "the body less than this to spare on either side (m)", ge=0, le=1),
-    "tight_swing": real(
-        0.4, "a passage is also tight where the path leaves less room either side than "
-        "the body sweeps when turned this far off its axis about base_link: a body trailing "
-        "its axle swings its tail out by about the tail's length times the sine (rad)",
-        ge=0, le=1.2),
     "corner_margin": real(
         0.15, "a corner is tight (driven up to, turned on, driven out of) where the path "
         "rounds it within the body's reach (its farthest point from base_link) plus this "

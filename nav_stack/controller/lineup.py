@@ -52,7 +52,6 @@ from navexec.nav_stack.approach import (
     find_pivot,
     follow_axis,
     lined_up,
-    passage_here,
     prepare_rasters,
 )
 from navexec.nav_stack.controller.follow import dwa_step
@@ -78,7 +77,6 @@ class LineUpParams:
     and units are :data:`nav_stack.config.tuning.LINE_UP`'s)."""
 
     tight_margin: float = 0.12  # m beside the body: less to spare is a tight passage
-    tight_swing: float = 0.4  # rad off the axis: less room than this turn needs is tight
     corner_margin: float = 0.15  # m beyond the body's reach: a corner rounded nearer is tight
     speed: float = 0.25  # m/s along the axis
     look_ahead: float = 4.0  # m along the path
@@ -94,17 +92,6 @@ class LineUpParams:
     def from_section(cls, section: Any) -> LineUpParams:
         """From the profile's ``navexec.line_up`` section (a mapping)."""
         return cls(**{k: section[k] for k in cls.__dataclass_fields__})
-
-
-def tight_clearance(footprint: NDArray[np.float64], margin: float, swing: float) -> float:
-    """The clearance (m) below which a path point is tight for ``footprint`` (base_link):
-    the body's widest half-width plus ``margin``, or the widest half-width of the body
-    turned by ``swing`` (rad) either way about base_link, the larger."""
-    fp = np.asarray(footprint, dtype=float)
-    c, s = math.cos(swing), math.sin(swing)
-    swept = max(float(np.max(np.abs(fp[:, 0] * s + fp[:, 1] * c))),
-                float(np.max(np.abs(-fp[:, 0] * s + fp[:, 1] * c))))
-    return max(float(np.max(np.abs(fp[:, 1]))) + margin, swept)
 
 
 @dataclass
@@ -146,7 +133,6 @@ class LineUpState:
     lined_up: list[Approach] = field(default_factory=list)  # driven (or given up) on this leg
     traverse: Approach | None = None
     blocked_since: float | None = None
-    axis_blocked: tuple[float, float] | None = None  # where a drive was last given up
     pose_search: ManoeuvrePlanner | None = None  # to the goal pose, over several cycles
     pose_drive: ManoeuvreDrive | None = None  # the manoeuvre found, being driven
     pose_tries: int = 0  # manoeuvres to the goal pose started on this leg
@@ -164,11 +150,7 @@ class LineUpController:
     plan to an approach pose (``make_plan(costmap, start, goal)``); ``footprint``
     ``(N, 2)``: the body in base_link, or None for DWA alone; ``params``: the
     thresholds (:class:`LineUpParams`). A place is a tight passage where the path's
-    clearance is less than the body's widest half-width plus ``tight_margin``, or
-    less than the half-width the body sweeps turned ``tight_swing`` either way about
-    base_link (a long body trailing its axle swings its tail out by about the tail's
-    length × sin of the turn: the reference robot needs 0.60 m either side of its
-    axle line to be 23° off a corridor's axis, where 0.49 m holds it straight), and a
+    clearance is less than the body's widest half-width plus ``tight_margin``, and a
     corner is tight where the path rounds it within the body's reach plus
     ``corner_margin``. ``resolution`` (m): the global costmap's, to make the
     footprint's rasters for it now rather than at the first passage.
@@ -191,7 +173,7 @@ class LineUpController:
         self.speed = min([p.speed, *top])
         if self.footprint is not None:
             fp = self.footprint
-            self.tight = tight_clearance(fp, p.tight_margin, p.tight_swing)
+            self.tight = float(np.max(np.abs(fp[:, 1]))) + p.tight_margin
             self._tail = float(-np.min(fp[:, 0]))  # base_link to the rear (m)
             self._corner_near = float(np.max(np.hypot(fp[:, 0], fp[:, 1]))) + p.corner_margin
             if resolution is not None:
@@ -202,7 +184,6 @@ class LineUpController:
         self._static: Any = None  # the footprint checker on static_map
         self._verdict_args: tuple[NDArray, NDArray] = (np.zeros(3), np.zeros(3))
         self._verdict_map: Any = None  # the map round the goal the verdict searches
-        self._costmap: Any = None  # the global costmap of the last plan
 
     # -- the leg ------------------------------------------------------------------
 
@@ -230,7 +211,6 @@ class LineUpController:
                  now: float) -> None:
         """A new global plan (``map``): follow it, and look for a tight place ahead."""
         self.path = np.asarray(path)
-        self._costmap = costmap  # the global one: where the passages are looked for
         self.dwa.new_plan()
         self._plan_approach(pose, costmap, now)
 
@@ -256,8 +236,7 @@ class LineUpController:
             self._done_lining_up(now)
         replan = False  # a drive that has just ended wants a fresh plan
         if s.traverse is not None:
-            if self._traversing(pose, goal, now) or self._drive_from_here(
-                    pose, self._costmap, now):
+            if self._traversing(pose, goal, now):
                 return self._drive_axis(odo, map_to_odom, local_costmap, now)
             replan = True
         approaching = s.approach is not None and s.approach_path is not None
@@ -506,9 +485,6 @@ class LineUpController:
         ):
             a = None
         fp = self.footprint
-        if s.traverse is None and self._drive_from_here(pose, costmap, now):
-            s.approach = a  # kept for when the drive ends (then a new plan comes)
-            return
         if a is not None and a.kind == "passage":
             # the same mouth (within keep) on the new path along another axis: the axis
             # came from a path bent round marks since cleared (a cart just gone), so
@@ -535,45 +511,6 @@ class LineUpController:
             s.approach_path = res.path
         else:
             s.approach = None
-
-    def _passage_from_here(self, pose: Pose2D, costmap: Any) -> Approach | None:
-        """The tight passage the plan is in at the robot, with a straight part ahead,
-        when the robot stands within ``tight_swing`` of its axis's heading and within
-        the room beside the body there of the axis, and not where a drive was given up,
-        blocked (None otherwise)."""
-        if self.path is None or costmap is None:
-            return None
-        xy = self.path[:, :2]
-        i = int(np.argmin(np.hypot(xy[:, 0] - pose.x, xy[:, 1] - pose.y)))
-        if math.hypot(xy[i, 0] - pose.x, xy[i, 1] - pose.y) > 0.5:
-            return None  # off the path: a new plan comes first
-        a = passage_here(self.path[i:], costmap, tight=self.tight)
-        if a is None:
-            return None
-        s, p = self.state, self.params
-        _, across, psi = axis_offsets(pose, a)
-        room = self.tight - float(np.max(np.abs(self.footprint[:, 1])))
-        if abs(psi) > p.tight_swing or abs(across) > room:
-            return None
-        if s.axis_blocked is not None and math.dist(s.axis_blocked, (pose.x, pose.y)) < 0.3:
-            return None
-        return a
-
-    def _drive_from_here(self, pose: Pose2D, costmap: Any, now: float) -> bool:
-        """In a tight passage (:meth:`_passage_from_here`): drive its axis from here,
-        the law settling the offset (True: started)."""
-        a = self._passage_from_here(pose, costmap)
-        if a is None:
-            return False
-        self._start_axis(a, pose, now)
-        return True
-
-    def _start_axis(self, a: Approach, pose: Pose2D, now: float) -> None:
-        s = self.state
-        s.traverse, s.blocked_since = a, None
-        self.dwa.reset()
-        self.events.append((now, f"in a tight passage at {pose.x:.2f} {pose.y:.2f}: "
-                                 f"driving its axis for {a.length:.2f} m"))
 
     def _find_approach(self, path: NDArray[np.float64], costmap: Any) -> Approach | None:
         return find_approach(path, costmap, self.footprint, tight=self.tight,
@@ -613,17 +550,7 @@ class LineUpController:
         blocked = (s.blocked_since is not None
                    and now - s.blocked_since > self.params.blocked_patience)
         if along < end and not blocked and not self._path_leaves_axis(a, along):
-            if along <= a.length or a.kind != "passage":
-                return True
-            # past the straight part, the tail still in: where the path bends into
-            # another tight passage, its axis (driving the tail out along this one
-            # would take the axle into that passage's side)
-            bend = self._passage_from_here(pose, self._costmap)
-            if bend is not None and abs(angle_diff(bend.pose.theta, a.pose.theta)) > (
-                    self.params.heading_tolerance):
-                self._start_axis(bend, pose, now)
             return True
-        s.axis_blocked = (pose.x, pose.y) if blocked else None
         s.traverse = None
         self.dwa.reset()
         return False
