@@ -184,8 +184,9 @@ def run_suite(cells: Sequence[Any], seeds: Sequence[int], text: str, jobs: int,
 
 
 def draw_seeds(rng: random.Random, tune_range: range, n: int) -> list[int]:
-    """``n`` distinct seeds of the tuning range, drawn with ``rng``."""
-    return sorted(rng.sample(list(tune_range), min(n, len(tune_range))))
+    """``n`` distinct seeds of the tuning range, drawn with ``rng`` (from the range
+    itself: ``--tune-seeds`` may span 2^32 seeds, too many to list)."""
+    return sorted(rng.sample(tune_range, min(n, len(tune_range))))
 
 
 def tune(space: Sequence[Param], cells: Sequence[Any], trials: int, tune_range: range,

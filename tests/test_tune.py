@@ -9,7 +9,7 @@ import pytest
 
 from navexec import missions
 from navexec.executive import cli
-from navexec.executive.tune import Score, params_text, parse_space, score
+from navexec.executive.tune import Score, draw_seeds, params_text, parse_space, score
 from navexec.nav_stack.config import load_config
 from navexec.nav_stack.errors import InputError
 
@@ -61,6 +61,18 @@ def test_success_outweighs_time_and_collisions_are_counted():
 
 
 @pytest.mark.slow
+def test_seeds_are_drawn_distinct_and_reproducible_from_any_range():
+    """The same search seed draws the same trial seeds; a range as wide as --tune-seeds
+    allows (2^32 seeds) is sampled, not listed."""
+    import random
+
+    a = draw_seeds(random.Random(3), range(0, 100), 5)
+    assert a == draw_seeds(random.Random(3), range(0, 100), 5) == sorted(set(a))
+    wide = draw_seeds(random.Random(3), range(0, 2**32), 5)
+    assert len(set(wide)) == 5 and all(0 <= s < 2**32 for s in wide)
+    assert draw_seeds(random.Random(3), range(7, 9), 5) == [7, 8]
+
+
 def test_a_tiny_search_writes_a_loadable_file_and_its_report(tmp_path, capsys):
     space = tmp_path / "space.yaml"
     space.write_text("params:\n  DWAPlannerROS.path_distance_bias: {low: 16.0, high: 48.0}\n"
