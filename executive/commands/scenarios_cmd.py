@@ -98,7 +98,7 @@ def _run_zoo(args: argparse.Namespace, jobs: int) -> int:
         rrd_dir.mkdir(parents=True, exist_ok=True)
     where = f"{jobs} processes"
     if args.cluster:
-        jobs, where = _cluster_workers(args.cluster)
+        jobs, where = cluster_workers(args.cluster)
     est = scenarios.estimate_message([c.wall_s for c in cases], jobs)
     sys.stderr.write(f"navexec scenarios --suite zoo ({args.split} seeds): {len(cases)} runs "
                      f"on {where}, {est}\n")
@@ -164,7 +164,7 @@ def _run(args: argparse.Namespace) -> int:
         check_output_path(json_path, "--json")
     where = f"{jobs} processes"
     if args.cluster:
-        jobs, where = _cluster_workers(args.cluster)
+        jobs, where = cluster_workers(args.cluster)
     matrix = scenarios.Matrix(cells, seeds=seeds, jobs=jobs, first_seed=args.first_seed)
     held = len(resume["runs"]) if resume else 0
     sys.stderr.write(f"navexec scenarios: {len(cells)} cells x {seeds} seeds = "
@@ -194,7 +194,7 @@ def _load_resume(path: str) -> dict[str, Any]:
     return report
 
 
-def _cluster_workers(address: str) -> tuple[int, str]:
+def cluster_workers(address: str) -> tuple[int, str]:
     """The runs the cluster at ``address`` runs at once, and how to say where."""
     from navexec.executive.cluster import ClusterError, cluster_size
 

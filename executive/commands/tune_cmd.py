@@ -81,9 +81,9 @@ def _tune(args: argparse.Namespace) -> int:
     check_output_path(out, "--out")
     jobs = args.jobs or os.cpu_count() or 1
     if args.cluster:
-        from navexec.executive.commands.scenarios_cmd import _cluster_workers
+        from navexec.executive.commands.scenarios_cmd import cluster_workers
 
-        jobs, _ = _cluster_workers(args.cluster)
+        jobs, _ = cluster_workers(args.cluster)
     sys.stderr.write(f"navexec tune: {len(space)} parameters, {len(cells)} cells x "
                      f"{args.seeds_per_trial} seeds a trial, {args.trials} trials\n")
     report = tune.tune(space, cells, args.trials, args.tune_seeds, args.seeds_per_trial,
