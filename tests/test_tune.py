@@ -60,7 +60,6 @@ def test_success_outweighs_time_and_collisions_are_counted():
     assert Score(1.0, 20.0, 0, 4, 4).objective < Score(1.0, 30.0, 0, 4, 4).objective
 
 
-@pytest.mark.slow
 def test_seeds_are_drawn_distinct_and_reproducible_from_any_range():
     """The same search seed draws the same trial seeds; a range as wide as --tune-seeds
     allows (2^32 seeds) is sampled, not listed."""
@@ -73,6 +72,7 @@ def test_seeds_are_drawn_distinct_and_reproducible_from_any_range():
     assert draw_seeds(random.Random(3), range(7, 9), 5) == [7, 8]
 
 
+@pytest.mark.slow
 def test_a_tiny_search_writes_a_loadable_file_and_its_report(tmp_path, capsys):
     space = tmp_path / "space.yaml"
     space.write_text("params:\n  DWAPlannerROS.path_distance_bias: {low: 16.0, high: 48.0}\n"
