@@ -103,8 +103,9 @@ def dask_setup(worker: Any) -> None:
     # A task here only waits on its run server's pipe: the worker's statistical
     # profiler, sampling that wait every 10 ms, is a few per cent of a core taken from
     # the runs beside it (distributed.worker.profile.enabled: False does the same).
+    callbacks = getattr(worker, "periodic_callbacks", {})
     for name in PROFILER_CALLBACKS:
-        callback = getattr(worker, "periodic_callbacks", {}).pop(name, None)
+        callback = callbacks.pop(name, None)
         if callback is not None:
             callback.stop()
 
