@@ -62,8 +62,11 @@ class CollisionMonitor(NavBehaviour):
         p = np.asarray(pts, float).reshape(-1, 2)
         return self.watch.unmapped(est.pose.transform_points(p))
 
+    #: The key of the command to clamp: the wanted one.
+    SOURCE = "cmd_vel"
+
     def update(self) -> Status:
-        cmd = self.get("cmd_vel") or (0.0, 0.0)
+        cmd = self.get(self.SOURCE) or (0.0, 0.0)
         safety = self.get("safety")
         if safety is not None and safety.stopped:
             cmd = (0.0, 0.0)
@@ -78,6 +81,27 @@ class CollisionMonitor(NavBehaviour):
         self.set("cmd_out", (float(out[0]), float(out[1])))
         self.feedback_message = action
         return Status.SUCCESS
+
+
+class RefreshMonitor(CollisionMonitor):
+    """:class:`CollisionMonitor` on the command the last tick sent, ``cmd_out``, for the
+    tree's Refresh: resent at the start of a tick, it may only be lowered by the new
+    scan, never raised back toward the wanted ``cmd_vel``. The two monitors keep
+    their stops apart (each its own ``stop_hold``), so from ``cmd_vel`` the refresh
+    would send, until the tick's own command replaces it, a motion the last tick's
+    monitor had stopped or is holding: a pulse of a few tens of milliseconds on the
+    wall clock each tick (lockstep simulation, sending both at one instant, hides it).
+
+    Blackboard Variables: reads ``cmd_out``, ``scan_base``, ``safety``, ``pose``,
+    ``now``; writes ``cmd_out``, ``mission``.
+    """
+
+    READS = ("cmd_out", "scan_base", "safety", "pose", "now")
+    SOURCE = "cmd_out"
+
+    def __init__(self, footprint, params: Mapping[str, Any] | None = None,
+                 watch: Any = None, name: str = "RefreshMonitor", **limits: float) -> None:
+        super().__init__(footprint, params, watch, name, **limits)
 
 
 class SendCommand(NavBehaviour):

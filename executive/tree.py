@@ -36,8 +36,8 @@ interrupts them they resume where they were. Each navigation leg is::
 A leg's plan, passage drive and timers survive a safe stop (:mod:`behaviours.leg`);
 a recovery or a new leg starts them afresh.
 
-``Refresh`` sends the command the last tick decided, passed through the collision
-monitor on the scan just gathered, before this tick's slow work: the PLC link then gets
+``Refresh`` sends the command the last tick decided (``cmd_out``), passed through the
+collision monitor on the scan just gathered, before this tick's slow work: the PLC link then gets
 a command a few milliseconds after every deadline of the fixed-rate loop, however long
 the rest of the tick takes, and its 250 ms deadline still stops the wheels when the
 control thread hangs. It changes nothing the wheels do (the PLC keeps the last command
@@ -55,7 +55,7 @@ from py_trees.common import ParallelPolicy
 
 from navexec.behaviours.base import StepTimer
 from navexec.behaviours.blackboard import MissionState
-from navexec.behaviours.command import CollisionMonitor, SendCommand
+from navexec.behaviours.command import CollisionMonitor, RefreshMonitor, SendCommand
 from navexec.behaviours.costmaps import UpdateCostmaps
 from navexec.behaviours.gather import gather
 from navexec.behaviours.goals import CompleteLeg, FetchGoal, RepeatUntilTourDone, SetGoal
@@ -282,8 +282,7 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
         children=[watch_all, output],
     )
     refresh = py_trees.composites.Sequence("Refresh", memory=False, children=[
-        CollisionMonitor(stack.profile.footprint, tuning.collision_monitor, watch,
-                         name="RefreshMonitor", **limits),
+        RefreshMonitor(stack.profile.footprint, tuning.collision_monitor, watch, **limits),
         SendCommand(robot, name="RefreshCommand"),
     ])
     return py_trees.composites.Sequence("Root", memory=False, children=[

@@ -315,3 +315,51 @@ def test_the_monitor_tells_people_from_the_building_by_the_map():
         seen[name] = (py_trees.blackboard.Blackboard.get("/cmd_out")[0], node.last_action)
     assert seen["free"][1] == "people" and seen["free"][0] < 0.3
     assert seen["wall"] == (0.3, "none") and seen["no pose"] == (0.3, "none")
+
+
+def test_the_refresh_at_a_ticks_start_never_resends_what_the_last_tick_stopped() -> None:
+    """Tick 1 stops a command at a wall; in tick 2 the wall's near points are lost (the
+    lidar drops returns). The refresh resends the stop (what tick 1 sent), not the
+    wanted command: the monitor holding that stop is the tick's own, and from cmd_vel
+    the refresh would have sent the motion until the tick's command replaced it."""
+    from navexec.behaviours.command import RefreshMonitor, SendCommand
+
+    class Link:
+        def __init__(self) -> None:
+            self.sent: list[tuple[float, float]] = []
+
+        def command(self, v: float, w: float) -> None:
+            self.sent.append((v, w))
+
+    class Robot:
+        link = Link()
+
+    bb = py_trees.blackboard.Blackboard
+    bb.clear()
+    robot = Robot()
+    refresh = [RefreshMonitor(FOOTPRINT), SendCommand(robot, name="RefreshCommand")]
+    output = [CollisionMonitor(FOOTPRINT), SendCommand(robot)]
+    bb.set("/cmd_vel", (0.0, 0.0))  # standing, as the tick begins
+    bb.set("/now", 0.0)
+    bb.set("/cmd_out", (0.0, 0.0))
+    bb.set("/scan_base", wall_x(FRONT + 0.02))  # 2 cm ahead: in the stop zone
+    for node in refresh:
+        node.update()
+    bb.set("/cmd_vel", (0.1, 0.0))  # the tick's controller wants to drive on
+    for node in output:
+        node.update()
+    assert robot.link.sent[-1] == (0.0, 0.0) and output[0].last_action == "stop"
+    robot.link.sent.clear()
+    bb.set("/now", 0.2)
+    bb.set("/scan_base", wall_x(FRONT + 0.5))  # only the far points seen
+    refresh[0].update()
+    refresh[1].update()
+    assert robot.link.sent == [(0.0, 0.0)]  # at the tick's start: still the stop
+    output[0].update()
+    output[1].update()
+    assert output[0].last_action == "held" and robot.link.sent[-1] == (0.0, 0.0)
+    # a command the last tick let through is resent, lowered by the new scan at most
+    bb.set("/cmd_out", (0.1, 0.0))
+    bb.set("/scan_base", wall_x(FRONT + 2.0))
+    refresh[0].update()
+    assert bb.get("/cmd_out") == (0.1, 0.0)
