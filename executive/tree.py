@@ -37,12 +37,13 @@ A leg's plan, passage drive and timers survive a safe stop (:mod:`behaviours.leg
 a recovery or a new leg starts them afresh.
 
 ``Refresh`` sends the command the last tick decided (``cmd_out``), passed through the
-collision monitor on the scan just gathered, before this tick's slow work: the PLC link then gets
-a command a few milliseconds after every deadline of the fixed-rate loop, however long
-the rest of the tick takes, and its 250 ms deadline still stops the wheels when the
-control thread hangs. It changes nothing the wheels do (the PLC keeps the last command
-until a new one comes); without it a tick of 30 ms more than the one before left a gap
-of more than 230 ms between commands, and the link zeroed one.
+collision monitor on the scan just gathered (which may only lower it), before this
+tick's slow work: the PLC link then gets a command a few milliseconds after every
+deadline of the fixed-rate loop, however long the rest of the tick takes, and its 250
+ms deadline still stops the wheels when the control thread hangs. It changes nothing
+the wheels do (the PLC keeps the last command until a new one comes); without it a
+tick of 30 ms more than the one before left a gap of more than 230 ms between
+commands, and the link zeroed one.
 """
 
 from __future__ import annotations
