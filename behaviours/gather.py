@@ -9,6 +9,7 @@ judge freshness from the stamps.
 from __future__ import annotations
 
 import logging
+import math
 
 import numpy as np
 import py_trees
@@ -18,6 +19,7 @@ from navexec.behaviours.base import NavBehaviour
 from navexec.behaviours.blackboard import Sighting
 from navexec.nav_stack.errors import FrameError
 from navexec.nav_stack.frames import BASE_LINK, ODOM, FrameTree
+from navexec.nav_stack.scan import surface_gate
 from navexec.nav_stack.worker import Worker
 
 log = logging.getLogger(__name__)
@@ -55,14 +57,15 @@ class ScanToBlackboard(NavBehaviour):
     """Blackboard Variables: reads ``odometry``; writes ``scan`` (lidar_frame) and
     ``scan_base`` (the valid points in base_link, for the collision monitor).
 
-    ``scan_base`` is the scan after a 5-ray range median (with the LD06's ±45 mm a lone
-    short return must not stop the robot in a passage, and a surface's points must say
-    where it really is), moved every tick to where the robot is now, as Nav2's
-    collision monitor does with ``base_shift_correction``: the points were measured
-    around ``stamp + scan_time_offset`` and the robot has driven on since, by the
-    odometry. At 0.3 m/s a scan 0.15 s old is 4.5 cm behind, more than the stop
-    margin. Without odometry that far back (start, a PLC restart) the points stay
-    as measured.
+    ``scan_base`` is the scan after a 5-ray range median (with the LD06's ±45 mm a
+    surface's points must say where it really is) over the rays within
+    ``median_gate`` (m) of each ray's range, so that an object's edge keeps its place
+    (:meth:`~nav_stack.scan.LaserScan.median_filtered`), moved every tick to where the
+    robot is now, as Nav2's collision monitor does with ``base_shift_correction``: the
+    points were measured around ``stamp + scan_time_offset`` and the robot has driven
+    on since, by the odometry. At 0.3 m/s a scan 0.15 s old is 4.5 cm behind, more
+    than the stop margin. Without odometry that far back (start, a PLC restart) the
+    points stay as measured.
     """
 
     READS = ("odometry",)
@@ -71,10 +74,12 @@ class ScanToBlackboard(NavBehaviour):
     #: Odometry kept to place a scan (s): several scan periods.
     HISTORY = 2.0
 
-    def __init__(self, robot, scan_time_offset: float, name: str = "Scan2BB") -> None:
+    def __init__(self, robot, scan_time_offset: float, median_gate: float = math.inf,
+                 name: str = "Scan2BB") -> None:
         super().__init__(name)
         self.robot = robot
         self.scan_time_offset = float(scan_time_offset)
+        self.median_gate = float(median_gate)
         self._last = None
         self._points = None  # base_link at the scan's time
         self._scan_t = 0.0
@@ -96,7 +101,8 @@ class ScanToBlackboard(NavBehaviour):
             return Status.SUCCESS
         if scan is not self._last:
             self._last = scan
-            self._points = scan.median_filtered(5).to_base_link(self.robot.lidar_mount)
+            self._points = scan.median_filtered(5, gate=self.median_gate).to_base_link(
+                self.robot.lidar_mount)
             self._scan_t = scan.stamp + self.scan_time_offset
         self.set("scan_base", self._moved(odo))
         return Status.SUCCESS
@@ -178,19 +184,21 @@ class HealthToBlackboard(NavBehaviour):
         return Status.SUCCESS
 
 
-def gather(robot, scan_time_offset: float,
-           detect_latency: float | None = None) -> py_trees.composites.Sequence:
+def gather(robot, scan_time_offset: float, detect_latency: float | None = None,
+           range_noise: float | None = None) -> py_trees.composites.Sequence:
     """The data-gathering sequence that heads every tick (``scan_time_offset``: from a
     scan's stamp to the time its points stand for: ``localisation.scan_time_offset``;
     ``detect_latency``: the QR decode's modelled latency in lockstep simulation, None
-    on the robot)."""
+    on the robot; ``range_noise``: the lidar's range error σ (m), for the scan
+    median's gate, :func:`nav_stack.scan.surface_gate`; None: no gate)."""
+    gate = math.inf if range_noise is None else surface_gate(range_noise)
     return py_trees.composites.Sequence(
         "Gather",
         memory=False,
         children=[
             ClockToBlackboard(robot),
             OdometryToBlackboard(robot),
-            ScanToBlackboard(robot, scan_time_offset),
+            ScanToBlackboard(robot, scan_time_offset, gate),
             CameraToBlackboard(robot, detect_latency),
             HealthToBlackboard(robot),
         ],

@@ -287,7 +287,8 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
         SendCommand(robot, name="RefreshCommand"),
     ])
     return py_trees.composites.Sequence("Root", memory=False, children=[
-        gather(robot, scan_time_offset(stack.profile), stack.detect_latency),
+        gather(robot, scan_time_offset(stack.profile), stack.detect_latency,
+               stack.profile.lidar.range_noise),
         refresh,
         UpdateLocalisation(stack.localiser),
         UpdateCostmaps(stack.local_costmap, stack.global_costmap, stack.localiser,

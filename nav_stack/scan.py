@@ -41,10 +41,11 @@ LIDAR_FRAME = "lidar_frame"
 
 @jit
 def _median_kernel(ranges: NDArray[np.float64], range_min: float, range_max: float, window: int,
-                   min_valid: int, out: NDArray[np.float64]) -> None:
+                   min_valid: int, gate: float, out: NDArray[np.float64]) -> None:
     """:meth:`LaserScan.median_filtered` in one pass: per ray, its window's valid ranges
-    (rays ``i - window // 2`` onward, wrapping round) sorted by insertion, then the
-    middle one or the mean of the middle two, as numpy's median takes them."""
+    (rays ``i - window // 2`` onward, wrapping round) within ``gate`` of its own,
+    sorted by insertion, then the middle one or the mean of the middle two, as numpy's
+    median takes them."""
     n = ranges.size
     half = window // 2
     buf = np.empty(window)
@@ -62,6 +63,8 @@ def _median_kernel(ranges: NDArray[np.float64], range_min: float, range_max: flo
                 j -= n
             v = ranges[j]
             if not (np.isfinite(v) and v >= range_min and v <= range_max):
+                continue
+            if abs(v - r) > gate:
                 continue
             m = count
             while m > 0 and buf[m - 1] > v:
@@ -106,10 +109,20 @@ def _points_kernel(ranges: NDArray[np.float64], cos_a: NDArray[np.float64],
     return out
 
 
+def surface_gate(range_noise: float) -> float:
+    """The range gap (m) between two neighbouring returns beyond which they are not one
+    surface, for :meth:`LaserScan.median_filtered`: three standard deviations of the
+    difference of two returns that each carry the lidar's range error ``range_noise``
+    (σ, m), ``3·√2·σ``."""
+    if not (math.isfinite(range_noise) and range_noise >= 0.0):
+        raise ValueError(f"range_noise: must be a number >= 0 (m), got {range_noise}")
+    return 3.0 * math.sqrt(2.0) * float(range_noise)
+
+
 def warm_up() -> None:
     """Compile (or load from numba's cache) the scan's kernels ahead of use."""
     r = np.array([1.0, np.nan, 2.0, 1.5, 3.0, 2.5])
-    _median_kernel(r, 0.02, 12.0, 5, 3, np.empty(6))
+    _median_kernel(r, 0.02, 12.0, 5, 3, 0.2, np.empty(6))
     for moved in (False, True):
         _points_kernel(r, r, r, 0.02, 12.0, 0.0, 0.0, moved, 0.0, 0.0, 1.0, 0.0)
 
@@ -247,22 +260,33 @@ class LaserScan:
             raise ValueError(f"LaserScan.masked: mask shape {keep.shape} != {self.ranges.shape}")
         return dataclasses.replace(self, ranges=np.where(keep, self.ranges, np.nan))
 
-    def median_filtered(self, window: int = 5, min_valid: int = 3) -> LaserScan:
+    def median_filtered(self, window: int = 5, min_valid: int = 3,
+                        gate: float = math.inf) -> LaserScan:
         """A copy with each valid range replaced by the median of the valid ranges of
         the ``window`` rays around it (in angle order, wrapping round a full turn; an
-        even window has one ray more before the ray than after it).
+        even window has one ray more before the ray than after it) that lie within
+        ``gate`` (m) of its own.
 
         Against range noise on surfaces several rays wide (walls, people): a median of
-        five cuts a Gaussian error's σ to about 0.54 σ and drops lone outliers, while
-        an object keeps its range (its outermost ray or two each side may take the
-        range behind). Rays with fewer than ``min_valid`` valid neighbours keep theirs.
+        five cuts a Gaussian error's σ to about 0.54 σ. Without a gate it drops lone
+        outliers, but an object's outermost ray or two each side take the range
+        behind it, and with noise the edge ray takes the largest of its three
+        neighbours on the object: a door jamb's corner reads centimetres farther than
+        it is, where a turning tail meets it. With a gate wider than the noise spreads
+        two returns from one surface (three standard deviations of their difference,
+        ``3·√2·σ``), a ray is the median of its own surface only, so an edge keeps its
+        place; a return with no neighbour within the gate is alone on its surface and
+        keeps its range. Rays with fewer than ``min_valid`` such neighbours (themselves
+        included) keep theirs.
         """
         n = len(self)
         if window < 2 or n < window:
             return self
+        if not gate >= 0.0:
+            raise ValueError(f"median_filtered: gate must be >= 0 (m), got {gate}")
         out = np.empty(n)
         _median_kernel(self.ranges, float(self.range_min), float(self.range_max), int(window),
-                       int(min_valid), out)
+                       int(min_valid), float(gate), out)
         out.flags.writeable = False
         return self._with_ranges(out)
 

@@ -2,15 +2,20 @@
 
 from __future__ import annotations
 
+import math
 from types import SimpleNamespace
 
 import numpy as np
 import py_trees
 import pytest
 
+from navexec import missions
 from navexec.behaviours.gather import ScanToBlackboard
+from navexec.executive.mission import load_mission
+from navexec.executive.tree import describe_mission
+from navexec.nav_stack.config import load_config
 from navexec.nav_stack.geometry import Pose2D
-from navexec.nav_stack.scan import LaserScan
+from navexec.nav_stack.scan import LaserScan, surface_gate
 
 OFFSET = -0.05  # half a 10 Hz turn
 
@@ -65,3 +70,29 @@ def test_without_odometry_back_to_the_scan_points_stay_as_measured(gather) -> No
 def test_no_scan_no_points(gather) -> None:
     gather(odometry(0.0, 1.0), scan_ahead(1.0))
     assert gather(odometry(0.0, 1.2), None) is None
+
+
+def test_the_gated_median_keeps_a_table_leg_two_rays_wide(gather) -> None:
+    """The monitor's points keep an object the plain 5-ray median would erase."""
+    a = np.linspace(-0.3, 0.3, 61)
+    r = 2.0 / np.cos(a)
+    r[30:32] = 0.8  # a leg 0.8 m ahead, two rays wide
+    robot = SimpleNamespace(lidar_mount=Pose2D(), scan=LaserScan(1.0, a, r))
+    robot.latest_scan = lambda: robot.scan
+    for gate, seen in ((math.inf, False), (surface_gate(0.045), True)):
+        py_trees.blackboard.Blackboard.clear()
+        ScanToBlackboard(robot, scan_time_offset=OFFSET, median_gate=gate).update()
+        pts = py_trees.blackboard.Blackboard.get("/scan_base")
+        assert bool((np.hypot(*pts.T) < 1.0).sum() == 2) is seen
+
+
+@pytest.mark.parametrize("noise", [0.045, 0.01])
+def test_the_tree_gates_the_median_by_the_profiles_range_noise(tmp_path, noise) -> None:
+    f = tmp_path / "lidar.yaml"
+    f.write_text(f"lidar:\n  range_noise: {noise}\n")
+    profile = load_config([missions.path("robots", "reference.yaml"), f])
+    m = tmp_path / "mission.yaml"
+    m.write_text("mission: m\nsteps:\n  - goto: {pose: [2.0, 1.5, 0.0]}\n")
+    tree = describe_mission(load_mission(m), profile)
+    node = next(n for n in tree.iterate() if isinstance(n, ScanToBlackboard))
+    assert node.median_gate == pytest.approx(3 * math.sqrt(2) * noise)

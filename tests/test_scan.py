@@ -1,4 +1,5 @@
-"""LaserScan's range median: numpy's nanmedian of each ray's valid neighbours."""
+"""LaserScan's range median: numpy's nanmedian of each ray's valid neighbours on its
+own surface (within the gate)."""
 
 from __future__ import annotations
 
@@ -7,13 +8,15 @@ import math
 import numpy as np
 import pytest
 
-from navexec.nav_stack.scan import LaserScan
+from navexec.nav_stack.scan import LaserScan, surface_gate
 
 
-def reference(r: np.ndarray, window: int, min_valid: int) -> np.ndarray:
-    """The median of the valid ranges of the ``window`` rays round each ray, wrapping
-    round the turn, where the ray is valid and has ``min_valid`` valid neighbours (an
-    even window: one ray more before it than after)."""
+def reference(r: np.ndarray, window: int, min_valid: int,
+              gate: float = math.inf) -> np.ndarray:
+    """The median of the valid ranges within ``gate`` of its own of the ``window`` rays
+    round each ray, wrapping round the turn, where the ray is valid and has
+    ``min_valid`` such neighbours (an even window: one ray more before it than
+    after)."""
     n, half = len(r), window // 2
     after = window - 1 - half
     out = r.copy()
@@ -21,7 +24,7 @@ def reference(r: np.ndarray, window: int, min_valid: int) -> np.ndarray:
         if not np.isfinite(r[i]):
             continue
         near = r[[(i + k) % n for k in range(-half, after + 1)]]
-        near = near[np.isfinite(near)]
+        near = near[np.isfinite(near) & (np.abs(near - r[i]) <= gate)]
         if len(near) >= min_valid:
             out[i] = float(np.median(near))
     return out
@@ -29,14 +32,15 @@ def reference(r: np.ndarray, window: int, min_valid: int) -> np.ndarray:
 
 @pytest.mark.parametrize("window", [2, 3, 4, 5, 6, 7])
 @pytest.mark.parametrize("dropout", [0.0, 0.3, 0.8])
-def test_median_of_the_valid_neighbours_wrapping_round_the_turn(window, dropout):
+@pytest.mark.parametrize("gate", [math.inf, 2.0, 0.19])
+def test_median_of_the_valid_neighbours_wrapping_round_the_turn(window, dropout, gate):
     rng = np.random.default_rng(window * 10 + int(dropout * 10))
     n = 450
     r = rng.uniform(0.05, 11.0, n)
     r[rng.random(n) < dropout] = np.nan
     scan = LaserScan(0.0, np.linspace(-math.pi, math.pi, n, endpoint=False), r)
-    got = scan.median_filtered(window, min_valid=3).ranges
-    np.testing.assert_array_equal(got, reference(r, window, 3))
+    got = scan.median_filtered(window, min_valid=3, gate=gate).ranges
+    np.testing.assert_array_equal(got, reference(r, window, 3, gate))
 
 
 def test_a_lone_outlier_goes_and_an_edge_keeps_its_range():
@@ -46,6 +50,49 @@ def test_a_lone_outlier_goes_and_an_edge_keeps_its_range():
     out = LaserScan(0.0, np.linspace(0.0, 1.0, 20), r).median_filtered(5).ranges
     assert out[5] == 2.0
     assert out[12] == 1.0 and out[3] == 2.0
+
+
+SIGMA = 0.045  # the LD06's range error
+
+
+def test_with_the_gate_a_noisy_edge_keeps_its_range():
+    """A door jamb's face ends at ray 10, the room behind is 3 m off. Without the gate
+    the edge ray takes the largest of its three neighbours on the face (about 0.85 σ
+    too far, where a turning tail meets the corner); with it, the median of its own
+    surface, as far off as the face's other rays."""
+    rng = np.random.default_rng(3)
+    draws, n = 4000, 20
+    true = np.where(np.arange(n) < 10, 3.0, 0.7)
+    a = np.linspace(0.0, 0.3, n)
+    edge = {"gate": [], "none": []}
+    for _ in range(draws):
+        scan = LaserScan(0.0, a, true + rng.normal(0.0, SIGMA, n))
+        edge["gate"].append(scan.median_filtered(5, gate=surface_gate(SIGMA)).ranges[10])
+        edge["none"].append(scan.median_filtered(5).ranges[10])
+    assert abs(np.mean(edge["gate"]) - 0.7) < 0.004
+    assert np.mean(edge["none"]) - 0.7 > 0.8 * SIGMA
+
+
+def test_with_the_gate_an_object_two_rays_wide_stays():
+    """A table leg two rays wide in front of a wall: the plain median of five replaces
+    both its rays by the wall's range (it needs three); with the gate, a ray with too
+    few neighbours on its surface keeps its range, and the wall's rays theirs."""
+    r = np.full(20, 2.0)
+    r[8:10] = 0.8
+    scan = LaserScan(0.0, np.linspace(0.0, 0.3, 20), r)
+    assert np.all(scan.median_filtered(5).ranges[8:10] == 2.0)
+    gated = scan.median_filtered(5, gate=surface_gate(SIGMA)).ranges
+    np.testing.assert_array_equal(gated, r)
+
+
+def test_the_gate_is_three_sigma_of_two_returns_difference():
+    assert surface_gate(0.045) == pytest.approx(3 * math.sqrt(2) * 0.045)
+    for bad in (-0.01, math.nan):
+        with pytest.raises(ValueError, match="range_noise"):
+            surface_gate(bad)
+    scan = LaserScan(0.0, np.linspace(0.0, 0.3, 20), np.full(20, 1.0))
+    with pytest.raises(ValueError, match="gate"):
+        scan.median_filtered(5, gate=-1.0)
 
 
 def test_points_are_the_valid_returns_through_the_pose_bit_for_bit():
