@@ -33,7 +33,8 @@ KEYS: dict[str, tuple[str, str, str, str]] = {
              "newest complete lidar scan (lidar_frame)"),
     "scan_base": ("(M, 2) array", "gather", "command, compute_path, follow_path",
                   "valid scan points in base_link after self/blind filters and a "
-                  "5-ray range median, moved by the odometry since the scan"),
+                  "5-ray range median on each ray's own surface, moved by the "
+                  "odometry since the scan"),
     "detections": ("list[Sighting]", "gather", "goals, localise, rerun",
                    "QR codes read by the camera this tick"),
     "health": ("dict[str, DeviceHealth]", "gather", "watch, rerun",

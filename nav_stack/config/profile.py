@@ -221,7 +221,9 @@ LIDAR: Table = {
     "range_max": real(12.0, "longest valid range (m)", gt=0),
     "scan_hz": real(10.0, "turns per second (Hz)", gt=0),
     "samples_per_s": real(4500.0, "measurements per second", gt=0),
-    "range_noise": real(0.045, "range error, one standard deviation (m)", ge=0),
+    "range_noise": real(
+        0.045, "range error, one standard deviation (m): the simulated lidar's noise, and "
+        "the collision monitor's scan median keeps to neighbours within 3·√2 of it", ge=0),
     "blind_sectors": custom(
         _sectors,
         (),
