@@ -223,7 +223,8 @@ LIDAR: Table = {
     "samples_per_s": real(4500.0, "measurements per second", gt=0),
     "range_noise": real(
         0.045, "range error, one standard deviation (m): the simulated lidar's noise, and "
-        "the collision monitor's scan median keeps to neighbours within 3·√2 of it", ge=0),
+        "the collision monitor's scan median keeps to neighbours within 3·√2 times it of "
+        "each ray's range", ge=0),
     "blind_sectors": custom(
         _sectors,
         (),
