@@ -10,6 +10,7 @@ from __future__ import annotations
 
 import logging
 import math
+from collections import deque
 
 import numpy as np
 import py_trees
@@ -60,12 +61,19 @@ class ScanToBlackboard(NavBehaviour):
     ``scan_base`` is the scan after a 5-ray range median (with the LD06's ±45 mm a
     surface's points must say where it really is) over the rays within
     ``median_gate`` (m) of each ray's range, so that an object's edge keeps its place
-    (:meth:`~nav_stack.scan.LaserScan.median_filtered`), moved every tick to where the
-    robot is now, as Nav2's collision monitor does with ``base_shift_correction``: the
-    points were measured around ``stamp + scan_time_offset`` and the robot has driven
-    on since, by the odometry. At 0.3 m/s a scan 0.15 s old is 4.5 cm behind, more
-    than the stop margin. Without odometry that far back (start, a PLC restart) the
-    points stay as measured.
+    (:meth:`~nav_stack.scan.LaserScan.median_filtered`), and over the same rays of the
+    ``median_scans - 1`` scans before it, their returns moved by the odometry to where
+    this scan was taken (:meth:`~nav_stack.scan.LaserScan.rays_of`): a standing
+    surface seen three times is placed √3 times better than seen once, which decides
+    where a tail pinned beside a jamb stands within the 3 cm stop margin or touches
+    it; a walking person is seen on average one scan period late (the collision
+    monitor adds that to its latency for them, :func:`executive.tree.monitor_limits`).
+    The points are then moved every tick to where the robot is now, as Nav2's
+    collision monitor does with ``base_shift_correction``: they were measured around
+    ``stamp + scan_time_offset`` and the robot has driven on since, by the odometry.
+    At 0.3 m/s a scan 0.15 s old is 4.5 cm behind, more than the stop margin. Without
+    odometry that far back (start, a PLC restart) the points stay as measured and the
+    earlier scans are not used.
     """
 
     READS = ("odometry",)
@@ -75,11 +83,14 @@ class ScanToBlackboard(NavBehaviour):
     HISTORY = 2.0
 
     def __init__(self, robot, scan_time_offset: float, median_gate: float = math.inf,
-                 name: str = "Scan2BB") -> None:
+                 median_scans: int = 1, name: str = "Scan2BB") -> None:
         super().__init__(name)
         self.robot = robot
         self.scan_time_offset = float(scan_time_offset)
         self.median_gate = float(median_gate)
+        if int(median_scans) < 1:
+            raise ValueError(f"median_scans: must be an integer >= 1, got {median_scans}")
+        self._earlier: deque = deque(maxlen=int(median_scans) - 1)  # (scan, its time)
         self._last = None
         self._points = None  # base_link at the scan's time
         self._scan_t = 0.0
@@ -92,20 +103,47 @@ class ScanToBlackboard(NavBehaviour):
             if odo.epoch != self._epoch:  # the PLC restarted its odometry: a new frame
                 self._odom = FrameTree(buffer_duration=self.HISTORY)
                 self._epoch = odo.epoch
+                self._earlier.clear()
             self._odom.set(ODOM, BASE_LINK, odo.pose, odo.stamp)
         scan = self.robot.latest_scan()
         self.set("scan", scan)
         if scan is None:
             self._last = self._points = None
+            self._earlier.clear()
             self.set("scan_base", None)
             return Status.SUCCESS
         if scan is not self._last:
             self._last = scan
-            self._points = scan.median_filtered(5, gate=self.median_gate).to_base_link(
-                self.robot.lidar_mount)
             self._scan_t = scan.stamp + self.scan_time_offset
+            history = self._history(scan)
+            self._points = scan.median_filtered(
+                5, gate=self.median_gate, history=history).to_base_link(self.robot.lidar_mount)
+            if self._earlier.maxlen:
+                self._earlier.append((scan, self._scan_t))
         self.set("scan_base", self._moved(odo))
         return Status.SUCCESS
+
+    def _history(self, scan) -> list[np.ndarray]:
+        """The earlier scans' returns on ``scan``'s rays, moved by the odometry to where
+        ``scan`` was taken (``lidar_now_T_lidar_then``); none without that odometry."""
+        if not self._earlier:
+            return []
+        try:
+            now = self._odom.lookup(ODOM, BASE_LINK, self._scan_t)
+        except FrameError:
+            return []
+        mount = self.robot.lidar_mount
+        out = []
+        for old, t in self._earlier:
+            if t >= self._scan_t:
+                continue
+            try:
+                then = self._odom.lookup(ODOM, BASE_LINK, t)
+            except FrameError:
+                continue
+            rel = mount.inverse().compose(now.between(then)).compose(mount)
+            out.append(scan.rays_of(old.points_in(rel)))
+        return out
 
     def _moved(self, odo) -> np.ndarray:
         """The scan's points in base_link now: ``base_now_T_base_then`` applied."""
@@ -185,12 +223,14 @@ class HealthToBlackboard(NavBehaviour):
 
 
 def gather(robot, scan_time_offset: float, detect_latency: float | None = None,
-           range_noise: float | None = None) -> py_trees.composites.Sequence:
+           range_noise: float | None = None, median_scans: int = 1
+           ) -> py_trees.composites.Sequence:
     """The data-gathering sequence that heads every tick (``scan_time_offset``: from a
     scan's stamp to the time its points stand for: ``localisation.scan_time_offset``;
     ``detect_latency``: the QR decode's modelled latency in lockstep simulation, None
     on the robot; ``range_noise``: the lidar's range error σ (m), for the scan
-    median's gate, :func:`nav_stack.scan.surface_gate`; None: no gate)."""
+    median's gate, :func:`nav_stack.scan.surface_gate`; None: no gate;
+    ``median_scans``: the scans the median takes each ray's returns from)."""
     gate = math.inf if range_noise is None else surface_gate(range_noise)
     return py_trees.composites.Sequence(
         "Gather",
@@ -198,7 +238,7 @@ def gather(robot, scan_time_offset: float, detect_latency: float | None = None,
         children=[
             ClockToBlackboard(robot),
             OdometryToBlackboard(robot),
-            ScanToBlackboard(robot, scan_time_offset, gate),
+            ScanToBlackboard(robot, scan_time_offset, gate, median_scans),
             CameraToBlackboard(robot, detect_latency),
             HealthToBlackboard(robot),
         ],

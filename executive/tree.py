@@ -233,13 +233,17 @@ class _Once(py_trees.decorators.Decorator):
 def monitor_limits(profile: Any) -> dict[str, float]:
     """The robot's braking for the collision monitor: the body's deceleration, the
     least of DWAPlannerROS.acc_lim_x and acc_lim_th at the body's farthest point
-    (m/s²), and the latency before it begins, one control period (s)."""
+    (m/s²), the latency before it begins, one control period (s), and how late the
+    scan median over ``lidar.median_scans`` scans shows a walking person, half their
+    span (s)."""
     from navexec.nav_stack.footprint import circumscribed_radius
 
     dwa = profile.nav.dwa
     reach = circumscribed_radius(profile.footprint)
+    lidar = profile.lidar
     return {"braking": float(min(dwa.acc_lim_x, dwa.acc_lim_th * reach)),
-            "latency": 1.0 / float(dwa.controller_frequency)}
+            "latency": 1.0 / float(dwa.controller_frequency),
+            "sighting_lag": 0.5 * (int(lidar.median_scans) - 1) / float(lidar.scan_hz)}
 
 
 def _monitor_inputs(stack: Stack) -> tuple[Any, dict[str, float]]:
@@ -288,7 +292,7 @@ def build_tree(mission: Mission, stack: Stack) -> py_trees.behaviour.Behaviour:
     ])
     return py_trees.composites.Sequence("Root", memory=False, children=[
         gather(robot, scan_time_offset(stack.profile), stack.detect_latency,
-               stack.profile.lidar.range_noise),
+               stack.profile.lidar.range_noise, stack.profile.lidar.median_scans),
         refresh,
         UpdateLocalisation(stack.localiser),
         UpdateCostmaps(stack.local_costmap, stack.global_costmap, stack.localiser,

@@ -49,9 +49,11 @@ For the points that may move (``movable``: what the map does not have, a person)
 a command whose arc brings the body nearer one of them is also held to the speed
 from which the body can still stop short of them (``braking``, m/s², the body's
 deceleration) while they walk on toward it at ``people_speed`` for the stop and
-the ``latency`` before it begins: the fastest point of the body, at ``u = |v| +
-|ω|·reach``, must satisfy ``u²/(2·braking) + people_speed·(u/braking + latency) <=
-d − stop_margin`` for the nearest such point's distance ``d`` (``+people``). It is
+the ``latency`` before it begins, and for the ``sighting_lag`` by which the points
+show a walking person late (a scan median over several scans): the fastest point of
+the body, at ``u = |v| + |ω|·reach``, must satisfy ``u²/(2·braking) +
+people_speed·(u/braking + latency + sighting_lag) <= d − stop_margin`` for the
+nearest such point's distance ``d`` (``+people``). It is
 never held below the creep from which the body stops within the stop margin,
 ``u²/(2·braking) + u·latency = stop_margin``: someone standing close by is passed
 slowly, not waited behind for good; the stop rule still keeps the body off them.
@@ -100,7 +102,9 @@ class CollisionRules:
     samples (None: the stop margin, or a tenth of the footprint's inscribed radius
     without one); ``obstacle_gap`` (m): scan points nearer each other than this are
     one obstacle (more than the scan's point spacing on a surface within reach, less
-    than a gap worth telling apart from the surface).
+    than a gap worth telling apart from the surface); ``braking`` (m/s²),
+    ``latency`` (s): the body's deceleration and the delay before it begins;
+    ``sighting_lag`` (s): how late the points show a walking person.
     """
 
     #: How much nearer (m) a point may come along the arc and the move still "keeps
@@ -112,18 +116,20 @@ class CollisionRules:
                  time_horizon: float = 1.0, steps: int = 10, min_points: int = 2,
                  sample_spacing: float | None = None, obstacle_gap: float = 0.05,
                  people_speed: float = 0.5, stop_hold: float = 1.0,
-                 braking: float = 0.0, latency: float = 0.0) -> None:
+                 braking: float = 0.0, latency: float = 0.0,
+                 sighting_lag: float = 0.0) -> None:
         self.min_points = max(1, int(min_points))
         if not (math.isfinite(stop_hold) and stop_hold >= 0.0):
             raise ValueError(f"stop_hold: must be a number >= 0 (s), got {stop_hold}")
         self.stop_hold = float(stop_hold)
         self._stopped: tuple[float, float, float] | None = None  # when, sign v, sign w
         for name, value in (("people_speed", people_speed), ("braking", braking),
-                            ("latency", latency)):
+                            ("latency", latency), ("sighting_lag", sighting_lag)):
             if not (math.isfinite(value) and value >= 0.0):
                 raise ValueError(f"{name}: must be a number >= 0, got {value}")
         self.people_speed, self.braking = float(people_speed), float(braking)
         self.latency = float(latency)
+        self.sighting_lag = float(sighting_lag)
         fp = np.ascontiguousarray(as_polygon(footprint))
         self.footprint = fp
         self._edges = _edges(fp)
@@ -200,7 +206,7 @@ class CollisionRules:
         """The fastest the body may move (m/s) with a person ``d`` m from it (the stop
         margin off) walking toward it: see the module docstring."""
         vp, b = self.people_speed, self.braking
-        disc = vp * vp + 2.0 * b * (d - vp * self.latency)
+        disc = vp * vp + 2.0 * b * (d - vp * (self.latency + self.sighting_lag))
         return max(0.0, -vp + math.sqrt(disc)) if disc > 0.0 else 0.0
 
     def _people_scale(self, v: float, w: float, pts: np.ndarray) -> float:
@@ -212,7 +218,7 @@ class CollisionRules:
         # farther than the body can cover while it stops from u, plus their walk, they
         # cannot limit u
         reach = self._reach0 + u * u / (2.0 * self.braking) + self.people_speed * (
-            u / self.braking + self.latency) + self.stop_margin
+            u / self.braking + self.latency + self.sighting_lag) + self.stop_margin
         pts = pts[np.einsum("ij,ij->i", pts, pts) <= reach * reach]
         if len(pts) == 0:
             return 1.0

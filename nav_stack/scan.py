@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import dataclasses
 import math
+from collections.abc import Sequence
 from dataclasses import dataclass
 from typing import Any
 
@@ -40,38 +41,40 @@ LIDAR_FRAME = "lidar_frame"
 
 
 @jit
-def _median_kernel(ranges: NDArray[np.float64], range_min: float, range_max: float, window: int,
+def _median_kernel(stack: NDArray[np.float64], range_min: float, range_max: float, window: int,
                    min_valid: int, gate: float, out: NDArray[np.float64]) -> None:
-    """:meth:`LaserScan.median_filtered` in one pass: per ray, its window's valid ranges
-    (rays ``i - window // 2`` onward, wrapping round) within ``gate`` of its own,
-    sorted by insertion, then the middle one or the mean of the middle two, as numpy's
-    median takes them."""
-    n = ranges.size
+    """:meth:`LaserScan.median_filtered` in one pass. ``stack`` (K, N): row 0 the scan's
+    own ranges, the rest other scans' returns on the same rays (NaN: none). Per ray,
+    the valid ranges of its window (rays ``i - window // 2`` onward, wrapping round)
+    in every row within ``gate`` of the ray's own, sorted by insertion, then the
+    middle one or the mean of the middle two, as numpy's median takes them."""
+    rows, n = stack.shape
     half = window // 2
-    buf = np.empty(window)
+    buf = np.empty(window * rows)
     for i in range(n):
-        r = ranges[i]
+        r = stack[0, i]
         if not (np.isfinite(r) and r >= range_min and r <= range_max):
             out[i] = r
             continue
         count = 0
-        for k in range(window):
-            j = i - half + k
-            if j < 0:
-                j += n
-            elif j >= n:
-                j -= n
-            v = ranges[j]
-            if not (np.isfinite(v) and v >= range_min and v <= range_max):
-                continue
-            if abs(v - r) > gate:
-                continue
-            m = count
-            while m > 0 and buf[m - 1] > v:
-                buf[m] = buf[m - 1]
-                m -= 1
-            buf[m] = v
-            count += 1
+        for row in range(rows):
+            for k in range(window):
+                j = i - half + k
+                if j < 0:
+                    j += n
+                elif j >= n:
+                    j -= n
+                v = stack[row, j]
+                if not (np.isfinite(v) and v >= range_min and v <= range_max):
+                    continue
+                if abs(v - r) > gate:
+                    continue
+                m = count
+                while m > 0 and buf[m - 1] > v:
+                    buf[m] = buf[m - 1]
+                    m -= 1
+                buf[m] = v
+                count += 1
         if count < min_valid:
             out[i] = r
             continue
@@ -122,7 +125,8 @@ def surface_gate(range_noise: float) -> float:
 def warm_up() -> None:
     """Compile (or load from numba's cache) the scan's kernels ahead of use."""
     r = np.array([1.0, np.nan, 2.0, 1.5, 3.0, 2.5])
-    _median_kernel(r, 0.02, 12.0, 5, 3, 0.2, np.empty(6))
+    _median_kernel(r[None, :], 0.02, 12.0, 5, 3, 0.2, np.empty(6))
+    _median_kernel(np.stack([r, r]), 0.02, 12.0, 5, 3, 0.2, np.empty(6))
     for moved in (False, True):
         _points_kernel(r, r, r, 0.02, 12.0, 0.0, 0.0, moved, 0.0, 0.0, 1.0, 0.0)
 
@@ -261,34 +265,71 @@ class LaserScan:
         return dataclasses.replace(self, ranges=np.where(keep, self.ranges, np.nan))
 
     def median_filtered(self, window: int = 5, min_valid: int = 3,
-                        gate: float = math.inf) -> LaserScan:
+                        gate: float = math.inf,
+                        history: Sequence[ArrayLike] = ()) -> LaserScan:
         """A copy with each valid range replaced by the median of the valid ranges of
         the ``window`` rays around it (in angle order, wrapping round a full turn; an
         even window has one ray more before the ray than after it) that lie within
-        ``gate`` (m) of its own.
+        ``gate`` (m) of its own; with ``history``, other scans' returns on this scan's
+        rays (each (N,), NaN where none: :meth:`rays_of`), theirs in the same window
+        too.
 
         Against range noise on surfaces several rays wide (walls, people): a median of
-        five cuts a Gaussian error's σ to about 0.54 σ. Without a gate it drops lone
-        outliers, but an object's outermost ray or two each side take the range
-        behind it, and with noise the edge ray takes the largest of its three
-        neighbours on the object: a door jamb's corner reads centimetres farther than
-        it is, where a turning tail meets it. With a gate wider than the noise spreads
-        two returns from one surface (three standard deviations of their difference,
-        ``3·√2·σ``), a ray is the median of its own surface only, so an edge keeps its
-        place; a return with no neighbour within the gate is alone on its surface and
-        keeps its range. Rays with fewer than ``min_valid`` such neighbours (themselves
-        included) keep theirs.
+        five cuts a Gaussian error's σ to about 0.54 σ, and of five rays in each of
+        three scans to about 0.32 σ. Without a gate it drops lone outliers, but an
+        object's outermost ray or two each side take the range behind it, and with
+        noise the edge ray takes the largest of its three neighbours on the object: a
+        door jamb's corner reads centimetres farther than it is, where a turning tail
+        meets it. With a gate wider than the noise spreads two returns from one surface
+        (three standard deviations of their difference, ``3·√2·σ``), a ray is the
+        median of its own surface only, so an edge keeps its place; a return with no
+        neighbour within the gate is alone on its surface and keeps its range. Rays
+        with fewer than ``min_valid`` such neighbours (themselves included) keep theirs.
         """
         n = len(self)
         if window < 2 or n < window:
             return self
         if not gate >= 0.0:
             raise ValueError(f"median_filtered: gate must be >= 0 (m), got {gate}")
+        rows = [self.ranges]
+        for k, h in enumerate(history):
+            h = np.asarray(h, dtype=float)
+            if h.shape != (n,):
+                raise ValueError(f"median_filtered: history[{k}] has shape {h.shape}, "
+                                 f"the scan has {n} rays")
+            rows.append(h)
         out = np.empty(n)
-        _median_kernel(self.ranges, float(self.range_min), float(self.range_max), int(window),
-                       int(min_valid), float(gate), out)
+        _median_kernel(np.ascontiguousarray(np.stack(rows)), float(self.range_min),
+                       float(self.range_max), int(window), int(min_valid), float(gate), out)
         out.flags.writeable = False
         return self._with_ranges(out)
+
+    def rays_of(self, points: ArrayLike) -> NDArray[np.float64]:
+        """(N,) the points ``(M, 2)`` (in ``frame_id``) as returns on this scan's rays:
+        each point goes to the ray nearest its bearing from the origin, if within half
+        the scan's typical ray spacing of it, and a ray keeps the nearest of its points
+        (what it would see first); NaN for a ray without one. For another scan's points
+        moved to this one's frame, so that its returns join this scan's median
+        (:meth:`median_filtered`'s ``history``)."""
+        n = len(self)
+        out = np.full(n, np.nan)
+        p = np.asarray(points, dtype=float).reshape(-1, 2)
+        if n < 2 or len(p) == 0:
+            return out
+        dx, dy = p[:, 0] - self.origin[0], p[:, 1] - self.origin[1]
+        bearing, rng = np.arctan2(dy, dx), np.hypot(dx, dy)
+        a = self.angles
+        gaps = np.diff(a)
+        spacing = float(np.median(gaps))
+        hi = np.searchsorted(a, bearing)
+        lo = hi - 1
+        hi_w, lo_w = hi % n, lo % n  # wrapping round a full turn
+        d_hi = np.abs(wrap_angle(a[hi_w] - bearing))
+        d_lo = np.abs(wrap_angle(a[lo_w] - bearing))
+        ray = np.where(d_hi < d_lo, hi_w, lo_w)
+        keep = (np.minimum(d_hi, d_lo) <= 0.5 * spacing) & np.isfinite(rng)
+        np.fmin.at(out, ray[keep], rng[keep])
+        return out
 
     def _with_ranges(self, ranges: NDArray[np.float64]) -> LaserScan:
         """This scan with ``ranges`` (read-only, same length) in place of its own, made

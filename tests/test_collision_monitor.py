@@ -259,6 +259,27 @@ def test_approaching_a_person_the_robot_keeps_to_a_speed_it_can_stop_from():
     assert -0.5 < w_t < 0.0 and v_t == 0.0
 
 
+def test_a_person_seen_late_holds_the_robot_to_a_lower_speed_but_not_the_creep():
+    """``sighting_lag``: the points show a walking person that late, so they may be
+    ``people_speed · lag`` nearer: the speed limit is the one for that much less room;
+    the creep near someone standing (no walk to allow for) stays."""
+    from navexec.nav_stack.collision_monitor import CollisionRules
+
+    pts = _person(0.1835 + 0.6)
+    person = np.ones(len(pts), bool)
+    on_time = CollisionRules(FOOTPRINT, people_speed=0.5, braking=0.3, latency=0.2)
+    late = CollisionRules(FOOTPRINT, people_speed=0.5, braking=0.3, latency=0.2,
+                          sighting_lag=0.1)
+    (v0, _), _ = on_time.clamp((0.3, 0.0), pts, person)
+    (v1, _), _ = late.clamp((0.3, 0.0), pts, person)
+    d = 0.6 - late.stop_margin
+    assert v1 < v0
+    assert v1 * v1 / (2 * 0.3) + 0.5 * (v1 / 0.3 + 0.2 + 0.1) == pytest.approx(d, abs=2e-3)
+    assert late.creep_speed() == on_time.creep_speed()
+    with pytest.raises(ValueError, match="sighting_lag"):
+        CollisionRules(FOOTPRINT, sighting_lag=-0.1)
+
+
 def test_a_person_beside_the_body_while_it_drives_past_does_not_slow_it():
     from navexec.nav_stack.collision_monitor import CollisionRules
 

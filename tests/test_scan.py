@@ -120,3 +120,69 @@ def test_points_are_the_valid_returns_through_the_pose_bit_for_bit():
                                         origin=scan.origin).points()),
     )
     assert LaserScan(0.0, a, np.full(n, np.nan)).points().shape == (0, 2)
+
+
+def test_the_median_over_earlier_scans_matches_the_reference_on_their_stack():
+    """With history the window takes every row's returns on the same rays: the
+    reference on each ray's pooled neighbours, gated by the newest range."""
+    rng = np.random.default_rng(7)
+    n, gate = 200, 0.19
+    a = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    rows = rng.uniform(0.5, 3.0, (3, n))
+    rows[rng.random((3, n)) < 0.2] = np.nan
+    got = LaserScan(0.0, a, rows[0]).median_filtered(5, 3, gate, history=rows[1:]).ranges
+    for i in range(n):
+        if not np.isfinite(rows[0, i]):
+            assert np.isnan(got[i])
+            continue
+        near = rows[:, [(i + k) % n for k in range(-2, 3)]].ravel()
+        near = near[np.isfinite(near) & (np.abs(near - rows[0, i]) <= gate)]
+        assert got[i] == (float(np.median(near)) if len(near) >= 3 else rows[0, i])
+
+
+def test_three_scans_place_a_standing_wall_better_than_one():
+    """Five rays of three scans: the wall's σ about 0.32 σ, against 0.54 σ from one."""
+    rng = np.random.default_rng(3)
+    a = np.linspace(-0.3, 0.3, 61)
+    true = 1.0 / np.cos(a)
+    one, three = [], []
+    for _ in range(200):
+        rows = true + rng.normal(0.0, SIGMA, (3, len(a)))
+        scan = LaserScan(0.0, a, rows[0])
+        gate = surface_gate(SIGMA)
+        one.append(scan.median_filtered(5, gate=gate).ranges[5:-5] - true[5:-5])
+        three.append(scan.median_filtered(5, gate=gate, history=rows[1:]).ranges[5:-5]
+                     - true[5:-5])
+    s1, s3 = np.std(one), np.std(three)
+    assert s1 == pytest.approx(0.54 * SIGMA, rel=0.15)
+    assert s3 == pytest.approx(0.32 * SIGMA, rel=0.15)
+    assert abs(np.mean(three)) < 0.05 * SIGMA
+
+
+def test_a_history_row_of_another_length_is_refused():
+    scan = LaserScan(0.0, np.linspace(0.0, 1.0, 20), np.ones(20))
+    with pytest.raises(ValueError, match=r"history\[0\] has shape \(19,\)"):
+        scan.median_filtered(5, history=[np.ones(19)])
+
+
+def test_points_go_to_the_nearest_ray_and_the_nearest_point_wins():
+    a = np.linspace(-1.0, 1.0, 21)  # 0.1 rad apart
+    scan = LaserScan(0.0, a, np.full(21, 2.0), origin=(0.5, 0.0))
+    # the scan's own points come back on their own rays
+    np.testing.assert_allclose(scan.rays_of(scan.points()), scan.ranges)
+    pts = np.array([[0.5 + 1.0 * math.cos(0.34), 1.0 * math.sin(0.34)],  # ray 13 (0.3)
+                    [0.5 + 1.5 * math.cos(0.26), 1.5 * math.sin(0.26)],  # ray 13 too
+                    [0.5 + 1.0 * math.cos(1.3), 1.0 * math.sin(1.3)],  # beyond the fan
+                    [0.5 - 1.0, 0.0]])  # behind: a full turn away from every ray
+    got = scan.rays_of(pts)
+    assert got[13] == pytest.approx(1.0)
+    assert np.isnan(np.delete(got, 13)).all()
+
+
+def test_rays_of_a_full_turn_wraps_round():
+    n = 360
+    a = np.linspace(-math.pi, math.pi, n, endpoint=False)
+    scan = LaserScan(0.0, a, np.ones(n))
+    just_under_pi = math.pi - 0.2 * (2 * math.pi / n)  # nearest ray: -pi, index 0
+    got = scan.rays_of([[2.0 * math.cos(just_under_pi), 2.0 * math.sin(just_under_pi)]])
+    assert got[0] == pytest.approx(2.0) and np.isnan(got[1:]).all()
