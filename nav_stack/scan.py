@@ -112,6 +112,33 @@ def _points_kernel(ranges: NDArray[np.float64], cos_a: NDArray[np.float64],
     return out
 
 
+@jit
+def _rays_kernel(p: NDArray[np.float64], angles: NDArray[np.float64], ox: float, oy: float,
+                 tol: float, out: NDArray[np.float64]) -> None:
+    """:meth:`LaserScan.rays_of` in one pass: per point its bearing and range from the
+    origin, the nearer of the two rays round the bearing (by binary search in the
+    sorted angles, wrapping round), kept within ``tol`` of it, the nearest range per
+    ray."""
+    n = angles.size
+    two_pi = 2.0 * np.pi
+    for m in range(p.shape[0]):
+        dx, dy = p[m, 0] - ox, p[m, 1] - oy
+        r = np.hypot(dx, dy)
+        if not np.isfinite(r):
+            continue
+        b = np.arctan2(dy, dx)
+        hi = np.searchsorted(angles, b)
+        best, ray = np.inf, -1
+        for j in (hi - 1, hi):
+            j = j % n
+            d = abs(angles[j] - b) % two_pi
+            d = min(d, two_pi - d)
+            if d < best:
+                best, ray = d, j
+        if best <= tol and not r >= out[ray]:
+            out[ray] = r
+
+
 def surface_gate(range_noise: float) -> float:
     """The range gap (m) between two neighbouring returns beyond which they are not one
     surface, for :meth:`LaserScan.median_filtered`: three standard deviations of the
@@ -127,6 +154,7 @@ def warm_up() -> None:
     r = np.array([1.0, np.nan, 2.0, 1.5, 3.0, 2.5])
     _median_kernel(r[None, :], 0.02, 12.0, 5, 3, 0.2, np.empty(6))
     _median_kernel(np.stack([r, r]), 0.02, 12.0, 5, 3, 0.2, np.empty(6))
+    _rays_kernel(np.zeros((1, 2)) + 1.0, np.array([0.0, 1.0]), 0.0, 0.0, 0.5, np.empty(2))
     for moved in (False, True):
         _points_kernel(r, r, r, 0.02, 12.0, 0.0, 0.0, moved, 0.0, 0.0, 1.0, 0.0)
 
@@ -307,7 +335,7 @@ class LaserScan:
     def rays_of(self, points: ArrayLike) -> NDArray[np.float64]:
         """(N,) the points ``(M, 2)`` (in ``frame_id``) as returns on this scan's rays:
         each point goes to the ray nearest its bearing from the origin, if within half
-        the scan's typical ray spacing of it, and a ray keeps the nearest of its points
+        the scan's mean ray spacing of it, and a ray keeps the nearest of its points
         (what it would see first); NaN for a ray without one. For another scan's points
         moved to this one's frame, so that its returns join this scan's median
         (:meth:`median_filtered`'s ``history``)."""
@@ -316,19 +344,9 @@ class LaserScan:
         p = np.asarray(points, dtype=float).reshape(-1, 2)
         if n < 2 or len(p) == 0:
             return out
-        dx, dy = p[:, 0] - self.origin[0], p[:, 1] - self.origin[1]
-        bearing, rng = np.arctan2(dy, dx), np.hypot(dx, dy)
-        a = self.angles
-        gaps = np.diff(a)
-        spacing = float(np.median(gaps))
-        hi = np.searchsorted(a, bearing)
-        lo = hi - 1
-        hi_w, lo_w = hi % n, lo % n  # wrapping round a full turn
-        d_hi = np.abs(wrap_angle(a[hi_w] - bearing))
-        d_lo = np.abs(wrap_angle(a[lo_w] - bearing))
-        ray = np.where(d_hi < d_lo, hi_w, lo_w)
-        keep = (np.minimum(d_hi, d_lo) <= 0.5 * spacing) & np.isfinite(rng)
-        np.fmin.at(out, ray[keep], rng[keep])
+        spacing = (float(self.angles[-1]) - float(self.angles[0])) / (n - 1)
+        _rays_kernel(np.ascontiguousarray(p), self.angles, self.origin[0], self.origin[1],
+                     0.5 * spacing, out)
         return out
 
     def _with_ranges(self, ranges: NDArray[np.float64]) -> LaserScan:

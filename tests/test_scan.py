@@ -186,3 +186,28 @@ def test_rays_of_a_full_turn_wraps_round():
     just_under_pi = math.pi - 0.2 * (2 * math.pi / n)  # nearest ray: -pi, index 0
     got = scan.rays_of([[2.0 * math.cos(just_under_pi), 2.0 * math.sin(just_under_pi)]])
     assert got[0] == pytest.approx(2.0) and np.isnan(got[1:]).all()
+
+
+def rays_reference(scan: LaserScan, p: np.ndarray) -> np.ndarray:
+    """rays_of in numpy: nearest ray by bearing (ties to the lower), within half the
+    mean spacing, the nearest range per ray."""
+    a, n = scan.angles, len(scan)
+    out = np.full(n, np.nan)
+    dx, dy = p[:, 0] - scan.origin[0], p[:, 1] - scan.origin[1]
+    bearing, rng = np.arctan2(dy, dx), np.hypot(dx, dy)
+    diff = np.abs((a[None, :] - bearing[:, None] + math.pi) % (2 * math.pi) - math.pi)
+    ray = np.argmin(diff, axis=1)
+    keep = diff[np.arange(len(p)), ray] <= 0.5 * (a[-1] - a[0]) / (n - 1)
+    np.fmin.at(out, ray[keep], rng[keep])
+    return out
+
+
+@pytest.mark.parametrize("full_turn", [True, False])
+def test_rays_of_matches_a_numpy_reference(full_turn):
+    rng = np.random.default_rng(11)
+    n = 450 if full_turn else 100
+    a = (np.linspace(-math.pi, math.pi, n, endpoint=False) if full_turn
+         else np.linspace(-0.5, 0.5, n))
+    scan = LaserScan(0.0, a, np.ones(n), origin=(0.1, -0.05))
+    p = rng.uniform(-4.0, 4.0, (2000, 2))
+    np.testing.assert_array_equal(scan.rays_of(p), rays_reference(scan, p))
