@@ -169,8 +169,10 @@ def operator_reset() -> Iterator[OperatorReset]:
 @contextlib.contextmanager
 def operator_stop(signals: tuple[signal.Signals, ...] = STOP_SIGNALS) -> Iterator[OperatorStop]:
     """An :class:`OperatorStop` that ``signals`` set while the block runs (the previous
-    handlers are put back after it). Off the main thread, where Python cannot take
-    signals, the stop is returned unarmed."""
+    handlers are put back after it, unless a stop came: then they stay ignored, since
+    the process is ending on the operator's word and one more Ctrl-C between the
+    summary and the exit must not end it by the signal instead of its exit code). Off
+    the main thread, where Python cannot take signals, the stop is returned unarmed."""
     stop = OperatorStop()
     if threading.current_thread() is not threading.main_thread():
         yield stop
@@ -180,6 +182,8 @@ def operator_stop(signals: tuple[signal.Signals, ...] = STOP_SIGNALS) -> Iterato
         yield stop
     finally:
         for s, handler in previous.items():
+            if stop.requested:
+                handler = signal.SIG_IGN
             signal.signal(s, signal.SIG_DFL if handler is None else handler)
 
 

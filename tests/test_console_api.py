@@ -84,12 +84,13 @@ def test_mission_pause_resume_abort(client):
     s = _until(client, lambda s: s["status"] == "paused" and s["safety"]["stopped"],
                what="paused and held")
     assert "paused by the operator" in s["safety"]["reasons"]
-    time.sleep(0.5)
-    held = client.get("/api/state").json()
+    # a while of simulated time (the wall time it takes depends on the machine's load)
+    held = _until(client, lambda h: h["t"] - s["t"] > 1.5, what="1.5 s paused")
+    assert held["status"] == "paused"
     assert abs(held["cmd"][0]) < 1e-9 and abs(held["cmd"][1]) < 1e-9
     # the pause does not count against the mission's timeouts (its clock stands)
     paused_for = held["t"] - s["t"]
-    assert paused_for > 1.0 and held["mission"]["held_s"] >= paused_for - 0.5
+    assert held["mission"]["held_s"] >= paused_for - 0.5
     assert client.post("/api/resume").status_code == 200
     _until(client, lambda s: s["status"] == "running" and not s["safety"]["stopped"],
            what="resumed")

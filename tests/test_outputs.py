@@ -284,3 +284,23 @@ def test_a_second_ctrl_c_during_the_shutdown_leaves_no_traceback(tmp_path):
     assert "interrupted by the operator (SIGINT)" in out
     assert summary["interrupted"] == "SIGINT"
 
+
+
+def test_after_a_stop_the_stop_signals_stay_ignored_until_the_process_ends():
+    """Between the summary and the exit a second Ctrl-C must not end the process by
+    the signal (exit -2) instead of its 130; without a stop the old handlers return."""
+    from navexec.executive.runner import operator_stop
+
+    before = signal.getsignal(signal.SIGINT)
+    try:
+        with operator_stop() as stop:
+            pass
+        assert not stop.requested and signal.getsignal(signal.SIGINT) is before
+        with operator_stop() as stop:
+            stop.handle(signal.SIGINT, None)
+        assert stop.requested
+        assert signal.getsignal(signal.SIGINT) == signal.SIG_IGN
+        assert signal.getsignal(signal.SIGTERM) == signal.SIG_IGN
+    finally:
+        signal.signal(signal.SIGINT, before)
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
