@@ -47,7 +47,7 @@ lidar:
   scan_hz: 10                    # turns per second (the LD06 runs at 5..13 Hz)
   samples_per_s: 4500
   range_noise: 0.045             # one standard deviation
-  median_scans: 3                # the monitor's scan median pools each ray over this many scans
+  median_scans: 1                # scans the monitor's median pools per ray (3: fewer misses, more contacts)
   blind_sectors: []              # [[start, end], ...] in lidar_frame, rad; hidden by the body
   self_filter_margin: 0.0        # returns inside the footprint (or this close outside) are the robot
   # navexec: ... except those less than this far inside it. With the LD06's +-45 mm an

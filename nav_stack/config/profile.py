@@ -226,10 +226,12 @@ LIDAR: Table = {
         "the collision monitor's scan median keeps to neighbours within 3·√2 times it of "
         "each ray's range", ge=0),
     "median_scans": integer(
-        3, "that median takes each ray's returns from this many newest scans (this one "
+        1, "that median takes each ray's returns from this many newest scans (this one "
         "included), the earlier ones moved by the odometry to where it was taken: a "
         "standing surface is placed √n times better, a walking person is seen half their "
-        "span late (the monitor allows for it); 1: this scan only", ge=1, le=10),
+        "span late (the monitor allows for it); 1: this scan only (the default: with 3 "
+        "the scenario suites met more runs but collided more, see the README)",
+        ge=1, le=10),
     "blind_sectors": custom(
         _sectors,
         (),
