@@ -61,13 +61,13 @@ class ScanToBlackboard(NavBehaviour):
     ``scan_base`` is the scan after a 5-ray range median (with the LD06's ±45 mm a
     surface's points must say where it really is) over the rays within
     ``median_gate`` (m) of each ray's range, so that an object's edge keeps its place
-    (:meth:`~nav_stack.scan.LaserScan.median_filtered`), and over the same rays of the
+    (:meth:`~nav_stack.scan.LaserScan.median_filtered`), and, with ``median_scans`` > 1
+    (the profile's ``lidar.median_scans``, 1 by default), over the same rays of the
     ``median_scans - 1`` scans before it, their returns moved by the odometry to where
     this scan was taken (:meth:`~nav_stack.scan.LaserScan.rays_of`): a standing
-    surface seen three times is placed √3 times better than seen once, which decides
-    where a tail pinned beside a jamb stands within the 3 cm stop margin or touches
-    it; a walking person is seen on average one scan period late (the collision
-    monitor adds that to its latency for them, :func:`executive.tree.monitor_limits`).
+    surface seen three times is placed √3 times better than seen once, and a walking
+    person is seen on average half the pooled span late (the collision monitor allows
+    for that with them, :func:`executive.tree.monitor_limits`).
     The points are then moved every tick to where the robot is now, as Nav2's
     collision monitor does with ``base_shift_correction``: they were measured around
     ``stamp + scan_time_offset`` and the robot has driven on since, by the odometry.
